@@ -1,0 +1,40 @@
+# pdpso: the two set-up commands are `make reproduce` and `make test`.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+RESULTS ?= results/paper
+
+.PHONY: reproduce test lint bench clean
+
+$(BIN)/python:
+	$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11) and "pdpso needs Python >= 3.11")'
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@ $(VENV)/.installed
+
+reproduce: $(VENV)/.installed
+	$(BIN)/pdpso reproduce --out $(RESULTS)
+
+test: $(VENV)/.installed-test
+	$(BIN)/ruff check pdpso tests benchmarks examples
+	$(BIN)/ruff format --check pdpso tests benchmarks examples
+	$(BIN)/python -m pytest
+
+lint: $(VENV)/.installed-test
+	$(BIN)/ruff check --fix pdpso tests benchmarks examples
+	$(BIN)/ruff format pdpso tests benchmarks examples
+
+bench: $(VENV)/.installed-test
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	$(BIN)/python benchmarks/bench_simulate.py
+	$(BIN)/python benchmarks/bench_tune.py
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

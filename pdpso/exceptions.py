@@ -1,0 +1,71 @@
+"""Exceptions raised by pdpso.
+
+Every error derives from :class:`PdpsoError`; each subclass also derives from the built-in
+exception it resembles, so ``except ValueError`` keeps working for callers that expect it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class PdpsoError(Exception):
+    """Root of all pdpso errors."""
+
+
+class ConfigError(PdpsoError, ValueError):
+    """An argument, option or configuration field has a wrong value.
+
+    Attributes:
+        name: name of the argument or field.
+        expected: what was expected, in words.
+        got: what was given.
+    """
+
+    def __init__(self, name: str, expected: str, got: Any) -> None:
+        self.name = name
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{name}: expected {expected}, got {_short(got)}")
+
+
+class ShapeError(ConfigError):
+    """An array argument has the wrong shape."""
+
+
+class URDFError(PdpsoError, ValueError):
+    """A URDF file is missing, malformed or cannot be loaded.
+
+    Attributes:
+        path: the file.
+        problem: what is wrong with it.
+    """
+
+    def __init__(self, path: Any, problem: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+class UnknownNameError(PdpsoError, KeyError):
+    """A robot, joint, frame or option name does not exist; the message lists those that do."""
+
+    def __init__(self, kind: str, name: str, known: list[str] | tuple[str, ...]) -> None:
+        self.kind = kind
+        self.name = name
+        self.known = list(known)
+        super().__init__(kind, name)
+
+    def __str__(self) -> str:
+        shown = ", ".join(repr(k) for k in self.known[:40])
+        more = "" if len(self.known) <= 40 else f", ... ({len(self.known)} in all)"
+        return f"unknown {self.kind} {self.name!r}; known: {shown}{more}"
+
+
+class ZieglerNicholsError(PdpsoError, RuntimeError):
+    """The Ziegler–Nichols ultimate-gain experiment has no ultimate gain for this loop."""
+
+
+def _short(value: Any, limit: int = 120) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
