@@ -1,0 +1,105 @@
+"""Torques that act on the plant only: disturbances and friction.
+
+Each is called as ``d(t, q, v)`` with times ``t`` (B,) and states (B, n) and returns a torque
+(B, n) [N·m]. Following the paper's equation (1), ``M q̈ + C q̇ + G + F(q̇) + τ_d = τ``: the plant
+sees τ − d(t, q, v). The controller never sees these terms.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from pdpso.exceptions import ConfigError, ShapeError
+
+Array = np.ndarray
+
+
+@runtime_checkable
+class Load(Protocol):
+    """A torque on the plant's left-hand side: d(t (B,), q (B, n), v (B, n)) -> (B, n)."""
+
+    def __call__(self, t: Array, q: Array, v: Array) -> Array: ...
+
+
+def _vector(name: str, value, allow_zero: bool = True) -> Array:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.ndim != 1:
+        raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
+    if not np.all(np.isfinite(arr)) or (not allow_zero and np.any(arr <= 0)):
+        raise ConfigError(name, "finite values" + ("" if allow_zero else " > 0"), value)
+    return arr
+
+
+class SineDisturbance:
+    """τ_d = amplitude · sin(omega · t + phase) per joint [N·m].
+
+    The paper's case 2 is ``SineDisturbance([0.4, 0.6], omega=5 * np.pi)`` (its eq. (21) prints
+    ``sin(5π)``, which is zero; read as sin(5πt)).
+    """
+
+    def __init__(self, amplitude: Sequence[float] | float, omega: float, phase=0.0):
+        self.amplitude = _vector("amplitude", amplitude)
+        self.omega = float(_vector("omega", omega)[0])
+        self.phase = _vector("phase", phase)
+
+    def __call__(self, t: Array, q: Array, v: Array) -> Array:
+        t = np.asarray(t, dtype=float)[..., None]
+        return np.broadcast_to(self.amplitude * np.sin(self.omega * t + self.phase), np.shape(q))
+
+    def __repr__(self) -> str:
+        return f"SineDisturbance(amplitude={self.amplitude.tolist()}, omega={self.omega})"
+
+
+class Friction:
+    """Viscous plus smoothed Coulomb friction: F = viscous · q̇ + coulomb · tanh(q̇ / smoothing).
+
+    Args:
+        viscous: [N·m·s/rad], scalar or (n,).
+        coulomb: [N·m], scalar or (n,).
+        smoothing: velocity scale of the tanh that replaces sign(q̇) [rad/s], > 0.
+    """
+
+    def __init__(self, viscous=0.0, coulomb=0.0, smoothing: float = 1e-2):
+        self.viscous = _vector("viscous", viscous)
+        self.coulomb = _vector("coulomb", coulomb)
+        if np.any(self.viscous < 0) or np.any(self.coulomb < 0):
+            raise ConfigError(
+                "friction", "viscous and coulomb coefficients >= 0", (viscous, coulomb)
+            )
+        self.smoothing = float(_vector("smoothing", smoothing, allow_zero=False)[0])
+
+    def __call__(self, t: Array, q: Array, v: Array) -> Array:
+        return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing)
+
+    def __repr__(self) -> str:
+        return f"Friction(viscous={self.viscous.tolist()}, coulomb={self.coulomb.tolist()})"
+
+
+class Loads:
+    """The sum of several loads."""
+
+    def __init__(self, *loads: Load):
+        self.loads = loads
+
+    def __call__(self, t: Array, q: Array, v: Array) -> Array:
+        total = np.zeros(np.shape(q))
+        for load in self.loads:
+            total = total + load(t, q, v)
+        return total
+
+    def __repr__(self) -> str:
+        return f"Loads{self.loads!r}"
+
+
+def as_load(load: Load | Callable | Sequence | None, name: str) -> Load | None:
+    """Accept None, one load/callable, or a sequence of them (summed)."""
+    if load is None:
+        return None
+    if isinstance(load, list | tuple):
+        return Loads(*(as_load(item, name) for item in load))
+    if not callable(load):
+        raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
+    return load

@@ -1,0 +1,458 @@
+"""The robot arm: a Pinocchio model loaded from URDF, with batched dynamics.
+
+:class:`Arm` is the only place pdpso talks to Pinocchio's model API. Every dynamics method accepts
+one state ``(n,)`` or a batch ``(B, n)`` and returns the same leading shape; batches go through a
+``pinocchio.ModelPool`` with ``rneaInParallel`` / ``abaInParallel``.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.metadata
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yourdfpy
+from lxml import etree
+
+from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
+
+Array = np.ndarray
+
+
+def robot_data_share() -> Path:
+    """The ``share`` folder of the installed ``example-robot-data`` package.
+
+    Its ``package://example-robot-data/...`` mesh URIs resolve with this folder in
+    ``package_dirs``. Found through ``importlib.metadata``, not a fixed path.
+    """
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as e:
+        raise URDFError(
+            "example-robot-data", "not installed; run `pip install example-robot-data`"
+        ) from e
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        if "example-robot-data" in parts and "share" in parts:
+            share = Path(str(dist.locate_file(Path(*parts[: parts.index("share") + 1]))))
+            if share.is_dir():
+                return share
+    raise URDFError("example-robot-data", "installed, but its share/ folder was not found")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """An arm shipped by example-robot-data (or by pdpso itself).
+
+    Attributes:
+        name: the name users type (``pdpso robots`` lists them).
+        urdf: path of the URDF below ``share/example-robot-data/robots``.
+        locked_joints: joints fixed at 0 so that only the arm remains (grippers, fingers).
+        description: one line for listings.
+    """
+
+    name: str
+    urdf: str
+    locked_joints: tuple[str, ...] = ()
+    description: str = ""
+
+
+ROBOTS: dict[str, RobotSpec] = {
+    spec.name: spec
+    for spec in (
+        RobotSpec("ur3", "ur_description/urdf/ur3_robot.urdf", (), "Universal Robots UR3, 6-DOF"),
+        RobotSpec("ur5", "ur_description/urdf/ur5_robot.urdf", (), "Universal Robots UR5, 6-DOF"),
+        RobotSpec(
+            "ur10", "ur_description/urdf/ur10_robot.urdf", (), "Universal Robots UR10, 6-DOF"
+        ),
+        RobotSpec(
+            "panda",
+            "panda_description/urdf/panda.urdf",
+            ("panda_finger_joint1", "panda_finger_joint2"),
+            "Franka Emika Panda, 7-DOF (fingers locked)",
+        ),
+        RobotSpec("kinova", "kinova_description/robots/kinova.urdf", (), "Kinova Jaco arm"),
+        RobotSpec("xarm7", "xarm_description/urdf/xarm7.urdf", (), "UFactory xArm7, 7-DOF"),
+        RobotSpec("so100", "so_arm_description/urdf/so100.urdf", (), "SO-100 arm"),
+        RobotSpec("z1", "z1_description/urdf/z1.urdf", (), "Unitree Z1 arm"),
+        RobotSpec(
+            "double_pendulum",
+            "double_pendulum_description/urdf/double_pendulum.urdf",
+            (),
+            "Double pendulum (2-DOF)",
+        ),
+    )
+}
+
+
+def _validate_urdf(path: Path) -> str:
+    """Check a URDF with yourdfpy and return its XML with continuous joints made revolute."""
+    if not path.is_file():
+        raise URDFError(path, "no such file")
+    try:
+        urdf = yourdfpy.URDF.load(
+            str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
+        )
+    except etree.XMLSyntaxError as e:
+        raise URDFError(path, f"malformed XML: {e}") from e
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise URDFError(path, f"not a valid URDF: {type(e).__name__}: {e}") from e
+    robot = urdf.robot
+    links = {link.name for link in robot.links}
+    for joint in robot.joints:
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in links:
+                raise URDFError(path, f"joint {joint.name!r} names unknown {role} link {link!r}")
+        if joint.type == "floating" or joint.type == "planar":
+            raise URDFError(path, f"joint {joint.name!r} is {joint.type}; pdpso needs a fixed base")
+    movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
+    if not movable:
+        raise URDFError(path, "has no revolute, continuous or prismatic joint")
+    for joint in movable:
+        for inertial_link in (joint.child,):
+            link = next(lk for lk in robot.links if lk.name == inertial_link)
+            if (
+                link.inertial is not None
+                and link.inertial.mass is not None
+                and link.inertial.mass < 0
+            ):
+                raise URDFError(path, f"link {link.name!r} has negative mass {link.inertial.mass}")
+    # Continuous joints have (cos, sin) coordinates in Pinocchio (nq != nv); as unbounded revolute
+    # joints they keep one angle per joint, which is what a joint-space controller wants.
+    tree = etree.parse(str(path))
+    for node in tree.getroot().iter("joint"):
+        if node.get("type") == "continuous":
+            node.set("type", "revolute")
+            limit = node.find("limit")
+            if limit is None:
+                limit = etree.SubElement(node, "limit", effort="0", velocity="0")
+            limit.set("lower", "-1e10")
+            limit.set("upper", "1e10")
+    return etree.tostring(tree, encoding="unicode")
+
+
+class Arm:
+    """A fixed-base robot arm: a Pinocchio model with batched dynamics.
+
+    Build it with :meth:`from_urdf`, :meth:`from_robot_data` or :func:`paper_arm`.
+
+    Attributes:
+        model: the ``pinocchio.Model`` (escape hatch for anything pdpso does not wrap).
+        name: the robot's name.
+        urdf_path: the URDF file it came from, or None.
+        package_dirs: folders against which ``package://`` mesh URIs are resolved.
+        tool_frame: name of the frame used as end effector (payload, traces).
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        *,
+        name: str | None = None,
+        urdf_path: str | Path | None = None,
+        urdf_xml: str | None = None,
+        package_dirs: Sequence[str | Path] = (),
+        locked_joints: Mapping[str, float] | None = None,
+        tool_frame: str | None = None,
+        num_threads: int = 1,
+    ) -> None:
+        if model.nq != model.nv:
+            raise URDFError(urdf_path or model.name, f"nq = {model.nq} != nv = {model.nv}")
+        self.model = model
+        self.name = name or model.name
+        self.urdf_path = Path(urdf_path) if urdf_path is not None else None
+        self._urdf_xml = urdf_xml
+        self.package_dirs = [str(p) for p in package_dirs]
+        self._locked = dict(locked_joints or {})
+        self.tool_frame = tool_frame or self._default_tool_frame()
+        if not model.existFrame(self.tool_frame):
+            known = [f.name for f in model.frames]
+            raise UnknownNameError("frame", self.tool_frame, known)
+        self.num_threads = num_threads
+        self._data = model.createData()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        package_dirs: Sequence[str | Path] | None = None,
+        locked_joints: Sequence[str] | Mapping[str, float] | None = None,
+        *,
+        tool_frame: str | None = None,
+        name: str | None = None,
+    ) -> Arm:
+        """Load an arm from a URDF file.
+
+        Args:
+            path: the URDF file.
+            package_dirs: folders for resolving ``package://`` mesh URIs (visualisation only);
+                default: the file's folder and its parents.
+            locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
+            tool_frame: end-effector frame; default ``tool`` if it exists, else the last frame.
+            name: display name; default the URDF's robot name.
+
+        Raises:
+            URDFError: the file is missing, malformed or not a fixed-base arm.
+            UnknownNameError: a locked joint or the tool frame does not exist.
+        """
+        path = Path(path)
+        xml = _validate_urdf(path)
+        try:
+            full = pin.buildModelFromXML(xml)
+        except (RuntimeError, ValueError) as e:
+            raise URDFError(path, f"Pinocchio could not build it: {e}") from e
+        locked = _locked_mapping(locked_joints)
+        model = _reduce(full, locked)
+        if package_dirs is None:
+            package_dirs = [str(p) for p in path.resolve().parents[:4]]
+        return cls(
+            model,
+            name=name,
+            urdf_path=path,
+            urdf_xml=xml,
+            package_dirs=package_dirs,
+            locked_joints=locked,
+            tool_frame=tool_frame,
+        )
+
+    @classmethod
+    def from_robot_data(cls, name: str, **kwargs) -> Arm:
+        """Load an arm shipped by example-robot-data by name (see :data:`ROBOTS`)."""
+        if name not in ROBOTS:
+            raise UnknownNameError("robot", name, sorted(ROBOTS))
+        spec = ROBOTS[name]
+        share = robot_data_share()
+        kwargs.setdefault("locked_joints", spec.locked_joints or None)
+        kwargs.setdefault("name", spec.name)
+        return cls.from_urdf(
+            share / "example-robot-data" / "robots" / spec.urdf, package_dirs=[share], **kwargs
+        )
+
+    def _default_tool_frame(self) -> str:
+        if self.model.existFrame("tool"):
+            return "tool"
+        return self.model.frames[len(self.model.frames) - 1].name
+
+    # ------------------------------------------------------------------ description
+    @property
+    def nq(self) -> int:
+        """Number of joint coordinates."""
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        """Number of joint velocities (equal to nq: pdpso arms have one angle per joint)."""
+        return self.model.nv
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the actuated joints, in q order."""
+        return [str(n) for n in list(self.model.names)[1:]]
+
+    @property
+    def position_limits(self) -> tuple[Array, Array]:
+        """Lower and upper joint position limits [rad or m] from the URDF, each (n,)."""
+        return self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
+
+    @property
+    def velocity_limits(self) -> Array:
+        """Joint velocity limits [rad/s or m/s] from the URDF, (n,)."""
+        return self.model.velocityLimit.copy()
+
+    @property
+    def effort_limits(self) -> Array:
+        """Joint effort limits [N·m or N] from the URDF, (n,)."""
+        return self.model.effortLimit.copy()
+
+    @property
+    def locked_joints(self) -> dict[str, float]:
+        """Joints fixed when the arm was loaded, name → position."""
+        return dict(self._locked)
+
+    def __repr__(self) -> str:
+        return f"Arm({self.name!r}, nq={self.nq}, joints={self.joint_names})"
+
+    # ------------------------------------------------------------------ dynamics
+    @cached_property
+    def _pool(self) -> pin.ModelPool:
+        return pin.ModelPool(self.model, max(1, self.num_threads))
+
+    def _batched(self, name: str, *arrays: Array) -> tuple[list[Array], bool]:
+        out, single = [], None
+        for label, arr in zip(("q", "v", "third"), arrays, strict=False):
+            a = np.asarray(arr, dtype=float)
+            if a.ndim not in (1, 2) or a.shape[-1] != self.nq:
+                raise ShapeError(
+                    f"{name}: {label}", f"shape ({self.nq},) or (B, {self.nq})", a.shape
+                )
+            single = a.ndim == 1 if single is None else single
+            out.append(np.ascontiguousarray(np.atleast_2d(a)))
+        batch = {a.shape[0] for a in out}
+        if len(batch) > 1:
+            raise ShapeError(name, "the same batch size for every argument", sorted(batch))
+        return out, bool(single)
+
+    def rnea_into(self, q: Array, v: Array, a: Array, out: Array) -> None:
+        """Batched RNEA into ``out``; all arguments C-contiguous (B, n) float arrays (hot path)."""
+        pin.rneaInParallel(self.num_threads, self._pool, q.T, v.T, a.T, out.T)
+
+    def aba_into(self, q: Array, v: Array, tau: Array, out: Array) -> None:
+        """Batched ABA into ``out``; all arguments C-contiguous (B, n) float arrays (hot path)."""
+        pin.abaInParallel(self.num_threads, self._pool, q.T, v.T, tau.T, out.T)
+
+    def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:
+        """Joint torques τ = M(q) a + C(q, q̇) q̇ + G(q) [N·m], shape of ``q``."""
+        (q, v, a), single = self._batched("inverse_dynamics", q, v, a)
+        out = np.empty_like(q)
+        self.rnea_into(q, v, a, out)
+        return out[0] if single else out
+
+    def forward_dynamics(self, q: Array, v: Array, tau: Array) -> Array:
+        """Joint accelerations q̈ = M⁻¹(τ − C q̇ − G) [rad/s²], shape of ``q``."""
+        (q, v, tau), single = self._batched("forward_dynamics", q, v, tau)
+        out = np.empty_like(q)
+        self.aba_into(q, v, tau, out)
+        return out[0] if single else out
+
+    def nonlinear_effects(self, q: Array, v: Array) -> Array:
+        """C(q, q̇) q̇ + G(q) [N·m], shape of ``q``."""
+        q = np.asarray(q, dtype=float)
+        return self.inverse_dynamics(q, v, np.zeros_like(q))
+
+    def gravity(self, q: Array) -> Array:
+        """G(q) [N·m], shape of ``q``."""
+        q = np.asarray(q, dtype=float)
+        return self.inverse_dynamics(q, np.zeros_like(q), np.zeros_like(q))
+
+    def mass_matrix(self, q: Array) -> Array:
+        """Joint-space inertia M(q) [kg·m²], (n, n) or (B, n, n)."""
+        (q,), single = self._batched("mass_matrix", q)
+        out = np.empty((q.shape[0], self.nq, self.nq))
+        for i, qi in enumerate(q):
+            m = pin.crba(self.model, self._data, qi)
+            out[i] = np.triu(m) + np.triu(m, 1).T
+        return out[0] if single else out
+
+    def frame_positions(self, q: Array, frame: str | None = None) -> Array:
+        """World position [m] of ``frame`` (default the tool frame), (3,) or (B, 3)."""
+        frame = frame or self.tool_frame
+        if not self.model.existFrame(frame):
+            raise UnknownNameError("frame", frame, [f.name for f in self.model.frames])
+        fid = self.model.getFrameId(frame)
+        (q,), single = self._batched("frame_positions", q)
+        out = np.empty((q.shape[0], 3))
+        for i, qi in enumerate(q):
+            pin.framesForwardKinematics(self.model, self._data, qi)
+            out[i] = self._data.oMf[fid].translation
+        return out[0] if single else out
+
+    # ------------------------------------------------------------------ variants
+    def perturbed(
+        self,
+        *,
+        payload: float = 0.0,
+        payload_offset: Sequence[float] = (0.0, 0.0, 0.0),
+        mass_scale: float | Sequence[float] = 1.0,
+    ) -> Arm:
+        """A copy with different inertial parameters, for plant/controller mismatch.
+
+        Args:
+            payload: point mass added at the tool frame [kg].
+            payload_offset: position of the payload in the tool frame [m], (3,).
+            mass_scale: factor on every link's mass and rotational inertia, scalar or one per
+                joint (n,) (the body moved by that joint).
+
+        Returns:
+            A new :class:`Arm`; this one is unchanged.
+        """
+        if not np.isfinite(payload) or payload < 0:
+            raise ConfigError("payload", "a finite mass >= 0 [kg]", payload)
+        scale = (
+            np.broadcast_to(np.asarray(mass_scale, dtype=float), (self.nq,))
+            if np.ndim(mass_scale) == 0
+            else np.asarray(mass_scale, dtype=float)
+        )
+        if scale.shape != (self.nq,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise ConfigError("mass_scale", f"a positive scalar or ({self.nq},) values", mass_scale)
+        offset = np.asarray(payload_offset, dtype=float)
+        if offset.shape != (3,):
+            raise ShapeError("payload_offset", "shape (3,)", offset.shape)
+        model = self.model.copy()
+        for j in range(1, model.njoints):
+            inertia = model.inertias[j]
+            s = float(scale[j - 1])
+            model.inertias[j] = pin.Inertia(inertia.mass * s, inertia.lever, inertia.inertia * s)
+        if payload > 0:
+            frame = model.frames[model.getFrameId(self.tool_frame)]
+            placement = frame.placement * pin.SE3(np.eye(3), offset)
+            joint = frame.parentJoint
+            model.inertias[joint] = model.inertias[joint] + pin.Inertia(
+                payload, np.zeros(3), np.zeros((3, 3))
+            ).se3Action(placement)
+        arm = copy.copy(self)
+        arm.model = model
+        arm._data = model.createData()
+        arm.__dict__.pop("_pool", None)
+        return arm
+
+    # ------------------------------------------------------------------ geometry
+    def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
+        """The arm's visual or collision geometry, meshes resolved through ``package_dirs``."""
+        kinds = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
+        if kind not in kinds:
+            raise UnknownNameError("geometry kind", kind, list(kinds))
+        if self._urdf_xml is None:
+            raise URDFError(self.name, "this arm was not loaded from a URDF; it has no geometry")
+        full = pin.buildModelFromXML(self._urdf_xml)
+        try:
+            geom = pin.buildGeomFromUrdfString(
+                full, self._urdf_xml, kinds[kind], package_dirs=self.package_dirs
+            )
+        except (RuntimeError, ValueError) as e:
+            raise URDFError(self.urdf_path or self.name, f"cannot load {kind} geometry: {e}") from e
+        if self._locked:
+            ids = [full.getJointId(n) for n in self._locked]
+            _, geom = pin.buildReducedModel(full, geom, ids, _locked_q(full, self._locked))
+        return geom
+
+
+def _locked_mapping(locked: Sequence[str] | Mapping[str, float] | None) -> dict[str, float]:
+    if locked is None:
+        return {}
+    if isinstance(locked, str):
+        raise ConfigError("locked_joints", "a list of joint names or a mapping", locked)
+    if isinstance(locked, Mapping):
+        return {str(k): float(v) for k, v in locked.items()}
+    return {str(k): 0.0 for k in locked}
+
+
+def _locked_q(full: pin.Model, locked: Mapping[str, float]) -> Array:
+    q = pin.neutral(full)
+    for name, value in locked.items():
+        q[full.joints[full.getJointId(name)].idx_q] = value
+    return q
+
+
+def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
+    if not locked:
+        return full
+    known = [str(n) for n in list(full.names)[1:]]
+    for name in locked:
+        if name not in known:
+            raise UnknownNameError("joint", name, known)
+    ids = [full.getJointId(n) for n in locked]
+    return pin.buildReducedModel(full, ids, _locked_q(full, locked))
+
+
+PAPER_URDF = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
+
+
+def paper_arm() -> Arm:
+    """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m."""
+    return Arm.from_urdf(PAPER_URDF)

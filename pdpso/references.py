@@ -1,0 +1,227 @@
+"""Reference trajectories: desired position, velocity and acceleration, analytic and vectorised.
+
+A reference is called with times ``t`` of any shape S and returns ``(q_d, dq_d, ddq_d)``, each of
+shape S + (n,). In the simulator ``t`` is (B,) — every batch item has its own clock under
+adaptive steps — or (T,) on the output grid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from pdpso.exceptions import ConfigError, ShapeError
+
+Array = np.ndarray
+Triple = tuple[Array, Array, Array]
+
+
+@runtime_checkable
+class Reference(Protocol):
+    """Anything that maps times to desired (position, velocity, acceleration)."""
+
+    n: int
+
+    def __call__(self, t: Array) -> Triple: ...
+
+
+def _vector(name: str, value: Sequence[float] | float, n: int | None = None) -> Array:
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.ndim != 1:
+        raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
+    if n is not None:
+        if arr.size == 1:
+            arr = np.full(n, arr[0])
+        elif arr.size != n:
+            raise ShapeError(name, f"a scalar or {n} values", arr.shape)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(name, "finite values", value)
+    arr.flags.writeable = False
+    return arr
+
+
+def _size(**values: Sequence[float] | float | None) -> int:
+    sizes = {np.size(v) for v in values.values() if v is not None and np.size(v) > 1}
+    if len(sizes) > 1:
+        raise ShapeError(", ".join(values), "equal lengths (or scalars)", sorted(sizes))
+    return sizes.pop() if sizes else 1
+
+
+class Sine:
+    """q_d = offset + amplitude · sin(omega · t + phase), per joint.
+
+    Args:
+        amplitude: [rad], scalar or (n,).
+        omega: angular frequency [rad/s], scalar or (n,).
+        phase: [rad], scalar or (n,); the paper's case 1 (q_d = [sin t, cos t]) is
+            ``phase=[0, π/2]``.
+        offset: [rad], scalar or (n,).
+        n: number of joints when every argument is a scalar.
+    """
+
+    def __init__(self, amplitude=1.0, omega=1.0, phase=0.0, offset=0.0, *, n: int | None = None):
+        size = n or _size(amplitude=amplitude, omega=omega, phase=phase, offset=offset)
+        self.n = size
+        self.amplitude = _vector("amplitude", amplitude, size)
+        self.omega = _vector("omega", omega, size)
+        self.phase = _vector("phase", phase, size)
+        self.offset = _vector("offset", offset, size)
+
+    def __call__(self, t: Array) -> Triple:
+        arg = np.asarray(t, dtype=float)[..., None] * self.omega + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        a, w = self.amplitude, self.omega
+        return self.offset + a * s, a * w * c, -a * w * w * s
+
+    def __repr__(self) -> str:
+        return (
+            f"Sine(amplitude={self.amplitude.tolist()}, omega={self.omega.tolist()}, "
+            f"phase={self.phase.tolist()}, offset={self.offset.tolist()})"
+        )
+
+
+class Step:
+    """A step from ``initial`` (the state at t = 0, default zeros) to ``final`` for t > 0.
+
+    The desired velocity and acceleration are zero. Simulations started from this reference
+    default to ``q0 = initial``, ``v0 = 0``: the classic step response.
+
+    Args:
+        final: target position [rad], (n,).
+        initial: starting position [rad], (n,); default zeros.
+    """
+
+    def __init__(self, final: Sequence[float], initial: Sequence[float] | None = None):
+        self.final = _vector("final", final)
+        self.n = self.final.size
+        self.initial = _vector("initial", np.zeros(self.n) if initial is None else initial, self.n)
+
+    def __call__(self, t: Array) -> Triple:
+        shape = (*np.shape(t), self.n)
+        q = np.empty(shape)
+        q[...] = self.final
+        return q, np.zeros(shape), np.zeros(shape)
+
+    def initial_state(self) -> tuple[Array, Array]:
+        """The state the step starts from: (initial, zeros)."""
+        return self.initial.copy(), np.zeros(self.n)
+
+    def __repr__(self) -> str:
+        return f"Step(final={self.final.tolist()}, initial={self.initial.tolist()})"
+
+
+class Quintic:
+    """Point-to-point motion with a quintic time law: rest to rest in ``duration`` seconds.
+
+    q_d = start + (end − start) · s(τ), τ = (t − t_start)/duration clipped to [0, 1],
+    s = 10τ³ − 15τ⁴ + 6τ⁵ (zero velocity and acceleration at both ends).
+
+    Args:
+        start: initial position [rad], (n,).
+        end: final position [rad], (n,).
+        duration: motion time [s], > 0.
+        t_start: when the motion starts [s].
+    """
+
+    def __init__(self, start, end, duration: float, t_start: float = 0.0):
+        self.start = _vector("start", start)
+        self.n = self.start.size
+        self.end = _vector("end", end, self.n)
+        if not np.isfinite(duration) or duration <= 0:
+            raise ConfigError("duration", "a finite time > 0 [s]", duration)
+        self.duration = float(duration)
+        self.t_start = float(t_start)
+
+    def __call__(self, t: Array) -> Triple:
+        tau = np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
+        moving = ((tau > 0) & (tau < 1))[..., None]
+        tau = tau[..., None]
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / self.duration
+        dds = 60 * tau * (1 - tau) * (1 - 2 * tau) / self.duration**2
+        delta = self.end - self.start
+        return self.start + delta * s, delta * ds * moving, delta * dds * moving
+
+    def __repr__(self) -> str:
+        return (
+            f"Quintic(start={self.start.tolist()}, end={self.end.tolist()}, "
+            f"duration={self.duration})"
+        )
+
+
+class Waypoints:
+    """A cubic spline through timed waypoints (scipy ``CubicSpline``), held after the last one.
+
+    Args:
+        times: strictly increasing times [s], (K,), K >= 2.
+        positions: joint positions at those times [rad], (K, n).
+        bc_type: spline end conditions (``"clamped"``: zero end velocities; ``"natural"``,
+            ``"not-a-knot"``).
+    """
+
+    def __init__(self, times, positions, bc_type: str = "clamped"):
+        t = np.asarray(times, dtype=float)
+        p = np.asarray(positions, dtype=float)
+        if t.ndim != 1 or t.size < 2:
+            raise ShapeError("times", "at least 2 times, shape (K,)", t.shape)
+        if p.ndim == 1:
+            p = p[:, None]
+        if p.shape[0] != t.size:
+            raise ShapeError("positions", f"shape ({t.size}, n)", p.shape)
+        if not np.all(np.diff(t) > 0):
+            raise ConfigError("times", "strictly increasing times", times)
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
+            raise ConfigError("positions", "finite values", positions)
+        if bc_type not in ("clamped", "natural", "not-a-knot"):
+            raise ConfigError("bc_type", "'clamped', 'natural' or 'not-a-knot'", bc_type)
+        self.times, self.positions, self.n = t, p, p.shape[1]
+        self._spline = CubicSpline(t, p, bc_type=bc_type, axis=0)
+
+    def __call__(self, t: Array) -> Triple:
+        t = np.clip(np.asarray(t, dtype=float), self.times[0], self.times[-1])
+        inside = ((t > self.times[0]) & (t < self.times[-1]))[..., None]
+        s = self._spline
+        return s(t), s(t, 1) * inside, s(t, 2) * inside
+
+    def __repr__(self) -> str:
+        return f"Waypoints({self.times.size} points, n={self.n})"
+
+
+class FunctionReference:
+    """Wrap a callable ``f(t) -> (q_d, dq_d, ddq_d)`` as a reference, checking its output shapes."""
+
+    def __init__(self, f: Callable[[Array], Triple], n: int):
+        self.f, self.n = f, int(n)
+
+    def __call__(self, t: Array) -> Triple:
+        out = self.f(np.asarray(t, dtype=float))
+        if not isinstance(out, tuple) or len(out) != 3:
+            raise ConfigError("reference", "a callable returning (q_d, dq_d, ddq_d)", type(out))
+        shape = (*np.shape(t), self.n)
+        arrays = tuple(np.broadcast_to(np.asarray(o, dtype=float), shape) for o in out)
+        return arrays  # type: ignore[return-value]
+
+    def __repr__(self) -> str:
+        return f"FunctionReference({self.f!r}, n={self.n})"
+
+
+def as_reference(ref: Reference | Callable[[Array], Triple], n: int) -> Reference:
+    """Accept a pdpso reference or any callable; check that its joint count is ``n``."""
+    if not callable(ref):
+        raise ConfigError("reference", "a reference object or a callable of t", type(ref).__name__)
+    if not isinstance(ref, Sine | Step | Quintic | Waypoints | FunctionReference):
+        ref = FunctionReference(ref, n)
+    if ref.n != n:
+        raise ShapeError("reference", f"{n} joints (the arm's nq)", ref.n)
+    return ref
+
+
+def initial_state(ref: Reference, t0: float = 0.0) -> tuple[Array, Array]:
+    """The state a simulation of ``ref`` starts from by default: q_d(t0), dq_d(t0)."""
+    if isinstance(ref, Step):
+        return ref.initial_state()
+    q, v, _ = ref(np.float64(t0))
+    return np.array(q, dtype=float), np.array(v, dtype=float)

@@ -1,0 +1,1 @@
+../pdpso/data/two_link_arm.urdf
