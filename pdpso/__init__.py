@@ -16,6 +16,7 @@ from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
 from pdpso.references import FunctionReference, Quintic, Sine, Step, Waypoints
 from pdpso.result import RunView, SimResult
 from pdpso.simulate import simulate
+from pdpso.tune import TuningResult, tune
 from pdpso.urdfgen import planar_arm, write_planar_arm
 
 __version__ = "0.1.0"
@@ -46,6 +47,7 @@ __all__ = [
     "Sine",
     "SineDisturbance",
     "Step",
+    "TuningResult",
     "URDFError",
     "UnknownNameError",
     "Waypoints",
@@ -55,5 +57,6 @@ __all__ = [
     "paper_arm",
     "planar_arm",
     "simulate",
+    "tune",
     "write_planar_arm",
 ]

@@ -64,8 +64,8 @@ class System(Protocol):
         item's first point; ``k`` (P,) grid indices, ``t`` (P,) times, ``y`` (So, P, n) states.
         """
 
-    def should_stop(self, rows: Array) -> Array:
-        """Bool (b,): items whose outcome is decided and that may stop now."""
+    def should_stop(self, rows: Array, y: Array) -> Array:
+        """Bool (b,): items whose outcome is decided and that may stop now; y (S, b, n)."""
 
     def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
         """Called when items reach a control sampling instant (zero-order hold update)."""
@@ -139,7 +139,7 @@ def rk4(
                 np.full(live.size, t_new),
                 y[:so, live],
             )
-            halt = system.should_stop(rows) & ~drop
+            halt = system.should_stop(rows, y) & ~drop
             stopped[rows[halt]] = True
             drop = drop | halt
         if control_every and (step + 1) % control_every == 0:
@@ -365,7 +365,7 @@ def dopri5(
         done = drop | (t >= t_final - grid_eps)
         if step % flush_every == 0 or done.any():
             buffer.flush()
-            halt = system.should_stop(rows) & ~done
+            halt = system.should_stop(rows, y) & ~done
             if halt.any():
                 stopped[rows[halt]] = True
                 done |= halt

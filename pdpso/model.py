@@ -401,6 +401,18 @@ class Arm:
         arm.__dict__.pop("_pool", None)
         return arm
 
+    def with_locked(self, joints: Sequence[str] | Mapping[str, float]) -> Arm:
+        """A copy with more joints fixed (names at 0, or a mapping name → position)."""
+        locked = _locked_mapping(joints)
+        arm = copy.copy(self)
+        arm.model = _reduce(self.model, locked)
+        arm._data = arm.model.createData()
+        arm._locked = {**self._locked, **locked}
+        arm.__dict__.pop("_pool", None)
+        if not arm.model.existFrame(arm.tool_frame):
+            arm.tool_frame = arm._default_tool_frame()
+        return arm
+
     # ------------------------------------------------------------------ geometry
     def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
         """The arm's visual or collision geometry, meshes resolved through ``package_dirs``."""

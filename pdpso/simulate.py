@@ -114,26 +114,15 @@ class ClosedLoop:
         if self.record:
             self.series[:, np.repeat(rows, counts), k] = y
 
-    def partial_cost(self, rows: Array, final: Array | None = None) -> Array:
-        integ = (
-            {name: final[blk] for name, blk in self.integral_block.items()}
-            if final is not None
-            else {}
-        )
+    def partial_cost(self, rows: Array, y: Array) -> Array:
+        """The objective of items ``rows`` over the part simulated so far; y (S, b, n)."""
+        integ = {name: y[blk] for name, blk in self.integral_block.items()}
         return self.objective.partial(self.sq_sum[rows], integ, self.N, self.N * self.dt)
 
-    def should_stop(self, rows: Array) -> Array:
-        if (
-            self.thresholds is None
-            or self.objective is None
-            or self.objective.kind != "rms"
-            or (self.objective.effort_weight > 0)
-        ):
+    def should_stop(self, rows: Array, y: Array) -> Array:
+        if self.thresholds is None or self.objective is None:
             return np.zeros(rows.size, bool)
-        return (
-            self.objective.partial(self.sq_sum[rows], {}, self.N, self.N * self.dt)
-            >= (self.thresholds[rows])
-        )
+        return self.partial_cost(rows, y) >= self.thresholds[rows]
 
 
 def _state(name: str, value, n: int) -> Array:
@@ -211,10 +200,10 @@ def simulate(
         record: keep the time series; False keeps only running sums (for tuning).
         integrals: running integrals to carry as exact extra states ("ise", "iae", "itae",
             "effort" = ∫τ² dt).
-        objective: cost used with ``thresholds`` for early stopping.
+        objective: cost used with ``thresholds`` for early stopping (its running integrals are
+            added to ``integrals``).
         thresholds: (B,) costs; an item stops once its partial ``objective`` cost reaches its
-            threshold (flagged in ``stopped``). Only the RMS objective without effort term is
-            checked on the fly.
+            threshold (flagged in ``stopped``). Exact: every objective only grows with time.
         bound: |q| or |q̇| beyond this marks an item diverged.
         batch: force a batch size (otherwise from gains or initial states).
 
@@ -233,6 +222,9 @@ def simulate(
     n_samples = round(t_final / dt)
     if n_samples < 1 or abs(n_samples * dt - t_final) > 1e-9 * t_final:
         raise ConfigError("t_final", f"a multiple of dt = {dt}", t_final)
+    integrals = tuple(integrals) + tuple(
+        name for name in (objective.integrals if objective else ()) if name not in integrals
+    )
     for name in integrals:
         if name not in INTEGRALS:
             raise ConfigError("integrals", f"names among {', '.join(INTEGRALS)}", name)

@@ -1,0 +1,83 @@
+"""Batched simulation speed, side by side with a per-item Python RK4 loop.
+
+Run: ``python benchmarks/bench_simulate.py`` (``make bench`` runs all benchmarks). Prints
+item-steps per second (grid samples advanced per second, summed over the batch) for B = 1, 50,
+1000 and both integrators, and the time of the paper's 50-item, 5 s step-response batch with
+random gains in the paper's bounds, against a hand-written per-item loop measured in the same run.
+Target (issue 2): the 50-item batch, adaptive, costs within 1e-5 relative of RK4 at 1 ms, in
+<= 0.1 s on the 2-core machine and >= 60x faster than the loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+from common import DT, STEP, T_FINAL, loop_rk4_rms, random_gains, timed
+
+import pdpso
+
+ADAPTIVE = dict(integrator="adaptive", rtol=1e-6, atol=1e-8, error_control="position")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--loop-items", type=int, default=3, help="items timed in the loop")
+    args = parser.parse_args()
+    arm = pdpso.paper_arm()
+
+    print("== item-steps per second (grid samples x items / wall time) ==")
+    print(f"{'B':>6} {'integrator':>10} {'t_final':>8} {'wall [s]':>9} {'item-steps/s':>13}")
+    for batch in (1, 50, 1000):
+        kp, kd = random_gains(batch, seed=1)
+        ctrl = pdpso.ComputedTorque(kp, kd)
+        t_final = T_FINAL if batch <= 50 else 1.0
+        for name, kw in (("rk4", dict(integrator="rk4")), ("adaptive", ADAPTIVE)):
+            wall, _ = timed(
+                pdpso.simulate,
+                arm,
+                ctrl,
+                STEP,
+                t_final,
+                dt=DT,
+                record=False,
+                repeat=2 if batch <= 50 else 1,
+                **kw,
+            )
+            rate = batch * round(t_final / DT) / wall
+            print(f"{batch:>6} {name:>10} {t_final:>8.1f} {wall:>9.3f} {rate:>13.3e}")
+
+    print("\n== the paper's step response: 50 random gain sets, 5 s, costs = sum of joint RMS ==")
+    kp, kd = random_gains(50, seed=0)
+    ctrl = pdpso.ComputedTorque(kp, kd)
+    t_rk4, ref = timed(pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False)
+    t_ad, res = timed(
+        pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False, repeat=5, **ADAPTIVE
+    )
+    cost_rk4 = ref.rms().sum(axis=1)
+    cost_ad = res.rms().sum(axis=1)
+    rel = np.max(np.abs(cost_ad / cost_rk4 - 1))
+    n_loop = args.loop_items
+    t_loop = 0.0
+    loop_costs = []
+    for i in range(n_loop):
+        t, c = timed(loop_rk4_rms, arm.model, float(kp[i, 0]), float(kd[i, 0]))
+        t_loop += t
+        loop_costs.append(c)
+    loop_50 = t_loop / n_loop * 50
+    loop_err = np.max(np.abs(np.array(loop_costs) / cost_rk4[:n_loop] - 1))
+    print(
+        f"per-item Python RK4 loop : {loop_50:8.3f} s  (measured {n_loop} items, x 50;"
+        f" agrees with batched RK4 to {loop_err:.1e})"
+    )
+    print(f"pdpso batched RK4 (1 ms) : {t_rk4:8.3f} s  ratio {loop_50 / t_rk4:6.1f}x")
+    print(
+        f"pdpso adaptive (DP5)     : {t_ad:8.3f} s  ratio {loop_50 / t_ad:6.1f}x"
+        f"  ({res.info['n_rhs']} batched stages; max rel. cost diff to RK4 {rel:.1e})"
+    )
+    met = t_ad <= 0.1 and loop_50 / t_ad >= 60 and rel <= 1e-5
+    print(f"target (<= 0.1 s, >= 60x, within 1e-5): {'met' if met else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
