@@ -174,6 +174,7 @@ class Arm:
             known = [f.name for f in model.frames]
             raise UnknownNameError("frame", self.tool_frame, known)
         self.num_threads = num_threads
+        self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._data = model.createData()
 
     # ------------------------------------------------------------------ construction
@@ -223,16 +224,21 @@ class Arm:
 
     @classmethod
     def from_robot_data(cls, name: str, **kwargs) -> Arm:
-        """Load an arm shipped by example-robot-data by name (see :data:`ROBOTS`)."""
+        """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
+        shipped by example-robot-data (see :data:`ROBOTS`)."""
+        if name == PAPER_ROBOT:
+            return paper_arm()
         if name not in ROBOTS:
-            raise UnknownNameError("robot", name, sorted(ROBOTS))
+            raise UnknownNameError("robot", name, [PAPER_ROBOT, *sorted(ROBOTS)])
         spec = ROBOTS[name]
         share = robot_data_share()
         kwargs.setdefault("locked_joints", spec.locked_joints or None)
         kwargs.setdefault("name", spec.name)
-        return cls.from_urdf(
+        arm = cls.from_urdf(
             share / "example-robot-data" / "robots" / spec.urdf, package_dirs=[share], **kwargs
         )
+        arm.robot = spec.name
+        return arm
 
     def _default_tool_frame(self) -> str:
         if self.model.existFrame("tool"):
@@ -274,6 +280,18 @@ class Arm:
     def locked_joints(self) -> dict[str, float]:
         """Joints fixed when the arm was loaded, name → position."""
         return dict(self._locked)
+
+    def describe(self) -> dict:
+        """Where the arm came from, JSON-ready: name, robot (example-robot-data name) or urdf
+        path, locked joints, tool frame. Stored in results so that they can be re-animated."""
+        return {
+            "name": self.name,
+            "robot": self.robot,
+            "urdf": None if self.urdf_path is None or self.robot else str(self.urdf_path),
+            "locked_joints": self.locked_joints,
+            "tool_frame": self.tool_frame,
+            "nq": self.nq,
+        }
 
     def __repr__(self) -> str:
         return f"Arm({self.name!r}, nq={self.nq}, joints={self.joint_names})"
@@ -465,6 +483,11 @@ def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
 PAPER_URDF = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
 
 
+PAPER_ROBOT = "paper"
+
+
 def paper_arm() -> Arm:
     """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m."""
-    return Arm.from_urdf(PAPER_URDF)
+    arm = Arm.from_urdf(PAPER_URDF)
+    arm.robot = PAPER_ROBOT
+    return arm

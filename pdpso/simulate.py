@@ -331,6 +331,8 @@ def simulate(
         joint_names=arm.joint_names,
         integrals={name: out.y[blk] for name, blk in system.integral_block.items()},
         info={
+            "arm": arm.describe(),
+            "plant": None if plant is arm else plant.describe(),
             "integrator": integrator,
             "dt": dt,
             "t_final": t_final,
