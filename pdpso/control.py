@@ -104,11 +104,10 @@ class Controller(ABC):
         self._kp, self._kd, self._ki = kp, kd, ki
         self.torque_limit = torque_limit
         # Shapes are checked against n in bind(); here only finiteness and sign.
-        for name, value in (("kp", kp), ("kd", kd), ("ki", ki)):
+        self.kp, self.kd, self.ki = (
             gain_array(name, value, np.shape(value)[-1] if np.ndim(value) else 1)
-        self.kp = np.asarray(kp, dtype=float)
-        self.kd = np.asarray(kd, dtype=float)
-        self.ki = np.asarray(ki, dtype=float)
+            for name, value in (("kp", kp), ("kd", kd), ("ki", ki))
+        )
 
     @property
     def batch_size(self) -> int:

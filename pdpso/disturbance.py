@@ -25,7 +25,7 @@ class Load(Protocol):
 
 
 def _vector(name: str, value, allow_zero: bool = True) -> Array:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    arr = np.array(value, dtype=float, ndmin=1)  # a copy: the caller's array stays theirs
     if arr.ndim != 1:
         raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
     if not np.all(np.isfinite(arr)) or (not allow_zero and np.any(arr <= 0)):

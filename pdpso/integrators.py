@@ -128,12 +128,11 @@ def rk4(
         t_new = (step + 1) * h
         drop = _bad(y[: system.n_state_blocks], bound)
         diverged[rows[drop]] = True
-        if (step + 1) % steps_per_sample == 0:
-            live = np.flatnonzero(~drop)
-            ones = np.ones(live.size, np.int64)
+        live = np.flatnonzero(~drop)
+        if (step + 1) % steps_per_sample == 0 and live.size:
             system.observe(
                 rows[live],
-                ones,
+                np.ones(live.size, np.int64),
                 np.arange(live.size),
                 np.full(live.size, (step + 1) // steps_per_sample),
                 np.full(live.size, t_new),

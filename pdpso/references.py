@@ -29,7 +29,7 @@ class Reference(Protocol):
 
 
 def _vector(name: str, value: Sequence[float] | float, n: int | None = None) -> Array:
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    arr = np.array(value, dtype=float, ndmin=1)  # a copy: the caller's array stays theirs
     if arr.ndim != 1:
         raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
     if n is not None:
@@ -71,10 +71,13 @@ class Sine:
         self.offset = _vector("offset", offset, size)
 
     def __call__(self, t: Array) -> Triple:
-        arg = np.asarray(t, dtype=float)[..., None] * self.omega + self.phase
-        s, c = np.sin(arg), np.cos(arg)
+        arg = np.asarray(t, dtype=float)[..., None] * self.omega
+        arg += self.phase
+        s = np.sin(arg)
+        c = np.cos(arg, out=arg)
         a, w = self.amplitude, self.omega
-        return self.offset + a * s, a * w * c, -a * w * w * s
+        c *= a * w
+        return self.offset + a * s, c, s * (-a * w * w)
 
     def __repr__(self) -> str:
         return (
@@ -163,8 +166,8 @@ class Waypoints:
     """
 
     def __init__(self, times, positions, bc_type: str = "clamped"):
-        t = np.asarray(times, dtype=float)
-        p = np.asarray(positions, dtype=float)
+        t = np.array(times, dtype=float)
+        p = np.array(positions, dtype=float)
         if t.ndim != 1 or t.size < 2:
             raise ShapeError("times", "at least 2 times, shape (K,)", t.shape)
         if p.ndim == 1:

@@ -167,7 +167,7 @@ def simulate(
     integrals: Sequence[str] = (),
     objective: Objective | None = None,
     thresholds=None,
-    bound: float = 1e6,
+    bound: float = 1e4,
     batch: int | None = None,
 ) -> SimResult:
     """Simulate the closed loop for one or many gain sets (batch items) at once.
@@ -204,7 +204,8 @@ def simulate(
             added to ``integrals``).
         thresholds: (B,) costs; an item stops once its partial ``objective`` cost reaches its
             threshold (flagged in ``stopped``). Exact: every objective only grows with time.
-        bound: |q| or |q̇| beyond this marks an item diverged.
+        bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged (no arm turns
+            1e4 rad/s; a lower bound ends an unstable run sooner).
         batch: force a batch size (otherwise from gains or initial states).
 
     Returns:
@@ -234,7 +235,9 @@ def simulate(
         raise ConfigError("error_control", "'state' or 'position'", error_control)
     if int(substeps) != substeps or substeps < 1:
         raise ConfigError("substeps", "an integer >= 1", substeps)
-    plant = plant or arm
+    plant = arm if plant is None else plant
+    if not isinstance(plant, Arm):
+        raise ConfigError("plant", "a pdpso.Arm", type(plant).__name__)
     if plant.nq != arm.nq:
         raise ShapeError("plant", f"an arm with nq = {arm.nq}", plant.nq)
     n = arm.nq

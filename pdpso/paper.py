@@ -1,0 +1,397 @@
+"""Reproduction of the paper (../shared/paper.md): tuning, the two tracking cases, figures, report.
+
+Everything the paper leaves open is a named constant here and is written into ``summary.json``:
+simulation lengths, the time step, the PSO bounds and inertia, and how its equations are read
+(``docs/reproduction.md`` discusses each).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdpso.control import ComputedTorque, GainSet
+from pdpso.disturbance import SineDisturbance
+from pdpso.exceptions import PdpsoError
+from pdpso.model import Arm, paper_arm
+from pdpso.pso import PSOConfig
+from pdpso.references import Sine, Step
+from pdpso.result import SimResult
+from pdpso.simulate import simulate
+from pdpso.tune import TuningResult, tune, versions
+
+# ---------------------------------------------------------------------------- the paper's numbers
+PAPER_PSO = GainSet("paper-pso", kp=645.477, kd=43.905, ki=0.0, source="Table 1, PSO")
+PAPER_ZN = GainSet(
+    "paper-zn",
+    kp=310.0,
+    kd=60.0,
+    ki=400.0,
+    source="Table 1, Ziegler–Nichols (the paper's ref. [1])",
+)
+PAPER_RMS = (0.0016, 4.2775e-4)  # reported for case 1 and, identically, for case 2 [rad]
+REF1_RMS = (0.02445, 0.0233)  # the paper's ref. [1], with disturbance [rad]
+
+# ---------------------------------------------------------------------------- choices made here
+TUNING_BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
+TUNING_T_FINAL = 5.0  # step-response length of one PSO evaluation [s]
+TRACKING_T_FINAL = 10.0  # length of the tracking cases [s]
+DT = 1e-3  # sample grid of eqs. (17)-(18) [s]
+# The cases run with the adaptive integrator at tight tolerances (dense output onto the grid):
+# more accurate than RK4 at DT and several times faster.
+ACCURATE = dict(integrator="adaptive", rtol=1e-8, atol=1e-10)
+LENGTHS = (5.0, 10.0, 20.0, 40.0)  # run lengths [s] of the RMS-versus-length analysis
+PSO_SETTINGS = dict(n_particles=50, iterations=300, c1=1.5, c2=0.75, inertia=(0.9, 0.4))
+QUICK_ITERATIONS = 30
+DISTURBANCE = SineDisturbance([0.4, 0.6], omega=5 * np.pi)  # eq. (21) read as sin(5πt)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One of the paper's tracking experiments."""
+
+    name: str
+    reference: Sine
+    q0: tuple[float, float]
+    v0: tuple[float, float]
+    disturbed: bool
+    description: str
+
+
+CASES = (
+    Case(
+        "case1",
+        Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2]),
+        (0.5, 0.0),
+        (0.1, 0.1),
+        False,
+        "q_d = [sin t, cos t], q(0) = [0.5, 0], q̇(0) = [0.1, 0.1]",
+    ),
+    Case(
+        "case2",
+        Sine(amplitude=[1, 1], omega=[1, 1]),
+        (0.5, 0.0),
+        (0.0, 0.0),
+        True,
+        "q_d = [sin t, sin t], q(0) = [0.5, 0], q̇(0) = 0, τ_d = [0.4, 0.6] sin(5πt)",
+    ),
+)
+
+
+def _simulate_case(
+    arm: Arm, case: Case, gain_sets: list[GainSet], t_final: float, **overrides
+) -> SimResult:
+    """All gain sets of one case in one batched simulation (B = number of gain sets)."""
+    kp = np.array([[g.kp] * 2 for g in gain_sets], dtype=float)
+    kd = np.array([[g.kd] * 2 for g in gain_sets], dtype=float)
+    ki = np.array([[g.ki] * 2 for g in gain_sets], dtype=float)
+    kwargs = dict(
+        q0=case.q0,
+        v0=case.v0,
+        dt=DT,
+        **ACCURATE,
+        disturbance=DISTURBANCE if case.disturbed else None,
+    )
+    kwargs.update(overrides)
+    return simulate(arm, ComputedTorque(kp, kd, ki), case.reference, t_final, **kwargs)
+
+
+def _rms_after(res: SimResult, t0: float) -> np.ndarray:
+    """RMS error per joint over the samples with t > t0 (B, n)."""
+    mask = res.t > t0
+    return np.sqrt(np.mean(res.error[:, mask] ** 2, axis=1))
+
+
+def _case_entries(res: SimResult, case: Case, gain_sets: list[GainSet], t_final: float):
+    entries = []
+    rms = res.rms()
+    late = _rms_after(res, 1.0)
+    metrics = res.metrics()
+    for i, g in enumerate(gain_sets):
+        entries.append(
+            {
+                "name": f"{case.name}/{g.name}",
+                "gain_set": g.name,
+                "trajectory": case.name,
+                "description": case.description,
+                "gains": {"kp": [g.kp] * 2, "kd": [g.kd] * 2, "ki": [g.ki] * 2},
+                "t_final": t_final,
+                "dt": DT,
+                "q0": list(case.q0),
+                "v0": list(case.v0),
+                "disturbance": case.disturbed,
+                "rms": rms[i].tolist(),
+                "rms_after_1s": late[i].tolist(),
+                "max_abs_error": metrics.max_abs_error[i].tolist(),
+                "peak_torque": metrics.peak_torque[i].tolist(),
+                "rms_torque": metrics.rms_torque[i].tolist(),
+                "diverged": bool(res.diverged[i]),
+            }
+        )
+    return entries
+
+
+def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict) -> dict:
+    """Numbers behind the report's discussion, each computed here."""
+    out: dict[str, Any] = {}
+    # RMS against the run length, from one long recorded run: RMS(T)² = Σ_{k<=N_T} e² / N_T.
+    long = _simulate_case(arm, CASES[0], [gain], max(LENGTHS))
+    sq = np.cumsum(long.error[0, 1:] ** 2, axis=0)
+    counts = [round(T / DT) for T in LENGTHS]
+    out["rms_vs_length_case1"] = {
+        "t_final": list(LENGTHS),
+        "rms": [np.sqrt(sq[n - 1] / n).tolist() for n in counts],
+    }
+    out.update(from_reference)
+    # The pure-RMS optimum: with an exact model the error obeys ë + Kd ė + Kp e = 0, so the cost
+    # only falls as Kp grows; for each Kp the best Kd is close to sqrt(Kp) (damping ratio 1/2).
+    kps = [100.0, 300.0, 645.477, 1000.0]
+    kds = np.concatenate([np.linspace(0.5, 2.0, 61) * np.sqrt(kp) for kp in kps])
+    kp_col = np.repeat(kps, 61)
+    r = simulate(
+        arm,
+        ComputedTorque(kp_col[:, None], kds[:, None]),
+        Step([1, 1]),
+        TUNING_T_FINAL,
+        dt=DT,
+        record=False,
+        **ACCURATE,
+    )
+    cost = r.rms().sum(axis=1)
+    scan = []
+    for i, kp in enumerate(kps):
+        j = 61 * i + int(np.argmin(cost[61 * i : 61 * (i + 1)]))
+        scan.append(
+            {
+                "kp": kp,
+                "best_kd": float(kds[j]),
+                "sqrt_kp": float(np.sqrt(kp)),
+                "cost": float(cost[j]),
+            }
+        )
+    out["pure_rms_optimum_scan"] = scan
+    paper_step = simulate(
+        arm, PAPER_PSO.controller(), Step([1, 1]), TUNING_T_FINAL, dt=DT, record=False, **ACCURATE
+    )
+    out["step_cost_paper_gains"] = float(paper_step.rms().sum())
+    out["step_cost_tuned_gains"] = float(tuned.cost)
+    return out
+
+
+def _take(res: SimResult, items: slice) -> SimResult:
+    """The batch items ``items`` of a result, as a result of their own."""
+    series = {
+        name: None if getattr(res, name) is None else getattr(res, name)[items]
+        for name in ("q", "v", "tau", "q_des", "v_des", "tau_load")
+    }
+    return SimResult(
+        t=res.t,
+        dt=res.dt,
+        diverged=res.diverged[items],
+        stopped=res.stopped[items],
+        sq_error=res.sq_error[items],
+        joint_names=res.joint_names,
+        integrals={k: v[items] for k, v in res.integrals.items()},
+        info=dict(res.info),
+        **series,
+    )
+
+
+def _reference_state(case: Case):
+    q, v, _ = case.reference(np.float64(0.0))
+    return q, v
+
+
+def reproduce(
+    out_dir: str | Path = "results/paper",
+    *,
+    quick: bool = False,
+    seed: int = 0,
+    iterations: int | None = None,
+    progress: bool = True,
+    animate: bool = True,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Reproduce the paper end to end into ``out_dir``; returns the summary (also summary.json).
+
+    Args:
+        out_dir: results folder (created).
+        quick: fewer PSO iterations (:data:`QUICK_ITERATIONS`), same cases.
+        seed: PSO seed.
+        iterations: override the number of PSO iterations.
+        progress: progress bar on the PSO iterations.
+        animate: write ``animation_case1.html`` and ``animation_case2.html`` (meshcat).
+        log: where progress messages go.
+    """
+    started = time.perf_counter()
+    out = Path(out_dir)
+    try:
+        (out / "figures").mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise PdpsoError(f"out_dir: cannot create {out}: {e}") from e
+    arm = paper_arm()
+    n_iter = iterations or (QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"])
+    cfg = PSOConfig(**{**PSO_SETTINGS, "iterations": n_iter}, seed=seed)
+
+    log(
+        f"[1/4] PSO tuning on the step response: {cfg.n_particles} particles x {n_iter} "
+        f"iterations, Kp in {TUNING_BOUNDS['kp']}, Kd in {TUNING_BOUNDS['kd']}"
+    )
+    tuned = tune(
+        arm,
+        Step([1, 1]),
+        TUNING_BOUNDS,
+        pso=cfg,
+        t_final=TUNING_T_FINAL,
+        q0=[0, 0],
+        v0=[0, 0],
+        dt=DT,
+        progress=progress,
+    )
+    here = GainSet(
+        "pso-here",
+        kp=float(tuned.gains["kp"][0]),
+        kd=float(tuned.gains["kd"][0]),
+        source=f"PSO run here (seed {seed}, {n_iter} iterations)",
+    )
+    log(
+        f"      found Kp = {here.kp:.3f}, Kd = {here.kd:.3f} (cost {tuned.cost:.6f}); "
+        f"paper: Kp = {PAPER_PSO.kp}, Kd = {PAPER_PSO.kd}"
+    )
+    gain_sets = [PAPER_PSO, here, PAPER_ZN]
+    labels = {
+        PAPER_PSO.name: f"paper PSO (Kp={PAPER_PSO.kp:g}, Kd={PAPER_PSO.kd:g})",
+        here.name: f"PSO here (Kp={here.kp:.1f}, Kd={here.kd:.2f})",
+        PAPER_ZN.name: f"Z–N PID (Kp={PAPER_ZN.kp:g}, Kd={PAPER_ZN.kd:g}, Ki={PAPER_ZN.ki:g})",
+    }
+
+    log(f"[2/4] tracking cases 1 and 2, {TRACKING_T_FINAL:g} s, sampled every {DT * 1e3:g} ms")
+    step = _simulate_case(
+        arm, Case("step", Step([1, 1]), (0, 0), (0, 0), False, "step"), gain_sets, TUNING_T_FINAL
+    )
+    step.save(out / "step.npz")
+    results, entries, from_reference = {}, [], {}
+    for case in CASES:
+        # one batch: every gain set from the paper's initial state, plus the paper's gains
+        # started on the reference (no initial error) for the discussion
+        q_ref, v_ref = _reference_state(case)
+        n_sets = len(gain_sets)
+        q0 = np.array([case.q0] * n_sets + [q_ref])
+        v0 = np.array([case.v0] * n_sets + [v_ref])
+        both = _simulate_case(arm, case, [*gain_sets, PAPER_PSO], TRACKING_T_FINAL, q0=q0, v0=v0)
+        from_reference[f"rms_{case.name}_from_reference_state"] = {
+            "q0": q_ref.tolist(),
+            "v0": v_ref.tolist(),
+            "rms": both.rms()[n_sets].tolist(),
+        }
+        res = _take(both, slice(0, n_sets))
+        res.info["gain_sets"] = [g.name for g in gain_sets]
+        res.save(out / f"{case.name}.npz")
+        results[case.name] = [(labels[g.name], res, i) for i, g in enumerate(gain_sets)]
+        entries += _case_entries(res, case, gain_sets, TRACKING_T_FINAL)
+        for e in entries[-len(gain_sets) :]:
+            log(f"      {e['name']:22s} RMS = [{e['rms'][0]:.4g}, {e['rms'][1]:.4g}] rad")
+
+    log(f"[3/4] figures ({time.perf_counter() - started:.1f} s)")
+    from pdpso import plots  # matplotlib only when drawing
+
+    step_runs = [(labels[g.name], step, i) for i, g in enumerate(gain_sets)]
+    figures = plots.paper_figures(
+        results,
+        tuned.pso,
+        out / "figures",
+        step_results=step_runs,
+        cost_label="RMS cost (sum over joints) [rad]",
+    )
+    animations = {}
+    if animate:
+        from pdpso import viz  # meshcat only when animating
+
+        for case in CASES:
+            path = out / f"animation_{case.name}.html"
+            res = SimResult.load(out / f"{case.name}.npz")
+            viz.export_html(arm, res, path, item=0)
+            animations[case.name] = path.name
+
+    log(f"[4/4] analysis and summary ({time.perf_counter() - started:.1f} s)")
+    analysis = _analysis(arm, PAPER_PSO, tuned, from_reference)
+    analysis["ziegler_nichols"] = _ziegler_nichols_notes(arm)
+    summary = {
+        "paper": {
+            "table1": {
+                "pso": {"kp": PAPER_PSO.kp, "kd": PAPER_PSO.kd},
+                "ziegler_nichols": {"kp": PAPER_ZN.kp, "kd": PAPER_ZN.kd, "ki": PAPER_ZN.ki},
+            },
+            "rms_case1": list(PAPER_RMS),
+            "rms_case2": list(PAPER_RMS),
+            "rms_ref1": list(REF1_RMS),
+        },
+        "settings": {
+            "arm": "m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m, g = 9.81 m/s²",
+            "control_law": "τ = M(q)(q̈_d + Kp e + Kd ė + Ki ∫e) + C(q, q̇) q̇ + G(q), e = q_d − q",
+            "disturbance": "τ_d = [0.4, 0.6] sin(5πt) on the plant only: M q̈ + C q̇ + G = τ − τ_d",
+            "tuning_bounds": TUNING_BOUNDS,
+            "tuning_t_final": TUNING_T_FINAL,
+            "tracking_t_final": TRACKING_T_FINAL,
+            "dt": DT,
+            "pso": {**PSO_SETTINGS, "iterations": n_iter, "seed": seed},
+            "quick": quick,
+            "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
+        },
+        "tuning": tuned.to_dict(),
+        "cases": entries,
+        "analysis": analysis,
+        "files": {
+            "figures": {k: f"figures/{v.name}" for k, v in figures.items()},
+            "results": ["step.npz", "case1.npz", "case2.npz"],
+            "animations": animations,
+        },
+        "versions": versions(),
+        "wall_time": None,
+    }
+    summary["wall_time"] = time.perf_counter() - started
+    (out / "summary.json").write_text(
+        json.dumps(summary, indent=2, allow_nan=False, default=_json_default)
+    )
+    write_report(summary, out / "report.md", figure_prefix="figures/")
+    log(f"done in {summary['wall_time']:.1f} s: {out / 'summary.json'}, {out / 'report.md'}")
+    return summary
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(type(value).__name__)
+
+
+def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
+    """Try the ultimate-gain experiment on the paper's loop, and on a loop where it exists."""
+    try:
+        from pdpso import baselines
+    except ImportError:  # pragma: no cover - baselines is part of the package
+        return {}
+    notes: dict[str, Any] = {}
+    try:
+        baselines.ziegler_nichols(arm, loop="computed_torque")
+        notes["computed_torque_exact_continuous"] = "unexpectedly found an ultimate gain"
+    except PdpsoError as e:
+        notes["computed_torque_exact_continuous"] = f"no ultimate gain: {e}"
+    return notes
+
+
+def _fmt(values, digits: int = 4) -> str:
+    return " / ".join(f"{v:.{digits}g}" for v in values)
+
+
+def write_report(summary: dict[str, Any], path: str | Path, figure_prefix: str = "figures/"):
+    """Write the reproduction report (Markdown) from a summary; every number comes from it."""
+    from pdpso.report import render_report
+
+    Path(path).write_text(render_report(summary, figure_prefix))
+    return Path(path)

@@ -1,0 +1,554 @@
+"""Figures of closed-loop runs and PSO searches, including the paper's Figs. 4–20.
+
+Every function returns a :class:`matplotlib.figure.Figure` drawn on its own Agg canvas: pyplot is
+never imported, no window opens, no global style or backend is changed, and a figure is freed
+when the caller drops it. :func:`save_figure` writes one to disk.
+
+Several runs can be overlaid. Wherever a function takes ``runs`` it accepts:
+
+- a :class:`~pdpso.SimResult`: each batch item is a run (labels from ``labels`` or ``item i``);
+- a :class:`~pdpso.RunView` (one run);
+- a mapping ``label -> SimResult | RunView | (SimResult, item)``; a SimResult with B > 1 items
+  becomes the runs ``label [0]``, ``label [1]``, …;
+- a sequence of ``(label, SimResult)``, ``(label, SimResult, item)`` or ``(label, RunView)``.
+
+Line order, which the tests rely on: in :func:`tracking` and :func:`step_response` panels with a
+reference, ``lines[0]`` is the reference (dashed black, drawn once) and ``lines[1 + i]`` is run
+``i``; references of later runs that differ from the first are appended after the runs. Error and
+torque panels have no reference: ``lines[i]`` is run ``i``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from pdpso.exceptions import ConfigError, UnknownNameError
+from pdpso.pso import PSOHistory, PSOResult
+from pdpso.result import RunView, SimResult
+
+__all__ = [
+    "QUANTITIES",
+    "disturbance",
+    "fitness_curve",
+    "paper_figures",
+    "plot_result",
+    "save_figure",
+    "step_response",
+    "tracking",
+]
+
+Array = np.ndarray
+Quantity = Literal["position", "velocity", "error", "torque"]
+RunLike = SimResult | RunView | tuple[SimResult, int]
+Runs = (
+    SimResult
+    | RunView
+    | Mapping[str, RunLike]
+    | Sequence[tuple[str, SimResult] | tuple[str, SimResult, int] | tuple[str, RunView]]
+)
+
+QUANTITIES: tuple[str, ...] = ("position", "velocity", "error", "torque")
+
+_TITLE_SIZE = 13
+_LABEL_SIZE = 12
+_TICK_SIZE = 10
+_LEGEND_SIZE = 10
+_WIDTH = 8.0
+_PANEL_HEIGHT = 3.2
+_ZOOMED = ("error", "torque")  # quantities whose initial transient hides the rest
+_REFERENCE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.4, "zorder": 3}
+
+
+@dataclass(frozen=True)
+class _Quantity:
+    word: str  # "position"
+    symbol: str  # mathtext symbol without the joint index
+    unit: str
+    actual: str  # RunView attribute plotted per run
+    desired: str | None  # RunView attribute of the reference, if any
+
+    def ylabel(self, j: int) -> str:
+        if self.actual == "error":
+            return f"error $e_{j + 1} = q_{{{j + 1},d}} - q_{j + 1}$ [{self.unit}]"
+        return f"{self.word} ${self.symbol}_{j + 1}$ [{self.unit}]"
+
+
+_QUANTITY = {
+    "position": _Quantity("position", "q", "rad", "q", "q_des"),
+    "velocity": _Quantity("velocity", r"\dot{q}", "rad/s", "v", "v_des"),
+    "error": _Quantity("position error", "e", "rad", "error", None),
+    "torque": _Quantity("control torque", r"\tau", "N·m", "tau", None),
+}
+
+
+@dataclass(frozen=True)
+class _Run:
+    label: str
+    view: RunView
+    joint_names: list[str]
+
+
+# --- public figures ------------------------------------------------------------------------
+
+
+def tracking(
+    runs: Runs,
+    joint: int | str = 0,
+    quantity: Quantity = "position",
+    *,
+    title: str | None = None,
+    zoom_after: float | None = 1.0,
+    labels: Sequence[str] | None = None,
+) -> Figure:
+    """One joint's desired vs actual position or velocity, its error, or its torque, per run.
+
+    Args:
+        runs: the runs to overlay (see the module docstring).
+        joint: joint index (0-based; "link j+1" in the paper's words) or joint name.
+        quantity: ``"position"`` q and q_d [rad], ``"velocity"`` q̇ and q̇_d [rad/s],
+            ``"error"`` e = q_d − q [rad] or ``"torque"`` the controller's τ [N·m].
+        title: figure title, e.g. ``"Fig. 6 — Case 1: position tracking, link 1"``; default
+            names the quantity and the joint.
+        zoom_after: for ``"error"`` and ``"torque"``: add a second panel showing
+            t > ``zoom_after`` [s] with its own y scale, since the initial transient dwarfs the
+            steady error and the disturbance's ripple. None (or runs shorter than that) gives
+            one panel.
+        labels: run labels, only when ``runs`` is a single SimResult or RunView.
+
+    Returns:
+        The figure; ``fig.axes[0]`` is the full time span, ``fig.axes[1]`` the zoom if any.
+
+    Raises:
+        ConfigError: unknown ``quantity``, bad ``runs``/``labels``/``zoom_after``.
+        UnknownNameError: a joint name that the arm does not have.
+    """
+    return _tracking(_as_runs(runs, labels), joint, quantity, title, zoom_after)
+
+
+def _tracking(
+    items: list[_Run], joint: int | str, quantity: str, title: str | None, zoom_after: float | None
+) -> Figure:
+    if quantity not in _QUANTITY:
+        raise ConfigError("quantity", "one of " + ", ".join(map(repr, QUANTITIES)), quantity)
+    spec = _QUANTITY[quantity]
+    j, name = _joint(items, joint)
+    t_end = max(float(r.view.t[-1]) for r in items)
+    zoom = None
+    if quantity in _ZOOMED and zoom_after is not None:
+        zoom = _finite("zoom_after", zoom_after)
+        if zoom >= t_end:
+            zoom = None
+    # the zoom panel has its own x range, so the panels do not share x
+    fig, axes = _figure(2 if zoom is not None else 1, sharex=False)
+    for ax in axes:
+        _draw_joint(ax, items, j, spec)
+        ax.set_ylabel(spec.ylabel(j), fontsize=_LABEL_SIZE)
+    if zoom is not None:
+        _zoom(axes[1], zoom, t_end)
+        axes[1].set_title(f"zoom: t > {zoom:g} s", fontsize=_LABEL_SIZE)
+    axes[0].legend(fontsize=_LEGEND_SIZE, loc="best")
+    for ax in axes:
+        ax.set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
+    default = f"{spec.word.capitalize()} of link {j + 1} ({name})"
+    if spec.desired is not None:
+        default = f"{spec.word.capitalize()} tracking of link {j + 1} ({name})"
+    fig.suptitle(title or default, fontsize=_TITLE_SIZE)
+    return fig
+
+
+def step_response(
+    result: Runs,
+    labels: Sequence[str] | None = None,
+    title: str = "Step response",
+) -> Figure:
+    """Joint positions vs time with the reference (the paper's Fig. 4), one panel per joint.
+
+    Args:
+        result: the runs to overlay (see the module docstring), e.g. one SimResult whose batch
+            items are several gain sets, or ``{"PSO gains": res1, "Ziegler–Nichols": res2}``.
+        labels: run labels, only when ``result`` is a single SimResult or RunView.
+        title: figure title.
+
+    Returns:
+        The figure; ``fig.axes[j]`` is joint j (lines: reference, then the runs).
+    """
+    items = _as_runs(result, labels)
+    n = _n_joints(items)
+    fig, axes = _figure(n)
+    for j, ax in enumerate(axes):
+        _draw_joint(ax, items, j, _QUANTITY["position"])
+        ax.set_ylabel(f"link {j + 1}: $q_{j + 1}$ [rad]", fontsize=_LABEL_SIZE)
+    axes[0].legend(fontsize=_LEGEND_SIZE, loc="best")
+    axes[-1].set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
+    fig.suptitle(title, fontsize=_TITLE_SIZE)
+    return fig
+
+
+def fitness_curve(
+    pso_result: PSOResult | PSOHistory,
+    log: bool = True,
+    *,
+    title: str = "PSO fitness",
+    ylabel: str = "cost",
+    show_mean: bool = True,
+) -> Figure:
+    """Best cost per iteration (the paper's Fig. 5), with the mean of the personal bests.
+
+    Args:
+        pso_result: a :class:`~pdpso.PSOResult`, its :class:`~pdpso.PSOHistory`, or any object
+            whose ``pso`` attribute is a PSOResult (a :class:`pdpso.tune.TuningResult`).
+        log: logarithmic cost axis; ignored (linear axis) when a plotted cost is <= 0.
+        title: figure title.
+        ylabel: cost axis label; give the cost's unit, e.g. ``"Σ RMS error [rad]"``.
+        show_mean: also draw the mean of the personal-best costs (lighter).
+
+    Returns:
+        The figure; ``fig.axes[0].lines[0]`` is the best cost, ``lines[1]`` the mean. Iteration
+        0 is the initial swarm; non-finite costs are drawn as gaps (NaN).
+    """
+    history = _history(pso_result)
+    x = np.arange(len(history.best))
+    fig, (ax,) = _figure(1)
+    best = _gaps(history.best)
+    ax.plot(x, best, color="C0", linewidth=2.0, label="global best")
+    shown = [best]
+    if show_mean:
+        mean = _gaps(history.mean)
+        ax.plot(x, mean, color="C0", alpha=0.4, linewidth=1.2, label="mean of personal bests")
+        shown.append(mean)
+    values = np.concatenate(shown)
+    values = values[np.isfinite(values)]
+    if log and values.size and np.all(values > 0):
+        ax.set_yscale("log")
+    ax.set_xlabel("iteration (swarm evaluation)", fontsize=_LABEL_SIZE)
+    ax.set_ylabel(ylabel, fontsize=_LABEL_SIZE)
+    ax.legend(fontsize=_LEGEND_SIZE, loc="best")
+    fig.suptitle(title, fontsize=_TITLE_SIZE)
+    return fig
+
+
+def disturbance(
+    result: SimResult | RunView, item: int = 0, *, title: str = "Disturbance torque"
+) -> Figure:
+    """The torque on the plant, τ_d (plus friction, if any), per joint vs time (Fig. 18).
+
+    Args:
+        result: a run simulated with a ``disturbance`` (or ``friction``): its ``tau_load``.
+        item: batch item, when ``result`` is a SimResult.
+        title: figure title.
+
+    Returns:
+        The figure; ``fig.axes[0].lines[j]`` is joint j's τ_d [N·m].
+
+    Raises:
+        ConfigError: the run carries no ``tau_load``.
+    """
+    (run,) = _as_runs(result if isinstance(result, RunView) else [("run", result, item)])
+    return _disturbance(run, title)
+
+
+def _disturbance(run: _Run, title: str) -> Figure:
+    if run.view.tau_load is None:
+        raise ConfigError("result", "a run simulated with a disturbance (tau_load set)", None)
+    fig, (ax,) = _figure(1)
+    for j, name in enumerate(run.joint_names):
+        ax.plot(run.view.t, run.view.tau_load[:, j], color=f"C{j}", label=f"link {j + 1} ({name})")
+    ax.set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
+    ax.set_ylabel(r"disturbance torque $\tau_d$ [N·m]", fontsize=_LABEL_SIZE)
+    ax.legend(fontsize=_LEGEND_SIZE, loc="best")
+    fig.suptitle(title, fontsize=_TITLE_SIZE)
+    return fig
+
+
+def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None = None) -> Figure:
+    """Overview of one run: positions with references, errors and torques, all joints.
+
+    Args:
+        result: a recorded run.
+        item: batch item, when ``result`` is a SimResult.
+        title: figure title (default notes a diverged run).
+
+    Returns:
+        The figure with three panels sharing the time axis. ``axes[0].lines[2j]`` is q_j and
+        ``lines[2j + 1]`` its reference (dashed, same colour); ``axes[1].lines[j]`` is e_j;
+        ``axes[2].lines[j]`` is τ_j.
+    """
+    (run,) = _as_runs(result if isinstance(result, RunView) else [("run", result, item)])
+    view = run.view
+    fig, axes = _figure(3)
+    for j, name in enumerate(run.joint_names):
+        color, link = f"C{j}", f"link {j + 1} ({name})"
+        axes[0].plot(view.t, view.q[:, j], color=color, label=link)
+        axes[0].plot(view.t, view.q_des[:, j], color=color, linestyle="--", alpha=0.7)
+        axes[1].plot(view.t, view.error[:, j], color=color, label=link)
+        axes[2].plot(view.t, view.tau[:, j], color=color, label=link)
+    axes[0].plot([], [], color="black", linestyle="--", alpha=0.7, label="desired")
+    axes[0].set_ylabel("position $q$ [rad]", fontsize=_LABEL_SIZE)
+    axes[1].set_ylabel("error $e = q_d - q$ [rad]", fontsize=_LABEL_SIZE)
+    axes[2].set_ylabel(r"torque $\tau$ [N·m]", fontsize=_LABEL_SIZE)
+    axes[2].set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
+    axes[0].legend(fontsize=_LEGEND_SIZE, loc="best")
+    default = "Closed-loop run" + (" (diverged)" if view.diverged else "")
+    fig.suptitle(title or default, fontsize=_TITLE_SIZE)
+    return fig
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
+    """Write ``fig`` to ``path`` (format from the suffix, PNG by default); returns the path.
+
+    Missing parent folders are created.
+
+    Raises:
+        ConfigError: ``path`` cannot be written.
+    """
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=dpi)
+    except OSError as e:
+        raise ConfigError("path", "a writable file path", str(path)) from e
+    return path
+
+
+# --- the paper's set -----------------------------------------------------------------------
+
+# (figure number, quantity, joint) of each case's per-link figures, in the paper's order
+_CASE_FIGURES = {
+    "case1": ((6, "position", 0), (7, "position", 1), (8, "velocity", 0), (9, "velocity", 1),
+              (10, "error", 0), (11, "error", 1)),
+    "case2": ((12, "position", 0), (13, "position", 1), (14, "velocity", 0), (15, "velocity", 1),
+              (16, "error", 0), (17, "error", 1), (19, "torque", 0), (20, "torque", 1)),
+}  # fmt: skip
+_CASE_TITLES = {"case1": "Case 1", "case2": "Case 2 (with disturbance)"}
+_WORDS = {
+    "position": "position tracking",
+    "velocity": "velocity tracking",
+    "error": "position error",
+    "torque": "control torque",
+}
+
+
+def paper_figures(
+    results: Mapping[str, Runs],
+    pso_result: PSOResult | PSOHistory | None,
+    out_dir: str | Path,
+    step_results: Runs | None = None,
+    *,
+    dpi: int = 150,
+    zoom_after: float | None = 1.0,
+    cost_label: str = "cost",
+) -> dict[str, Path]:
+    """Write the paper's figures 4–20 as PNG files with stable names.
+
+    Args:
+        results: ``{"case1": runs, "case2": runs}``, each ``runs`` as in the module docstring,
+            typically ``{label: SimResult}`` with one entry per gain set, e.g.
+            ``{"paper PSO gains": r1, "PSO gains found here": r2, "Ziegler–Nichols PID": r3}``.
+            Case 1: q_d = [sin t, cos t] (Figs. 6–11); case 2: q_d = [sin t, sin t] with the
+            disturbance (Figs. 12–17, 18 from its first run that has one, 19–20). A missing case
+            is skipped. Runs must be of a 2-joint arm (the paper's numbering).
+        pso_result: the tuning's PSO result or history (Fig. 5); None skips it.
+        out_dir: folder to write into (created if missing).
+        step_results: runs with a step reference (Fig. 4); None skips it.
+        dpi: resolution of the PNGs.
+        zoom_after: zoom panel of the error and torque figures, see :func:`tracking`.
+        cost_label: cost axis label of Fig. 5.
+
+    Returns:
+        File stem -> path, in figure order: ``fig04_step_response``, ``fig05_fitness``,
+        ``fig06_case1_position_link1``, ``fig07_case1_position_link2``,
+        ``fig08_case1_velocity_link1``, …, ``fig11_case1_error_link2``,
+        ``fig12_case2_position_link1``, …, ``fig17_case2_error_link2``,
+        ``fig18_case2_disturbance``, ``fig19_case2_torque_link1``, ``fig20_case2_torque_link2``.
+
+    Raises:
+        ConfigError: unknown case names, runs that are not of a 2-joint arm, or case 2 runs
+            without a disturbance.
+    """
+    if not isinstance(results, Mapping) or not set(results) <= set(_CASE_FIGURES):
+        got = list(results) if isinstance(results, Mapping) else results
+        raise ConfigError("results", "a mapping with keys among 'case1', 'case2'", got)
+    # validate everything before writing anything, so a bad call leaves no partial set behind
+    cases = {case: _as_runs(results[case]) for case in _CASE_FIGURES if case in results}
+    for case, runs in cases.items():
+        if _n_joints(runs) != 2:
+            raise ConfigError(f"results[{case!r}]", "runs of a 2-joint arm", _n_joints(runs))
+    loaded = [r for r in cases.get("case2", []) if r.view.tau_load is not None]
+    if "case2" in cases and not loaded:
+        expected = "runs simulated with a disturbance (tau_load set)"
+        raise ConfigError("results['case2']", expected, [r.label for r in cases["case2"]])
+
+    out = Path(out_dir)
+    written: dict[str, Path] = {}
+
+    def write(stem: str, fig: Figure) -> None:
+        written[stem] = save_figure(fig, out / f"{stem}.png", dpi=dpi)
+
+    if step_results is not None:
+        write("fig04_step_response", step_response(step_results, title="Fig. 4 — Step response"))
+    if pso_result is not None:
+        fig = fitness_curve(pso_result, title="Fig. 5 — PSO fitness", ylabel=cost_label)
+        write("fig05_fitness", fig)
+    for case, runs in cases.items():
+        for number, quantity, j in _CASE_FIGURES[case]:
+            title = f"Fig. {number} — {_CASE_TITLES[case]}: {_WORDS[quantity]}, link {j + 1}"
+            fig = _tracking(runs, j, quantity, title, zoom_after)
+            write(f"fig{number:02d}_{case}_{quantity}_link{j + 1}", fig)
+    if loaded:
+        title = f"Fig. 18 — {_CASE_TITLES['case2']}: disturbance torque ({loaded[0].label})"
+        write("fig18_case2_disturbance", _disturbance(loaded[0], title))
+    return dict(sorted(written.items()))
+
+
+# --- helpers -------------------------------------------------------------------------------
+
+
+def _figure(rows: int, sharex: bool = True) -> tuple[Figure, list[Axes]]:
+    # A Figure on its own Agg canvas: no pyplot, no global figure registry, no backend switch.
+    fig = Figure(figsize=(_WIDTH, 1.3 + _PANEL_HEIGHT * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = list(np.atleast_1d(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0]))
+    for ax in axes:
+        ax.grid(True, alpha=0.35)
+        ax.tick_params(labelsize=_TICK_SIZE)
+    return fig, axes
+
+
+def _draw_joint(ax: Axes, runs: list[_Run], j: int, spec: _Quantity) -> None:
+    """Reference of the first run (if any), every run, then references that differ."""
+    references: list[tuple[Array, Array]] = []
+    if spec.desired is not None:
+        first = runs[0].view
+        ax.plot(first.t, getattr(first, spec.desired)[:, j], label="desired", **_REFERENCE_STYLE)
+        references.append((first.t, getattr(first, spec.desired)[:, j]))
+    for i, run in enumerate(runs):
+        label = run.label + (" (diverged)" if run.view.diverged else "")
+        ax.plot(run.view.t, getattr(run.view, spec.actual)[:, j], color=f"C{i}", label=label)
+    if spec.desired is None:
+        return
+    for run in runs[1:]:
+        t, ref = run.view.t, getattr(run.view, spec.desired)[:, j]
+        if not any(t.shape == t0.shape and np.allclose(ref, r0) for t0, r0 in references):
+            ax.plot(t, ref, label=f"desired ({run.label})", **{**_REFERENCE_STYLE, "color": "0.5"})
+            references.append((t, ref))
+
+
+def _zoom(ax: Axes, after: float, t_end: float) -> None:
+    """Limit ``ax`` to t in [after, t_end] and fit its y range to the data there."""
+    ax.set_xlim(after, t_end)
+    window = [
+        line.get_ydata()[(line.get_xdata() >= after) & (line.get_xdata() <= t_end)]
+        for line in ax.lines
+    ]
+    values = np.concatenate([np.asarray(w, dtype=float) for w in window]) if window else []
+    values = values[np.isfinite(values)] if len(values) else values
+    if len(values):
+        lo, hi = float(values.min()), float(values.max())
+        pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1e-12)
+        ax.set_ylim(lo - pad, hi + pad)
+
+
+def _as_runs(runs: Runs, labels: Sequence[str] | None = None) -> list[_Run]:
+    expected = (
+        "a SimResult, a RunView, a mapping label -> SimResult | RunView | (SimResult, item), "
+        "or a sequence of (label, SimResult[, item]) / (label, RunView)"
+    )
+    if isinstance(runs, SimResult | RunView):
+        out = _expand(None, runs)
+        if labels is not None:
+            labels = list(labels)
+            if len(labels) != len(out):
+                raise ConfigError("labels", f"{len(out)} labels, one per run", labels)
+            out = [
+                _Run(str(lab), r.view, r.joint_names) for lab, r in zip(labels, out, strict=True)
+            ]
+        return out
+    if labels is not None:
+        raise ConfigError("labels", "None when the runs carry their own labels", labels)
+    if isinstance(runs, Mapping):
+        entries = [(label, value) for label, value in runs.items()]
+    elif isinstance(runs, Sequence) and not isinstance(runs, str):
+        entries = []
+        for entry in runs:
+            if not (isinstance(entry, tuple) and len(entry) in (2, 3)):
+                raise ConfigError("runs", expected, entry)
+            entries.append((entry[0], entry[1] if len(entry) == 2 else (entry[1], entry[2])))
+    else:
+        raise ConfigError("runs", expected, runs)
+    out = [run for label, value in entries for run in _expand(str(label), value)]
+    if not out:
+        raise ConfigError("runs", "at least one run", runs)
+    sizes = [(r.label, r.view.q.shape[1]) for r in out]
+    if len({n for _, n in sizes}) != 1:
+        raise ConfigError("runs", "runs of arms with the same number of joints", sizes)
+    return out
+
+
+def _expand(label: str | None, value: RunLike) -> list[_Run]:
+    """One entry of ``runs`` -> its runs (a SimResult without an item gives all its items)."""
+    if isinstance(value, RunView):
+        names = [f"joint{j + 1}" for j in range(value.q.shape[1])]
+        return [_Run(label or "run", value, names)]
+    if isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], SimResult):
+        result, item = value
+        return [_Run(label or f"item {item}", result.item(item), list(result.joint_names))]
+    if isinstance(value, SimResult):
+        b = value.batch_size
+        if b == 1:
+            names = [label or "run"]
+        else:
+            names = [f"item {i}" if label is None else f"{label} [{i}]" for i in range(b)]
+        return [_Run(names[i], value.item(i), list(value.joint_names)) for i in range(b)]
+    raise ConfigError(f"runs[{label!r}]", "a SimResult, a RunView or (SimResult, item)", value)
+
+
+def _n_joints(runs: list[_Run]) -> int:
+    return int(runs[0].view.q.shape[1])
+
+
+def _joint(runs: list[_Run], joint: int | str) -> tuple[int, str]:
+    names = runs[0].joint_names
+    if isinstance(joint, str):
+        if joint not in names:
+            raise UnknownNameError("joint", joint, names)
+        return names.index(joint), joint
+    n = len(names)
+    if isinstance(joint, bool) or not isinstance(joint, int | np.integer) or not -n <= joint < n:
+        raise ConfigError("joint", f"a joint index in [0, {n}) or a name in {names}", joint)
+    j = int(joint) % n
+    return j, names[j]
+
+
+def _history(value: PSOResult | PSOHistory) -> PSOHistory:
+    if isinstance(value, PSOHistory):
+        return value
+    if isinstance(value, PSOResult):
+        return value.history
+    inner = getattr(value, "pso", None)
+    if isinstance(inner, PSOResult):
+        return inner.history
+    raise ConfigError("pso_result", "a PSOResult, a PSOHistory or a TuningResult", value)
+
+
+def _gaps(values: Array) -> Array:
+    out = np.array(values, dtype=float)
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, "a finite number [s] or None", value) from e
+    if not np.isfinite(x):
+        raise ConfigError(name, "a finite number [s] or None", value)
+    return x

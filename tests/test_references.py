@@ -1,0 +1,222 @@
+"""Tests of ``pdpso.references``: derivatives, vectorised shapes, boundary values, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pdpso import ConfigError, FunctionReference, Quintic, ShapeError, Sine, Step, Waypoints
+from pdpso.references import as_reference, initial_state
+
+H = 1e-5  # central-difference step [s]
+
+
+def _sine():
+    return Sine(amplitude=[1.0, 0.4], omega=[1.0, 3.0], phase=[0.0, np.pi / 2], offset=[0.0, 0.2])
+
+
+def _quintic():
+    return Quintic(start=[0.0, 1.0], end=[1.0, -0.5], duration=2.0, t_start=0.5)
+
+
+def _waypoints():
+    return Waypoints([0.0, 1.0, 2.5, 4.0], [[0.0, 0.0], [1.0, -0.5], [0.3, 0.8], [0.5, 0.5]])
+
+
+REFERENCES = {"sine": _sine, "quintic": _quintic, "waypoints": _waypoints}
+
+
+@pytest.mark.parametrize("kind", REFERENCES)
+def test_derivatives_match_finite_differences(kind):
+    ref = REFERENCES[kind]()
+    # interior times only (Quintic and Waypoints hold their end values outside [start, end]),
+    # and none on a spline knot, where the third derivative jumps
+    t = np.linspace(0.61, 2.39, 37)
+    q, dq, ddq = ref(t)
+    qp, dqp, _ = ref(t + H)
+    qm, dqm, _ = ref(t - H)
+    np.testing.assert_allclose(dq, (qp - qm) / (2 * H), atol=1e-7)
+    np.testing.assert_allclose(ddq, (dqp - dqm) / (2 * H), atol=1e-6)
+    # and the second difference of q, which does not trust the returned velocity
+    np.testing.assert_allclose(ddq, (qp - 2 * q + qm) / H**2, atol=2e-3)
+
+
+def test_sine_values():
+    ref = Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])  # the paper's case 1
+    t = np.array([0.0, 0.3, 1.7])
+    q, dq, ddq = ref(t)
+    np.testing.assert_allclose(q, np.c_[np.sin(t), np.cos(t)], atol=1e-15)
+    np.testing.assert_allclose(dq, np.c_[np.cos(t), -np.sin(t)], atol=1e-15)
+    np.testing.assert_allclose(ddq, np.c_[-np.sin(t), -np.cos(t)], atol=1e-15)
+    assert ref.n == 2
+    assert Sine(n=3).n == 3
+
+
+@pytest.mark.parametrize("kind", [*REFERENCES, "step"])
+@pytest.mark.parametrize("shape", [(), (7,), (3,), (3, 4)])
+def test_vectorised_shapes(kind, shape):
+    ref = Step(final=[1.0, 2.0]) if kind == "step" else REFERENCES[kind]()
+    t = np.linspace(0.1, 3.0, int(np.prod(shape))).reshape(shape)
+    out = ref(t)
+    assert len(out) == 3
+    for arr in out:
+        assert arr.shape == (*shape, 2)
+    # element-wise: each entry equals the scalar call
+    flat = t.reshape(-1)
+    stacked = [np.stack([ref(np.float64(ti))[i] for ti in flat]) for i in range(3)]
+    for arr, expected in zip(out, stacked, strict=True):
+        np.testing.assert_allclose(arr.reshape(-1, 2), expected, atol=1e-14)
+
+
+def test_step():
+    ref = Step(final=[1.0, -0.5], initial=[0.2, 0.1])
+    q0, v0 = ref.initial_state()
+    np.testing.assert_array_equal(q0, [0.2, 0.1])
+    np.testing.assert_array_equal(v0, [0.0, 0.0])
+    q, dq, ddq = ref(np.array([0.1, 5.0]))
+    np.testing.assert_array_equal(q, [[1.0, -0.5], [1.0, -0.5]])
+    np.testing.assert_array_equal(dq, 0.0)
+    np.testing.assert_array_equal(ddq, 0.0)
+    q0[:] = 99.0  # a copy: the reference keeps its initial state
+    np.testing.assert_array_equal(ref.initial_state()[0], [0.2, 0.1])
+    np.testing.assert_array_equal(Step(final=[1.0, 1.0]).initial_state()[0], [0.0, 0.0])
+    q_init, v_init = initial_state(ref)
+    np.testing.assert_array_equal(q_init, [0.2, 0.1])
+    np.testing.assert_array_equal(v_init, [0.0, 0.0])
+
+
+def test_initial_state_of_smooth_reference_is_its_value_at_zero():
+    q, v = initial_state(_sine())
+    np.testing.assert_allclose(q, [0.0, 0.2 + 0.4])
+    np.testing.assert_allclose(v, [1.0, 0.0], atol=1e-15)
+
+
+def test_quintic_boundary_conditions():
+    ref = _quintic()
+    start, end = np.array([0.0, 1.0]), np.array([1.0, -0.5])
+    q, dq, ddq = ref(np.array([0.0, 0.5, 1.5, 2.5, 9.0]))
+    np.testing.assert_allclose(q[0], start)
+    np.testing.assert_allclose(q[1], start)
+    np.testing.assert_allclose(q[2], (start + end) / 2, atol=1e-15)  # s(1/2) = 1/2
+    np.testing.assert_allclose(q[3], end, atol=1e-15)
+    np.testing.assert_allclose(q[4], end)
+    for k in (0, 1, 3, 4):
+        np.testing.assert_allclose(dq[k], 0.0, atol=1e-15)
+        np.testing.assert_allclose(ddq[k], 0.0, atol=1e-15)
+    # peak velocity of the quintic law: 15/8 · Δ / duration at mid-motion
+    np.testing.assert_allclose(dq[2], 15 / 8 * (end - start) / 2.0, atol=1e-14)
+    # just inside both ends velocity and acceleration tend to zero continuously
+    _, dqi, ddqi = ref(np.array([0.5 + 1e-6, 2.5 - 1e-6]))
+    assert np.max(np.abs(dqi)) < 1e-9
+    assert np.max(np.abs(ddqi)) < 1e-4
+
+
+def test_waypoints_pass_through_points_and_hold():
+    times = [0.0, 1.0, 2.5, 4.0]
+    pos = np.array([[0.0, 0.0], [1.0, -0.5], [0.3, 0.8], [0.5, 0.5]])
+    ref = Waypoints(times, pos)
+    q, dq, _ = ref(np.array(times))
+    np.testing.assert_allclose(q, pos, atol=1e-14)
+    np.testing.assert_allclose(dq[[0, -1]], 0.0, atol=1e-14)  # clamped and held
+    q_after, dq_after, ddq_after = ref(np.array([5.0, 10.0]))
+    np.testing.assert_allclose(q_after, [pos[-1], pos[-1]])
+    np.testing.assert_array_equal(dq_after, 0.0)
+    np.testing.assert_array_equal(ddq_after, 0.0)
+    q_before, _, _ = ref(np.array([-1.0]))
+    np.testing.assert_allclose(q_before, [pos[0]])
+
+
+def test_waypoints_one_joint():
+    ref = Waypoints([0.0, 1.0, 2.0], [0.0, 1.0, 0.0])
+    assert ref.n == 1
+    assert ref(np.array([0.5, 1.5]))[0].shape == (2, 1)
+
+
+def test_sine_copies_its_inputs():
+    """STYLE rule 8: inputs are copied at the boundary; the caller's array stays theirs."""
+    amp = np.array([1.0, 2.0])
+    ref = Sine(amplitude=amp, omega=1.0)
+    assert amp.flags.writeable, "Sine made the caller's array read-only"
+    amp[0] = 50.0
+    assert ref(np.float64(np.pi / 2))[0][0] == pytest.approx(1.0)
+
+
+def test_step_and_quintic_copy_their_inputs():
+    final = np.array([1.0, 2.0])
+    step = Step(final=final)
+    assert final.flags.writeable, "Step made the caller's array read-only"
+    final[:] = 0.0
+    np.testing.assert_array_equal(step(np.float64(1.0))[0], [1.0, 2.0])
+    start = np.array([0.0, 0.0])
+    quintic = Quintic(start, [1.0, 1.0], duration=1.0)
+    assert start.flags.writeable, "Quintic made the caller's array read-only"
+    start[:] = 5.0
+    np.testing.assert_array_equal(quintic(np.float64(0.0))[0], [0.0, 0.0])
+
+
+def test_reference_parameters_are_read_only():
+    ref = Sine(amplitude=[1.0, 2.0], omega=1.0)
+    with pytest.raises(ValueError):
+        ref.amplitude[0] = 3.0
+
+
+def test_waypoints_copy_their_inputs():
+    times = np.array([0.0, 1.0, 2.0])
+    pos = np.array([[0.0, 0.0], [1.0, 1.0], [0.0, 2.0]])
+    ref = Waypoints(times, pos)
+    times[:] = [0.0, 10.0, 20.0]
+    pos[:] = 7.0
+    np.testing.assert_array_equal(ref.times, [0.0, 1.0, 2.0])
+    np.testing.assert_array_equal(ref.positions[1], [1.0, 1.0])
+    np.testing.assert_allclose(ref(np.float64(5.0))[0], [0.0, 2.0])
+
+
+def test_function_reference_and_as_reference():
+    def f(t):
+        return np.sin(t)[..., None] * [1.0, 2.0], np.cos(t)[..., None] * [1.0, 2.0], 0.0
+
+    ref = as_reference(f, 2)
+    q, dq, ddq = ref(np.array([0.0, 1.0, 2.0]))
+    assert q.shape == dq.shape == ddq.shape == (3, 2)
+    np.testing.assert_allclose(q[1], [np.sin(1.0), 2 * np.sin(1.0)])
+    np.testing.assert_array_equal(ddq, 0.0)
+    with pytest.raises(ConfigError) as info:
+        FunctionReference(lambda t: np.zeros(2), 2)(np.float64(0.0))
+    assert info.value.name == "reference"
+    with pytest.raises(ShapeError) as info:
+        as_reference(_sine(), 3)
+    assert info.value.name == "reference"
+    with pytest.raises(ConfigError) as info:
+        as_reference("not callable", 2)
+    assert info.value.name == "reference"
+
+
+@pytest.mark.parametrize(
+    ("build", "error", "name"),
+    [
+        (lambda: Sine(amplitude=[1.0, 1.0], omega=[1.0, 2.0, 3.0]), ShapeError, "omega"),
+        (lambda: Sine(amplitude=[1.0, float("nan")]), ConfigError, "amplitude"),
+        (lambda: Sine(amplitude=[[1.0, 1.0]]), ShapeError, "amplitude"),
+        (lambda: Sine(phase=float("inf"), n=2), ConfigError, "phase"),
+        (lambda: Step(final=[1.0, 2.0], initial=[0.0, 0.0, 0.0]), ShapeError, "initial"),
+        (lambda: Step(final=[1.0, float("nan")]), ConfigError, "final"),
+        (lambda: Quintic([0.0, 0.0], [1.0, 1.0], duration=0.0), ConfigError, "duration"),
+        (lambda: Quintic([0.0, 0.0], [1.0, 1.0], duration=float("nan")), ConfigError, "duration"),
+        (lambda: Quintic([0.0, 0.0], [1.0, 1.0, 1.0], duration=1.0), ShapeError, "end"),
+        (lambda: Waypoints([0.0], [[0.0, 0.0]]), ShapeError, "times"),
+        (lambda: Waypoints([0.0, 1.0, 1.0], np.zeros((3, 2))), ConfigError, "times"),
+        (lambda: Waypoints([0.0, 1.0, 2.0], np.zeros((2, 2))), ShapeError, "positions"),
+        (
+            lambda: Waypoints([0.0, 1.0], [[0.0, float("nan")], [1.0, 1.0]]),
+            ConfigError,
+            "positions",
+        ),
+        (lambda: Waypoints([0.0, 1.0], np.zeros((2, 2)), bc_type="bogus"), ConfigError, "bc_type"),
+    ],
+)
+def test_bad_inputs(build, error, name):
+    with pytest.raises(error) as info:
+        build()
+    assert isinstance(info.value, ValueError)
+    assert name in info.value.name
+    assert name in str(info.value)
