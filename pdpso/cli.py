@@ -1,0 +1,455 @@
+"""The ``pdpso`` command line: reproduce, simulate, tune, animate, robots.
+
+User errors (missing files, bad options, bad TOML fields) print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdpso import experiment
+from pdpso.exceptions import PdpsoError
+
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"pdpso: error: {message} (see `{self.prog} --help`)\n")
+
+
+def _floats(text: str) -> list[float]:
+    """'0.5,0' or '5*pi' -> list of floats (π strings allowed)."""
+    try:
+        return [experiment.number(part.strip(), "value") for part in text.split(",")]
+    except PdpsoError as e:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
+
+
+def _pair(text: str) -> list[float]:
+    values = _floats(text)
+    if len(values) != 2:
+        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}")
+    return values
+
+
+def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
+    g = p.add_argument_group("experiment file")
+    g.add_argument(
+        "--config",
+        type=Path,
+        metavar="TOML",
+        help="experiment file (see examples/); options given here override it",
+    )
+    g = p.add_argument_group("arm")
+    g.add_argument("--robot", help="arm by name (see `pdpso robots`; default: paper)")
+    g.add_argument("--urdf", type=Path, help="arm from a URDF file")
+    g.add_argument(
+        "--package-dir",
+        action="append",
+        dest="package_dirs",
+        metavar="DIR",
+        help="folder for package:// mesh URIs (repeatable)",
+    )
+    g.add_argument(
+        "--lock",
+        action="append",
+        dest="locked_joints",
+        metavar="JOINT",
+        help="joint to fix at 0 (repeatable)",
+    )
+    g = p.add_argument_group("reference")
+    g.add_argument(
+        "--reference",
+        dest="kind",
+        choices=["sine", "step", "quintic"],
+        help="reference kind (default step; waypoints only in a TOML file)",
+    )
+    g.add_argument("--amplitude", type=_floats, help="sine amplitude [rad], per joint or one")
+    g.add_argument("--omega", type=_floats, help="sine angular frequency [rad/s]")
+    g.add_argument("--phase", type=_floats, help="sine phase [rad], e.g. 0,pi/2")
+    g.add_argument("--offset", type=_floats, help="sine offset [rad]")
+    g.add_argument("--final", type=_floats, help="step target [rad] (default 1 on every joint)")
+    g.add_argument("--initial", type=_floats, help="step start [rad] (default 0)")
+    g.add_argument("--start", type=_floats, help="quintic start [rad]")
+    g.add_argument("--end", type=_floats, help="quintic end [rad]")
+    g.add_argument("--duration", type=float, help="quintic motion time [s]")
+    if controller:
+        g = p.add_argument_group("controller")
+        g.add_argument(
+            "--controller",
+            dest="controller_kind",
+            choices=sorted(experiment.CONTROLLERS),
+            help="control law (default computed_torque)",
+        )
+        g.add_argument("--kp", type=_floats, help="proportional gain(s) (default 645.477)")
+        g.add_argument("--kd", type=_floats, help="derivative gain(s) (default 43.905)")
+        g.add_argument("--ki", type=_floats, help="integral gain(s) (default 0)")
+    p.add_argument_group("saturation").add_argument(
+        "--torque-limit", help="torque saturation: 'urdf' or N·m (per joint or one)"
+    )
+    g = p.add_argument_group("simulation")
+    g.add_argument("--t-final", type=float, help="simulated time [s] (default 10; tune: 5)")
+    g.add_argument("--dt", type=float, help="sample grid / RK4 step [s] (default 0.001)")
+    g.add_argument("--q0", type=_floats, help="initial position [rad] (default q_d(0))")
+    g.add_argument("--v0", type=_floats, help="initial velocity [rad/s] (default q̇_d(0))")
+    g.add_argument("--integrator", choices=["rk4", "adaptive"], help="default adaptive")
+    g.add_argument("--rtol", type=float, help="adaptive relative tolerance (default 1e-6)")
+    g.add_argument("--atol", type=float, help="adaptive absolute tolerance (default 1e-8)")
+    g.add_argument("--control-rate", type=float, help="zero-order-hold control rate [Hz]")
+    g = p.add_argument_group("plant loads (the controller does not know them)")
+    g.add_argument(
+        "--disturbance",
+        type=_floats,
+        metavar="AMPLITUDES",
+        help="sine disturbance amplitudes [N·m], e.g. 0.4,0.6",
+    )
+    g.add_argument(
+        "--disturbance-omega",
+        type=_floats,
+        metavar="OMEGA",
+        help="its angular frequency [rad/s] (default 5*pi)",
+    )
+    g.add_argument("--viscous", type=_floats, help="viscous friction [N·m·s/rad]")
+    g.add_argument("--coulomb", type=_floats, help="Coulomb friction [N·m]")
+    p.add_argument("--out", type=Path, help="results folder (default results/<command>)")
+    p.add_argument("--no-figures", action="store_true", help="do not draw PNG figures")
+
+
+def _config(args: argparse.Namespace) -> dict[str, Any]:
+    """The experiment file (if any) with the command-line options on top."""
+    cfg: dict[str, Any] = experiment.load(args.config) if args.config else {}
+
+    def put(section: str, key: str, value: Any) -> None:
+        if value is not None:
+            cfg.setdefault(section, {})[key] = value
+
+    if args.robot is not None or args.urdf is not None:
+        cfg["arm"] = {k: v for k, v in cfg.get("arm", {}).items() if k not in ("robot", "urdf")}
+    put("arm", "robot", args.robot)
+    put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()))
+    put("arm", "package_dirs", args.package_dirs)
+    put("arm", "locked_joints", args.locked_joints)
+    if args.kind is not None:
+        cfg["reference"] = {"kind": args.kind}
+    for key in (
+        "amplitude",
+        "omega",
+        "phase",
+        "offset",
+        "final",
+        "initial",
+        "start",
+        "end",
+        "duration",
+    ):
+        put("reference", key, getattr(args, key))
+    for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
+        put("controller", key, getattr(args, attr, None))
+    if args.torque_limit is not None:
+        limit = args.torque_limit if args.torque_limit == "urdf" else _floats(args.torque_limit)
+        put("controller", "torque_limit", limit)
+        put("tuning", "torque_limit", limit)
+    for key in ("t_final", "dt", "q0", "v0", "integrator", "rtol", "atol", "control_rate"):
+        put("simulation", key, getattr(args, key))
+    put("disturbance", "amplitude", args.disturbance)
+    if args.disturbance is not None or args.disturbance_omega is not None:
+        cfg.setdefault("disturbance", {}).setdefault("omega", "5*pi")
+    put("disturbance", "omega", args.disturbance_omega)
+    put("friction", "viscous", args.viscous)
+    put("friction", "coulomb", args.coulomb)
+    return cfg
+
+
+def _write_summary(out: Path, summary: dict[str, Any]) -> None:
+    (out / "summary.json").write_text(
+        json.dumps(summary, indent=2, default=_json_default, allow_nan=True)
+    )
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    return repr(value)
+
+
+def _out_dir(args: argparse.Namespace, command: str) -> Path:
+    out = args.out or Path("results") / command
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise PdpsoError(f"--out: cannot create {out}: {e.strerror}") from e
+    return out
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import pdpso
+
+    cfg = _config(args)
+    arm = experiment.build_arm(cfg)
+    ref = experiment.build_reference(cfg, arm.nq)
+    ctrl = experiment.build_controller(cfg)
+    dist, fric = experiment.build_loads(cfg)
+    kwargs = experiment.simulation_kwargs(cfg)
+    out = _out_dir(args, "simulate")
+    res = pdpso.simulate(arm, ctrl, ref, disturbance=dist, friction=fric, **kwargs)
+    res.save(out / "result.npz")
+    m = res.metrics()
+    summary = {
+        "command": "simulate",
+        "arm": arm.describe(),
+        "reference": repr(ref),
+        "controller": repr(ctrl),
+        "disturbance": repr(dist) if dist else None,
+        "friction": repr(fric) if fric else None,
+        "simulation": kwargs,
+        "diverged": res.diverged.tolist(),
+        "rms": res.rms().tolist(),
+        "metrics": m.to_dict(),
+        "info": res.info,
+        "files": {"result": "result.npz"},
+    }
+    if not args.no_figures:
+        from pdpso import plots
+
+        plots.save_figure(
+            plots.plot_result(res, title=f"{arm.name}: {ref!r}"), out / "overview.png"
+        )
+        summary["files"]["figures"] = ["overview.png"]
+    _write_summary(out, summary)
+    rms = ", ".join(f"{x:.4g}" for x in res.rms()[0])
+    print(
+        f"{arm.name}: RMS error per joint [{rms}] rad"
+        + (" (DIVERGED)" if res.diverged[0] else "")
+        + f"; results in {out}/"
+    )
+    return 0
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    import pdpso
+
+    cfg = _config(args)
+    for key, value in (
+        ("n_particles", args.particles),
+        ("iterations", args.iterations),
+        ("c1", args.c1),
+        ("c2", args.c2),
+        ("seed", args.seed),
+        (
+            "inertia",
+            None
+            if args.inertia is None
+            else (args.inertia[0] if len(args.inertia) == 1 else tuple(args.inertia)),
+        ),
+    ):
+        if value is not None:
+            cfg.setdefault("pso", {})[key] = value
+    tuning = cfg.setdefault("tuning", {})
+    bounds = dict(tuning.get("bounds", {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}))
+    for key in ("kp", "kd", "ki"):
+        value = getattr(args, f"bounds_{key}")
+        if value is not None:
+            bounds[key] = value
+    for key in ("objective", "gains", "effort_weight"):
+        if getattr(args, key) is not None:
+            tuning[key] = getattr(args, key)
+    if args.tune_controller is not None:
+        tuning["controller"] = args.tune_controller
+    arm = experiment.build_arm(cfg)
+    ref = experiment.build_reference(cfg, arm.nq)
+    dist, fric = experiment.build_loads(cfg)
+    sim = experiment.simulation_kwargs(cfg)
+    sim["t_final"] = cfg.get("simulation", {}).get("t_final", 5.0)
+    sim["integrator"] = cfg.get("simulation", {}).get("integrator", "adaptive")
+    controller = tuning.get("controller", "pd")
+    if controller == "pd":
+        bounds.pop("ki", None)
+    limit = tuning.get("torque_limit", cfg.get("controller", {}).get("torque_limit"))
+    out = _out_dir(args, "tune")
+    result = pdpso.tune(
+        arm,
+        ref,
+        bounds,
+        objective=tuning.get("objective", "rms"),
+        gains=tuning.get("gains", "shared"),
+        controller=controller,
+        pso=experiment.pso_config(cfg),
+        disturbance=dist,
+        friction=fric,
+        torque_limit=limit,
+        effort_weight=float(tuning.get("effort_weight", 0.0)),
+        early_stopping=bool(tuning.get("early_stopping", True)),
+        progress=not args.no_progress,
+        checkpoint=args.checkpoint,
+        resume=args.resume,
+        **sim,
+    )
+    result.simulation.save(out / "result.npz")
+    summary = {
+        "command": "tune",
+        "arm": arm.describe(),
+        "reference": repr(ref),
+        "tuning": result.to_dict(),
+        "files": {"result": "result.npz"},
+    }
+    if not args.no_figures:
+        from pdpso import plots
+
+        plots.save_figure(plots.fitness_curve(result.pso, title="PSO fitness"), out / "fitness.png")
+        plots.save_figure(
+            plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
+        )
+        summary["files"]["figures"] = ["fitness.png", "overview.png"]
+    _write_summary(out, summary)
+    gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
+    print(
+        f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
+        f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
+        f"results in {out}/"
+    )
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from pdpso import paper
+
+    paper.reproduce(
+        args.out or Path("results/paper"),
+        quick=args.quick,
+        seed=args.seed,
+        iterations=args.iterations,
+        progress=not args.no_progress,
+        animate=not args.no_animation,
+    )
+    return 0
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from pdpso import viz
+
+    path = viz.animate_cli(args.result, html=args.html, open_browser=args.open, item=args.item)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    from pdpso.model import PAPER_ROBOT, ROBOTS
+
+    rows = [(PAPER_ROBOT, "the paper's 2-link planar arm (m = 1 kg, a = 1 m), shipped with pdpso")]
+    rows += [(name, spec.description) for name, spec in sorted(ROBOTS.items())]
+    width = max(len(r[0]) for r in rows)
+    for name, text in rows:
+        print(f"{name:<{width}}  {text}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="pdpso",
+        description="Computed-torque PD/PID control of URDF arms, "
+        "tuned by particle swarm optimisation.",
+    )
+    from pdpso import __version__
+
+    parser.add_argument("--version", action="version", version=f"pdpso {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper into a results folder",
+        description="Run the paper reproduction: PSO tuning, cases 1 and 2, "
+        "figures, summary.json, report.md and animations.",
+    )
+    p.add_argument("--out", type=Path, help="results folder (default results/paper)")
+    p.add_argument(
+        "--quick", action="store_true", help="fewer PSO iterations (30 instead of 300), same cases"
+    )
+    p.add_argument("--seed", type=int, default=0, help="PSO seed (default 0)")
+    p.add_argument("--iterations", type=int, help="PSO iterations (overrides --quick)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-animation", action="store_true", help="skip the HTML animations")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one closed loop",
+        description="Simulate a closed loop and write summary.json, result.npz "
+        "and overview.png into the results folder.",
+    )
+    _add_model_options(p, controller=True)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "tune",
+        help="tune gains by PSO",
+        description="Tune computed-torque gains by PSO over batched closed-loop "
+        "simulations; writes summary.json, result.npz (best gains' run) and "
+        "figures.",
+    )
+    _add_model_options(p, controller=False)
+    g = p.add_argument_group("search")
+    g.add_argument("--bounds-kp", type=_pair, metavar="LO,HI", help="Kp range (default 1,1000)")
+    g.add_argument("--bounds-kd", type=_pair, metavar="LO,HI", help="Kd range (default 1,100)")
+    g.add_argument("--bounds-ki", type=_pair, metavar="LO,HI", help="Ki range (PID only)")
+    g.add_argument("--objective", choices=["rms", "iae", "ise", "itae"], help="default rms")
+    g.add_argument("--gains", choices=["shared", "per_joint"], help="default shared")
+    g.add_argument("--tune-controller", choices=["pd", "pid"], help="default pd")
+    g.add_argument("--effort-weight", type=float, help="weight of Σ RMS torque (default 0)")
+    g = p.add_argument_group("swarm")
+    g.add_argument("--particles", type=int, help="swarm size (default 50)")
+    g.add_argument("--iterations", type=int, help="swarm evaluations (default 300)")
+    g.add_argument("--c1", type=float, help="cognitive coefficient (default 1.5)")
+    g.add_argument("--c2", type=float, help="social coefficient (default 0.75)")
+    g.add_argument("--inertia", type=_floats, help="w, or START,END (default 0.9,0.4)")
+    g.add_argument("--seed", type=int, help="random seed")
+    g.add_argument("--checkpoint", type=Path, help="write the swarm state here regularly")
+    g.add_argument("--resume", type=Path, help="continue from a checkpoint")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_tune)
+
+    p = sub.add_parser(
+        "animate",
+        help="write a browser animation of a run",
+        description="Write a self-contained HTML meshcat animation of a "
+        "simulation result (a results folder or a result.npz).",
+    )
+    p.add_argument("result", type=Path, metavar="RESULTS_DIR|result.npz")
+    p.add_argument("--html", type=Path, help="output file (default next to the result)")
+    p.add_argument("--item", type=int, default=0, help="batch item to show (default 0)")
+    p.add_argument("--open", action="store_true", help="open it in the default browser")
+    p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser(
+        "robots",
+        help="list the arms pdpso can load by name",
+        description="List the arms available to --robot.",
+    )
+    p.set_defaults(func=cmd_robots)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except PdpsoError as e:
+        print(f"pdpso: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("pdpso: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
