@@ -1,5 +1,13 @@
 """pdpso: computed-torque PD/PID control of URDF arms, tuned by particle swarm optimisation."""
 
+from pdpso.baselines import (
+    GAIN_SETS,
+    PAPER_PSO,
+    PAPER_ZN,
+    ZieglerNicholsResult,
+    gain_set,
+    ziegler_nichols,
+)
 from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID, PDGravity
 from pdpso.disturbance import Friction, Loads, SineDisturbance
 from pdpso.exceptions import (
@@ -22,6 +30,9 @@ from pdpso.urdfgen import planar_arm, write_planar_arm
 __version__ = "0.1.0"
 
 __all__ = [
+    "GAIN_SETS",
+    "PAPER_PSO",
+    "PAPER_ZN",
     "ROBOTS",
     "Arm",
     "ComputedTorque",
@@ -52,11 +63,14 @@ __all__ = [
     "UnknownNameError",
     "Waypoints",
     "ZieglerNicholsError",
+    "ZieglerNicholsResult",
     "__version__",
+    "gain_set",
     "minimize",
     "paper_arm",
     "planar_arm",
     "simulate",
     "tune",
     "write_planar_arm",
+    "ziegler_nichols",
 ]

@@ -148,7 +148,7 @@ def rk4(
             t_end[rows[drop]] = t_new
             steps_done[rows[drop]] = step + 1
             keep = ~drop
-            rows, y = rows[keep], y[:, keep]
+            rows, y = rows[keep], np.ascontiguousarray(y[:, keep])
             if rows.size == 0:
                 break
     y_all[:, rows] = y
@@ -355,9 +355,10 @@ def dopri5(
                 accept & (np.abs(t - next_break) <= hit_tol) & (t < t_final - grid_eps)
             )
             if at_break.size:
-                system.on_breakpoint(rows[at_break], t[at_break], y[:, at_break])
+                y_break = np.ascontiguousarray(y[:, at_break])
+                system.on_breakpoint(rows[at_break], t[at_break], y_break)
                 next_break[at_break] += control_period
-                f0[:, at_break] = system.rhs(t[at_break], y[:, at_break], rows[at_break])
+                f0[:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
                 n_rhs += 1
         h *= factor
         np.minimum(h, max_step, out=h)
@@ -373,6 +374,7 @@ def dopri5(
             y_all[:, gone] = y[:, done]
             t_all[gone] = t[done]
             keep = ~done
-            rows, t, y, f0, h = rows[keep], t[keep], y[:, keep], f0[:, keep], h[keep]
+            rows, t, h = rows[keep], t[keep], h[keep]
+            y, f0 = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(f0[:, keep])
             next_k, next_break = next_k[keep], next_break[keep]
     return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs)

@@ -317,12 +317,12 @@ class Arm:
         return out, bool(single)
 
     def rnea_into(self, q: Array, v: Array, a: Array, out: Array) -> None:
-        """Batched RNEA into ``out``; all arguments C-contiguous (B, n) float arrays (hot path)."""
-        pin.rneaInParallel(self.num_threads, self._pool, q.T, v.T, a.T, out.T)
+        """Batched RNEA into ``out``: (B, n) float arrays (the simulator's hot path)."""
+        _batched_call(pin.rneaInParallel, self.num_threads, self._pool, q, v, a, out)
 
     def aba_into(self, q: Array, v: Array, tau: Array, out: Array) -> None:
-        """Batched ABA into ``out``; all arguments C-contiguous (B, n) float arrays (hot path)."""
-        pin.abaInParallel(self.num_threads, self._pool, q.T, v.T, tau.T, out.T)
+        """Batched ABA into ``out``: (B, n) float arrays (the simulator's hot path)."""
+        _batched_call(pin.abaInParallel, self.num_threads, self._pool, q, v, tau, out)
 
     def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:
         """Joint torques τ = M(q) a + C(q, q̇) q̇ + G(q) [N·m], shape of ``q``."""
@@ -450,6 +450,22 @@ class Arm:
             ids = [full.getJointId(n) for n in self._locked]
             _, geom = pin.buildReducedModel(full, geom, ids, _locked_q(full, self._locked))
         return geom
+
+
+def _batched_call(fn, threads: int, pool, q: Array, v: Array, x: Array, out: Array) -> None:
+    """Call a Pinocchio ``*InParallel`` function on (B, n) arrays.
+
+    Pinocchio reads an (n, B) column-major matrix, which is the transpose of a C-contiguous
+    (B, n) array. A strided view would be copied on the way in and, as an output, written to a
+    temporary (or worse), so inputs are made contiguous and a strided output is written back.
+    """
+    q, v, x = (a if a.flags.c_contiguous else np.ascontiguousarray(a) for a in (q, v, x))
+    if out.flags.c_contiguous:
+        fn(threads, pool, q.T, v.T, x.T, out.T)
+    else:
+        tmp = np.empty(out.shape)
+        fn(threads, pool, q.T, v.T, x.T, tmp.T)
+        out[...] = tmp
 
 
 def _locked_mapping(locked: Sequence[str] | Mapping[str, float] | None) -> dict[str, float]:

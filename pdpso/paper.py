@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from pdpso.baselines import PAPER_PSO, PAPER_ZN, ziegler_nichols
 from pdpso.control import ComputedTorque, GainSet
-from pdpso.disturbance import SineDisturbance
+from pdpso.disturbance import Friction, SineDisturbance
 from pdpso.exceptions import PdpsoError
 from pdpso.model import Arm, paper_arm
 from pdpso.pso import PSOConfig
@@ -27,14 +28,6 @@ from pdpso.simulate import simulate
 from pdpso.tune import TuningResult, tune, versions
 
 # ---------------------------------------------------------------------------- the paper's numbers
-PAPER_PSO = GainSet("paper-pso", kp=645.477, kd=43.905, ki=0.0, source="Table 1, PSO")
-PAPER_ZN = GainSet(
-    "paper-zn",
-    kp=310.0,
-    kd=60.0,
-    ki=400.0,
-    source="Table 1, Ziegler–Nichols (the paper's ref. [1])",
-)
 PAPER_RMS = (0.0016, 4.2775e-4)  # reported for case 1 and, identically, for case 2 [rad]
 REF1_RMS = (0.02445, 0.0233)  # the paper's ref. [1], with disturbance [rad]
 
@@ -370,18 +363,23 @@ def _json_default(value):
     raise TypeError(type(value).__name__)
 
 
+ZN_DEMO = dict(loop="independent", friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+
+
 def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
-    """Try the ultimate-gain experiment on the paper's loop, and on a loop where it exists."""
-    try:
-        from pdpso import baselines
-    except ImportError:  # pragma: no cover - baselines is part of the package
-        return {}
+    """The ultimate-gain experiment on the paper's loop (no answer) and on one where it exists."""
     notes: dict[str, Any] = {}
     try:
-        baselines.ziegler_nichols(arm, loop="computed_torque")
+        ziegler_nichols(arm, loop="computed_torque")
         notes["computed_torque_exact_continuous"] = "unexpectedly found an ultimate gain"
     except PdpsoError as e:
-        notes["computed_torque_exact_continuous"] = f"no ultimate gain: {e}"
+        notes["computed_torque_exact_continuous"] = str(e)
+    demo = ziegler_nichols(arm, rule="pid", **ZN_DEMO)
+    notes["independent_friction_200hz"] = {
+        "setting": "independent-joint P control, viscous friction 1 N·m·s/rad in the plant, "
+        "zero-order hold at 200 Hz",
+        **demo.to_dict(),
+    }
     return notes
 
 

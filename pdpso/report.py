@@ -204,9 +204,24 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
             "given in the paper, so this is our reading, not ref. [1]'s experiment."
         )
         add("")
-    zn_note = an.get("ziegler_nichols", {}).get("computed_torque_exact_continuous")
-    if zn_note:
-        add("**Ziegler–Nichols on this loop.** " + zn_note)
+    zn = an.get("ziegler_nichols", {})
+    if zn.get("computed_torque_exact_continuous"):
+        add(
+            "**Ziegler–Nichols on the paper's loop.** `pdpso.ziegler_nichols(arm, "
+            'loop="computed_torque")` answers: “'
+            + zn["computed_torque_exact_continuous"]
+            + "” So the Table 1 Ziegler–Nichols gains cannot come from this loop; we use them "
+            "as given (as the outer-loop gains of the same computed-torque law)."
+        )
+        add("")
+    demo = zn.get("independent_friction_200hz")
+    if demo:
+        add(
+            f"Where the experiment is meaningful — {demo['setting']} — it finds "
+            f"Ku = {_pair(demo['ku'])} N·m/rad and Tu = {_pair(demo['tu'], 3)} s, giving the "
+            f"classic PID gains Kp = {_pair(demo['kp'])}, Kd = {_pair(demo['kd'])}, "
+            f"Ki = {_pair(demo['ki'])} (torque gains of an independent-joint PID)."
+        )
         add("")
     add("## Figures")
     add("")

@@ -71,7 +71,7 @@ class ClosedLoop:
     def rhs(self, t: Array, y: Array, rows: Array) -> Array:
         q, v = y[0], y[1]
         qd, vd, ad = self.ref(t)
-        dy = np.empty_like(y)
+        dy = np.empty(y.shape)
         if self.sampled:
             tau = self.held[rows] if rows.size != self.B else self.held
         else:

@@ -549,3 +549,31 @@ def test_disturbance_copies_its_inputs(arm):
     amplitude[:] = 100.0
     torque = dist(np.array([0.1]), np.zeros((1, 2)), np.zeros((1, 2)))
     np.testing.assert_allclose(torque[0], np.array([0.4, 0.6]) * np.sin(0.5 * np.pi))
+
+
+def test_strided_arrays_reach_pinocchio_correctly():
+    """Pinocchio's batched calls get (B, n) views of wider arrays right, inputs and outputs."""
+    arm = pdpso.paper_arm()
+    rng = np.random.default_rng(7)
+    wide = rng.normal(size=(3, 9, 2))[:, ::2]  # strided views of shape (3, 5, 2)
+    out = np.zeros((5, 4))[:, 1:3]  # a strided output
+    arm.aba_into(wide[0], wide[1], wide[2], out)
+    expect = arm.forward_dynamics(np.array(wide[0]), np.array(wide[1]), np.array(wide[2]))
+    np.testing.assert_allclose(out, expect, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "adaptive"])
+def test_sampled_control_with_diverging_items(integrator):
+    """Items leave the batch while others go on: the survivors equal their single runs."""
+    arm = pdpso.paper_arm().with_locked({"joint2": 0.0})
+    kp = np.geomspace(1e2, 1e5, 8)[:, None]
+    run = dict(t_final=1.0, control_rate=200, integrator=integrator, bound=1e3)
+    batch = pdpso.simulate(
+        arm, pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)), pdpso.Step([0.05]), **run
+    )
+    assert batch.diverged.any() and not batch.diverged.all()
+    for i in np.flatnonzero(~batch.diverged):
+        one = pdpso.simulate(
+            arm, pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])), pdpso.Step([0.05]), **run
+        )
+        np.testing.assert_allclose(batch.q[i], one.q[0], rtol=0, atol=1e-12)
