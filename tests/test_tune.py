@@ -1,0 +1,181 @@
+"""tune(): the paper's method — PSO over batched closed-loop simulations."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.optimize import minimize_scalar
+
+import pdpso
+from pdpso.tune import GainLayout
+
+STEP = pdpso.Step([1.0, 1.0])
+BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return pdpso.paper_arm()
+
+
+def analytic_step_cost(kp: float, kd: float, t_final: float = 5.0, dt: float = 1e-3) -> float:
+    """Σ_j RMS_j of the step response from the exact linear error ODE ë + kd ė + kp e = 0.
+
+    Both joints have e(0) = 1, ė(0) = 0 and the same gains, so the sum is twice one joint's RMS.
+    """
+    step = expm(np.array([[0.0, 1.0], [-kp, -kd]]) * dt)
+    n = round(t_final / dt)
+    x = np.array([1.0, 0.0])
+    sq = 0.0
+    for _ in range(n):
+        x = step @ x
+        sq += x[0] ** 2
+    return 2 * np.sqrt(sq / n)
+
+
+def test_recovers_the_pure_rms_optimum(arm):
+    """Kp at its upper bound, Kd at the optimum of the exact error dynamics there."""
+    kp_max = BOUNDS["kp"][1]
+    best = minimize_scalar(
+        lambda kd: analytic_step_cost(kp_max, kd),
+        bounds=BOUNDS["kd"],
+        method="bounded",
+        options={"xatol": 1e-4},
+    )
+    assert abs(best.x / np.sqrt(kp_max) - 1) < 0.05  # damping ratio near 1/2
+    res = pdpso.tune(
+        arm, STEP, BOUNDS, pso=pdpso.PSOConfig(n_particles=20, iterations=40, seed=1), t_final=5.0
+    )
+    assert res.gains["kp"][0] == pytest.approx(kp_max, rel=2e-3)
+    assert res.gains["kd"][0] == pytest.approx(best.x, rel=0.02)
+    assert res.cost == pytest.approx(best.fun, rel=1e-3)
+    # the recorded simulation of the best gains gives the same cost
+    assert res.simulation.rms()[0].sum() == pytest.approx(res.cost, rel=1e-6)
+
+
+def test_early_stopping_changes_nothing(arm):
+    cfg = pdpso.PSOConfig(n_particles=12, iterations=8, seed=4)
+    on = pdpso.tune(arm, STEP, BOUNDS, pso=cfg, t_final=2.0, early_stopping=True)
+    off = pdpso.tune(arm, STEP, BOUNDS, pso=cfg, t_final=2.0, early_stopping=False)
+    assert on.early_stopped > 0 and off.early_stopped == 0
+    np.testing.assert_array_equal(on.pso.position, off.pso.position)
+    assert on.pso.cost == off.pso.cost
+    np.testing.assert_array_equal(on.pso.history.best, off.pso.history.best)
+    np.testing.assert_array_equal(on.pso.history.mean, off.pso.history.mean)
+
+
+@pytest.mark.parametrize("objective", ["iae", "ise", "itae"])
+def test_integral_objectives_with_early_stopping(arm, objective):
+    cfg = pdpso.PSOConfig(n_particles=10, iterations=5, seed=2)
+    on = pdpso.tune(arm, STEP, BOUNDS, objective=objective, pso=cfg, t_final=1.0)
+    off = pdpso.tune(
+        arm, STEP, BOUNDS, objective=objective, pso=cfg, t_final=1.0, early_stopping=False
+    )
+    np.testing.assert_array_equal(on.pso.position, off.pso.position)
+    final = on.simulation.integrals[objective].sum()
+    assert final == pytest.approx(on.cost, rel=1e-9)
+
+
+def test_effort_weight_makes_the_optimum_interior(arm):
+    res = pdpso.tune(
+        arm,
+        STEP,
+        BOUNDS,
+        effort_weight=1e-3,
+        pso=pdpso.PSOConfig(n_particles=16, iterations=30, seed=0),
+        t_final=5.0,
+    )
+    assert res.gains["kp"][0] < 0.9 * BOUNDS["kp"][1]
+    m = res.simulation.metrics()
+    expect = (
+        res.simulation.rms()[0].sum()
+        + 1e-3 * np.sqrt(res.simulation.integrals["effort"][0] / 5.0).sum()
+    )
+    assert res.cost == pytest.approx(expect, rel=1e-9)
+    assert np.all(m.rms_torque[0] > 0)
+
+
+def test_per_joint_pid_search(arm):
+    bounds = {"kp": [(10, 500), (10, 800)], "kd": (1, 60), "ki": (0, 50)}
+    res = pdpso.tune(
+        arm,
+        STEP,
+        bounds,
+        gains="per_joint",
+        controller="pid",
+        pso=pdpso.PSOConfig(n_particles=8, iterations=3, seed=0),
+        t_final=1.0,
+    )
+    assert res.pso.position.shape == (6,)
+    assert res.config["search_space"] == ["kp[0]", "kp[1]", "kd[0]", "kd[1]", "ki[0]", "ki[1]"]
+    assert 10 <= res.gains["kp"][1] <= 800 and 0 <= res.gains["ki"][0] <= 50
+    json.dumps(res.to_dict())  # JSON-ready
+
+
+def test_diverging_particles_cost_inf_and_never_win(arm):
+    """Sampled control at 20 Hz makes high gains unstable: those cost inf, the best is finite."""
+    res = pdpso.tune(
+        arm,
+        STEP,
+        BOUNDS,
+        control_rate=20.0,
+        integrator="rk4",
+        pso=pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True),
+        t_final=2.0,
+    )
+    assert np.isinf(res.pso.costs).any()
+    assert np.isfinite(res.cost)
+
+
+def test_result_records_configuration_and_versions(arm):
+    res = pdpso.tune(
+        arm, STEP, BOUNDS, pso=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0), t_final=0.5
+    )
+    d = res.to_dict()
+    assert d["config"]["pso"]["c1"] == 1.5 and d["config"]["t_final"] == 0.5
+    assert {"pdpso", "pin", "numpy"} <= set(d["versions"])
+    assert res.timings["search"] > 0
+    ctrl = res.controller()
+    assert np.allclose(ctrl.kp, res.gains["kp"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"bounds": {"kp": (1, 10)}}, "bounds"),
+        ({"bounds": {"kp": (1, 10), "kd": (1, 5), "kx": (0, 1)}}, "bounds"),
+        ({"bounds": {"kp": (10, 1), "kd": (1, 5)}}, "bounds['kp']"),
+        ({"bounds": {"kp": (1, np.inf), "kd": (1, 5)}}, "bounds['kp']"),
+        ({"bounds": {"kp": (1, 2, 3), "kd": (1, 5)}}, "bounds['kp']"),
+        ({"bounds": {"kp": (1, 10), "kd": (1, 5), "ki": (0, 1)}}, "bounds"),
+        ({"objective": "mse"}, "objective"),
+        ({"gains": "each"}, "gains"),
+        ({"controller": "lqr"}, "controller"),
+        ({"effort_weight": -1.0}, "effort_weight"),
+        ({"t_final": -1.0}, "t_final"),
+        ({"integrator": "euler"}, "integrator"),
+        ({"pso": "fast"}, "pso"),
+    ],
+)
+def test_bad_input(arm, kwargs, name):
+    args = {"bounds": BOUNDS, **kwargs}
+    with pytest.raises(pdpso.ConfigError) as err:
+        pdpso.tune(
+            arm,
+            STEP,
+            args.pop("bounds"),
+            pso=args.pop("pso", pdpso.PSOConfig(n_particles=4, iterations=2)),
+            **args,
+        )
+    assert err.value.name == name
+
+
+def test_layout_split():
+    layout = GainLayout(("kp", "kd"), 2, per_joint=True)
+    g = layout.split(np.array([[1.0, 2.0, 3.0, 4.0]]))
+    np.testing.assert_array_equal(g["kp"], [[1.0, 2.0]])
+    np.testing.assert_array_equal(g["kd"], [[3.0, 4.0]])
+    np.testing.assert_array_equal(g["ki"], [[0.0, 0.0]])
