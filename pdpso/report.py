@@ -92,7 +92,8 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
     )
     add(
         "| integrator | not given | tuning: Dormand–Prince 5(4) with per-particle steps and "
-        "dense output on the grid; cases: RK4 at the grid step |"
+        "dense output on the grid (rtol 1e-6, position error control); cases and analysis: "
+        "the same integrator at rtol 1e-8 |"
     )
     add("")
     add("## Table 1: gains")
@@ -164,10 +165,18 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
     )
     add("")
     add(
+        "What is left after the transient in case 2 — the disturbance's effect, "
+        f"{_pair(c2['rms_after_1s'])} rad over t > 1 s — is of the order of the paper's "
+        "figures; an RMS taken after the initial transient would be consistent with them, but "
+        "the paper does not say so and we cannot check it."
+    )
+    add("")
+    add(
         f"**The paper reports identical RMS for two different cases.** Case 1 and case 2 have "
         f"different references, initial velocities and a disturbance in case 2; we obtain "
         f"{_pair(c1['rms'])} and {_pair(c2['rms'])} rad. Identical values to five digits "
-        "(0.0016 / 4.2775e-4) for both suggest that one of the two was copied."
+        "(0.0016 / 4.2775e-4) for two different experiments cannot both be right; the paper "
+        "does not say which run produced them."
     )
     add("")
     scan = an["pure_rms_optimum_scan"]
