@@ -337,8 +337,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from pdpso import viz
 
-    path = viz.animate_cli(args.result, html=args.html, open_browser=args.open, item=args.item)
-    print(f"wrote {path}")
+    path = viz.animate_cli(
+        args.result, html=args.html, open_browser=args.open, live=args.live, item=args.item
+    )
+    if path is not None:
+        print(f"wrote {path}")
     return 0
 
 
@@ -427,6 +430,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", type=Path, help="output file (default next to the result)")
     p.add_argument("--item", type=int, default=0, help="batch item to show (default 0)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="play it live in a local meshcat viewer instead (Ctrl-C to stop)",
+    )
     p.set_defaults(func=cmd_animate)
 
     p = sub.add_parser(

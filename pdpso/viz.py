@@ -1,0 +1,896 @@
+"""Browser animation of tracking runs with meshcat: a live viewer, or one self-contained HTML file.
+
+The scene holds the arm's URDF geometry (loaded by Pinocchio's ``MeshcatVisualizer`` from the
+arm's ``GeometryModel``, meshes resolved through ``arm.package_dirs``), a translucent "ghost" of
+the arm at the desired configuration q_des, and the tool frame's desired and actual paths as
+lines. Every mesh is sent once; the animation carries one transform track per moving object.
+
+:func:`export_html` needs no server: a recording window keeps the meshcat commands in order and
+writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
+the animation) are gzip-compressed and inflated by the browser (``DecompressionStream``): the UR5's
+Collada meshes are 6.7 MB of text and 2.1 MB compressed. :func:`show` drives a meshcat server in a
+child process that pdpso owns (:class:`MeshcatServer`) and stops it when done.
+
+meshcat 0.3 cannot move the camera's orbit centre, so the whole scene (arm, grid, axes) is shifted
+to put the centre of the motion at the origin the camera orbits.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import gzip
+import json
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import weakref
+import webbrowser
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import pinocchio as pin
+
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError
+from pdpso.model import Arm, paper_arm
+from pdpso.result import SimResult
+
+try:
+    import meshcat
+    import meshcat.geometry as mg
+    import umsgpack
+    import zmq
+    from meshcat.visualizer import ViewerWindow
+    from pinocchio.visualize import MeshcatVisualizer
+except ImportError as e:  # pragma: no cover - meshcat is a dependency; this names the fix
+    raise PdpsoError(f"pdpso.viz needs meshcat: run `pip install meshcat` ({e})") from e
+
+__all__ = ["CAMERAS", "MeshcatServer", "animate_cli", "arm_for_result", "export_html", "show"]
+
+Array = np.ndarray
+
+#: Camera presets: direction from the centre of the motion towards the camera (world frame).
+CAMERAS: dict[str, tuple[float, float, float]] = {
+    "front": (0.0, -1.0, 0.0),
+    "back": (0.0, 1.0, 0.0),
+    "right": (1.0, 0.0, 0.0),
+    "left": (-1.0, 0.0, 0.0),
+    "top": (0.0, -0.3, 1.0),
+    "iso": (1.0, -1.0, 0.7),
+}
+GEOMETRIES = ("visual", "collision")
+ROOT = "pdpso"  # every pdpso object lives below /meshcat/pdpso
+ACTUAL_COLOR = 0x1F77B4  # actual tool path
+DESIRED_COLOR = 0x2CA02C  # desired tool path; the ghost has the same hue
+GHOST_RGBA = (0.17, 0.63, 0.17, 0.35)
+_BACKGROUND = ([0.97, 0.97, 0.98], [0.78, 0.8, 0.84])  # top, bottom
+_FOV = 75.0  # meshcat's default camera: vertical field of view [deg]
+_ZIP_ABOVE = 32_000  # commands above this many bytes are gzip-compressed in the HTML
+_MAX_TRACE_POINTS = 2000
+_MESH_SUFFIXES = (".dae", ".stl", ".obj")
+_VIEWER_JS = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
+
+
+# ---------------------------------------------------------------------------------- options
+@dataclass(frozen=True)
+class _Options:
+    """Scene options shared by :func:`export_html` and :func:`show` (documented there)."""
+
+    item: int = 0
+    fps: float = 30.0
+    decimate: int | None = None
+    camera: str | Sequence[float] = "auto"
+    ghost: bool = True
+    traces: bool = True
+    geometry: str = "visual"
+    ghost_geometry: str = "auto"
+    at: float | None = None
+    loop: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.item, bool) or not isinstance(self.item, int | np.integer):
+            raise ConfigError("item", "a batch item index (int)", self.item)
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise ConfigError("fps", "a finite frame rate > 0 [1/s]", self.fps)
+        if self.decimate is not None and not (
+            isinstance(self.decimate, int | np.integer) and self.decimate >= 1
+        ):
+            raise ConfigError("decimate", "None or an integer >= 1", self.decimate)
+        if self.geometry not in GEOMETRIES:
+            raise UnknownNameError("geometry kind", self.geometry, list(GEOMETRIES))
+        if self.ghost_geometry not in ("auto", *GEOMETRIES):
+            raise UnknownNameError("ghost geometry", self.ghost_geometry, ["auto", *GEOMETRIES])
+        if isinstance(self.camera, str):
+            if self.camera not in ("auto", *CAMERAS):
+                raise UnknownNameError("camera preset", self.camera, ["auto", *CAMERAS])
+        else:
+            d = np.asarray(self.camera, dtype=float)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise ShapeError("camera", "a preset name or a non-zero direction (3,)", d.shape)
+        if self.at is not None and not np.isfinite(self.at):
+            raise ConfigError("at", "None or a finite time [s]", self.at)
+
+
+@dataclass(frozen=True)
+class _Frames:
+    """What the animation shows, sampled from one batch item.
+
+    Attributes:
+        t: frame times from the start of the animation [s], (F,).
+        q, q_des: actual and desired joint positions at those times [rad], (F, n).
+        at_q, at_q_des: the pose shown before playing (``at``, default the first frame), (n,).
+        tool, tool_des: actual and desired tool-frame paths in the world [m], (S, 3).
+    """
+
+    t: Array
+    q: Array
+    q_des: Array
+    at_q: Array
+    at_q_des: Array
+    tool: Array
+    tool_des: Array
+
+
+def _frames(arm: Arm, result: SimResult, opts: _Options) -> _Frames:
+    """Validate ``result`` against ``arm`` and sample it at the animation's frame times."""
+    if not isinstance(result, SimResult):
+        raise ConfigError("result", "a pdpso.SimResult", type(result).__name__)
+    if not result.recorded or result.q_des is None or result.t.size == 0:
+        raise ConfigError(
+            "result",
+            "a SimResult with time series (record=True, >= 1 sample)",
+            "no time series" if not result.recorded else "0 samples",
+        )
+    if result.q.shape[-1] != arm.nq or result.q_des.shape != result.q.shape:
+        raise ShapeError(
+            "result.q",
+            f"(B, T, {arm.nq}) for arm {arm.name!r} (joints {arm.joint_names})",
+            result.q.shape,
+        )
+    if not -result.batch_size <= opts.item < result.batch_size:
+        raise ConfigError("item", f"a batch item index in [0, {result.batch_size})", opts.item)
+    t = np.asarray(result.t, dtype=float)
+    q, q_des = result.q[opts.item], result.q_des[opts.item]
+    finite = np.all(np.isfinite(q), axis=1) & np.all(np.isfinite(q_des), axis=1)
+    end = int(np.argmin(finite)) if not finite.all() else t.size  # a diverged run: until it blew up
+    if end == 0:
+        raise ConfigError(
+            "result", f"a finite state at t = {t[0]} s in item {opts.item}", "nan/inf"
+        )
+    t, q, q_des = t[:end], q[:end], q_des[:end]
+    if opts.decimate is not None:
+        keep = np.arange(0, t.size, int(opts.decimate))
+        ft, fq, fq_des = t[keep], q[keep], q_des[keep]
+    else:
+        ft = t[0] + np.arange(int(np.floor((t[-1] - t[0]) * opts.fps + 1e-9)) + 1) / opts.fps
+        fq, fq_des = _interp(ft, t, q), _interp(ft, t, q_des)
+    at = t[0] if opts.at is None else float(opts.at)
+    if not t[0] <= at <= t[-1]:
+        raise ConfigError("at", f"a time in [{t[0]}, {t[-1]}] s", opts.at)
+    stride = max(1, -(-t.size // _MAX_TRACE_POINTS))
+    path = np.r_[np.arange(0, t.size, stride), t.size - 1]
+    return _Frames(
+        t=ft - t[0],
+        q=fq,
+        q_des=fq_des,
+        at_q=_interp(np.array([at]), t, q)[0],
+        at_q_des=_interp(np.array([at]), t, q_des)[0],
+        tool=arm.frame_positions(q[path]),
+        tool_des=arm.frame_positions(q_des[path]),
+    )
+
+
+def _interp(at: Array, t: Array, x: Array) -> Array:
+    """Linear interpolation of the columns of ``x`` (T, n) sampled at ``t``, at times ``at``."""
+    return np.stack([np.interp(at, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+
+
+# ---------------------------------------------------------------------------------- scene
+def _camera(arm: Arm, frames: _Frames, camera: str | Sequence[float]) -> tuple[Array, Array, float]:
+    """Orbit centre, camera position [m] (world frame) and radius [m] framing the whole run."""
+    data = arm.model.createData()
+    pick = np.unique(np.linspace(0, frames.t.size - 1, min(frames.t.size, 200)).astype(int))
+    points = [frames.tool, frames.tool_des]
+    for q in np.vstack([frames.q[pick], frames.q_des[pick]]):
+        pin.framesForwardKinematics(arm.model, data, q)
+        points.append(np.array([m.translation for m in data.oMf]))
+    p = np.vstack(points)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    centre = (lo + hi) / 2
+    radius = float(np.linalg.norm(p - centre, axis=1).max())
+    radius = 1.1 * radius + 0.05  # links have thickness; frame origins are on their axes
+    if isinstance(camera, str) and camera == "auto":
+        direction = np.array(CAMERAS["iso"])
+        _, s, vt = np.linalg.svd(p - centre, full_matrices=False)
+        if s[2] < 0.05 * s[0]:  # a planar motion: look straight at its plane
+            direction = vt[2] * np.sign(vt[2] @ direction or 1.0)
+            if abs(direction[2]) > 0.95:  # seen from above, the camera's up vector degenerates
+                direction = direction + np.array([0.0, -0.35, 0.0])
+    elif isinstance(camera, str):
+        direction = np.array(CAMERAS[camera])
+    else:
+        direction = np.asarray(camera, dtype=float)
+    direction = direction / np.linalg.norm(direction)
+    distance = radius / np.sin(np.radians(_FOV / 2))  # the sphere of that radius fits
+    return centre, centre + distance * direction, radius
+
+
+def _translation(offset: Array) -> Array:
+    m = np.eye(4)
+    m[:3, 3] = offset
+    return m
+
+
+def _uses_mesh_files(geom: pin.GeometryModel) -> bool:
+    return any(Path(o.meshPath).suffix.lower() in _MESH_SUFFIXES for o in geom.geometryObjects)
+
+
+def _load(
+    vis: meshcat.Visualizer,
+    arm: Arm,
+    geom: pin.GeometryModel,
+    name: str,
+    rgba: Sequence[float] | None,
+) -> MeshcatVisualizer:
+    """Put ``geom`` below /meshcat/pdpso/``name`` through Pinocchio's meshcat visualizer.
+
+    ``rgba`` given (the ghost): only moving links, all in that colour.
+    """
+    geom = geom.copy()
+    if rgba is not None:
+        for fixed in [o.name for o in geom.geometryObjects if o.parentJoint == 0]:
+            geom.removeGeometryObject(fixed)
+    for obj in geom.geometryObjects:
+        suffix = Path(obj.meshPath).suffix.lower()
+        if suffix in (".stl", ".obj") or (rgba is not None and suffix == ".dae"):
+            # Without the path Pinocchio sends the triangles it loaded (smaller than STL, and
+            # the viewer computes their normals: the UR5's STL files carry zero normals and
+            # were drawn black). Collada files keep their materials, which cannot be made
+            # translucent, so only the arm gets them as files. The loaded triangles are
+            # already scaled.
+            obj.meshPath = ""
+            obj.meshScale = np.ones(3)
+    pv = MeshcatVisualizer(arm.model, collision_model=None, visual_model=geom)
+    pv.initViewer(viewer=vis)
+    pv.loadViewerModel(
+        rootNodeName=f"{ROOT}/{name}", visual_color=None if rgba is None else list(rgba)
+    )
+    return pv
+
+
+class _PoseRecorder:
+    """Stands in for the meshcat viewer while ``MeshcatVisualizer.display`` runs: keeps poses."""
+
+    def __init__(self) -> None:
+        self.poses: dict[str, list[Array]] = {}
+
+    def __getitem__(self, name: str) -> _PoseRecorder._Node:
+        return _PoseRecorder._Node(self.poses.setdefault(name, []))
+
+    class _Node:
+        def __init__(self, sink: list[Array]) -> None:
+            self._sink = sink
+
+        def set_transform(self, matrix: Array) -> None:
+            self._sink.append(np.array(matrix, dtype=float))
+
+
+def _tracks(pv: MeshcatVisualizer, qs: Array) -> dict[str, Array]:
+    """Transforms (F, 4, 4) of every object of ``pv`` along the configurations ``qs`` (F, n)."""
+    viewer, recorder = pv.viewer, _PoseRecorder()
+    pv.viewer = recorder
+    try:
+        for q in qs:
+            pv.display(q)
+    finally:
+        pv.viewer = viewer
+    return {name: np.stack(poses) for name, poses in recorder.poses.items()}
+
+
+def _f32(values: Array) -> umsgpack.Ext:
+    return umsgpack.Ext(0x17, np.ascontiguousarray(values, dtype=np.float32).tobytes())
+
+
+class _SetAnimation:
+    """A meshcat ``set_animation`` command whose tracks are flat Float32 arrays.
+
+    ``meshcat.animation.Animation`` lowers every key as a ``{"time", "value"}`` map, about four
+    times larger; three.js accepts ``times``/``values`` arrays as well.
+    """
+
+    def __init__(self, times: Array, transforms: dict[str, Array], play: bool, loop: bool):
+        self.times, self.transforms, self.play, self.loop = times, transforms, play, loop
+
+    def lower(self) -> dict[str, Any]:
+        animations = []
+        for path, m in self.transforms.items():
+            scale = np.linalg.norm(m[:, :3, :3], axis=1)  # column norms, (F, 3)
+            rotations = m[:, :3, :3] / scale[:, None, :]
+            quat = np.array([pin.Quaternion(r).coeffs() for r in rotations])  # x, y, z, w
+            tracks = [("position", "vector3", m[:, :3, 3]), ("quaternion", "quaternion", quat)]
+            if not np.allclose(scale, 1.0):
+                tracks.append(("scale", "vector3", scale))
+            animations.append(
+                {
+                    "path": path,
+                    "clip": {
+                        "fps": 1.0,  # key times are seconds
+                        "name": "default",
+                        "tracks": [
+                            {
+                                "name": "." + name,
+                                "type": kind,
+                                "times": _f32(self.times),
+                                "values": _f32(values.ravel()),
+                            }
+                            for name, kind, values in tracks
+                        ],
+                    },
+                }
+            )
+        return {
+            "type": "set_animation",
+            "path": "",
+            "animations": animations,
+            "options": {"play": self.play, "repetitions": float("inf") if self.loop else 1},
+        }
+
+
+def _view(
+    vis: meshcat.Visualizer, arm: Arm, frames: _Frames, camera: str | Sequence[float]
+) -> None:
+    """Background, grid, axes and a camera that frames the whole motion."""
+    centre, eye, radius = _camera(arm, frames, camera)
+    shift = _translation(-centre)
+    vis["/Background"].set_property("top_color", _BACKGROUND[0])
+    vis["/Background"].set_property("bottom_color", _BACKGROUND[1])
+    vis["/Axes"].set_transform(shift)
+    vis[ROOT].set_transform(shift)
+    # meshcat's grid is 20 m wide; shrink it to the motion (2 radii, 40 cells). Lines that
+    # pass behind the camera also vanish in software WebGL (headless Chromium).
+    vis["/Grid"].set_transform(shift @ np.diag([radius / 10] * 3 + [1.0]))
+    # The camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there.
+    rel = eye - centre
+    vis["/Cameras/default/rotated/<object>"].set_property("position", [rel[0], rel[2], -rel[1]])
+
+
+def _ghost_geometry(arm: Arm, opts: _Options, arm_geom: pin.GeometryModel) -> pin.GeometryModel:
+    if opts.ghost_geometry == "auto" and opts.geometry == "visual" and _uses_mesh_files(arm_geom):
+        collision = arm.geometry_model("collision")
+        return collision if collision.ngeoms > 0 else arm_geom
+    if opts.ghost_geometry in ("auto", opts.geometry):
+        return arm_geom
+    return arm.geometry_model(opts.ghost_geometry)
+
+
+def _draw(vis: meshcat.Visualizer, arm: Arm, frames: _Frames, opts: _Options) -> None:
+    """Send the whole scene (view, arm, ghost, traces, animation) to ``vis``."""
+    _view(vis, arm, frames, opts.camera)
+    geom = arm.geometry_model(opts.geometry)
+    bodies = [(_load(vis, arm, geom, "arm", None), frames.q, frames.at_q)]
+    if opts.ghost:
+        ghost = _load(vis, arm, _ghost_geometry(arm, opts, geom), "ghost", GHOST_RGBA)
+        bodies.append((ghost, frames.q_des, frames.at_q_des))
+    if opts.traces:  # where the paths coincide the one drawn last shows: the desired one
+        for name, path, color in (
+            ("actual", frames.tool, ACTUAL_COLOR),
+            ("desired", frames.tool_des, DESIRED_COLOR),
+        ):
+            line = mg.Line(
+                mg.PointsGeometry(path.T.astype(np.float32)), mg.LineBasicMaterial(color=color)
+            )
+            vis[f"{ROOT}/traces/{name}"].set_object(line)
+    moving: dict[str, Array] = {}
+    for pv, qs, q_at in bodies:
+        for name, m in _tracks(pv, qs).items():
+            if not np.allclose(m, m[0]):  # fixed links get their one transform from display()
+                moving[vis[name].path.lower()] = m
+        pv.display(q_at)
+    if moving:
+        vis.window.send(_SetAnimation(frames.t, moving, play=opts.at is None, loop=opts.loop))
+
+
+# ---------------------------------------------------------------------------------- HTML
+class _RecordingWindow:
+    """A meshcat window that keeps commands instead of sending them to a server.
+
+    Like meshcat's server it keeps only the latest object, transform and property value per
+    path, but it keeps them in the order they were first sent.
+    """
+
+    def __init__(self) -> None:
+        self._commands: dict[tuple[str, ...], bytes] = {}
+
+    def send(self, command: Any) -> None:
+        data = command.lower()
+        kind, path = data["type"], data["path"]
+        if kind == "delete":
+            inside = [k for k in self._commands if k[1] == path or k[1].startswith(path + "/")]
+            for key in inside:
+                del self._commands[key]
+            return
+        if kind == "set_object":
+            for key in [k for k in self._commands if k[0] == "set_property" and k[1] == path]:
+                del self._commands[key]
+        key = (kind, path, data["property"]) if kind == "set_property" else (kind, path)
+        self._commands[key] = umsgpack.packb(data)
+
+    def get_scene(self) -> str:
+        """The self-contained HTML page (what ``meshcat.Visualizer.static_html()`` returns)."""
+        entries = []
+        for data in self._commands.values():
+            zipped = len(data) > _ZIP_ABOVE
+            blob = gzip.compress(data, compresslevel=6, mtime=0) if zipped else data
+            entries.append(f'[{int(zipped)},"{base64.b64encode(blob).decode("ascii")}"]')
+        return _PAGE.format(
+            viewer=_VIEWER_JS.read_text(encoding="utf-8"), commands=",\n".join(entries)
+        )
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>pdpso animation</title>
+<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<script>{viewer}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+var commands = [
+{commands}
+];
+async function inflate(bytes) {{
+  var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("gzip"));
+  return new Uint8Array(await new Response(stream).arrayBuffer());
+}}
+(async function () {{
+  for (var [zipped, text] of commands) {{
+    var bytes = Uint8Array.from(atob(text), function (c) {{ return c.charCodeAt(0); }});
+    viewer.handle_command_bytearray(zipped ? await inflate(bytes) : bytes);
+  }}
+  document.body.dataset.pdpsoReady = "1";  // for tools that wait for the scene to load
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def export_html(
+    arm: Arm,
+    result: SimResult,
+    path: str | Path,
+    *,
+    item: int = 0,
+    fps: float = 30.0,
+    decimate: int | None = None,
+    camera: str | Sequence[float] = "auto",
+    ghost: bool = True,
+    traces: bool = True,
+    geometry: str = "visual",
+    ghost_geometry: str = "auto",
+    at: float | None = None,
+    loop: bool = True,
+) -> Path:
+    """Write a self-contained HTML page that plays the run in real time (no server needed).
+
+    The page embeds meshcat's viewer script (0.85 MB), the arm's geometry and the animation;
+    it opens offline in any recent browser (it uses ``DecompressionStream``). The viewer's
+    "Open Controls" panel has play/pause/reset, a time slider and a playback-speed factor.
+
+    Args:
+        arm: the arm the run belongs to (see :func:`arm_for_result`).
+        result: a recorded :class:`~pdpso.SimResult`; a diverged item is shown up to its last
+            finite sample.
+        path: the HTML file to write.
+        item: which batch item to show.
+        fps: animation frame rate [1/s]; joint angles are interpolated linearly onto it.
+        decimate: instead of ``fps``, use every ``decimate``-th recorded sample as a frame.
+        camera: ``"auto"`` (frames the whole motion; a planar motion is seen face-on), a preset
+            of :data:`CAMERAS` (``"front"``: from −y, ``"right"``: from +x, ``"top"``, ``"iso"``,
+            ...), or a direction (3,) from the centre of the motion towards the camera.
+        ghost: draw a translucent green copy of the arm at the desired configuration q_des.
+        traces: draw the tool frame's desired (green) and actual (blue) paths as lines.
+        geometry: draw the arm's ``"visual"`` or ``"collision"`` geometry.
+        ghost_geometry: geometry of the ghost; ``"auto"`` takes the collision meshes when the
+            visual geometry is mesh files (the big visual meshes are sent once, for the arm; the
+            UR5's collision triangles are 0.1 MB, its visual ones 1.7 MB), else ``geometry``.
+        at: open paused at this time of the run [s] (for stills) instead of playing from the start.
+        loop: repeat the animation forever; otherwise it stops on its last frame.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ShapeError: the result's joint count is not the arm's.
+        ConfigError: the result has no time series, an option is out of range, or ``path``
+            cannot be written.
+        UnknownNameError: an unknown camera preset or geometry kind.
+    """
+    opts = _Options(
+        item=item,
+        fps=fps,
+        decimate=decimate,
+        camera=camera,
+        ghost=ghost,
+        traces=traces,
+        geometry=geometry,
+        ghost_geometry=ghost_geometry,
+        at=at,
+        loop=loop,
+    )
+    path = Path(path)
+    if path.is_dir() or not path.parent.is_dir():
+        raise ConfigError("path", "a file path in an existing folder", str(path))
+    frames = _frames(arm, result, opts)
+    vis = meshcat.Visualizer(window=_RecordingWindow())
+    _draw(vis, arm, frames, opts)
+    try:
+        path.write_text(vis.static_html(), encoding="utf-8")
+    except OSError as e:
+        raise ConfigError("path", "a writable file path", f"{path} ({e.strerror})") from e
+    return path
+
+
+# ---------------------------------------------------------------------------------- live server
+_SERVER = r"""
+import functools, os, sys
+import tornado.ioloop, tornado.web
+# Serve this machine only (meshcat's bridge would listen on every interface).
+tornado.web.Application.listen = functools.partialmethod(
+    tornado.web.Application.listen, address="127.0.0.1")
+from meshcat.servers.zmqserver import ZMQWebSocketBridge
+parent = os.getppid()
+bridge = ZMQWebSocketBridge(zmq_url=sys.argv[1], port=int(sys.argv[2]))
+print("web_url=" + bridge.web_url, flush=True)
+def watch_parent():  # exit with the program that started us, even if it was killed
+    if os.getppid() != parent:
+        bridge.ioloop.stop()
+tornado.ioloop.PeriodicCallback(watch_parent, 500).start()
+bridge.run()
+"""
+
+
+class _Window(ViewerWindow):
+    """meshcat's client window, with receive timeouts and without its banner."""
+
+    def __init__(self, zmq_url: str, web_url: str | None, timeout: float) -> None:
+        self.server_proc = None
+        self.zmq_url = zmq_url
+        self.timeout = timeout
+        self.connect_zmq()
+        self.web_url = web_url if web_url is not None else self._ask(b"url").decode("utf-8")
+
+    def connect_zmq(self) -> None:
+        super().connect_zmq()
+        self.zmq_socket.setsockopt(zmq.RCVTIMEO, int(self.timeout * 1000))
+        self.zmq_socket.setsockopt(zmq.LINGER, 0)
+
+    def _ask(self, *frames: bytes) -> bytes:
+        try:
+            self.zmq_socket.send_multipart(list(frames))
+            return self.zmq_socket.recv()
+        except zmq.ZMQError as e:
+            self.close()
+            raise PdpsoError(f"the meshcat server at {self.zmq_url} did not answer ({e})") from e
+
+    def send(self, command: Any) -> None:
+        data = command.lower()
+        self._ask(data["type"].encode(), data["path"].encode(), umsgpack.packb(data))
+
+    def close(self) -> None:
+        self.zmq_socket.close(linger=0)
+
+
+class MeshcatServer:
+    """A meshcat server (zmq → websocket bridge and web page) in a child process pdpso owns.
+
+    Use it as a context manager or call :meth:`close`. It is also stopped when it is garbage
+    collected or the interpreter exits, and the child exits by itself if its parent dies.
+    It serves 127.0.0.1 only. :meth:`attach` connects to a server started elsewhere
+    (``meshcat-server``), which :meth:`close` then leaves running.
+
+    Args:
+        zmq_ports: ports to try for the zmq socket.
+        web_ports: ports to try for the web page.
+        timeout: how long to wait for the server to start or answer [s].
+
+    Raises:
+        PdpsoError: no free port in a range, or the server did not start.
+    """
+
+    def __init__(
+        self,
+        *,
+        zmq_ports: range = range(6000, 6100),
+        web_ports: range = range(7000, 7100),
+        timeout: float = 30.0,
+    ) -> None:
+        self._proc: subprocess.Popen | None = None
+        self._finalizer: weakref.finalize | None = None
+        failure = ""
+        for _ in range(3):  # a port found free can be taken before the child binds it
+            zmq_port = _free_port(zmq_ports, "zmq_ports")
+            web_port = _free_port(web_ports, "web_ports", exclude=zmq_port)
+            zmq_url = f"tcp://127.0.0.1:{zmq_port}"
+            # Appending: the child's writes go to the end whatever the offset our reads leave.
+            log = tempfile.TemporaryFile(mode="a+b")
+            proc = subprocess.Popen(
+                [sys.executable, "-u", "-c", _SERVER, zmq_url, str(web_port)],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=log,
+                start_new_session=True,
+            )
+            finalizer = weakref.finalize(self, _stop, proc, log)
+            web_url, failure = _await_url(proc, log, timeout)
+            if web_url is not None:
+                self._proc, self._finalizer = proc, finalizer
+                self._window = _Window(zmq_url, web_url, timeout)
+                return
+            finalizer()
+        raise PdpsoError(f"the meshcat server did not start: {failure}")
+
+    @classmethod
+    def attach(cls, zmq_url: str, *, timeout: float = 10.0) -> MeshcatServer:
+        """Connect to a running meshcat server, e.g. ``tcp://127.0.0.1:6000``."""
+        self = cls.__new__(cls)
+        self._proc, self._finalizer = None, None
+        self._window = _Window(zmq_url, None, timeout)
+        return self
+
+    @property
+    def url(self) -> str:
+        """The viewer's web address."""
+        return self._window.web_url
+
+    @property
+    def zmq_url(self) -> str:
+        """The zmq address commands go to."""
+        return self._window.zmq_url
+
+    @property
+    def pid(self) -> int | None:
+        """Process id of the server child, or None for an attached server."""
+        return None if self._proc is None else self._proc.pid
+
+    @property
+    def alive(self) -> bool:
+        """Whether the child process runs (an attached server: whether it is connected)."""
+        if self._proc is None:
+            return not self._window.zmq_socket.closed
+        return self._proc.poll() is None
+
+    def visualizer(self) -> meshcat.Visualizer:
+        """A ``meshcat.Visualizer`` that sends to this server."""
+        return meshcat.Visualizer(window=self._window)
+
+    def close(self) -> None:
+        """Disconnect and stop the child process (kill it if it does not exit within 3 s)."""
+        self._window.close()
+        if self._finalizer is not None:
+            self._finalizer()
+
+    def __enter__(self) -> MeshcatServer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "running" if self.alive else "closed"
+        return f"MeshcatServer({self.url!r}, pid={self.pid}, {state})"
+
+
+def _free_port(ports: range, name: str, exclude: int | None = None) -> int:
+    for port in ports:
+        if port == exclude:
+            continue
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as tornado and zmq do
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise PdpsoError(
+        f"{name}: every port in {ports.start}–{ports.stop - 1} is in use; "
+        "close other meshcat servers or pass another range"
+    )
+
+
+def _await_url(proc: subprocess.Popen, log: IO[bytes], timeout: float) -> tuple[str | None, str]:
+    """The server's web URL once it prints it, or (None, why it failed)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        log.seek(0)
+        text = log.read(1 << 16).decode("utf-8", "replace")
+        for line in text.splitlines():
+            if line.startswith("web_url="):
+                return line[len("web_url=") :].strip(), ""
+        if proc.poll() is not None:
+            tail = text.strip().splitlines()[-3:]
+            return None, f"exit code {proc.returncode}: " + " | ".join(tail)
+        if time.monotonic() > deadline:
+            return None, f"no answer within {timeout} s"
+        time.sleep(0.05)
+
+
+def _stop(proc: subprocess.Popen, log: IO[bytes]) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=3)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    log.close()
+
+
+def show(
+    arm: Arm,
+    result: SimResult,
+    *,
+    server: MeshcatServer | str | None = None,
+    block: bool = True,
+    duration: float | None = None,
+    open_browser: bool = False,
+    **options: Any,
+) -> MeshcatServer | None:
+    """Play the run in a live meshcat viewer; prints the viewer's URL.
+
+    Args:
+        arm, result: as for :func:`export_html`.
+        server: a :class:`MeshcatServer` to reuse (its scene is replaced; it stays open), the zmq
+            URL of a server started elsewhere, or None to start one for this call.
+        block: wait (``duration`` seconds, or until Ctrl-C when None), then stop a server this
+            call started. With ``block=False`` the server is returned still running; close it.
+        duration: how long to block [s].
+        open_browser: open the viewer in the default web browser.
+        **options: scene options of :func:`export_html` (``item``, ``fps``, ``camera``, ...).
+
+    Returns:
+        The server when ``block`` is False, else None.
+    """
+    opts = _Options(**options)
+    frames = _frames(arm, result, opts)  # validate before starting anything
+    if duration is not None and not (np.isfinite(duration) and duration >= 0):
+        raise ConfigError("duration", "None or a finite time >= 0 [s]", duration)
+    if isinstance(server, str):
+        srv, stop = MeshcatServer.attach(server), True
+    else:
+        srv, stop = (MeshcatServer(), True) if server is None else (server, False)
+    try:
+        vis = srv.visualizer()
+        vis[ROOT].delete()  # a reused server keeps the previous run's objects
+        _draw(vis, arm, frames, opts)
+        print(f"pdpso: meshcat viewer at {srv.url}", flush=True)
+        if open_browser:
+            webbrowser.open(srv.url, new=2)
+        if not block:
+            stop = False
+            return srv
+        _wait(srv, duration)
+        return None
+    finally:
+        if stop:
+            srv.close()
+
+
+def _wait(srv: MeshcatServer, duration: float | None) -> None:
+    end = np.inf if duration is None else time.monotonic() + duration
+    with contextlib.suppress(KeyboardInterrupt):
+        while time.monotonic() < end:
+            if not srv.alive:
+                raise PdpsoError(f"the meshcat server at {srv.url} stopped")
+            time.sleep(min(0.2, max(0.0, end - time.monotonic())))
+
+
+# ---------------------------------------------------------------------------------- results
+def arm_for_result(
+    result: SimResult, spec: Mapping[str, Any] | None = None, *, base: str | Path | None = None
+) -> Arm:
+    """The arm a saved result belongs to.
+
+    The arm is described by ``spec`` or else ``result.info["arm"]``: a mapping with ``"robot"``
+    (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
+    and optionally ``"locked_joints"``, ``"tool_frame"``, ``"name"``. With no description, a
+    2-joint result is taken to be the paper's arm.
+
+    Raises:
+        ConfigError: no description and not 2 joints, or a malformed description.
+        ShapeError: the described arm's joints do not match the result's.
+    """
+    spec = result.info.get("arm") if spec is None else spec
+    n = result.q.shape[-1] if result.recorded else len(result.joint_names)
+    if not spec:
+        if n != 2:
+            raise ConfigError(
+                "result.info['arm']",
+                "a description of the arm ({'robot': name} "
+                f"or {{'urdf': path}}) for a {n}-joint result",
+                None,
+            )
+        return paper_arm()
+    if not isinstance(spec, Mapping) or not (spec.get("robot") or spec.get("urdf")):
+        raise ConfigError("arm", "a mapping with a 'robot' name or a 'urdf' path", spec)
+    kwargs = {k: spec[k] for k in ("locked_joints", "tool_frame") if spec.get(k) is not None}
+    if spec.get("robot"):
+        arm = Arm.from_robot_data(str(spec["robot"]), **kwargs)
+    else:
+        urdf = Path(spec["urdf"])
+        if not urdf.is_absolute() and base is not None:
+            urdf = Path(base) / urdf
+        arm = Arm.from_urdf(urdf, name=spec.get("name"), **kwargs)
+    if arm.nq != n:
+        raise ShapeError("result", f"{arm.nq} joints like arm {arm.name!r}", f"{n} joints")
+    if result.joint_names and list(result.joint_names) != arm.joint_names:
+        raise ConfigError(
+            "result.joint_names",
+            f"the joints of arm {arm.name!r}: {arm.joint_names}",
+            result.joint_names,
+        )
+    return arm
+
+
+def animate_cli(
+    result_path: str | Path,
+    html: str | Path | None = None,
+    *,
+    open_browser: bool = False,
+    live: bool = False,
+    **options: Any,
+) -> Path | None:
+    """Animate a saved run: the hook behind ``pdpso animate``.
+
+    ``result_path`` is a results folder holding ``result.npz`` (:meth:`SimResult.save`) and,
+    optionally, ``summary.json`` with ``{"arm": {"robot": name}}`` or ``{"arm": {"urdf": path}}``
+    (a relative path is taken from the folder; ``Arm.describe()`` writes this), or an ``.npz``
+    file itself (a ``summary.json`` beside it is read). The summary's ``"arm"`` wins over the
+    result's ``info["arm"]`` (see :func:`arm_for_result`).
+
+    Args:
+        result_path: the folder or file.
+        html: the HTML file to write; default ``animation.html`` beside ``result.npz``, or
+            ``animation_<stem>.html`` beside another ``<stem>.npz``.
+        open_browser: open the page (or the live viewer) in the default browser.
+        live: play in a live viewer (:func:`show`, until Ctrl-C) instead of writing a file.
+        **options: scene options of :func:`export_html`.
+
+    Returns:
+        The HTML path written, or None when played live.
+    """
+    source = Path(result_path)
+    npz = source / "result.npz" if source.is_dir() else source
+    if not npz.is_file():
+        raise ConfigError(
+            "result_path", "a result .npz file or a folder holding result.npz", str(source)
+        )
+    if live and html is not None:
+        raise ConfigError("html", "no output file when playing live", str(html))
+    result = SimResult.load(npz)
+    summary, spec = npz.parent / "summary.json", None
+    if summary.is_file():
+        try:
+            spec = json.loads(summary.read_text(encoding="utf-8")).get("arm")
+        except (json.JSONDecodeError, AttributeError) as e:
+            raise ConfigError(
+                "summary.json", 'a JSON object like {"arm": {...}}', str(summary)
+            ) from e
+    arm = arm_for_result(result, spec, base=npz.parent)
+    if live:
+        show(arm, result, open_browser=open_browser, **options)
+        return None
+    if html is None:
+        name = "animation.html" if npz.name == "result.npz" else f"animation_{npz.stem}.html"
+        html = npz.parent / name
+    out = export_html(arm, result, html, **options)
+    if open_browser:
+        webbrowser.open(out.resolve().as_uri(), new=2)
+    return out

@@ -1,0 +1,453 @@
+"""Tests of pdpso.viz: the exported page decoded as the browser decodes it, renders in headless
+Chromium, the meshcat server's lifecycle, and bad input."""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import gzip
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import meshcat
+import numpy as np
+import pytest
+import umsgpack
+
+import pdpso
+from pdpso import viz
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
+from pdpso.model import PAPER_URDF
+
+PROCFS = pytest.mark.skipif(
+    not Path("/proc/self/stat").is_file(), reason="process checks read Linux's /proc"
+)
+CASE1 = pdpso.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])  # q_d = [sin t, cos t]
+BROWSER_TIMEOUT = 90  # [s] per Chromium launch
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+    # WebGL on the CPU; explicit, as Chromium deprecates falling back to it silently.
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--window-size=800,600",
+]
+
+
+# ---------------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def paper():
+    """The paper's case 1 with the PSO gains of Table 1, 10 s."""
+    arm = pdpso.paper_arm()
+    ctrl = pdpso.ComputedTorque(kp=645.477, kd=43.905)
+    res = pdpso.simulate(arm, ctrl, CASE1, t_final=10.0, q0=[0.5, 0], v0=[0.1, 0.1], dt=0.005)
+    return arm, res
+
+
+def _robot_run(name: str, t_final: float = 10.0):
+    arm = pdpso.Arm.from_robot_data(name)
+    ref = pdpso.Sine(amplitude=0.3, omega=1.0, n=arm.nq)
+    q0 = np.full(arm.nq, 0.2)
+    res = pdpso.simulate(arm, pdpso.ComputedTorque(100, 20), ref, t_final=t_final, q0=q0, dt=0.01)
+    return arm, res
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return _robot_run("ur5")
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    pytest.importorskip("PIL", reason="the browser tests read screenshots with Pillow")
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if found := shutil.which(name):
+            return found
+    if Path("/usr/bin/chromium").is_file():
+        return "/usr/bin/chromium"
+    pytest.skip("no Chromium found (apt-get install chromium): browser tests need it")
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _commands(html: Path) -> list[dict]:
+    """The meshcat commands of an exported page, decoded as its loader script decodes them."""
+    out = []
+    for zipped, text in re.findall(r'^\[([01]),"([A-Za-z0-9+/=]*)"\]', html.read_text(), re.M):
+        data = base64.b64decode(text)
+        out.append(umsgpack.unpackb(gzip.decompress(data) if zipped == "1" else data))
+    return out
+
+
+def _f32(ext: umsgpack.Ext) -> np.ndarray:
+    return np.frombuffer(ext.data, dtype=np.float32)
+
+
+def _animation(html: Path) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """path -> track name -> (times, values) of the page's one animation."""
+    (anim,) = [c for c in _commands(html) if c["type"] == "set_animation"]
+    return {
+        a["path"]: {t["name"]: (_f32(t["times"]), _f32(t["values"])) for t in a["clip"]["tracks"]}
+        for a in anim["animations"]
+    }
+
+
+def _children() -> set[int]:
+    """Live (non-zombie) child processes of this test process."""
+    mine = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == os.getpid() and fields[0] != "Z":
+            mine.add(int(stat.parent.name))
+    return mine
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def _screenshots(chromium: str, pages: dict[str, tuple[Path, int]], tmp: Path) -> dict:
+    """Render pages {name: (html, virtual time budget [ms])} in parallel; name -> RGB (H, W, 3)."""
+    from PIL import Image
+
+    procs = {}
+    for name, (html, budget) in pages.items():
+        png = tmp / f"{name}.png"
+        profile = tmp / f"profile-{name}"
+        args = [
+            chromium,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--virtual-time-budget={budget}",
+            f"--screenshot={png}",
+            html.as_uri(),
+        ]
+        procs[name] = (
+            png,
+            subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT),
+        )
+    shots = {}
+    for name, (png, proc) in procs.items():
+        try:
+            log, _ = proc.communicate(timeout=BROWSER_TIMEOUT)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+            pytest.fail(f"Chromium took more than {BROWSER_TIMEOUT} s on {name}")
+        assert png.is_file(), f"no screenshot of {name}: {log.decode(errors='replace')[-2000:]}"
+        shots[name] = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    return shots
+
+
+def _blank(arm, res, path: Path) -> Path:
+    """The same view (background, grid, camera) as the export of ``res``, without any arm."""
+    vis = meshcat.Visualizer(window=viz._RecordingWindow())
+    viz._view(vis, arm, viz._frames(arm, res, viz._Options()), "auto")
+    path.write_text(vis.static_html())
+    return path
+
+
+def _changed(a: np.ndarray, b: np.ndarray) -> int:
+    return int((np.abs(a - b).sum(axis=2) > 60).sum())
+
+
+def _orange(img: np.ndarray) -> int:  # the paper arm's point masses, rgba (0.85, 0.35, 0.15)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 150) & (r - g > 70) & (g - b > 20)).sum())
+
+
+def _green(img: np.ndarray) -> int:  # the translucent ghost
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((g - r > 25) & (g - b > 25)).sum())
+
+
+# ---------------------------------------------------------------------------------- export
+@PROCFS
+def test_paper_export_is_small_fast_and_needs_no_server(paper, tmp_path):
+    arm, res = paper
+    before = _children()
+    start = time.perf_counter()
+    out = viz.export_html(arm, res, tmp_path / "case1.html")
+    elapsed = time.perf_counter() - start
+    assert out == tmp_path / "case1.html"
+    assert out.stat().st_size < 3e6
+    assert elapsed < 10
+    assert _children() == before  # no meshcat server was started
+
+
+def test_animation_follows_the_run_in_real_time(paper, tmp_path):
+    arm, res = paper
+    html = viz.export_html(arm, res, tmp_path / "case1.html", fps=30)
+    tracks = _animation(html)
+    moving = ["link1_0", "link1_1", "link2_0", "link2_1"]  # rods and point masses; not the base
+    assert sorted(tracks) == sorted(
+        f"/meshcat/pdpso/{body}/visuals/{geom}" for body in ("arm", "ghost") for geom in moving
+    )
+    times, tip = tracks["/meshcat/pdpso/arm/visuals/link2_1"][".position"]
+    np.testing.assert_allclose(times, np.arange(301) / 30, atol=1e-5)  # 10 s at 30 fps, seconds
+    q = np.stack([np.interp(times, res.t, res.q[0, :, j]) for j in range(2)], axis=1)
+    np.testing.assert_allclose(tip.reshape(-1, 3), arm.frame_positions(q), atol=1e-5)
+    # The ghost shows q_d: at t = 0, q_d = (0, 1), so its tip is at (1 + cos 1, 0, sin 1).
+    _, ghost_tip = tracks["/meshcat/pdpso/ghost/visuals/link2_1"][".position"]
+    np.testing.assert_allclose(ghost_tip[:3], [1 + np.cos(1), 0, np.sin(1)], atol=1e-5)
+
+
+def test_each_object_is_sent_once(paper, tmp_path):
+    arm, res = paper
+    commands = _commands(viz.export_html(arm, res, tmp_path / "case1.html"))
+    paths = [c["path"] for c in commands if c["type"] == "set_object"]
+    assert len(paths) == len(set(paths)) == 5 + 4 + 2  # arm, ghost without the base, 2 traces
+    assert sum(c["type"] == "set_animation" for c in commands) == 1
+
+
+def test_decimate_and_divergence_choose_the_frames(paper, tmp_path):
+    arm, res = paper
+
+    def frame_times(html: Path) -> np.ndarray:
+        return next(iter(_animation(html).values()))[".position"][0]
+
+    decimated = viz.export_html(arm, res, tmp_path / "a.html", decimate=20)
+    np.testing.assert_allclose(frame_times(decimated), res.t[::20], atol=1e-5)
+    q = res.q.copy()
+    q[0, 1000:] = np.nan  # blew up at t = 5 s: shown until its last finite sample
+    diverged = viz.export_html(arm, dataclasses.replace(res, q=q), tmp_path / "b.html")
+    assert 4.9 < frame_times(diverged)[-1] < 5.0
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_mesh_arm_export(robot, ur5, tmp_path):
+    arm, res = ur5 if robot == "ur5" else _robot_run(robot, t_final=10.0)
+    start = time.perf_counter()
+    html = viz.export_html(arm, res, tmp_path / f"{robot}.html")
+    elapsed = time.perf_counter() - start
+    assert html.stat().st_size < 15e6
+    assert elapsed < 10
+    commands = _commands(html)
+    objects = [c for c in commands if c["type"] == "set_object"]
+    assert len({c["path"] for c in objects}) == len(objects)
+    collada = [c for c in objects if c["object"]["object"].get("format") == "dae"]
+    assert len(collada) == arm.geometry_model("visual").ngeoms  # each visual mesh file once
+    assert all("/arm/" in c["path"] for c in collada)  # the ghost does not resend them
+    assert any("/ghost/" in path for path in _animation(html))
+
+
+# ---------------------------------------------------------------------------------- browser
+def test_browser_draws_the_arm_and_plays(paper, chromium, tmp_path):
+    arm, res = paper
+    pages = {
+        "blank": (_blank(arm, res, tmp_path / "blank.html"), 4000),
+        "t0": (viz.export_html(arm, res, tmp_path / "t0.html", at=0.0), 4000),
+        "bare": (viz.export_html(arm, res, tmp_path / "bare.html", at=0.0, ghost=False), 4000),
+        "t2": (viz.export_html(arm, res, tmp_path / "t2.html", at=2.0), 4000),
+        "playing": (viz.export_html(arm, res, tmp_path / "playing.html"), 3000),
+    }
+    shot = _screenshots(chromium, pages, tmp_path)
+    assert _orange(shot["blank"]) == 0 and _green(shot["blank"]) == 0
+    assert _changed(shot["t0"], shot["blank"]) > 2000  # the arm, its ghost and the traces
+    assert _orange(shot["t0"]) > 50  # the point masses
+    # At t = 0 the ghost, at q_d(0) = (0, 1), is off the arm, at q(0) = (0.5, 0).
+    assert _green(shot["t0"]) > _green(shot["bare"]) + 300
+    assert _changed(shot["t2"], shot["t0"]) > 500  # the arm moved
+    # The playing page starts at t = 0 and shows a later pose once virtual time has run.
+    assert _changed(shot["playing"], shot["t0"]) > 500
+
+
+def test_browser_draws_a_mesh_arm(ur5, chromium, tmp_path):
+    arm, res = ur5
+    pages = {
+        "blank": (_blank(arm, res, tmp_path / "blank.html"), 6000),
+        "ur5": (viz.export_html(arm, res, tmp_path / "ur5.html", at=0.0), 6000),
+    }
+    shot = _screenshots(chromium, pages, tmp_path)
+    assert _changed(shot["ur5"], shot["blank"]) > 5000
+    assert _green(shot["ur5"]) > 500  # the ghost: q_d(0) = 0, q(0) = 0.2 rad per joint
+
+
+# ---------------------------------------------------------------------------------- server
+@PROCFS
+def test_show_blocking_stops_its_server(paper, capsys):
+    arm, res = paper
+    before = _children()
+    viz.show(arm, res, duration=0.2)
+    url = re.search(r"http://127\.0\.0\.1:\d+/static/", capsys.readouterr().out).group(0)
+    assert _children() == before
+    with pytest.raises(urllib.error.URLError):
+        urllib.request.urlopen(url, timeout=5)
+
+
+@PROCFS
+def test_show_nonblocking_serves_until_closed(paper):
+    arm, res = paper
+    srv = viz.show(arm, res, block=False)
+    try:
+        assert srv.alive and srv.pid in _children()
+        assert b"MeshCat" in urllib.request.urlopen(srv.url, timeout=5).read()
+        assert viz.show(arm, res, server=srv, block=False, at=1.0) is srv  # reused
+        viz.show(arm, res, server=srv.zmq_url, duration=0)  # attached: left running
+        assert srv.alive
+    finally:
+        srv.close()
+    assert not srv.alive and srv.pid not in _children()
+    with pytest.raises(urllib.error.URLError):
+        urllib.request.urlopen(srv.url, timeout=5)
+
+
+@PROCFS
+def test_taken_port_range_is_a_clear_error():
+    held = []
+    try:
+        for start in range(7600, 7900, 3):  # three consecutive free ports, held open
+            socks = []
+            for port in range(start, start + 3):
+                s = socket.socket()
+                try:
+                    s.bind(("127.0.0.1", port))
+                except OSError:
+                    s.close()
+                    break
+                s.listen()
+                socks.append(s)
+            held += socks
+            if len(socks) == 3:
+                break
+        before = _children()
+        with pytest.raises(PdpsoError, match=f"web_ports: every port in {start}–{start + 2}"):
+            viz.MeshcatServer(web_ports=range(start, start + 3))
+        assert _children() == before
+    finally:
+        for s in held:
+            s.close()
+
+
+@PROCFS
+@pytest.mark.parametrize("ending", ["exit", "kill"])
+def test_server_ends_with_its_program(ending):
+    script = (
+        "import os, signal\n"
+        "from pdpso import viz\n"
+        "srv = viz.MeshcatServer()\n"
+        "print(srv.pid, flush=True)\n"
+        + ("os.kill(os.getpid(), signal.SIGKILL)\n" if ending == "kill" else "")
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(pdpso.__file__).parents[1])}
+    run = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=60
+    )
+    assert run.returncode == (-signal.SIGKILL if ending == "kill" else 0), run.stderr
+    pid = int(run.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while not _gone(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _gone(pid)
+
+
+# ---------------------------------------------------------------------------------- bad input
+def test_joint_count_mismatch(paper, ur5, tmp_path):
+    with pytest.raises(ShapeError, match=r"result\.q.*'ur5'"):
+        viz.export_html(ur5[0], paper[1], tmp_path / "x.html")
+    with pytest.raises(ShapeError):
+        viz.show(ur5[0], paper[1], duration=0)
+    assert not (tmp_path / "x.html").exists()
+
+
+def test_result_without_samples(paper, tmp_path):
+    arm, res = paper
+    unrecorded = pdpso.simulate(
+        arm, pdpso.ComputedTorque(100, 20), CASE1, t_final=0.1, dt=0.01, record=False
+    )
+    with pytest.raises(ConfigError, match=r"result: .*no time series"):
+        viz.export_html(arm, unrecorded, tmp_path / "x.html")
+    empty = dataclasses.replace(
+        res, t=np.empty(0), q=np.empty((1, 0, 2)), q_des=np.empty((1, 0, 2))
+    )
+    with pytest.raises(ConfigError, match=r"result: .*0 samples"):
+        viz.export_html(arm, empty, tmp_path / "x.html")
+
+
+@pytest.mark.parametrize("where", ["missing folder", "a folder", "unwritable"])
+def test_unwritable_path(paper, tmp_path, where):
+    arm, res = paper
+    path = {
+        "missing folder": tmp_path / "no" / "x.html",
+        "a folder": tmp_path,
+        "unwritable": Path("/proc/pdpso-viz-test.html"),
+    }[where]
+    with pytest.raises(ConfigError) as info:
+        viz.export_html(arm, res, path)
+    assert info.value.name == "path" and str(path) in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "option",
+    [
+        {"fps": 0},
+        {"decimate": 0},
+        {"camera": "nowhere"},
+        {"camera": [0, 0, 0]},
+        {"at": 11.0},
+        {"item": 1},
+        {"geometry": "mesh"},
+        {"ghost_geometry": "mesh"},
+    ],
+)
+def test_bad_options(paper, tmp_path, option):
+    arm, res = paper
+    (name,) = option
+    with pytest.raises(PdpsoError, match=name.split("_")[0]):
+        viz.export_html(arm, res, tmp_path / "x.html", **option)
+
+
+# ---------------------------------------------------------------------------------- results
+def test_arm_for_result(paper, ur5, tmp_path):
+    # simulate() records Arm.describe() in info["arm"]; it survives save/load.
+    loaded = pdpso.SimResult.load(ur5[1].save(tmp_path / "ur5.npz"))
+    assert viz.arm_for_result(loaded).joint_names == ur5[0].joint_names
+    assert viz.arm_for_result(loaded).tool_frame == ur5[0].tool_frame
+    assert viz.arm_for_result(paper[1]).urdf_path == PAPER_URDF
+    bare = dataclasses.replace(paper[1], info={})
+    assert viz.arm_for_result(bare).name == "two_link_arm"  # 2 joints, nothing recorded
+    with pytest.raises(ConfigError, match="6-joint"):
+        viz.arm_for_result(dataclasses.replace(ur5[1], info={}))
+    with pytest.raises(ShapeError):
+        viz.arm_for_result(paper[1], {"robot": "ur5"})
+    relative = viz.arm_for_result(paper[1], {"urdf": PAPER_URDF.name}, base=PAPER_URDF.parent)
+    assert relative.urdf_path == PAPER_URDF
+    with pytest.raises(ConfigError, match="'robot' name or a 'urdf' path"):
+        viz.arm_for_result(paper[1], {"name": "what"})
+
+
+def test_animate_cli_reads_a_results_folder(paper, tmp_path):
+    res = dataclasses.replace(paper[1], info={})  # the summary alone names the arm
+    folder = tmp_path / "case1"
+    folder.mkdir()
+    res.save(folder / "result.npz")
+    (folder / "summary.json").write_text(json.dumps({"arm": {"urdf": str(PAPER_URDF)}}))
+    out = viz.animate_cli(folder, html=tmp_path / "case1.html", at=1.0)
+    assert out == tmp_path / "case1.html" and out.stat().st_size > 0
+    assert viz.animate_cli(folder / "result.npz") == folder / "animation.html"
+    res.save(folder / "case2.npz")
+    assert viz.animate_cli(folder / "case2.npz") == folder / "animation_case2.html"
+    assert (folder / "animation.html").is_file() and (folder / "animation_case2.html").is_file()
+    with pytest.raises(ConfigError, match="result_path"):
+        viz.animate_cli(tmp_path / "nothing-here")
+    with pytest.raises(ConfigError, match="html"):
+        viz.animate_cli(folder, html=tmp_path / "x.html", live=True)
