@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pdpso.checks import positive
 from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID
 from pdpso.disturbance import Friction
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
@@ -329,14 +330,14 @@ def ziegler_nichols(
     q_op_arr = np.zeros(n) if q_op is None else np.asarray(q_op, dtype=float)
     if q_op_arr.shape != (n,) or not np.all(np.isfinite(q_op_arr)):
         raise ConfigError("q_op", f"{n} finite joint positions [rad]", q_op)
-    step = _finite_positive("step", step)
+    step = positive("step", step)
     kp_lo, kp_hi = _kp_range(kp_range)
-    t_final = _finite_positive("t_final", t_final)
-    dt = _finite_positive("dt", dt)
+    t_final = positive("t_final", t_final)
+    dt = positive("dt", dt)
     if t_final / dt < 100:
         raise ConfigError("t_final", f"at least 100 steps of dt = {dt} s", t_final)
     if control_rate is not None:
-        control_rate = _finite_positive("control_rate", control_rate)
+        control_rate = positive("control_rate", control_rate)
     if isinstance(n_gains, bool) or int(n_gains) != n_gains or n_gains < 4:
         raise ConfigError("n_gains", "an integer >= 4", n_gains)
     if isinstance(refinements, bool) or int(refinements) != refinements or refinements < 0:
@@ -372,16 +373,6 @@ class _Setting:
     dt: float
     n_gains: int
     kp_range: tuple[float, float]
-
-
-def _finite_positive(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, "a finite number > 0", value) from e
-    if not math.isfinite(x) or x <= 0:
-        raise ConfigError(name, "a finite number > 0", value)
-    return x
 
 
 def _kp_range(kp_range) -> tuple[float, float]:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pdpso import experiment
+from pdpso.checks import jsonable
 from pdpso.exceptions import PdpsoError
 
 EXIT_USAGE = 2
@@ -141,18 +142,8 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
     put("arm", "locked_joints", args.locked_joints)
     if args.kind is not None:
         cfg["reference"] = {"kind": args.kind}
-    for key in (
-        "amplitude",
-        "omega",
-        "phase",
-        "offset",
-        "final",
-        "initial",
-        "start",
-        "end",
-        "duration",
-    ):
-        put("reference", key, getattr(args, key))
+    for key in sorted(experiment.SECTIONS["reference"] - {"kind"}):
+        put("reference", key, getattr(args, key, None))  # the file-only fields stay None
     for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
         put("controller", key, getattr(args, attr, None))
     if args.torque_limit is not None:
@@ -171,15 +162,7 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _write_summary(out: Path, summary: dict[str, Any]) -> None:
-    (out / "summary.json").write_text(
-        json.dumps(summary, indent=2, default=_json_default, allow_nan=True)
-    )
-
-
-def _json_default(value):
-    if isinstance(value, np.ndarray | np.generic):
-        return value.tolist()
-    return repr(value)
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
 
 
 def _out_dir(args: argparse.Namespace, command: str) -> Path:

@@ -142,7 +142,23 @@ class Controller(ABC):
         )
 
 
-class ComputedTorque(Controller):
+class _ModelBased(Controller):
+    """A controller that evaluates a model of the arm (``model``; None = the plant itself)."""
+
+    def __init__(self, kp, kd, ki=0.0, model: Arm | None = None, torque_limit=None) -> None:
+        super().__init__(kp, kd, ki, torque_limit)
+        self.model = model
+
+    def bind(self, arm: Arm, batch: int | None = None) -> BoundController:
+        if self.model is not None and self.model.nq != arm.nq:
+            name = f"{type(self).__name__}.model"
+            raise ShapeError(name, f"an arm with nq = {arm.nq}", self.model.nq)
+        bound = super().bind(arm, batch)
+        bound.nominal = self.model or arm  # type: ignore[attr-defined]
+        return bound
+
+
+class ComputedTorque(_ModelBased):
     """Computed-torque PD/PID: τ = M̂(q)(q̈_d + Kp e + Kd ė + Ki ∫e) + Ĉ(q, q̇) q̇ + Ĝ(q).
 
     Evaluated as one RNEA call of the controller's model M̂, Ĉ, Ĝ (default: the plant itself).
@@ -157,19 +173,8 @@ class ComputedTorque(Controller):
             a scalar or (n,).
     """
 
-    def __init__(self, kp, kd, ki=0.0, model: Arm | None = None, torque_limit=None) -> None:
-        super().__init__(kp, kd, ki, torque_limit)
-        self.model = model
-
     def _bound_class(self):
         return _BoundComputedTorque
-
-    def bind(self, arm: Arm, batch: int | None = None) -> BoundController:
-        if self.model is not None and self.model.nq != arm.nq:
-            raise ShapeError("ComputedTorque.model", f"an arm with nq = {arm.nq}", self.model.nq)
-        bound = super().bind(arm, batch)
-        bound.nominal = self.model or arm  # type: ignore[attr-defined]
-        return bound
 
 
 class _BoundComputedTorque(BoundController):
@@ -184,23 +189,14 @@ class _BoundComputedTorque(BoundController):
         return tau
 
 
-class PDGravity(Controller):
+class PDGravity(_ModelBased):
     """PD plus gravity compensation: τ = Kp e + Kd ė + Ki ∫e + Ĝ(q).
 
     Gains here are torques: kp [N·m/rad], kd [N·m·s/rad], ki [N·m/(rad·s)].
     """
 
-    def __init__(self, kp, kd, ki=0.0, model: Arm | None = None, torque_limit=None) -> None:
-        super().__init__(kp, kd, ki, torque_limit)
-        self.model = model
-
     def _bound_class(self):
         return _BoundPDGravity
-
-    def bind(self, arm: Arm, batch: int | None = None) -> BoundController:
-        bound = super().bind(arm, batch)
-        bound.nominal = self.model or arm  # type: ignore[attr-defined]
-        return bound
 
 
 class _BoundPDGravity(BoundController):

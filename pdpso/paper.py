@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from pdpso.baselines import PAPER_PSO, PAPER_ZN, ziegler_nichols
+from pdpso.checks import jsonable
 from pdpso.control import ComputedTorque, GainSet
 from pdpso.disturbance import Friction, SineDisturbance
 from pdpso.exceptions import PdpsoError
@@ -349,18 +350,10 @@ def reproduce(
         "wall_time": None,
     }
     summary["wall_time"] = time.perf_counter() - started
-    (out / "summary.json").write_text(
-        json.dumps(summary, indent=2, allow_nan=False, default=_json_default)
-    )
+    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False))
     write_report(summary, out / "report.md", figure_prefix="figures/")
     log(f"done in {summary['wall_time']:.1f} s: {out / 'summary.json'}, {out / 'report.md'}")
     return summary
-
-
-def _json_default(value):
-    if isinstance(value, np.ndarray | np.generic):
-        return value.tolist()
-    raise TypeError(type(value).__name__)
 
 
 ZN_DEMO = dict(loop="independent", friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)

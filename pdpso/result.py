@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pdpso.checks import jsonable
 from pdpso.exceptions import ConfigError, PdpsoError
 from pdpso.metrics import Metrics, compute_metrics
 
@@ -143,7 +144,7 @@ class SimResult:
                 arrays[name] = value
         for name, value in self.integrals.items():
             arrays[f"integral_{name}"] = value
-        meta = {"dt": self.dt, "joint_names": self.joint_names, "info": _jsonable(self.info)}
+        meta = {"dt": self.dt, "joint_names": self.joint_names, "info": jsonable(self.info)}
         try:
             with open(path, "wb") as fh:
                 np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
@@ -176,17 +177,3 @@ class SimResult:
                 info=meta.get("info", {}),
                 **series,
             )
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float | int | str | bool) or value is None:
-        return value
-    return repr(value)

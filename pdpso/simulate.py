@@ -8,6 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pdpso import integrators
+from pdpso.checks import positive
 from pdpso.control import BoundController, Controller
 from pdpso.disturbance import as_load
 from pdpso.exceptions import ConfigError, ShapeError
@@ -134,16 +135,6 @@ def _state(name: str, value, n: int) -> Array:
     return arr
 
 
-def _positive(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, "a positive number", value) from e
-    if not np.isfinite(x) or x <= 0:
-        raise ConfigError(name, "a finite value > 0", value)
-    return x
-
-
 def simulate(
     arm: Arm,
     controller: Controller,
@@ -218,8 +209,8 @@ def simulate(
         raise ConfigError("controller", "a pdpso controller (e.g. ComputedTorque)", controller)
     if integrator not in INTEGRATORS:
         raise ConfigError("integrator", "'rk4' or 'adaptive'", integrator)
-    dt = _positive("dt", dt)
-    t_final = _positive("t_final", t_final)
+    dt = positive("dt", dt)
+    t_final = positive("t_final", t_final)
     n_samples = round(t_final / dt)
     if n_samples < 1 or abs(n_samples * dt - t_final) > 1e-9 * t_final:
         raise ConfigError("t_final", f"a multiple of dt = {dt}", t_final)
@@ -229,8 +220,8 @@ def simulate(
     for name in integrals:
         if name not in INTEGRALS:
             raise ConfigError("integrals", f"names among {', '.join(INTEGRALS)}", name)
-    _positive("rtol", rtol)
-    _positive("atol", atol)
+    positive("rtol", rtol)
+    positive("atol", atol)
     if error_control not in ("state", "position"):
         raise ConfigError("error_control", "'state' or 'position'", error_control)
     if int(substeps) != substeps or substeps < 1:
@@ -261,7 +252,7 @@ def simulate(
 
     ratio = None
     if control_rate is not None:
-        period = 1.0 / _positive("control_rate", control_rate)
+        period = 1.0 / positive("control_rate", control_rate)
         ratio = round(period / dt)
         if ratio < 1 or abs(ratio * dt - period) > 1e-9 * period:
             raise ConfigError(

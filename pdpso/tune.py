@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from pdpso.checks import jsonable
 from pdpso.control import ComputedTorque
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.metrics import Objective
@@ -328,7 +329,7 @@ def tune(
         cost=float(found.cost),
         pso=found,
         simulation=final,
-        config=_plain(config),
+        config=jsonable(config),
         versions=versions(),
         timings={
             "search": search_time,
@@ -337,15 +338,3 @@ def tune(
         },
         early_stopped=counters["stopped"],
     )
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
