@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 RESULTS ?= results/paper
 
-.PHONY: reproduce test lint bench clean
+.PHONY: reproduce publish test lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11) and "pdpso needs Python >= 3.11")'
@@ -21,6 +21,10 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 
 reproduce: $(VENV)/.installed
 	$(BIN)/pdpso reproduce --out $(RESULTS)
+
+# Copy the reproduction's report and figures into docs/ (after `make reproduce`).
+publish: $(VENV)/.installed
+	$(BIN)/python -m pdpso.paper
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check pdpso tests benchmarks examples

@@ -11,6 +11,7 @@ Target (issue 2): the 50-item batch, adaptive, costs within 1e-5 relative of RK4
 from __future__ import annotations
 
 import argparse
+import resource
 
 import numpy as np
 from common import DT, STEP, T_FINAL, loop_rk4_rms, random_gains, timed
@@ -75,8 +76,53 @@ def main() -> None:
         f"pdpso adaptive (DP5)     : {t_ad:8.3f} s  ratio {loop_50 / t_ad:6.1f}x"
         f"  ({res.info['n_rhs']} batched stages; max rel. cost diff to RK4 {rel:.1e})"
     )
+    # where the adaptive batch spends its time: the Pinocchio calls alone
+    calls = _pinocchio_share(arm, ctrl)
+    print(f"  of which batched RNEA + ABA calls: {calls:.3f} s for {res.info['n_rhs']} stages")
+
+    print("\n== memory: a 10 000-item batch keeps running costs only (record=False) ==")
+    kp, kd = random_gains(10_000, seed=2)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    wall, big = timed(
+        pdpso.simulate,
+        arm,
+        pdpso.ComputedTorque(kp, kd),
+        STEP,
+        0.5,
+        dt=DT,
+        record=False,
+        **ADAPTIVE,
+    )
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"10 000 items, 0.5 s: {wall:.2f} s, peak resident memory {peak:.0f} MB "
+        f"(was {before:.0f} MB before), {int(big.diverged.sum())} diverged"
+    )
     met = t_ad <= 0.1 and loop_50 / t_ad >= 60 and rel <= 1e-5
     print(f"target (<= 0.1 s, >= 60x, within 1e-5): {'met' if met else 'NOT met'}")
+
+
+def _pinocchio_share(arm, ctrl) -> float:
+    """Time spent inside Arm.rnea_into / Arm.aba_into during one adaptive batch."""
+    import time
+
+    spent = [0.0]
+    rnea, aba = arm.rnea_into, arm.aba_into
+
+    def timed_call(fn):
+        def call(*a):
+            start = time.perf_counter()
+            fn(*a)
+            spent[0] += time.perf_counter() - start
+
+        return call
+
+    arm.rnea_into, arm.aba_into = timed_call(rnea), timed_call(aba)
+    try:
+        pdpso.simulate(arm, ctrl, STEP, T_FINAL, dt=DT, record=False, **ADAPTIVE)
+    finally:
+        del arm.rnea_into, arm.aba_into
+    return spent[0]
 
 
 if __name__ == "__main__":

@@ -334,7 +334,14 @@ def reproduce(
             "tuning_t_final": TUNING_T_FINAL,
             "tracking_t_final": TRACKING_T_FINAL,
             "dt": DT,
-            "pso": {**PSO_SETTINGS, "iterations": n_iter, "seed": seed},
+            "pso": {
+                **PSO_SETTINGS,
+                "iterations": n_iter,
+                "seed": seed,
+                "velocity_clamp": cfg.velocity_clamp,
+                "topology": cfg.topology,
+                "boundary": cfg.boundary,
+            },
             "quick": quick,
             "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
         },
@@ -386,3 +393,28 @@ def write_report(summary: dict[str, Any], path: str | Path, figure_prefix: str =
 
     Path(path).write_text(render_report(summary, figure_prefix))
     return Path(path)
+
+
+def publish(
+    results: str | Path = "results/paper",
+    doc: str | Path = "docs/reproduction.md",
+    figures: str | Path = "docs/reproduction",
+) -> Path:
+    """Copy a reproduction's report and figures into the documentation folder.
+
+    The report is rendered again from ``summary.json`` with links to ``figures``; nothing is
+    recomputed. Run ``python -m pdpso.paper`` after ``make reproduce``.
+    """
+    import shutil
+
+    results, doc, figures = Path(results), Path(doc), Path(figures)
+    summary = json.loads((results / "summary.json").read_text())
+    figures.mkdir(parents=True, exist_ok=True)
+    for rel in summary["files"]["figures"].values():
+        shutil.copy2(results / rel, figures / Path(rel).name)
+    prefix = f"{figures.relative_to(doc.parent).as_posix()}/"
+    return write_report(summary, doc, figure_prefix=prefix)
+
+
+if __name__ == "__main__":
+    print(f"wrote {publish()}")

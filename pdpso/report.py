@@ -54,7 +54,8 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
         f"{pso['n_particles']} particles × {pso['iterations']} iterations, seed {pso['seed']}) "
         f"in {s['wall_time']:.0f} s with pdpso {v.get('pdpso')}, Pinocchio {v.get('pin')}, "
         f"numpy {v.get('numpy')}, scipy {v.get('scipy')}, Python {v.get('python')}. "
-        "Every number below was computed in that run and read from its `summary.json`."
+        "Every number below was computed in that run and read from its `summary.json`; "
+        "`make reproduce && make publish` regenerates this page and its figures."
     )
     add("")
     add("## What the paper leaves open, and what we chose")
@@ -74,7 +75,8 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
     )
     add(
         f"| PSO inertia, velocity clamp | not given | w = {pso['inertia'][0]} → "
-        f"{pso['inertia'][1]} linearly; velocity clamp 0.5 of the range |"
+        f"{pso['inertia'][1]} linearly; velocity clamp {pso['velocity_clamp']} of the range; "
+        f"{pso['topology']} topology, {pso['boundary']} at the bounds |"
     )
     add(
         f"| PSO swarm | 50 particles, 300 iterations, c1 = 1.5, c2 = 0.75 | "
