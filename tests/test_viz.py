@@ -28,6 +28,7 @@ import pdpso
 from pdpso import viz
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
 from pdpso.model import PAPER_URDF
+from pdpso.viz import scene
 
 PROCFS = pytest.mark.skipif(
     not Path("/proc/self/stat").is_file(), reason="process checks read Linux's /proc"
@@ -160,8 +161,8 @@ def _screenshots(chromium: str, pages: dict[str, tuple[Path, int]], tmp: Path) -
 
 def _blank(arm, res, path: Path) -> Path:
     """The same view (background, grid, camera) as the export of ``res``, without any arm."""
-    vis = meshcat.Visualizer(window=viz._RecordingWindow())
-    viz._view(vis, arm, viz._frames(arm, res, viz._Options()), "auto")
+    vis = meshcat.Visualizer(window=scene._RecordingWindow())
+    scene._view(vis, arm, scene._frames(arm, res, scene._Options()), "auto")
     path.write_text(vis.static_html())
     return path
 

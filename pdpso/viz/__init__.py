@@ -1,0 +1,199 @@
+"""Browser animation of tracking runs with meshcat: a live viewer, or one self-contained HTML file.
+
+The scene holds the arm's URDF geometry (loaded by Pinocchio's ``MeshcatVisualizer`` from the
+arm's ``GeometryModel``, meshes resolved through ``arm.package_dirs``), a translucent "ghost" of
+the arm at the desired configuration q_des, and the tool frame's desired and actual paths as
+lines. Every mesh is sent once; the animation carries one transform track per moving object.
+
+:func:`export_html` needs no server: a recording window keeps the meshcat commands in order and
+writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
+the animation) are gzip-compressed and inflated by the browser (``DecompressionStream``): the UR5's
+Collada meshes are 6.7 MB of text and 2.1 MB compressed. :func:`show` drives a meshcat server in a
+child process that pdpso owns (:class:`MeshcatServer`) and stops it when done.
+
+meshcat 0.3 cannot move the camera's orbit centre, so the whole scene (arm, grid, axes) is shifted
+to put the centre of the motion at the origin the camera orbits.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+import webbrowser
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
+from pdpso.model import Arm, paper_arm
+from pdpso.result import SimResult
+from pdpso.viz.scene import CAMERAS, ROOT, _draw, _frames, _Options, export_html
+from pdpso.viz.server import MeshcatServer
+
+__all__ = ["CAMERAS", "MeshcatServer", "animate_cli", "arm_for_result", "export_html", "show"]
+
+
+def show(
+    arm: Arm,
+    result: SimResult,
+    *,
+    server: MeshcatServer | str | None = None,
+    block: bool = True,
+    duration: float | None = None,
+    open_browser: bool = False,
+    **options: Any,
+) -> MeshcatServer | None:
+    """Play the run in a live meshcat viewer; prints the viewer's URL.
+
+    Args:
+        arm, result: as for :func:`export_html`.
+        server: a :class:`MeshcatServer` to reuse (its scene is replaced; it stays open), the zmq
+            URL of a server started elsewhere, or None to start one for this call.
+        block: wait (``duration`` seconds, or until Ctrl-C when None), then stop a server this
+            call started. With ``block=False`` the server is returned still running; close it.
+        duration: how long to block [s].
+        open_browser: open the viewer in the default web browser.
+        **options: scene options of :func:`export_html` (``item``, ``fps``, ``camera``, ...).
+
+    Returns:
+        The server when ``block`` is False, else None.
+    """
+    opts = _Options(**options)
+    frames = _frames(arm, result, opts)  # validate before starting anything
+    if duration is not None and not (np.isfinite(duration) and duration >= 0):
+        raise ConfigError("duration", "None or a finite time >= 0 [s]", duration)
+    if isinstance(server, str):
+        srv, stop = MeshcatServer.attach(server), True
+    else:
+        srv, stop = (MeshcatServer(), True) if server is None else (server, False)
+    try:
+        vis = srv.visualizer()
+        vis[ROOT].delete()  # a reused server keeps the previous run's objects
+        _draw(vis, arm, frames, opts)
+        print(f"pdpso: meshcat viewer at {srv.url}", flush=True)
+        if open_browser:
+            webbrowser.open(srv.url, new=2)
+        if not block:
+            stop = False
+            return srv
+        _wait(srv, duration)
+        return None
+    finally:
+        if stop:
+            srv.close()
+
+
+def _wait(srv: MeshcatServer, duration: float | None) -> None:
+    end = np.inf if duration is None else time.monotonic() + duration
+    with contextlib.suppress(KeyboardInterrupt):
+        while time.monotonic() < end:
+            if not srv.alive:
+                raise PdpsoError(f"the meshcat server at {srv.url} stopped")
+            time.sleep(min(0.2, max(0.0, end - time.monotonic())))
+
+
+# ---------------------------------------------------------------------------------- results
+def arm_for_result(
+    result: SimResult, spec: Mapping[str, Any] | None = None, *, base: str | Path | None = None
+) -> Arm:
+    """The arm a saved result belongs to.
+
+    The arm is described by ``spec`` or else ``result.info["arm"]``: a mapping with ``"robot"``
+    (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
+    and optionally ``"locked_joints"``, ``"tool_frame"``, ``"name"``. With no description, a
+    2-joint result is taken to be the paper's arm.
+
+    Raises:
+        ConfigError: no description and not 2 joints, or a malformed description.
+        ShapeError: the described arm's joints do not match the result's.
+    """
+    spec = result.info.get("arm") if spec is None else spec
+    n = result.q.shape[-1] if result.recorded else len(result.joint_names)
+    if not spec:
+        if n != 2:
+            raise ConfigError(
+                "result.info['arm']",
+                "a description of the arm ({'robot': name} "
+                f"or {{'urdf': path}}) for a {n}-joint result",
+                None,
+            )
+        return paper_arm()
+    if not isinstance(spec, Mapping) or not (spec.get("robot") or spec.get("urdf")):
+        raise ConfigError("arm", "a mapping with a 'robot' name or a 'urdf' path", spec)
+    kwargs = {k: spec[k] for k in ("locked_joints", "tool_frame") if spec.get(k) is not None}
+    if spec.get("robot"):
+        arm = Arm.from_robot_data(str(spec["robot"]), **kwargs)
+    else:
+        urdf = Path(spec["urdf"])
+        if not urdf.is_absolute() and base is not None:
+            urdf = Path(base) / urdf
+        arm = Arm.from_urdf(urdf, name=spec.get("name"), **kwargs)
+    if arm.nq != n:
+        raise ShapeError("result", f"{arm.nq} joints like arm {arm.name!r}", f"{n} joints")
+    if result.joint_names and list(result.joint_names) != arm.joint_names:
+        raise ConfigError(
+            "result.joint_names",
+            f"the joints of arm {arm.name!r}: {arm.joint_names}",
+            result.joint_names,
+        )
+    return arm
+
+
+def animate_cli(
+    result_path: str | Path,
+    html: str | Path | None = None,
+    *,
+    open_browser: bool = False,
+    live: bool = False,
+    **options: Any,
+) -> Path | None:
+    """Animate a saved run: the hook behind ``pdpso animate``.
+
+    ``result_path`` is a results folder holding ``result.npz`` (:meth:`SimResult.save`) and,
+    optionally, ``summary.json`` with ``{"arm": {"robot": name}}`` or ``{"arm": {"urdf": path}}``
+    (a relative path is taken from the folder; ``Arm.describe()`` writes this), or an ``.npz``
+    file itself (a ``summary.json`` beside it is read). The summary's ``"arm"`` wins over the
+    result's ``info["arm"]`` (see :func:`arm_for_result`).
+
+    Args:
+        result_path: the folder or file.
+        html: the HTML file to write; default ``animation.html`` beside ``result.npz``, or
+            ``animation_<stem>.html`` beside another ``<stem>.npz``.
+        open_browser: open the page (or the live viewer) in the default browser.
+        live: play in a live viewer (:func:`show`, until Ctrl-C) instead of writing a file.
+        **options: scene options of :func:`export_html`.
+
+    Returns:
+        The HTML path written, or None when played live.
+    """
+    source = Path(result_path)
+    npz = source / "result.npz" if source.is_dir() else source
+    if not npz.is_file():
+        raise ConfigError(
+            "result_path", "a result .npz file or a folder holding result.npz", str(source)
+        )
+    if live and html is not None:
+        raise ConfigError("html", "no output file when playing live", str(html))
+    result = SimResult.load(npz)
+    summary, spec = npz.parent / "summary.json", None
+    if summary.is_file():
+        try:
+            spec = json.loads(summary.read_text(encoding="utf-8")).get("arm")
+        except (json.JSONDecodeError, AttributeError) as e:
+            raise ConfigError(
+                "summary.json", 'a JSON object like {"arm": {...}}', str(summary)
+            ) from e
+    arm = arm_for_result(result, spec, base=npz.parent)
+    if live:
+        show(arm, result, open_browser=open_browser, **options)
+        return None
+    if html is None:
+        name = "animation.html" if npz.name == "result.npz" else f"animation_{npz.stem}.html"
+        html = npz.parent / name
+    out = export_html(arm, result, html, **options)
+    if open_browser:
+        webbrowser.open(out.resolve().as_uri(), new=2)
+    return out
