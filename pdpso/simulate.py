@@ -37,7 +37,7 @@ class ClosedLoop:
         n_samples: int,
         dt: float,
         integrals: Sequence[str],
-        sampled: bool,
+        period: float | None,
         record: bool,
         objective: Objective | None,
         thresholds: Array | None,
@@ -46,7 +46,8 @@ class ClosedLoop:
         n = plant.nq
         self.plant, self.ctrl, self.ref, self.load = plant, ctrl, ref, load
         self.B, self.n, self.N, self.dt = batch, n, n_samples, dt
-        self.sampled = sampled
+        self.sampled = sampled = period is not None
+        self.period = period
         self.pid = ctrl.n_integral > 0
         self.z_block = 2 if (self.pid and not sampled) else None
         first = 2 + (self.z_block is not None)
@@ -62,9 +63,10 @@ class ClosedLoop:
         if sampled:
             self.held = np.zeros((batch, n))
             self.z_discrete = np.zeros((batch, n))
-            self.period = 0.0
         if record:
             self.series = np.zeros((first, batch, n_samples + 1, n))
+            if sampled:  # the held torque of every sampling instant, for the recorded series
+                self.tau_samples = np.zeros((batch, round(n_samples * dt / period) + 1, n))
 
     def _gain_rows(self, rows: Array):
         return slice(None) if rows.size == self.B else rows
@@ -105,6 +107,9 @@ class ClosedLoop:
         self.held[rows] = tau
         if self.pid:
             self.z_discrete[rows] += self.period * dz
+        if self.record:
+            j = np.minimum(np.rint(t / self.period).astype(np.int64), self.tau_samples.shape[1] - 1)
+            self.tau_samples[rows, j] = tau
 
     def observe(self, rows, counts, starts, k, t, y) -> None:
         if k[0] != 0:  # the initial state (k = 0) is recorded, but the paper's sums start at k = 1
@@ -268,26 +273,12 @@ def simulate(
         n_samples,
         dt,
         integrals,
-        ratio is not None,
+        None if ratio is None else ratio * dt,
         record,
         objective,
         thresholds,
         error_control,
     )
-    if ratio is not None:
-        system.period = ratio * dt
-        if record:
-            system.tau_samples = np.zeros((B, n_samples // ratio + 1, n))
-            original = system.on_breakpoint
-
-            def logged(rows, t, y, _orig=original):
-                _orig(rows, t, y)
-                j = np.rint(t / system.period).astype(np.int64)
-                system.tau_samples[rows, np.minimum(j, system.tau_samples.shape[1] - 1)] = (
-                    system.held[rows]
-                )
-
-            system.on_breakpoint = logged  # type: ignore[method-assign]
     y0 = np.zeros((system.n_blocks, B, n))
     y0[0], y0[1] = q0, v0
     if integrator == "rk4":
