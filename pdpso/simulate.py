@@ -332,12 +332,14 @@ def simulate(
         },
     )
     if record:
-        _fill_series(res, system, ref, load, t, ratio)
+        _fill_series(res, system, ref, load, t, ratio, out.t)
     res.info["wall_time"] = time.perf_counter() - started
     return res
 
 
-def _fill_series(res: SimResult, system: ClosedLoop, ref, load, t: Array, ratio) -> None:
+def _fill_series(
+    res: SimResult, system: ClosedLoop, ref, load, t: Array, ratio, ends: Array
+) -> None:
     """Recorded states -> q, v, and the torques recomputed on the grid (one batched call)."""
     B, n, T = system.B, system.n, t.size
     series = system.series
@@ -360,10 +362,8 @@ def _fill_series(res: SimResult, system: ClosedLoop, ref, load, t: Array, ratio)
         tt = np.broadcast_to(t, (B, T)).reshape(-1)
         res.tau_load = np.asarray(load(tt, flat(q), flat(v))).reshape(B, T, n)
     # items that stopped or diverged keep zeros after their end; mark them as NaN
-    if np.any(res.diverged | res.stopped):
-        ends = np.asarray(res.info.get("final_time") or [], dtype=float)
-        if ends.size == B:
-            for i in np.flatnonzero(res.diverged | res.stopped):
-                after = t > ends[i] + 1e-12
-                for arr in (res.q, res.v, res.tau):
-                    arr[i, after] = np.nan
+    ended = res.diverged | res.stopped
+    if np.any(ended):
+        after = (t[None, :] > ends[:, None] + 1e-12) & ended[:, None]  # (B, T)
+        for arr in (res.q, res.v, res.tau):
+            arr[after] = np.nan

@@ -577,3 +577,22 @@ def test_sampled_control_with_diverging_items(integrator):
             arm, pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])), pdpso.Step([0.05]), **run
         )
         np.testing.assert_allclose(batch.q[i], one.q[0], rtol=0, atol=1e-12)
+
+
+def test_large_batch_marks_samples_after_divergence_as_nan():
+    """Past the point where an item stopped, its series hold NaN, whatever the batch size."""
+    arm = pdpso.paper_arm().with_locked({"joint2": 0.0})
+    kp = np.geomspace(1e2, 1e5, 80)[:, None]
+    res = pdpso.simulate(
+        arm,
+        pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)),
+        pdpso.Step([0.05]),
+        t_final=1.0,
+        control_rate=200,
+        bound=1e3,
+    )
+    assert res.batch_size == 80 and res.diverged.any()
+    for i in np.flatnonzero(res.diverged):
+        assert np.isnan(res.q[i, -1]).all()
+    for i in np.flatnonzero(~res.diverged):
+        assert np.isfinite(res.q[i]).all()
