@@ -294,11 +294,12 @@ def dopri5(
         h[hits] = room[hits]
         K[0] = f0
         hb = h[None, :, None]
+        stage_t = t + _C[:, None] * h  # (6, b): the stage times of this step
         for s in range(1, 6):
             ys = np.dot(_A[s], flat[:s]).reshape(S, b, n)
             ys *= hb
             ys += y
-            K[s] = system.rhs(t + _C[s] * h, ys, rows)
+            K[s] = system.rhs(stage_t[s], ys, rows)
         y_new = np.dot(_B, flat[:6]).reshape(S, b, n)
         y_new *= hb
         y_new += y

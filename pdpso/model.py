@@ -459,7 +459,12 @@ def _batched_call(fn, threads: int, pool, q: Array, v: Array, x: Array, out: Arr
     (B, n) array. A strided view would be copied on the way in and, as an output, written to a
     temporary (or worse), so inputs are made contiguous and a strided output is written back.
     """
-    q, v, x = (a if a.flags.c_contiguous else np.ascontiguousarray(a) for a in (q, v, x))
+    if not q.flags.c_contiguous:
+        q = np.ascontiguousarray(q)
+    if not v.flags.c_contiguous:
+        v = np.ascontiguousarray(v)
+    if not x.flags.c_contiguous:
+        x = np.ascontiguousarray(x)
     if out.flags.c_contiguous:
         fn(threads, pool, q.T, v.T, x.T, out.T)
     else:

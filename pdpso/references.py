@@ -101,12 +101,17 @@ class Step:
         self.final = _vector("final", final)
         self.n = self.final.size
         self.initial = _vector("initial", np.zeros(self.n) if initial is None else initial, self.n)
+        self._cache: Triple | None = None
 
     def __call__(self, t: Array) -> Triple:
         shape = (*np.shape(t), self.n)
-        q = np.empty(shape)
-        q[...] = self.final
-        return q, np.zeros(shape), np.zeros(shape)
+        if self._cache is None or self._cache[0].shape != shape:
+            # constant in time: the same read-only arrays serve every call of this shape
+            arrays = np.broadcast_to(self.final, shape).copy(), np.zeros(shape), np.zeros(shape)
+            for a in arrays:
+                a.flags.writeable = False
+            self._cache = arrays
+        return self._cache
 
     def initial_state(self) -> tuple[Array, Array]:
         """The state the step starts from: (initial, zeros)."""
