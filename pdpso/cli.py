@@ -103,8 +103,14 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument("--dt", type=float, help="sample grid / RK4 step [s] (default 0.001)")
     g.add_argument("--q0", type=_floats, help="initial position [rad] (default q_d(0))")
     g.add_argument("--v0", type=_floats, help="initial velocity [rad/s] (default q̇_d(0))")
-    g.add_argument("--integrator", choices=["rk4", "adaptive"], help="default adaptive")
-    g.add_argument("--rtol", type=float, help="adaptive relative tolerance (default 1e-6)")
+    g.add_argument(
+        "--integrator",
+        choices=["rk4", "adaptive", "vern7", "dopri5"],
+        help="default adaptive (= vern7, Verner 7(6)); dopri5 = Dormand-Prince 5(4)",
+    )
+    g.add_argument(
+        "--rtol", type=float, help="adaptive relative tolerance (default 1e-6; tune: 3e-5)"
+    )
     g.add_argument("--atol", type=float, help="adaptive absolute tolerance (default 1e-8)")
     g.add_argument("--control-rate", type=float, help="zero-order-hold control rate [Hz]")
     g = p.add_argument_group("plant loads (the controller does not know them)")

@@ -56,6 +56,8 @@ class BoundController(ABC):
         self.kd = np.ascontiguousarray(np.broadcast_to(ctrl.kd, (batch, n)))
         self.ki = np.ascontiguousarray(np.broadcast_to(ctrl.ki, (batch, n)))
         self.n_integral = n if np.any(self.ki != 0) else 0
+        self._idx: Array | None = None  # the last index array seen by feedback(), and its gains
+        self._gathered: tuple[Array, Array, Array] = ()  # type: ignore[assignment]
         limit = ctrl.torque_limit
         if isinstance(limit, str):
             if limit != "urdf":
@@ -68,6 +70,21 @@ class BoundController(ABC):
             if not np.all(lim > 0):
                 raise ConfigError("torque_limit", "limits > 0 [N·m]", limit)
             self.limit = lim
+
+    def feedback(self, idx, q, v, qd, vd, z) -> Array:
+        """Kp e + Kd ė (+ Ki ∫e) for items ``idx``, as a new (b, n) array."""
+        if isinstance(idx, slice):
+            kp, kd, ki = self.kp[idx], self.kd[idx], self.ki[idx]
+        elif idx is self._idx:  # the integrator's active set rarely changes: reuse the gathers
+            kp, kd, ki = self._gathered
+        else:
+            kp, kd, ki = self._gathered = self.kp[idx], self.kd[idx], self.ki[idx]
+            self._idx = idx
+        out = kp * (qd - q)
+        out += kd * (vd - v)
+        if z is not None:
+            out += ki * z
+        return out
 
     @abstractmethod
     def raw_torque(self, idx, q, v, qd, vd, ad, z) -> Array:
@@ -181,9 +198,8 @@ class _BoundComputedTorque(BoundController):
     nominal: Arm
 
     def raw_torque(self, idx, q, v, qd, vd, ad, z):
-        acc = ad + self.kp[idx] * (qd - q) + self.kd[idx] * (vd - v)
-        if z is not None:
-            acc += self.ki[idx] * z
+        acc = self.feedback(idx, q, v, qd, vd, z)
+        acc += ad
         tau = np.empty_like(q)
         self.nominal.rnea_into(q, v, acc, tau)
         return tau
@@ -206,9 +222,7 @@ class _BoundPDGravity(BoundController):
         tau = np.empty_like(q)
         zero = np.zeros_like(q)
         self.nominal.rnea_into(q, zero, zero, tau)
-        tau += self.kp[idx] * (qd - q) + self.kd[idx] * (vd - v)
-        if z is not None:
-            tau += self.ki[idx] * z
+        tau += self.feedback(idx, q, v, qd, vd, z)
         return tau
 
 
@@ -225,10 +239,7 @@ class IndependentPID(Controller):
 
 class _BoundIndependentPID(BoundController):
     def raw_torque(self, idx, q, v, qd, vd, ad, z):
-        tau = self.kp[idx] * (qd - q) + self.kd[idx] * (vd - v)
-        if z is not None:
-            tau += self.ki[idx] * z
-        return tau
+        return self.feedback(idx, q, v, qd, vd, z)
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,8 @@ Sections and fields (all optional except where a command needs them)::
                    | "quintic" (start, end, duration) | "waypoints" (times, positions)
     [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid"
                    kp, kd, ki, torque_limit ("urdf", a number or a list)
-    [simulation]   t_final, dt, q0, v0, integrator ("rk4" | "adaptive"), rtol, atol,
-                   control_rate
+    [simulation]   t_final, dt, q0, v0, integrator ("rk4" | "adaptive" | "vern7" | "dopri5"),
+                   rtol, atol, control_rate
     [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
     [friction]     viscous, coulomb, smoothing
     [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]}, objective,

@@ -1,18 +1,25 @@
-"""Batched time integrators: fixed-step RK4 and Dormand–Prince 5(4) with per-item steps.
+"""Batched time integrators: fixed-step RK4, and embedded Runge–Kutta pairs with per-item steps.
 
 Both advance a batch of independent systems together. The state is an array ``y`` of shape
 (S, b, n): S blocks (position, velocity, integral of the error, running integrals ...), b active
-batch items, n joints. Keeping every block a C-contiguous (b, n) array lets Pinocchio's batched
-calls read and write them without copies.
+batch items, n joints; block 1 is the time derivative of block 0 (q̇ of q). Keeping every block a
+C-contiguous (b, n) array lets Pinocchio's batched calls read and write them without copies.
 
-Each item lives on the uniform output grid t_k = k · dt (k = 0 … N). The integrators hand the
-states at the grid instants to :meth:`System.observe` — exact step ends for RK4, the
-Dormand–Prince dense output (continuous extension, as in scipy's ``RK45``) for the adaptive
-integrator — so metrics and recordings do not depend on where the steps fell.
+The adaptive pairs are Verner's 7(6) (the default: fewest stages at the tolerances tuning and
+reproduction use) and Dormand–Prince 5(4). Every active item takes the same stages at once — one
+batched right-hand side per stage — with a step size of its own, accepted or rejected on its own
+error estimate (Gustafsson's PI control).
+
+Each item lives on the uniform output grid t_k = k · dt (k = 0 … N). RK4 hands the states at the
+grid instants to :meth:`System.observe`; the adaptive integrator hands
+:meth:`System.observe_dense` the dense output of its steps (quintic Hermite interpolation of q
+from q, q̇, q̈ at both step ends), so metrics and recordings do not depend on where the steps fell.
 """
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -20,29 +27,183 @@ import numpy as np
 
 Array = np.ndarray
 
-# Dormand–Prince 5(4) tableau, error weights and dense-output polynomial (Shampine's, as scipy).
-_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
-_A = [
-    np.array([]),
-    np.array([1 / 5]),
-    np.array([3 / 40, 9 / 40]),
-    np.array([44 / 45, -56 / 15, 32 / 9]),
-    np.array([19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]),
-    np.array([9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]),
+
+@dataclass(frozen=True)
+class Tableau:
+    """An explicit embedded Runge–Kutta pair with an error estimate of order ``error_order``.
+
+    Stages K_0 … K_{s−1} with K_0 = f(t, y); the step is y_new = y + h Σ b_i K_i; K_s = f(t + h,
+    y_new) is computed in every step (it is the next step's K_0: first same as last), and the
+    error estimate is h Σ e_i K_i over i = 0 … s.
+    """
+
+    name: str
+    c: Array  # (s,) stage times
+    a: Array  # (s, s) strictly lower triangular stage weights
+    b: Array  # (s,) solution weights
+    e: Array  # (s + 1,) error-estimate weights (the last one multiplies K_s)
+    order: int  # order of the propagated solution
+    error_order: int  # order of the embedded solution
+
+    @property
+    def stages(self) -> int:
+        return self.c.size
+
+    def check(self) -> None:
+        """Row sums, the first order conditions, and the embedded weights summing to zero."""
+        s = self.stages
+        assert self.a.shape == (s, s) and self.e.shape == (s + 1,)
+        assert np.allclose(self.a.sum(axis=1), self.c, atol=1e-12)
+        assert np.isclose(self.b.sum(), 1.0, atol=1e-12)
+        assert np.isclose(self.b @ self.c, 0.5, atol=1e-12)
+        assert abs(self.e.sum()) < 1e-12
+
+
+def _lower(rows: list[list[float]]) -> Array:
+    s = len(rows)
+    a = np.zeros((s, s))
+    for i, row in enumerate(rows):
+        a[i, : len(row)] = row
+    return a
+
+
+# Dormand & Prince (1980), the 5(4) pair of MATLAB's ode45 and scipy's RK45.
+_DP5_B = [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]
+DOPRI5 = Tableau(
+    name="dopri5",
+    c=np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0]),
+    a=_lower(
+        [
+            [],
+            [1 / 5],
+            [3 / 40, 9 / 40],
+            [44 / 45, -56 / 15, 32 / 9],
+            [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+            [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+        ]
+    ),
+    b=np.array(_DP5_B),
+    e=np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]),
+    order=5,
+    error_order=4,
+)
+
+# Verner's "most efficient" 7(6) pair (J. H. Verner, RKV76.IIa Efficient, 2006), 10 stages.
+_V7_B = np.zeros(10)
+_V7_B[[0, 3, 4, 5, 6, 7, 8]] = [
+    0.04715561848627222170431765108838175679569,
+    0.2575056429843415189596436101037687580986,
+    0.2621665397741262047713863095764527711129,
+    0.1521609265673855740323133199165117535523,
+    0.4939969170032484246907175893227876844296,
+    -0.2943031171403250441557244744092703429139,
+    0.08131747232495109999734599440136761892478,
 ]
-_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
-_P = np.array(
+_V7_BHAT = np.zeros(10)
+_V7_BHAT[[0, 3, 4, 5, 6, 9]] = [
+    0.04460860660634117628731817597479197781432,
+    0.2671640378571372680509102260943837899738,
+    0.2201018300177293019979715776650753096323,
+    0.2188431703143156830983120833512893824578,
+    0.2289871705411202883378173889763552365362,
+    0.02029518466335628222767054793810430358554,
+]
+VERN7 = Tableau(
+    name="vern7",
+    c=np.array(
+        [
+            0.0,
+            0.005,
+            0.1088888888888888888888888888888888888889,
+            0.1633333333333333333333333333333333333333,
+            0.4555,
+            0.6095094489978381317087004421486024949638,
+            0.884,
+            0.925,
+            1.0,
+            1.0,
+        ]
+    ),
+    a=_lower(
+        [
+            [],
+            [0.005],
+            [-1.076790123456790123456790123456790123457, 1.185679012345679012345679012345679012346],
+            [0.04083333333333333333333333333333333333333, 0.0, 0.1225],
+            [
+                0.6389139236255726780508121615993336109954,
+                0.0,
+                -2.455672638223656809662640566430653894211,
+                2.272258714598084131611828404831320283215,
+            ],
+            [
+                -2.661577375018757131119259297861818119279,
+                0.0,
+                10.80451388645613769565396655365532838482,
+                -8.353914657396199411968048547819291691541,
+                0.8204875949566569791420417341743839209619,
+            ],
+            [
+                6.067741434696770992718360183877276714679,
+                0.0,
+                -24.71127363591108579734203485290746001803,
+                20.42751793078889394045773111748346612697,
+                -1.906157978816647150624096784352757010879,
+                1.006172249242068014790040335899474187268,
+            ],
+            [
+                12.05467007625320299509109452892778311648,
+                0.0,
+                -49.75478495046898932807257615331444758322,
+                41.14288863860467663259698416710157354209,
+                -4.461760149974004185641911603484815375051,
+                2.042334822239174959821717077708608543738,
+                -0.09834843665406107379530801693870224403537,
+            ],
+            [
+                10.13814652288180787641845141981689030769,
+                0.0,
+                -42.64113603171750214622846006736635730625,
+                35.76384003992257007135021178023160054034,
+                -4.348022840392907653340370296908245943710,
+                2.009862268377035895441943593011827554771,
+                0.3487490460338272405953822853053145879140,
+                -0.2714390051048312842371587140910297407572,
+            ],
+            [
+                -45.03007203429867712435322405073769635151,
+                0.0,
+                187.3272437654588840752418206154201997384,
+                -154.0288236935018690596728621034510402582,
+                18.56465306347536233859492332958439136765,
+                -7.141809679295078854925420496823551192821,
+                1.308808578161378625114762706007696696508,
+            ],
+        ]
+    ),
+    b=_V7_B,
+    e=np.append(_V7_B - _V7_BHAT, 0.0),
+    order=7,
+    error_order=6,
+)
+TABLEAUS = {t.name: t for t in (DOPRI5, VERN7)}
+
+# Dense output: on each accepted step the position q (block 0) is the quintic Hermite
+# interpolant of q, q̇ = y[1] and q̈ = ẏ[1] at both ends (local error O(h⁶), beyond both pairs'
+# own order near the grid), the velocity is its derivative, and any further observed block the
+# cubic Hermite interpolant of y and ẏ. With θ = (t − t0)/h, Δ = q1 − q0, d = h q̇, s = h² q̈:
+# q(θ) = q0 + d0 θ + s0/2 θ² + c3 θ³ + c4 θ⁴ + c5 θ⁵, (c3, c4, c5) = _QUINTIC · (Δ, d0, d1, s0, s1).
+_QUINTIC = np.array(
     [
-        [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
-        [0.0, 0.0, 0.0, 0.0],
-        [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933, 87487479700 / 32700410799],
-        [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
-        [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408, 701980252875 / 199316789632],
-        [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
-        [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423],
+        [10.0, -6.0, -4.0, -1.5, 0.5],
+        [-15.0, 8.0, 7.0, 1.5, -1.0],
+        [6.0, -3.0, -3.0, -0.5, 0.5],
     ]
 )
+# Gustafsson's PI step-size control: factor = SAFETY · err^(−0.7/k) · err_prev^(0.4/k), k = the
+# error estimate's order + 1. Fewer rejected steps than the plain controller where stability,
+# not accuracy, limits the step (stiff, heavily damped gain sets).
+_PI_I, _PI_P = 0.7, 0.4
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 
 
@@ -63,6 +224,9 @@ class System(Protocol):
         ``rows`` (b,) items, ``counts`` (b,) points of each, ``starts`` (b,) offset of each
         item's first point; ``k`` (P,) grid indices, ``t`` (P,) times, ``y`` (So, P, n) states.
         """
+
+    def observe_dense(self, pieces: DensePieces) -> None:
+        """The adaptive integrator's dense output on the grid (``pieces.points()`` evaluates it)."""
 
     def should_stop(self, rows: Array, y: Array) -> Array:
         """Bool (b,): items whose outcome is decided and that may stop now; y (S, b, n)."""
@@ -157,14 +321,23 @@ def rk4(
     return Outcome(t_end, y_all, diverged, stopped, steps_done, np.zeros(B, np.int64), n_rhs)
 
 
+def _item_mean(a: Array) -> Array:
+    """Mean over blocks and joints of (S, b, n), per item, in an order that does not depend on
+    the batch: blocks are added elementwise, then each item's row is reduced. (A reduction over
+    axes (0, 2) at once may add in another order for another batch size, and an ulp of
+    difference in an error norm is enough to change a step size: batched runs must equal
+    single runs.)"""
+    return a.sum(axis=0).sum(axis=1) * (1.0 / (a.shape[0] * a.shape[2]))
+
+
 def _initial_step(system, t, y, f0, rows, rtol, atol, ne, order=5):
     """Hairer's starting step size, vectorised over items (scipy's ``select_initial_step``)."""
     scale = atol + np.abs(y[:ne]) * rtol
-    d0 = np.sqrt(np.mean((y[:ne] / scale) ** 2, axis=(0, 2)))
-    d1 = np.sqrt(np.mean((f0[:ne] / scale) ** 2, axis=(0, 2)))
+    d0 = np.sqrt(_item_mean((y[:ne] / scale) ** 2))
+    d1 = np.sqrt(_item_mean((f0[:ne] / scale) ** 2))
     h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / np.maximum(d1, 1e-300))
     f1 = system.rhs(t + h0, y + h0[None, :, None] * f0, rows)
-    d2 = np.sqrt(np.mean(((f1[:ne] - f0[:ne]) / scale) ** 2, axis=(0, 2))) / h0
+    d2 = np.sqrt(_item_mean(((f1[:ne] - f0[:ne]) / scale) ** 2)) / h0
     dmax = np.maximum(d1, d2)
     h1 = np.where(
         dmax <= 1e-15,
@@ -174,56 +347,160 @@ def _initial_step(system, t, y, f0, rows, rtol, atol, ne, order=5):
     return np.minimum(100 * h0, h1)
 
 
-class _DenseBuffer:
-    """Dense-output pieces of accepted steps, evaluated on the grid in bulk.
+def _hermite(so: int, h: Array, y0: Array, hf0: Array, y1: Array, hf1: Array) -> Array:
+    """θ-polynomial coefficients (6, so, b, n) of the dense output of b steps of size h (b,).
 
-    Evaluating the continuous extension step by step costs a couple of dozen small numpy calls
-    per step; collecting the pieces (item, first grid index, count, step start, step size,
-    state, polynomial coefficients) and evaluating every grid point of many steps at once makes
-    that cost per point instead of per step.
+    y0, hf0 / y1, hf1: state and h times its derivative (S, b, n) at the step's start / end;
+    block 1 is the derivative of block 0 (y = q, q̇, …), so hf[1] is h times the acceleration.
+    """
+    b, n = h.size, y0.shape[2]
+    hh = h[:, None]
+    coef = np.zeros((6, so, b, n))
+    q = coef[:, 0]
+    data = np.empty((5, b, n))  # Δ, d0, d1, s0, s1
+    np.subtract(y1[0], y0[0], out=data[0])
+    np.multiply(hh, y0[1], out=data[1])
+    np.multiply(hh, y1[1], out=data[2])
+    np.multiply(hh, hf0[1], out=data[3])
+    np.multiply(hh, hf1[1], out=data[4])
+    q[0] = y0[0]
+    q[1] = data[1]
+    np.multiply(data[3], 0.5, out=q[2])
+    q[3:] = np.dot(_QUINTIC, data.reshape(5, -1)).reshape(3, b, n)
+    if so > 1:  # q̇ = dq/dt = (1/h) dq/dθ
+        inv_h = 1.0 / hh
+        for m in range(1, 6):
+            np.multiply(q[m], m * inv_h, out=coef[m - 1, 1])
+    if so > 2:  # cubic Hermite: z0 + d0 θ + (3Δ − 2d0 − d1) θ² + (d0 + d1 − 2Δ) θ³
+        z0, z1, d0, d1 = y0[2:so], y1[2:so], hf0[2:so], hf1[2:so]
+        delta = z1 - z0
+        coef[0, 2:] = z0
+        coef[1, 2:] = d0
+        coef[2, 2:] = 3 * delta - 2 * d0 - d1
+        coef[3, 2:] = d0 + d1 - 2 * delta
+    return coef
+
+
+@dataclass
+class DensePieces:
+    """The dense output of accepted steps over the grid points they cover.
+
+    Piece j covers the grid indices first[j] … first[j] + count[j] − 1 of item rows[j]; there
+    the state is y(t0 + θh) = Σ_m coef[m] θ^m with θ = (t_k − t0)/h.
+    """
+
+    rows: Array  # (p,) batch item
+    first: Array  # (p,) first grid index
+    count: Array  # (p,) grid points
+    t0: Array  # (p,) step start [s]
+    h: Array  # (p,) step size [s]
+    coef: Array  # (6, so, p, n) θ-polynomial coefficients
+    dt: float  # grid spacing [s]
+
+    def subset(self, mask: Array) -> DensePieces:
+        return DensePieces(
+            self.rows[mask],
+            self.first[mask],
+            self.count[mask],
+            self.t0[mask],
+            self.h[mask],
+            self.coef[:, :, mask],
+            self.dt,
+        )
+
+    def points(self) -> tuple[Array, Array, Array, Array]:
+        """Every covered grid point, grouped by piece: starts (p,), k (P,), t (P,), y (so, P, n)."""
+        cnt = self.count
+        starts = np.cumsum(cnt) - cnt
+        k = np.arange(int(cnt.sum())) - np.repeat(starts - self.first, cnt)
+        tk = k * self.dt
+        n = self.coef.shape[3]
+        theta = (tk - np.repeat(self.t0, cnt)) / np.repeat(self.h, cnt)
+        theta = np.repeat(theta, n).reshape(-1, n)  # (P, n)
+        c = np.repeat(self.coef, cnt, axis=2)  # (6, so, P, n), each coefficient contiguous
+        y = c[5] * theta  # Horner's rule in θ
+        for m in (4, 3, 2, 1):
+            y += c[m]
+            y *= theta
+        y += c[0]
+        return starts, k, tk, y
+
+    def power_sums(self, degree: int) -> Array:
+        """Σ_k θ_k^r over each piece's grid points, r = 0 … degree: (p, degree + 1).
+
+        θ_j = α + β j (j = 0 … count − 1, α = (t_first − t0)/h, β = dt/h), so by the binomial
+        theorem Σ_j θ_j^r = Σ_i C(r, i) α^(r−i) β^i Σ_j j^i: a sum of non-negative terms.
+        """
+        alpha = (self.first * self.dt - self.t0) / self.h
+        beta = self.dt / self.h
+        binom, shift = _binomials(degree)
+        g = (
+            np.vander(beta, degree + 1, increasing=True)
+            * _faulhaber(self.count.max(), degree)[self.count]
+        )
+        a = np.vander(alpha, degree + 1, increasing=True)
+        return np.einsum("pri,pi,ri->pr", a[:, shift], g, binom)
+
+
+@functools.cache
+def _binomials(degree: int) -> tuple[Array, Array]:
+    """C(r, i) (zero for i > r) and the index r − i (clipped at 0), for r, i = 0 … degree."""
+    r = np.arange(degree + 1)
+    binom = np.array([[math.comb(ri, i) for i in r] for ri in r], dtype=float)
+    return binom, np.clip(r[:, None] - r[None, :], 0, None)
+
+
+_FAULHABER: dict[int, Array] = {}
+
+
+def _faulhaber(count: int, degree: int) -> Array:
+    """Table (≥ count + 1, degree + 1) of Σ_{j < c} j^i, grown on demand and kept."""
+    table = _FAULHABER.get(degree)
+    if table is None or table.shape[0] <= count:
+        size = max(2 * int(count), 64)
+        j = np.arange(size, dtype=float)
+        powers = np.vander(j, degree + 1, increasing=True)
+        table = np.vstack([np.zeros(degree + 1), np.cumsum(powers, axis=0)])
+        _FAULHABER[degree] = table
+    return table
+
+
+class _DenseBuffer:
+    """Dense-output pieces of accepted steps, handed to the system in bulk.
+
+    Observing the continuous extension step by step costs a couple of dozen small numpy calls
+    per step; collecting the pieces and handing over many steps at once makes that cost per
+    grid point (or per piece) instead of per step.
     """
 
     def __init__(self, system: System, dt: float, so: int) -> None:
         self.system, self.dt, self.so = system, dt, so
         self.pieces: list[tuple[Array, ...]] = []
 
-    def add(self, rows, first, count, t0, h, y0, coef) -> None:
-        self.pieces.append((rows, first, count, t0, h, y0, coef))
+    def add(self, rows, first, count, t0, h, ends) -> None:
+        """ends: (4, m, b, n) = y, h·ẏ at the step's start, y, h·ẏ at its end (m ≥ 2 blocks)."""
+        self.pieces.append((rows, first, count, t0, h, ends))
 
     def flush(self) -> None:
         if not self.pieces:
             return
         if len(self.pieces) == 1:
-            rows, first, cnt, t0, h, y0, coef = self.pieces[0]
+            cols = list(self.pieces[0])
         else:
-            rows, first, cnt, t0, h = (
-                np.concatenate([p[i] for p in self.pieces]) for i in range(5)
-            )
-            y0 = np.concatenate([p[5] for p in self.pieces], axis=1)
-            coef = np.concatenate([p[6] for p in self.pieces], axis=2)
+            cols = [np.concatenate([p[i] for p in self.pieces]) for i in range(5)]
+            cols.append(np.concatenate([p[5] for p in self.pieces], axis=2))
         self.pieces = []
-        owner = np.repeat(np.arange(rows.size), cnt)  # which piece each grid point belongs to
-        starts = np.cumsum(cnt) - cnt
-        k = np.arange(owner.size) - (starts - first)[owner]
-        tk = k * self.dt
-        theta = ((tk - t0[owner]) / h[owner])[None, :, None]  # (1, P, 1)
-        c = coef[:, :, owner]  # (4, so, P, n)
-        # y(t0 + θh) = y0 + h Σ_j θ^(j+1) Q_j, evaluated by Horner's rule
-        poly = c[3] * theta
-        for j in (2, 1, 0):
-            poly += c[j]
-            poly *= theta
-        poly *= h[owner][None, :, None]
-        poly += y0[:, owner]
-        self.system.observe(rows, cnt, starts, k, tk, poly)
+        cols[5] = _hermite(self.so, cols[4], *cols[5])
+        self.system.observe_dense(DensePieces(*cols, self.dt))
 
 
-def dopri5(
+def adaptive(
     system: System,
     y0: Array,
     dt: float,
     n_samples: int,
     *,
+    tableau: Tableau = None,  # type: ignore[assignment]
     rtol: float = 1e-6,
     atol: float = 1e-8,
     max_step: float = np.inf,
@@ -232,7 +509,7 @@ def dopri5(
     max_steps: int = 1_000_000,
     flush_every: int = 16,
 ) -> Outcome:
-    """Dormand–Prince 5(4) with a step size of its own for every item.
+    """An embedded Runge–Kutta pair (default :data:`VERN7`) with a step size for every item.
 
     All active items take their stages together (one batched right-hand side per stage); an
     item's step is accepted or rejected on its own error estimate. Items leave the batch when they
@@ -243,6 +520,7 @@ def dopri5(
         y0: initial states (S, B, n).
         dt: output grid spacing [s].
         n_samples: number of grid intervals; t_final = n_samples · dt.
+        tableau: the pair, :data:`VERN7` (default) or :data:`DOPRI5`.
         rtol, atol: relative and absolute tolerances on the error-controlled blocks.
         max_step: largest step [s].
         control_period: sampling period of a zero-order-hold controller [s]; steps end on its
@@ -252,10 +530,20 @@ def dopri5(
         flush_every: grid observations are made in bulk every this many steps (and before any
             item leaves); ``should_stop`` is consulted at those moments.
     """
+    tab = VERN7 if tableau is None else tableau
+    n_st = tab.stages
+    # Stage s is y + h Σ a_sj K_j = one dot of [1, a_s0, …] with [y, hK_0, hK_1, …].
+    w_stage = [np.r_[1.0, tab.a[i, :i]] for i in range(n_st)]
+    w_sol = np.r_[1.0, tab.b]
+    k_err = tab.error_order + 1
     S, B, n = y0.shape
     ne, so, ns = system.n_error_blocks, system.n_observed_blocks, system.n_state_blocks
     t_final = n_samples * dt
     grid_eps = 1e-9 * dt
+    inv_dt = 1.0 / dt
+    norm = 1.0 / (ne * n)
+    # Per-item arrays hold the active items only (rows are their batch indices); t, h and
+    # next_k are replaced, never written in place, as the dense-output buffer keeps them.
     rows = np.arange(B)
     t = np.zeros(B)
     y = y0.copy()
@@ -263,94 +551,103 @@ def dopri5(
     t_all = np.zeros(B)
     diverged = np.zeros(B, bool)
     stopped = np.zeros(B, bool)
-    n_acc = np.zeros(B, np.int64)
+    n_acc = np.zeros(B, np.int64)  # per batch item, filled in when an item leaves
     n_rej = np.zeros(B, np.int64)
+    acc = np.zeros(B, np.int64)  # per active item
+    rej = np.zeros(B, np.int64)
     next_k = np.ones(B, np.int64)  # first grid index not yet observed (k = 0 is the initial state)
     if control_period:
         system.on_breakpoint(rows, t, y)
         next_break = np.full(B, control_period)
+        stop_at = np.minimum(next_break, t_final)
     else:
-        next_break = np.full(B, np.inf)
+        next_break = stop_at = np.full(B, t_final)
     f0 = system.rhs(t, y, rows)
-    h = np.minimum(_initial_step(system, t, y, f0, rows, rtol, atol, ne), max_step)
+    h = np.minimum(_initial_step(system, t, y, f0, rows, rtol, atol, ne, k_err), max_step)
     n_rhs = 2
     system.observe(
         rows, np.ones(B, np.int64), np.arange(B), np.zeros(B, np.int64), np.zeros(B), y[:so]
     )
     buffer = _DenseBuffer(system, dt, so)
+    m = max(so, 2)  # blocks the dense output is built from
     tiny = 1e-14 * max(t_final, 1.0)
     hit_tol = 1e-12 * t_final
     step = 0
-    K = np.empty((7, S, B, n))
+    prev_pow = np.ones(B)  # err_prev^(0.4/k) of each item's last accepted step (PI control)
+    pow_floor = 1e-4 ** (_PI_P / k_err)  # err_prev is taken as at least 1e-4
+    X = np.empty((n_st + 2, S, B, n))  # [y, hK_0 … hK_s]
     while rows.size:
         step += 1
         b = rows.size
-        if K.shape[2] != b:
-            K = np.empty((7, S, b, n))
-        flat = K.reshape(7, -1)
-        stop_at = np.minimum(next_break, t_final)
+        if X.shape[2] != b:
+            X = np.empty((n_st + 2, S, b, n))
+        flat = X.reshape(n_st + 2, -1)
         room = stop_at - t
-        hits = h >= room - hit_tol
-        h[hits] = room[hits]
-        K[0] = f0
+        hits = h >= room - hit_tol  # land exactly on t_final or the next sampling instant
+        h = np.where(hits, room, h)
         hb = h[None, :, None]
-        stage_t = t + _C[:, None] * h  # (6, b): the stage times of this step
-        for s in range(1, 6):
-            ys = np.dot(_A[s], flat[:s]).reshape(S, b, n)
-            ys *= hb
-            ys += y
-            K[s] = system.rhs(stage_t[s], ys, rows)
-        y_new = np.dot(_B, flat[:6]).reshape(S, b, n)
-        y_new *= hb
-        y_new += y
-        t_new = t + h
-        t_new[hits] = stop_at[hits]
-        K[6] = system.rhs(t_new, y_new, rows)
-        n_rhs += 6
-        err = np.dot(_E, K[:, :ne].reshape(7, -1)).reshape(ne, b, n)
-        scale = np.maximum(np.abs(y[:ne]), np.abs(y_new[:ne]))
+        X[0] = y
+        np.multiply(f0, hb, out=X[1])
+        stage_t = t + np.multiply.outer(tab.c, h)  # (s, b): the stage times of this step
+        for i in range(1, n_st):
+            ys = np.dot(w_stage[i], flat[: i + 1]).reshape(S, b, n)
+            np.multiply(system.rhs(stage_t[i], ys, rows), hb, out=X[i + 1])
+        y_new = np.dot(w_sol, flat[: n_st + 1]).reshape(S, b, n)
+        t_new = np.where(hits, stop_at, t + h)
+        f_new = system.rhs(t_new, y_new, rows)
+        np.multiply(f_new, hb, out=X[n_st + 1])
+        n_rhs += n_st
+        # error norm and the next step size, per item
+        err = np.dot(tab.e, flat[1:]).reshape(S, b, n)[:ne]
+        scale = np.abs(y[:ne])
+        np.maximum(scale, np.abs(y_new[:ne]), out=scale)
         scale *= rtol
         scale += atol
         err /= scale
         err *= err
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            err_norm = h * np.sqrt(err.sum(axis=(0, 2)) * (1.0 / (ne * n)))
-            accept = err_norm <= 1.0  # False for NaN
-            factor = _SAFETY * err_norm**-0.2
-        factor[~np.isfinite(factor)] = _MAX_FACTOR
-        np.clip(factor, _MIN_FACTOR, _MAX_FACTOR, out=factor)
+            err_norm = np.sqrt(err.sum(axis=0).sum(axis=1) * norm)
+            new_pow = err_norm ** (_PI_P / k_err)
+            factor = err_norm ** (-_PI_I / k_err)
+        factor *= prev_pow
+        factor *= _SAFETY
+        np.fmin(factor, _MAX_FACTOR, out=factor)  # err 0 gives inf; NaN gives the maximum here
+        np.fmax(factor, _MIN_FACTOR, out=factor)
+        accept = err_norm <= 1.0  # False for NaN
         everyone = accept.all()
-        if not everyone:
-            rejected = ~accept
-            factor[rejected] = np.minimum(factor[rejected], 1.0)
-            factor[rejected & ~np.isfinite(err_norm)] = _MIN_FACTOR
-            n_rej[rows[rejected]] += 1
-        n_acc[rows[accept]] += 1
         # grid points inside the accepted steps
-        last_k = np.minimum(((t_new + grid_eps) * (1.0 / dt)).astype(np.int64), n_samples)
+        last_k = ((t_new + grid_eps) * inv_dt).astype(np.int64)
         has = accept & (last_k >= next_k)
         if has.any():
-            sel = np.flatnonzero(has)
-            coef = np.dot(_P.T, K[:, :so].reshape(7, -1)).reshape(4, so, b, n)
-            buffer.add(
-                rows[sel],
-                next_k[sel],
-                last_k[sel] - next_k[sel] + 1,
-                t[sel],
-                h[sel],
-                y[:so, sel],
-                coef[:, :, sel],
-            )
-            next_k[sel] = last_k[sel] + 1
+            ends = np.stack((y[:m], X[1, :m], y_new[:m], X[-1, :m]))  # (4, m, b, n)
+            if everyone and has.all():
+                buffer.add(rows, next_k, last_k - next_k + 1, t, h, ends)
+                next_k = last_k + 1
+            else:
+                sel = np.flatnonzero(has)
+                buffer.add(
+                    rows[sel],
+                    next_k[sel],
+                    last_k[sel] - next_k[sel] + 1,
+                    t[sel],
+                    h[sel],
+                    ends[:, :, sel],
+                )
+                next_k = np.where(has, last_k + 1, next_k)
         if everyone:
-            t, y, f0 = t_new, y_new, K[6].copy()
+            t, y, f0, prev_pow = t_new, y_new, f_new, np.fmax(new_pow, pow_floor)
+            acc += 1
         else:
-            t[accept] = t_new[accept]
+            rejected = ~accept
+            nan = rejected & (err_norm != err_norm)
+            factor[rejected] = np.minimum(factor[rejected], 1.0)
+            factor[nan] = _MIN_FACTOR  # a non-finite attempt: shrink hard
+            t = np.where(accept, t_new, t)
             y[:, accept] = y_new[:, accept]
-            f0[:, accept] = K[6][:, accept]
-        drop = (h < tiny) | (n_acc[rows] + n_rej[rows] >= max_steps)
-        drop |= _bad(y[:ns], bound)
-        diverged[rows[drop]] = True  # non-finite, beyond the bound, or the step size collapsed
+            f0[:, accept] = f_new[:, accept]
+            prev_pow = np.where(accept, np.fmax(new_pow, pow_floor), prev_pow)
+            acc += accept
+            rej += rejected
         if control_period:
             at_break = np.flatnonzero(
                 accept & (np.abs(t - next_break) <= hit_tol) & (t < t_final - grid_eps)
@@ -358,24 +655,34 @@ def dopri5(
             if at_break.size:
                 y_break = np.ascontiguousarray(y[:, at_break])
                 system.on_breakpoint(rows[at_break], t[at_break], y_break)
+                next_break = next_break.copy()
                 next_break[at_break] += control_period
+                stop_at = np.minimum(next_break, t_final)
                 f0[:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
                 n_rhs += 1
-        h *= factor
-        np.minimum(h, max_step, out=h)
-        done = drop | (t >= t_final - grid_eps)
-        if step % flush_every == 0 or done.any():
+        h = h * factor
+        if max_step < np.inf:
+            np.minimum(h, max_step, out=h)
+        done = t >= t_final - grid_eps
+        if step % flush_every == 0:
+            # non-finite, beyond the bound, the step size collapsed, or out of attempts
+            drop = _bad(y[:ns], bound) | (h < tiny) | (acc + rej >= max_steps)
+            diverged[rows[drop]] = True
+            done |= drop
             buffer.flush()
             halt = system.should_stop(rows, y) & ~done
             if halt.any():
                 stopped[rows[halt]] = True
                 done |= halt
-        if done.any():
+        if done.any():  # items leave; their buffered pieces stay until the next flush
             gone = rows[done]
             y_all[:, gone] = y[:, done]
             t_all[gone] = t[done]
+            n_acc[gone], n_rej[gone] = acc[done], rej[done]
             keep = ~done
-            rows, t, h = rows[keep], t[keep], h[keep]
+            rows, t, h, prev_pow = rows[keep], t[keep], h[keep], prev_pow[keep]
+            acc, rej = acc[keep], rej[keep]
             y, f0 = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(f0[:, keep])
-            next_k, next_break = next_k[keep], next_break[keep]
+            next_k, next_break, stop_at = next_k[keep], next_break[keep], stop_at[keep]
+    buffer.flush()
     return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs)

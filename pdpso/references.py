@@ -103,9 +103,15 @@ class Step:
         self.initial = _vector("initial", np.zeros(self.n) if initial is None else initial, self.n)
         self._cache: Triple | None = None
 
+    #: q_d is constant for t > hold_from (the simulator sums constant stretches in closed form)
+    hold_from = 0.0
+
     def __call__(self, t: Array) -> Triple:
+        cache = self._cache
+        if cache is not None and getattr(t, "shape", None) == cache[0].shape[:-1]:
+            return cache  # the integrators call with the same batch size again and again
         shape = (*np.shape(t), self.n)
-        if self._cache is None or self._cache[0].shape != shape:
+        if cache is None or cache[0].shape != shape:
             # constant in time: the same read-only arrays serve every call of this shape
             arrays = np.broadcast_to(self.final, shape).copy(), np.zeros(shape), np.zeros(shape)
             for a in arrays:
@@ -142,6 +148,7 @@ class Quintic:
             raise ConfigError("duration", "a finite time > 0 [s]", duration)
         self.duration = float(duration)
         self.t_start = float(t_start)
+        self.hold_from = self.t_start + self.duration  # at rest at ``end`` from then on
 
     def __call__(self, t: Array) -> Triple:
         tau = np.clip((np.asarray(t, dtype=float) - self.t_start) / self.duration, 0.0, 1.0)
@@ -187,6 +194,7 @@ class Waypoints:
             raise ConfigError("bc_type", "'clamped', 'natural' or 'not-a-knot'", bc_type)
         self.times, self.positions, self.n = t, p, p.shape[1]
         self._spline = CubicSpline(t, p, bc_type=bc_type, axis=0)
+        self.hold_from = float(t[-1])  # held at the last waypoint from then on
 
     def __call__(self, t: Array) -> Triple:
         t = np.clip(np.asarray(t, dtype=float), self.times[0], self.times[-1])

@@ -18,7 +18,9 @@ from pdpso.references import Reference, as_reference, initial_state
 from pdpso.result import SimResult
 
 Array = np.ndarray
-INTEGRATORS = ("rk4", "adaptive")
+#: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
+INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
+_HANKEL = np.add.outer(np.arange(6), np.arange(6))  # m + l
 
 
 class ClosedLoop:
@@ -59,6 +61,8 @@ class ClosedLoop:
         self.record = record
         self.n_observed_blocks = first if record else 1
         self.sq_sum = np.zeros((batch, n))
+        self.grid_ref = np.ascontiguousarray(ref(np.arange(n_samples + 1) * dt)[0])  # q_d(t_k)
+        self.hold_from = getattr(ref, "hold_from", None)  # q_d is constant after this time [s]
         self.objective, self.thresholds = objective, thresholds
         if sampled:
             self.held = np.zeros((batch, n))
@@ -68,9 +72,6 @@ class ClosedLoop:
             if sampled:  # the held torque of every sampling instant, for the recorded series
                 self.tau_samples = np.zeros((batch, round(n_samples * dt / period) + 1, n))
 
-    def _gain_rows(self, rows: Array):
-        return slice(None) if rows.size == self.B else rows
-
     def rhs(self, t: Array, y: Array, rows: Array) -> Array:
         q, v = y[0], y[1]
         qd, vd, ad = self.ref(t)
@@ -79,7 +80,7 @@ class ClosedLoop:
             tau = self.held[rows] if rows.size != self.B else self.held
         else:
             z = y[self.z_block] if self.z_block is not None else None
-            tau, dz = self.ctrl.torque(self._gain_rows(rows), q, v, qd, vd, ad, z)
+            tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
             if self.z_block is not None:
                 dy[self.z_block] = dz
         dy[0] = v
@@ -103,7 +104,7 @@ class ClosedLoop:
         q, v = y[0], y[1]
         qd, vd, ad = self.ref(t)
         z = self.z_discrete[rows] if self.pid else None
-        tau, dz = self.ctrl.torque(self._gain_rows(rows), q, v, qd, vd, ad, z)
+        tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
         self.held[rows] = tau
         if self.pid:
             self.z_discrete[rows] += self.period * dz
@@ -111,10 +112,33 @@ class ClosedLoop:
             j = np.minimum(np.rint(t / self.period).astype(np.int64), self.tau_samples.shape[1] - 1)
             self.tau_samples[rows, j] = tau
 
+    def observe_dense(self, pieces: integrators.DensePieces) -> None:
+        if not self.record and self.hold_from is not None:
+            held = pieces.t0 >= self.hold_from
+            if held.all():
+                self._held_squares(pieces)
+                return
+            if held.any():
+                self._held_squares(pieces.subset(held))
+                pieces = pieces.subset(~held)
+        starts, k, t, y = pieces.points()
+        self.observe(pieces.rows, pieces.count, starts, k, t, y)
+
+    def _held_squares(self, pieces: integrators.DensePieces) -> None:
+        """Σ_k e(t_k)² of pieces where q_d is constant, in closed form from the power sums of θ.
+
+        e(θ) = q_d − q(θ) = Σ_m d_m θ^m (degree 5), so Σ_k e² = Σ_ml d_m d_l Σ_k θ_k^(m+l):
+        a per-step cost instead of a per-grid-point one (the step response's whole run).
+        """
+        d = -pieces.coef[:, 0]  # (6, p, n)
+        d[0] += self.grid_ref[-1]
+        hankel = pieces.power_sums(10)[:, _HANKEL]  # (p, 6, 6)
+        np.add.at(self.sq_sum, pieces.rows, np.einsum("mpn,pml,lpn->pn", d, hankel, d))
+
     def observe(self, rows, counts, starts, k, t, y) -> None:
         if k[0] != 0:  # the initial state (k = 0) is recorded, but the paper's sums start at k = 1
-            qd, _, _ = self.ref(t)
-            e = qd - y[0]
+            e = self.grid_ref.take(k, axis=0)
+            e -= y[0]
             e *= e
             np.add.at(self.sq_sum, rows, np.add.reduceat(e, starts, axis=0))
         if self.record:
@@ -179,8 +203,11 @@ def simulate(
         q0, v0: initial state [rad], [rad/s], (n,) or (B, n); default the reference's initial
             state (q_d(0), q̇_d(0); for a :class:`Step` its ``initial`` at rest).
         dt: output grid spacing [s] (and the RK4 step), > 0.
-        integrator: ``"rk4"`` (fixed step dt / substeps) or ``"adaptive"`` (Dormand–Prince
-            5(4), step size per item, dense output onto the grid).
+        integrator: ``"rk4"`` (fixed step dt / substeps), or an embedded Runge–Kutta pair with a
+            step size per item and dense output onto the grid: ``"adaptive"`` = ``"vern7"``
+            (Verner's 7(6) pair: the fewest stages for tight tolerances and oscillatory
+            responses) or ``"dopri5"`` (Dormand–Prince 5(4), MATLAB's ode45; a larger stability
+            region per stage for loose tolerances on heavily damped loops).
         disturbance: torque on the plant d(t, q, v) -> (B, n) [N·m], e.g.
             :class:`pdpso.SineDisturbance`; a list of them is summed.
         plant: the true arm, if different from ``arm`` (model mismatch).
@@ -213,7 +240,7 @@ def simulate(
     if not isinstance(controller, Controller):
         raise ConfigError("controller", "a pdpso controller (e.g. ComputedTorque)", controller)
     if integrator not in INTEGRATORS:
-        raise ConfigError("integrator", "'rk4' or 'adaptive'", integrator)
+        raise ConfigError("integrator", " or ".join(map(repr, INTEGRATORS)), integrator)
     dt = positive("dt", dt)
     t_final = positive("t_final", t_final)
     n_samples = round(t_final / dt)
@@ -294,11 +321,12 @@ def simulate(
         if record:
             system.series[:, :, 0] = y0[: system.n_state_blocks]
     else:
-        out = integrators.dopri5(
+        out = integrators.adaptive(
             system,
             y0,
             dt,
             n_samples,
+            tableau=integrators.TABLEAUS.get(integrator, integrators.VERN7),
             rtol=rtol,
             atol=atol,
             max_step=max_step or np.inf,
@@ -321,8 +349,8 @@ def simulate(
             "integrator": integrator,
             "dt": dt,
             "t_final": t_final,
-            "rtol": rtol if integrator == "adaptive" else None,
-            "atol": atol if integrator == "adaptive" else None,
+            "rtol": rtol if integrator != "rk4" else None,
+            "atol": atol if integrator != "rk4" else None,
             "control_rate": control_rate,
             "batch_size": B,
             "n_rhs": int(out.n_rhs),

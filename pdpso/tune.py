@@ -170,7 +170,7 @@ def tune(
     integrator: str = "adaptive",
     *,
     dt: float = 1e-3,
-    rtol: float = 1e-6,
+    rtol: float = 3e-5,
     atol: float = 1e-8,
     error_control: str = "position",
     control_rate: float | None = None,
@@ -203,9 +203,11 @@ def tune(
         plant: the true arm when it differs from ``arm`` (robust tuning against mismatch).
         torque_limit: controller saturation (None, ``"urdf"``, scalar or (n,) [N·m]).
         effort_weight: weight of Σ_j RMS(τ_j) in the cost [rad/(N·m)].
-        integrator: ``"adaptive"`` (default) or ``"rk4"``.
+        integrator: ``"adaptive"`` (default, Verner 7(6)), ``"dopri5"`` or ``"rk4"``.
         dt: grid of the RMS samples and the RK4 step [s].
-        rtol, atol, error_control: adaptive integrator settings (see :func:`pdpso.simulate`).
+        rtol, atol, error_control: adaptive integrator settings (see :func:`pdpso.simulate`);
+            the defaults keep random step-response costs within about 2e-6 of a 1 ms RK4
+            evaluation (``benchmarks/bench_simulate.py`` measures it).
         control_rate: zero-order-hold controller rate [Hz] (None: continuous).
         friction: friction on the plant (e.g. :class:`pdpso.Friction`).
         model: the controller's own model if it differs from ``arm``.

@@ -74,7 +74,12 @@ KD = np.array([[4.0, 20.0], [10.0, 10.0], [14.0, 12.0]])
 
 
 @pytest.mark.parametrize(
-    ("integrator", "options"), [("rk4", {"dt": 1e-3}), ("adaptive", {"dt": 1e-2, **TIGHT})]
+    ("integrator", "options"),
+    [
+        ("rk4", {"dt": 1e-3}),
+        ("adaptive", {"dt": 1e-2, **TIGHT}),
+        ("dopri5", {"dt": 1e-2, **TIGHT}),
+    ],
 )
 def test_exact_model_error_obeys_linear_ode(arm, integrator, options):
     res = simulate(
@@ -271,7 +276,7 @@ DIV_KD = np.array([[8, 8], [60, 60], [6, 5], [100, 20], [4, 4], [10, 10]], float
 UNSTABLE = np.array([False, True, False, True, False, False])
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "adaptive"])
+@pytest.mark.parametrize("integrator", ["rk4", "adaptive", "dopri5"])
 def test_diverging_items_are_flagged_and_others_are_exact(arm, integrator):
     common = {
         "t_final": 3.0,

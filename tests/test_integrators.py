@@ -1,0 +1,137 @@
+"""Tests of the integrators themselves: the Runge–Kutta pairs' orders, the dense output, and the
+closed-form grid sums, each against an independent reference (a scalar step written out here,
+scipy's solve_ivp, direct sums over the grid points)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import pdpso
+from pdpso import ComputedTorque, Quintic, Step, simulate
+from pdpso.integrators import DOPRI5, TABLEAUS, VERN7, DensePieces, _hermite
+
+
+def pendulum(_t, y):
+    """A damped pendulum: nonlinear, so every order condition matters (not only the linear)."""
+    return np.array([y[1], -9.81 * np.sin(y[0]) - 0.7 * y[1] + 0.5 * np.cos(2 * _t)])
+
+
+def erk_step(tab, f, t, y, h):
+    """One step of the pair, written out plainly: (new state, error estimate)."""
+    k = []
+    for i in range(tab.stages):
+        yi = y + h * sum((tab.a[i, j] * k[j] for j in range(i)), np.zeros_like(y))
+        k.append(f(t + tab.c[i] * h, yi))
+    y_new = y + h * sum(b * ki for b, ki in zip(tab.b, k, strict=True))
+    k.append(f(t + h, y_new))
+    return y_new, h * sum(e * ki for e, ki in zip(tab.e, k, strict=True))
+
+
+def exact(t0, y0, t1):
+    sol = solve_ivp(pendulum, (t0, t1), y0, method="DOP853", rtol=1e-13, atol=1e-14)
+    return sol.y[:, -1]
+
+
+@pytest.mark.parametrize("tab", [DOPRI5, VERN7], ids=lambda t: t.name)
+def test_tableau_is_consistent(tab):
+    tab.check()
+    assert tab.a[np.triu_indices(tab.stages)].max() == 0  # explicit
+
+
+@pytest.mark.parametrize("tab", [DOPRI5, VERN7], ids=lambda t: t.name)
+def test_pair_has_its_order_on_a_nonlinear_problem(tab):
+    """Local error ~ h^(p+1) of the solution, ~ h^(q+1) of the embedded estimate."""
+    y0, t0 = np.array([1.2, -0.4]), 0.3
+    h = np.array([0.1, 0.05])
+    local, estimate = [], []
+    for hi in h:
+        y1, err = erk_step(tab, pendulum, t0, y0, hi)
+        local.append(np.abs(y1 - exact(t0, y0, t0 + hi)).max())
+        estimate.append(np.abs(err).max())
+    assert local[1] > 1e-13  # truncation, not round-off
+    order = np.log2(local[0] / local[1]) - 1
+    est_order = np.log2(estimate[0] / estimate[1]) - 1
+    assert abs(order - tab.order) < 0.6, order
+    assert abs(est_order - tab.error_order) < 0.6, est_order
+
+
+def test_integrator_names_are_the_pairs():
+    assert set(TABLEAUS) == {"vern7", "dopri5"}
+    assert set(pdpso.simulate.__globals__["INTEGRATORS"]) == {"rk4", "adaptive", *TABLEAUS}
+
+
+def _pieces_of(f, df, ddf, t0, h, dt, first, count, so=2):
+    """Dense-output pieces of one step of a known function (q = f, q̇ = df, q̈ = ddf)."""
+    ends = []
+    for t in (t0, t0 + h):
+        y = np.array([[f(t)], [df(t)]])[:, :, None]  # (2, 1, 1): blocks q, q̇; one item, one joint
+        hdy = h * np.array([[df(t)], [ddf(t)]])[:, :, None]
+        ends += [y, hdy]
+    coef = _hermite(so, np.array([h]), *ends)
+    return DensePieces(
+        np.array([0]),
+        np.array([first]),
+        np.array([count]),
+        np.array([t0]),
+        np.array([h]),
+        coef,
+        dt,
+    )
+
+
+def test_dense_output_is_quintic_hermite():
+    """Position error ~ h^6 and velocity error ~ h^5 inside a step; exact at both ends."""
+    f, df, ddf = np.sin, np.cos, lambda t: -np.sin(t)
+    t0, errors = 0.5, []
+    for h in (0.4, 0.2):
+        dt = h / 8  # the grid t_k = k dt puts 9 points on the step, both ends included
+        first = round(t0 / dt)
+        _, k, t, y = _pieces_of(f, df, ddf, t0, h, dt, first=first, count=9).points()
+        np.testing.assert_array_equal(k, first + np.arange(9))
+        assert y[0, 0, 0] == pytest.approx(f(t0), abs=1e-15)
+        assert y[0, -1, 0] == pytest.approx(f(t0 + h), abs=1e-15)
+        assert y[1, -1, 0] == pytest.approx(df(t0 + h), abs=1e-14)
+        errors.append((np.abs(y[0, :, 0] - f(t)).max(), np.abs(y[1, :, 0] - df(t)).max()))
+    q_order = np.log2(errors[0][0] / errors[1][0])
+    v_order = np.log2(errors[0][1] / errors[1][1])
+    assert 5.6 < q_order < 6.4, q_order
+    assert 4.6 < v_order < 5.4, v_order
+
+
+def test_power_sums_equal_direct_sums():
+    rng = np.random.default_rng(3)
+    dt = 1e-3
+    t0 = rng.uniform(0, 1, 40)
+    h = rng.uniform(2e-3, 0.2, 40)
+    first = np.floor(t0 / dt).astype(int) + 1
+    count = np.floor((t0 + h) / dt).astype(int) - first + 1
+    pieces = DensePieces(np.arange(40), first, count, t0, h, np.zeros((6, 1, 40, 1)), dt)
+    sums = pieces.power_sums(10)
+    for j in range(40):
+        theta = ((first[j] + np.arange(count[j])) * dt - t0[j]) / h[j]
+        assert np.all((theta > 0) & (theta <= 1 + 1e-12))
+        np.testing.assert_allclose(sums[j], [np.sum(theta**r) for r in range(11)], rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [Step([1.0, 0.5]), Quintic([0.0, 0.0], [1.0, -0.5], duration=0.7, t_start=0.2)],
+    ids=["step", "quintic"],
+)
+@pytest.mark.parametrize("integrator", ["adaptive", "dopri5"])
+def test_closed_form_sums_equal_the_pointwise_sums(reference, integrator):
+    """Without recording, stretches where q_d is constant are summed in closed form; recording
+    evaluates every grid point. Both give the paper's RMS."""
+    arm = pdpso.paper_arm()
+    kp = np.array([[400.0], [30.0], [900.0]])
+    kd = np.array([[40.0], [2.0], [95.0]])
+    run = dict(t_final=2.0, dt=1e-3, integrator=integrator, rtol=1e-7, atol=1e-9)
+    run.update(q0=[0.3, -0.2], v0=[0.0, 0.5])  # a real transient for both references
+    ctrl = ComputedTorque(kp, kd)
+    summed = simulate(arm, ctrl, reference, record=False, **run)
+    recorded = simulate(arm, ctrl, reference, record=True, **run)
+    np.testing.assert_allclose(summed.sq_error, recorded.sq_error, rtol=1e-11, atol=1e-300)
+    e = recorded.q_des[:, 1:] - recorded.q[:, 1:]
+    np.testing.assert_allclose(recorded.sq_error, (e**2).sum(axis=1), rtol=1e-12)
