@@ -5,7 +5,9 @@ item-steps per second (grid samples advanced per second, summed over the batch) 
 1000 and both integrators, and the time of the paper's 50-item, 5 s step-response batch with
 random gains in the paper's bounds, against a hand-written per-item loop measured in the same run.
 Target (issue 2): the 50-item batch, adaptive, costs within 1e-5 relative of RK4 at 1 ms, in
-<= 0.1 s on the 2-core machine and >= 60x faster than the loop.
+<= 0.1 s on the 2-core machine and >= 60x faster than the loop. The adaptive run uses the tuning
+defaults (Verner 7(6), rtol 3e-5, position error control); Dormand–Prince 5(4) at the tighter
+rtol it needs for the same accuracy is printed beside it.
 """
 
 from __future__ import annotations
@@ -18,7 +20,10 @@ from common import DT, STEP, T_FINAL, loop_rk4_rms, random_gains, timed
 
 import pdpso
 
-ADAPTIVE = dict(integrator="adaptive", rtol=1e-6, atol=1e-8, error_control="position")
+# the tuning defaults: Verner 7(6), position error control
+ADAPTIVE = dict(integrator="adaptive", rtol=3e-5, atol=1e-8, error_control="position")
+# Dormand–Prince 5(4) needs a tighter tolerance for the same cost accuracy
+DOPRI5 = dict(integrator="dopri5", rtol=1e-6, atol=1e-8, error_control="position")
 
 
 def main() -> None:
@@ -55,9 +60,12 @@ def main() -> None:
     t_ad, res = timed(
         pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False, repeat=5, **ADAPTIVE
     )
+    t_dp, res_dp = timed(
+        pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False, repeat=5, **DOPRI5
+    )
     cost_rk4 = ref.rms().sum(axis=1)
-    cost_ad = res.rms().sum(axis=1)
-    rel = np.max(np.abs(cost_ad / cost_rk4 - 1))
+    rel = np.max(np.abs(res.rms().sum(axis=1) / cost_rk4 - 1))
+    rel_dp = np.max(np.abs(res_dp.rms().sum(axis=1) / cost_rk4 - 1))
     n_loop = args.loop_items
     t_loop = 0.0
     loop_costs = []
@@ -73,12 +81,17 @@ def main() -> None:
     )
     print(f"pdpso batched RK4 (1 ms) : {t_rk4:8.3f} s  ratio {loop_50 / t_rk4:6.1f}x")
     print(
-        f"pdpso adaptive (DP5)     : {t_ad:8.3f} s  ratio {loop_50 / t_ad:6.1f}x"
+        f"pdpso adaptive (Vern7)   : {t_ad:8.3f} s  ratio {loop_50 / t_ad:6.1f}x"
         f"  ({res.info['n_rhs']} batched stages; max rel. cost diff to RK4 {rel:.1e})"
+    )
+    print(
+        f"pdpso dopri5, rtol 1e-6  : {t_dp:8.3f} s  ratio {loop_50 / t_dp:6.1f}x"
+        f"  ({res_dp.info['n_rhs']} batched stages; max rel. cost diff to RK4 {rel_dp:.1e})"
     )
     # where the adaptive batch spends its time: the Pinocchio calls alone
     calls = _pinocchio_share(arm, ctrl)
     print(f"  of which batched RNEA + ABA calls: {calls:.3f} s for {res.info['n_rhs']} stages")
+    print(f"  (this machine: one pin.aba call from Python takes {_aba_call_us(arm):.2f} µs)")
 
     print("\n== memory: a 10 000-item batch keeps running costs only (record=False) ==")
     kp, kd = random_gains(10_000, seed=2)
@@ -100,6 +113,16 @@ def main() -> None:
     )
     met = t_ad <= 0.1 and loop_50 / t_ad >= 60 and rel <= 1e-5
     print(f"target (<= 0.1 s, >= 60x, within 1e-5): {'met' if met else 'NOT met'}")
+
+
+def _aba_call_us(arm) -> float:
+    """Microseconds per single pin.aba call: how fast this machine runs Pinocchio."""
+    import pinocchio as pin
+
+    data = arm.model.createData()
+    q, v, tau = np.full(arm.nq, 0.3), np.full(arm.nv, 0.1), np.ones(arm.nv)
+    wall, _ = timed(lambda: [pin.aba(arm.model, data, q, v, tau) for _ in range(20_000)], repeat=3)
+    return wall / 20_000 * 1e6
 
 
 def _pinocchio_share(arm, ctrl) -> float:

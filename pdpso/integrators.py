@@ -215,8 +215,8 @@ class System(Protocol):
     n_error_blocks: int  # the first blocks that enter the step-size control
     n_observed_blocks: int  # the first blocks that observe() needs on the grid
 
-    def rhs(self, t: Array, y: Array, rows: Array) -> Array:
-        """dy/dt (S, b, n) at times t (b,) and states y (S, b, n)."""
+    def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
+        """dy/dt (S, b, n) at times t (b,) and states y (S, b, n), into ``out`` if given."""
 
     def observe(self, rows: Array, counts: Array, starts: Array, k: Array, t: Array, y: Array):
         """States on the grid, P points grouped by item.
@@ -347,22 +347,23 @@ def _initial_step(system, t, y, f0, rows, rtol, atol, ne, order=5):
     return np.minimum(100 * h0, h1)
 
 
-def _hermite(so: int, h: Array, y0: Array, hf0: Array, y1: Array, hf1: Array) -> Array:
+def _hermite(so: int, h: Array, y0: Array, f0: Array, y1: Array, f1: Array) -> Array:
     """θ-polynomial coefficients (6, so, b, n) of the dense output of b steps of size h (b,).
 
-    y0, hf0 / y1, hf1: state and h times its derivative (S, b, n) at the step's start / end;
-    block 1 is the derivative of block 0 (y = q, q̇, …), so hf[1] is h times the acceleration.
+    y0, f0 / y1, f1: state and its derivative (S, b, n) at the step's start / end; block 1 is
+    the derivative of block 0 (y = q, q̇, …), so f[1] is the acceleration.
     """
     b, n = h.size, y0.shape[2]
     hh = h[:, None]
+    h2 = hh * hh
     coef = np.zeros((6, so, b, n))
     q = coef[:, 0]
     data = np.empty((5, b, n))  # Δ, d0, d1, s0, s1
     np.subtract(y1[0], y0[0], out=data[0])
     np.multiply(hh, y0[1], out=data[1])
     np.multiply(hh, y1[1], out=data[2])
-    np.multiply(hh, hf0[1], out=data[3])
-    np.multiply(hh, hf1[1], out=data[4])
+    np.multiply(h2, f0[1], out=data[3])
+    np.multiply(h2, f1[1], out=data[4])
     q[0] = y0[0]
     q[1] = data[1]
     np.multiply(data[3], 0.5, out=q[2])
@@ -372,7 +373,7 @@ def _hermite(so: int, h: Array, y0: Array, hf0: Array, y1: Array, hf1: Array) ->
         for m in range(1, 6):
             np.multiply(q[m], m * inv_h, out=coef[m - 1, 1])
     if so > 2:  # cubic Hermite: z0 + d0 θ + (3Δ − 2d0 − d1) θ² + (d0 + d1 − 2Δ) θ³
-        z0, z1, d0, d1 = y0[2:so], y1[2:so], hf0[2:so], hf1[2:so]
+        z0, z1, d0, d1 = y0[2:so], y1[2:so], hh * f0[2:so], hh * f1[2:so]
         delta = z1 - z0
         coef[0, 2:] = z0
         coef[1, 2:] = d0
@@ -433,21 +434,23 @@ class DensePieces:
         """
         alpha = (self.first * self.dt - self.t0) / self.h
         beta = self.dt / self.h
-        binom, shift = _binomials(degree)
+        binom = _binomials(degree)
         g = (
             np.vander(beta, degree + 1, increasing=True)
             * _faulhaber(self.count.max(), degree)[self.count]
         )
         a = np.vander(alpha, degree + 1, increasing=True)
-        return np.einsum("pri,pi,ri->pr", a[:, shift], g, binom)
+        sums = np.empty_like(a)
+        for r in range(degree + 1):  # Σ_i C(r, i) α^(r−i) · β^i F_i
+            sums[:, r] = (a[:, r::-1] * g[:, : r + 1]) @ binom[r, : r + 1]
+        return sums
 
 
 @functools.cache
-def _binomials(degree: int) -> tuple[Array, Array]:
-    """C(r, i) (zero for i > r) and the index r − i (clipped at 0), for r, i = 0 … degree."""
-    r = np.arange(degree + 1)
-    binom = np.array([[math.comb(ri, i) for i in r] for ri in r], dtype=float)
-    return binom, np.clip(r[:, None] - r[None, :], 0, None)
+def _binomials(degree: int) -> Array:
+    """C(r, i) for r, i = 0 … degree (zero for i > r)."""
+    r = range(degree + 1)
+    return np.array([[math.comb(ri, i) for i in r] for ri in r], dtype=float)
 
 
 _FAULHABER: dict[int, Array] = {}
@@ -478,7 +481,7 @@ class _DenseBuffer:
         self.pieces: list[tuple[Array, ...]] = []
 
     def add(self, rows, first, count, t0, h, ends) -> None:
-        """ends: (4, m, b, n) = y, h·ẏ at the step's start, y, h·ẏ at its end (m ≥ 2 blocks)."""
+        """ends: (4, m, b, n) = y, ẏ at the step's start, y, ẏ at its end (m ≥ 2 blocks)."""
         self.pieces.append((rows, first, count, t0, h, ends))
 
     def flush(self) -> None:
@@ -530,18 +533,17 @@ def adaptive(
         flush_every: grid observations are made in bulk every this many steps (and before any
             item leaves); ``should_stop`` is consulted at those moments.
     """
+    from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
+
     tab = VERN7 if tableau is None else tableau
     n_st = tab.stages
-    # Stage s is y + h Σ a_sj K_j = one dot of [1, a_s0, …] with [y, hK_0, hK_1, …].
-    w_stage = [np.r_[1.0, tab.a[i, :i]] for i in range(n_st)]
-    w_sol = np.r_[1.0, tab.b]
+    a_rows = [np.ascontiguousarray(tab.a[i, :i]) for i in range(n_st)]
     k_err = tab.error_order + 1
     S, B, n = y0.shape
     ne, so, ns = system.n_error_blocks, system.n_observed_blocks, system.n_state_blocks
     t_final = n_samples * dt
     grid_eps = 1e-9 * dt
     inv_dt = 1.0 / dt
-    norm = 1.0 / (ne * n)
     # Per-item arrays hold the active items only (rows are their batch indices); t, h and
     # next_k are replaced, never written in place, as the dense-output buffer keeps them.
     rows = np.arange(B)
@@ -562,8 +564,10 @@ def adaptive(
         stop_at = np.minimum(next_break, t_final)
     else:
         next_break = stop_at = np.full(B, t_final)
-    f0 = system.rhs(t, y, rows)
-    h = np.minimum(_initial_step(system, t, y, f0, rows, rtol, atol, ne, k_err), max_step)
+    # K[0] = f(t, y) (carried from step to step), K[1 … s−1] the stages, K[s] = f(t + h, y_new)
+    K = np.empty((n_st + 1, S, B, n))
+    K[0] = system.rhs(t, y, rows)
+    h = np.minimum(_initial_step(system, t, y, K[0], rows, rtol, atol, ne, k_err), max_step)
     n_rhs = 2
     system.observe(
         rows, np.ones(B, np.int64), np.arange(B), np.zeros(B, np.int64), np.zeros(B), y[:so]
@@ -575,51 +579,34 @@ def adaptive(
     step = 0
     prev_pow = np.ones(B)  # err_prev^(0.4/k) of each item's last accepted step (PI control)
     pow_floor = 1e-4 ** (_PI_P / k_err)  # err_prev is taken as at least 1e-4
-    X = np.empty((n_st + 2, S, B, n))  # [y, hK_0 … hK_s]
+    ys = np.empty((S, B, n))
     while rows.size:
         step += 1
         b = rows.size
-        if X.shape[2] != b:
-            X = np.empty((n_st + 2, S, b, n))
-        flat = X.reshape(n_st + 2, -1)
         room = stop_at - t
         hits = h >= room - hit_tol  # land exactly on t_final or the next sampling instant
         h = np.where(hits, room, h)
-        hb = h[None, :, None]
-        X[0] = y
-        np.multiply(f0, hb, out=X[1])
         stage_t = t + np.multiply.outer(tab.c, h)  # (s, b): the stage times of this step
         for i in range(1, n_st):
-            ys = np.dot(w_stage[i], flat[: i + 1]).reshape(S, b, n)
-            np.multiply(system.rhs(stage_t[i], ys, rows), hb, out=X[i + 1])
-        y_new = np.dot(w_sol, flat[: n_st + 1]).reshape(S, b, n)
+            _kernels.stage_state(a_rows[i], K, y, h, ys)
+            system.rhs(stage_t[i], ys, rows, K[i])
+        y_new = np.empty((S, b, n))
+        _kernels.stage_state(tab.b, K, y, h, y_new)
         t_new = np.where(hits, stop_at, t + h)
-        f_new = system.rhs(t_new, y_new, rows)
-        np.multiply(f_new, hb, out=X[n_st + 1])
+        system.rhs(t_new, y_new, rows, K[n_st])
         n_rhs += n_st
-        # error norm and the next step size, per item
-        err = np.dot(tab.e, flat[1:]).reshape(S, b, n)[:ne]
-        scale = np.abs(y[:ne])
-        np.maximum(scale, np.abs(y_new[:ne]), out=scale)
-        scale *= rtol
-        scale += atol
-        err /= scale
-        err *= err
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            err_norm = np.sqrt(err.sum(axis=0).sum(axis=1) * norm)
-            new_pow = err_norm ** (_PI_P / k_err)
-            factor = err_norm ** (-_PI_I / k_err)
-        factor *= prev_pow
-        factor *= _SAFETY
-        np.fmin(factor, _MAX_FACTOR, out=factor)  # err 0 gives inf; NaN gives the maximum here
-        np.fmax(factor, _MIN_FACTOR, out=factor)
+        err_norm, factor, new_pow = _kernels.step_control(
+            tab.e, K, y, y_new, h, ne, rtol, atol, prev_pow, _PI_I / k_err, _PI_P / k_err,
+            pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR,
+        )  # fmt: skip
         accept = err_norm <= 1.0  # False for NaN
         everyone = accept.all()
         # grid points inside the accepted steps
         last_k = ((t_new + grid_eps) * inv_dt).astype(np.int64)
         has = accept & (last_k >= next_k)
         if has.any():
-            ends = np.stack((y[:m], X[1, :m], y_new[:m], X[-1, :m]))  # (4, m, b, n)
+            ends = np.empty((4, m, b, n))  # y, ẏ at the step's start and end
+            ends[0], ends[1], ends[2], ends[3] = y[:m], K[0, :m], y_new[:m], K[n_st, :m]
             if everyone and has.all():
                 buffer.add(rows, next_k, last_k - next_k + 1, t, h, ends)
                 next_k = last_k + 1
@@ -635,17 +622,15 @@ def adaptive(
                 )
                 next_k = np.where(has, last_k + 1, next_k)
         if everyone:
-            t, y, f0, prev_pow = t_new, y_new, f_new, np.fmax(new_pow, pow_floor)
+            t, y, prev_pow = t_new, y_new, new_pow
+            K[0] = K[n_st]
             acc += 1
         else:
             rejected = ~accept
-            nan = rejected & (err_norm != err_norm)
-            factor[rejected] = np.minimum(factor[rejected], 1.0)
-            factor[nan] = _MIN_FACTOR  # a non-finite attempt: shrink hard
             t = np.where(accept, t_new, t)
             y[:, accept] = y_new[:, accept]
-            f0[:, accept] = f_new[:, accept]
-            prev_pow = np.where(accept, np.fmax(new_pow, pow_floor), prev_pow)
+            K[0][:, accept] = K[n_st][:, accept]
+            prev_pow = np.where(accept, new_pow, prev_pow)
             acc += accept
             rej += rejected
         if control_period:
@@ -658,7 +643,7 @@ def adaptive(
                 next_break = next_break.copy()
                 next_break[at_break] += control_period
                 stop_at = np.minimum(next_break, t_final)
-                f0[:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
+                K[0][:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
                 n_rhs += 1
         h = h * factor
         if max_step < np.inf:
@@ -682,7 +667,8 @@ def adaptive(
             keep = ~done
             rows, t, h, prev_pow = rows[keep], t[keep], h[keep], prev_pow[keep]
             acc, rej = acc[keep], rej[keep]
-            y, f0 = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(f0[:, keep])
+            y, K = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(K[:, :, keep])
+            ys = np.empty((S, rows.size, n))
             next_k, next_break, stop_at = next_k[keep], next_break[keep], stop_at[keep]
     buffer.flush()
     return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs)

@@ -72,10 +72,10 @@ class ClosedLoop:
             if sampled:  # the held torque of every sampling instant, for the recorded series
                 self.tau_samples = np.zeros((batch, round(n_samples * dt / period) + 1, n))
 
-    def rhs(self, t: Array, y: Array, rows: Array) -> Array:
+    def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
         q, v = y[0], y[1]
         qd, vd, ad = self.ref(t)
-        dy = np.empty(y.shape)
+        dy = np.empty(y.shape) if out is None else out
         if self.sampled:
             tau = self.held[rows] if rows.size != self.B else self.held
         else:

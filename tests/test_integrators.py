@@ -67,8 +67,8 @@ def _pieces_of(f, df, ddf, t0, h, dt, first, count, so=2):
     ends = []
     for t in (t0, t0 + h):
         y = np.array([[f(t)], [df(t)]])[:, :, None]  # (2, 1, 1): blocks q, q̇; one item, one joint
-        hdy = h * np.array([[df(t)], [ddf(t)]])[:, :, None]
-        ends += [y, hdy]
+        dy = np.array([[df(t)], [ddf(t)]])[:, :, None]
+        ends += [y, dy]
     coef = _hermite(so, np.array([h]), *ends)
     return DensePieces(
         np.array([0]),
