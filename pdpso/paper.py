@@ -343,6 +343,7 @@ def reproduce(
                 "boundary": cfg.boundary,
             },
             "quick": quick,
+            "accurate": dict(ACCURATE),
             "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
         },
         "tuning": tuned.to_dict(),

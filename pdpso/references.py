@@ -21,7 +21,12 @@ Triple = tuple[Array, Array, Array]
 
 @runtime_checkable
 class Reference(Protocol):
-    """Anything that maps times to desired (position, velocity, acceleration)."""
+    """Anything that maps times to desired (position, velocity, acceleration).
+
+    A reference may also have ``hold_from`` [s]: q_d is constant for t > hold_from. The
+    simulator then sums the squared error of those stretches in closed form instead of point by
+    point (:class:`Step`, :class:`Quintic` and :class:`Waypoints` have it).
+    """
 
     n: int
 

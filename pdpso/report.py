@@ -37,6 +37,27 @@ def _pair(values, digits: int = 4) -> str:
     return " / ".join(_g(v, digits) for v in values)
 
 
+_INTEGRATOR_NAMES = {
+    "adaptive": "Verner's 7(6) Runge–Kutta pair",
+    "vern7": "Verner's 7(6) Runge–Kutta pair",
+    "dopri5": "Dormand–Prince 5(4)",
+    "rk4": "fixed-step RK4",
+}
+
+
+def _integrator_name(name: str) -> str:
+    return _INTEGRATOR_NAMES.get(name, name)
+
+
+def _sci(x: float) -> str:
+    """A number as %g without the exponent's padding: 3e-05 -> 3e-5."""
+    text = f"{x:g}"
+    if "e" not in text:
+        return text
+    mantissa, exponent = text.split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
 def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
     """Markdown text of the reproduction report."""
     paper, st, tun, an = s["paper"], s["settings"], s["tuning"], s["analysis"]
@@ -92,10 +113,12 @@ def render_report(s: dict[str, Any], figure_prefix: str = "figures/") -> str:
         f"| time step / RMS grid | not given (Simulink) | {st['dt'] * 1e3:g} ms; "
         f"{st['rms_definition']} |"
     )
+    tc, acc = tun["config"], st["accurate"]
     add(
-        "| integrator | not given | tuning: Dormand–Prince 5(4) with per-particle steps and "
-        "dense output on the grid (rtol 1e-6, position error control); cases and analysis: "
-        "the same integrator at rtol 1e-8 |"
+        f"| integrator | not given | tuning: {_integrator_name(tc['integrator'])} with "
+        f"per-particle steps and dense output on the grid (rtol {_sci(tc['rtol'])}, "
+        f"{tc['error_control']} error control); cases and analysis: "
+        f"{_integrator_name(acc['integrator'])} at rtol {_sci(acc['rtol'])} |"
     )
     add("")
     add("## Table 1: gains")
