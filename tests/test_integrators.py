@@ -135,3 +135,47 @@ def test_closed_form_sums_equal_the_pointwise_sums(reference, integrator):
     np.testing.assert_allclose(summed.sq_error, recorded.sq_error, rtol=1e-11, atol=1e-300)
     e = recorded.q_des[:, 1:] - recorded.q[:, 1:]
     np.testing.assert_allclose(recorded.sq_error, (e**2).sum(axis=1), rtol=1e-12)
+
+
+def test_kernels_match_numpy():
+    """The compiled stage and step-control arithmetic against the same formulas in numpy."""
+    from pdpso import _kernels
+
+    rng = np.random.default_rng(7)
+    k = rng.standard_normal((11, 3, 5, 2))
+    y, y_new = rng.standard_normal((2, 3, 5, 2))
+    h = rng.uniform(1e-3, 1e-1, 5)
+    w = rng.standard_normal(6)
+    out = np.empty_like(y)
+    _kernels.stage_state(w, k, y, h, out)
+    np.testing.assert_allclose(out, y + h[:, None] * np.tensordot(w, k[:6], 1), rtol=1e-13)
+
+    e = rng.standard_normal(11) * 1e-3
+    prev = rng.uniform(0.5, 1.0, 5)
+    rtol, atol, ki, kp = 1e-3, 1e-6, 0.1, 0.057
+    norm, factor, new_pow = _kernels.step_control(
+        e, k, y, y_new, h, 2, rtol, atol, prev, ki, kp, 0.59, 0.9, 0.2, 10.0
+    )
+    scale = atol + rtol * np.maximum(np.abs(y[:2]), np.abs(y_new[:2]))
+    err = h[:, None] * np.tensordot(e, k[:, :2], 1) / scale
+    expect = np.sqrt((err**2).mean(axis=(0, 2)))
+    np.testing.assert_allclose(norm, expect, rtol=1e-13)
+    f = np.clip(0.9 * expect**-ki * prev, 0.2, 10.0)
+    f = np.where(expect <= 1, f, np.minimum(f, 1.0))
+    np.testing.assert_allclose(factor, f, rtol=1e-13)
+    np.testing.assert_allclose(new_pow, np.maximum(expect**kp, 0.59), rtol=1e-13)
+
+
+def test_step_control_edge_cases():
+    """Zero error grows the step by the maximum; a non-finite attempt shrinks it by the minimum."""
+    from pdpso import _kernels
+
+    k = np.zeros((3, 1, 2, 1))
+    k[0, 0, 1, 0] = np.nan  # item 1's attempt went non-finite
+    y = np.ones((1, 2, 1))
+    norm, factor, _ = _kernels.step_control(
+        np.array([1.0, -1.0, 0.0]), k, y, y, np.ones(2), 1, 1e-6, 1e-9,
+        np.ones(2), 0.1, 0.05, 0.5, 0.9, 0.2, 10.0,
+    )  # fmt: skip
+    assert norm[0] == 0.0 and factor[0] == 10.0
+    assert np.isnan(norm[1]) and factor[1] == 0.2
