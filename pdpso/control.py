@@ -73,9 +73,7 @@ class BoundController(ABC):
 
     def feedback(self, idx, q, v, qd, vd, z) -> Array:
         """Kp e + Kd ė (+ Ki ∫e) for items ``idx``, as a new (b, n) array."""
-        if isinstance(idx, slice):
-            kp, kd, ki = self.kp[idx], self.kd[idx], self.ki[idx]
-        elif idx is self._idx:  # the integrator's active set rarely changes: reuse the gathers
+        if idx is self._idx:  # the integrator's active set rarely changes: reuse the gathers
             kp, kd, ki = self._gathered
         else:
             kp, kd, ki = self._gathered = self.kp[idx], self.kd[idx], self.ki[idx]

@@ -38,6 +38,7 @@ class Tableau:
     """
 
     name: str
+    title: str  # what reports call it
     c: Array  # (s,) stage times
     a: Array  # (s, s) strictly lower triangular stage weights
     b: Array  # (s,) solution weights
@@ -71,6 +72,7 @@ def _lower(rows: list[list[float]]) -> Array:
 _DP5_B = [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]
 DOPRI5 = Tableau(
     name="dopri5",
+    title="Dormand–Prince 5(4)",
     c=np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0]),
     a=_lower(
         [
@@ -110,6 +112,7 @@ _V7_BHAT[[0, 3, 4, 5, 6, 9]] = [
 ]
 VERN7 = Tableau(
     name="vern7",
+    title="Verner's 7(6) Runge–Kutta pair",
     c=np.array(
         [
             0.0,
@@ -187,6 +190,13 @@ VERN7 = Tableau(
     error_order=6,
 )
 TABLEAUS = {t.name: t for t in (DOPRI5, VERN7)}
+DEFAULT_TABLEAU = VERN7  # what ``integrator="adaptive"`` means
+
+
+def tableau(name: str) -> Tableau:
+    """The pair an integrator name selects: ``"adaptive"`` (the default pair) or its name."""
+    return DEFAULT_TABLEAU if name == "adaptive" else TABLEAUS[name]
+
 
 # Dense output: on each accepted step the position q (block 0) is the quintic Hermite
 # interpolant of q, q̇ = y[1] and q̈ = ẏ[1] at both ends (local error O(h⁶), beyond both pairs'
@@ -503,7 +513,7 @@ def adaptive(
     dt: float,
     n_samples: int,
     *,
-    tableau: Tableau = None,  # type: ignore[assignment]
+    tableau: Tableau = DEFAULT_TABLEAU,
     rtol: float = 1e-6,
     atol: float = 1e-8,
     max_step: float = np.inf,
@@ -535,7 +545,7 @@ def adaptive(
     """
     from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
 
-    tab = VERN7 if tableau is None else tableau
+    tab = tableau
     n_st = tab.stages
     a_rows = [np.ascontiguousarray(tab.a[i, :i]) for i in range(n_st)]
     k_err = tab.error_order + 1

@@ -318,18 +318,10 @@ class Arm:
 
     def rnea_into(self, q: Array, v: Array, a: Array, out: Array) -> None:
         """Batched RNEA into ``out``: (B, n) float arrays (the simulator's hot path)."""
-        if q.flags.c_contiguous and v.flags.c_contiguous and a.flags.c_contiguous:
-            if out.flags.c_contiguous:  # the simulator's case: no copies, no extra frame
-                pin.rneaInParallel(self.num_threads, self._pool, q.T, v.T, a.T, out.T)
-                return
         _batched_call(pin.rneaInParallel, self.num_threads, self._pool, q, v, a, out)
 
     def aba_into(self, q: Array, v: Array, tau: Array, out: Array) -> None:
         """Batched ABA into ``out``: (B, n) float arrays (the simulator's hot path)."""
-        if q.flags.c_contiguous and v.flags.c_contiguous and tau.flags.c_contiguous:
-            if out.flags.c_contiguous:
-                pin.abaInParallel(self.num_threads, self._pool, q.T, v.T, tau.T, out.T)
-                return
         _batched_call(pin.abaInParallel, self.num_threads, self._pool, q, v, tau, out)
 
     def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:

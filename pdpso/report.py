@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from pdpso import integrators
+
 FIGURE_TITLES = {
     "fig04_step_response": "Fig. 4 — step response",
     "fig05_fitness": "Fig. 5 — PSO fitness (best cost per iteration)",
@@ -37,16 +39,8 @@ def _pair(values, digits: int = 4) -> str:
     return " / ".join(_g(v, digits) for v in values)
 
 
-_INTEGRATOR_NAMES = {
-    "adaptive": "Verner's 7(6) Runge–Kutta pair",
-    "vern7": "Verner's 7(6) Runge–Kutta pair",
-    "dopri5": "Dormand–Prince 5(4)",
-    "rk4": "fixed-step RK4",
-}
-
-
 def _integrator_name(name: str) -> str:
-    return _INTEGRATOR_NAMES.get(name, name)
+    return "fixed-step RK4" if name == "rk4" else integrators.tableau(name).title
 
 
 def _sci(x: float) -> str:

@@ -326,7 +326,7 @@ def simulate(
             y0,
             dt,
             n_samples,
-            tableau=integrators.TABLEAUS.get(integrator, integrators.VERN7),
+            tableau=integrators.tableau(integrator),
             rtol=rtol,
             atol=atol,
             max_step=max_step or np.inf,

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 import pdpso
 from pdpso import ComputedTorque, Quintic, Step, simulate
-from pdpso.integrators import DOPRI5, TABLEAUS, VERN7, DensePieces, _hermite
+from pdpso.integrators import DOPRI5, TABLEAUS, VERN7, DensePieces, _hermite, tableau
 
 
 def pendulum(_t, y):
@@ -59,7 +59,10 @@ def test_pair_has_its_order_on_a_nonlinear_problem(tab):
 
 def test_integrator_names_are_the_pairs():
     assert set(TABLEAUS) == {"vern7", "dopri5"}
-    assert set(pdpso.simulate.__globals__["INTEGRATORS"]) == {"rk4", "adaptive", *TABLEAUS}
+    from pdpso.simulate import INTEGRATORS
+
+    assert set(INTEGRATORS) == {"rk4", "adaptive", *TABLEAUS}
+    assert tableau("adaptive") is VERN7 and tableau("dopri5") is DOPRI5
 
 
 def _pieces_of(f, df, ddf, t0, h, dt, first, count, so=2):
