@@ -2,9 +2,9 @@
 
 A batched Runge–Kutta step of a small arm is a few dozen small-array operations around two
 Pinocchio calls per stage; from Python each numpy call costs a microsecond or two whatever its
-size. These kernels fuse the arithmetic of a stage and of the step-size control into one call
-each. Their loops add per item, block by block, joint by joint, so an item's numbers do not
-depend on the other items in its batch.
+size. These kernels fuse the arithmetic of a stage, of the step-size control and of the
+divergence check into one call each. Their loops add per item, block by block, joint by joint,
+so an item's numbers do not depend on the other items in its batch.
 """
 
 from __future__ import annotations
@@ -81,3 +81,23 @@ def step_control(
         factor[b] = f if en <= 1.0 else min(f, 1.0)
         new_pow[b] = max(en**k_p, pow_floor)
     return norm, factor, new_pow
+
+
+@numba.njit(cache=True, nogil=True)
+def beyond(y: Array, n_blocks: int, bound: float, among: Array) -> tuple[Array, int]:
+    """Items of ``among`` (bool (b,)) with a non-finite entry or one beyond ``bound`` in magnitude
+    in the first ``n_blocks`` blocks of y (S, b, n): bool (b,), and how many (NaN fails the
+    ``<=``, so it counts as beyond). The count spares the caller a numpy call per step."""
+    n_b, n_n = y.shape[1], y.shape[2]
+    out = np.zeros(n_b, np.bool_)
+    count = 0
+    for s in range(n_blocks):
+        for b in range(n_b):
+            if out[b] or not among[b]:
+                continue
+            for j in range(n_n):
+                if not abs(y[s, b, j]) <= bound:
+                    out[b] = True
+                    count += 1
+                    break
+    return out, count

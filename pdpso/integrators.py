@@ -6,9 +6,9 @@ batch items, n joints; block 1 is the time derivative of block 0 (q̇ of q). Kee
 C-contiguous (b, n) array lets Pinocchio's batched calls read and write them without copies.
 
 The adaptive pairs are Verner's 7(6) (the default: fewest stages at the tolerances tuning and
-reproduction use) and Dormand–Prince 5(4). Every active item takes the same stages at once — one
-batched right-hand side per stage — with a step size of its own, accepted or rejected on its own
-error estimate (Gustafsson's PI control).
+reproduction use) and Dormand–Prince 5(4), whose coefficients :mod:`pdpso.tableaus` holds. Every
+active item takes the same stages at once — one batched right-hand side per stage — with a step
+size of its own, accepted or rejected on its own error estimate (Gustafsson's PI control).
 
 Each item lives on the uniform output grid t_k = k · dt (k = 0 … N). RK4 hands the states at the
 grid instants to :meth:`System.observe`; the adaptive integrator hands
@@ -25,178 +25,11 @@ from typing import Protocol
 
 import numpy as np
 
+from pdpso.tableaus import DEFAULT_TABLEAU, Tableau
+from pdpso.tableaus import TABLEAUS as TABLEAUS  # re-exported: callers select pairs by name here
+from pdpso.tableaus import tableau as tableau
+
 Array = np.ndarray
-
-
-@dataclass(frozen=True)
-class Tableau:
-    """An explicit embedded Runge–Kutta pair with an error estimate of order ``error_order``.
-
-    Stages K_0 … K_{s−1} with K_0 = f(t, y); the step is y_new = y + h Σ b_i K_i; K_s = f(t + h,
-    y_new) is computed in every step (it is the next step's K_0: first same as last), and the
-    error estimate is h Σ e_i K_i over i = 0 … s.
-    """
-
-    name: str
-    title: str  # what reports call it
-    c: Array  # (s,) stage times
-    a: Array  # (s, s) strictly lower triangular stage weights
-    b: Array  # (s,) solution weights
-    e: Array  # (s + 1,) error-estimate weights (the last one multiplies K_s)
-    order: int  # order of the propagated solution
-    error_order: int  # order of the embedded solution
-
-    @property
-    def stages(self) -> int:
-        return self.c.size
-
-    def check(self) -> None:
-        """Row sums, the first order conditions, and the embedded weights summing to zero."""
-        s = self.stages
-        assert self.a.shape == (s, s) and self.e.shape == (s + 1,)
-        assert np.allclose(self.a.sum(axis=1), self.c, atol=1e-12)
-        assert np.isclose(self.b.sum(), 1.0, atol=1e-12)
-        assert np.isclose(self.b @ self.c, 0.5, atol=1e-12)
-        assert abs(self.e.sum()) < 1e-12
-
-
-def _lower(rows: list[list[float]]) -> Array:
-    s = len(rows)
-    a = np.zeros((s, s))
-    for i, row in enumerate(rows):
-        a[i, : len(row)] = row
-    return a
-
-
-# Dormand & Prince (1980), the 5(4) pair of MATLAB's ode45 and scipy's RK45.
-_DP5_B = [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84]
-DOPRI5 = Tableau(
-    name="dopri5",
-    title="Dormand–Prince 5(4)",
-    c=np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0]),
-    a=_lower(
-        [
-            [],
-            [1 / 5],
-            [3 / 40, 9 / 40],
-            [44 / 45, -56 / 15, 32 / 9],
-            [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
-            [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
-        ]
-    ),
-    b=np.array(_DP5_B),
-    e=np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40]),
-    order=5,
-    error_order=4,
-)
-
-# Verner's "most efficient" 7(6) pair (J. H. Verner, RKV76.IIa Efficient, 2006), 10 stages.
-_V7_B = np.zeros(10)
-_V7_B[[0, 3, 4, 5, 6, 7, 8]] = [
-    0.04715561848627222170431765108838175679569,
-    0.2575056429843415189596436101037687580986,
-    0.2621665397741262047713863095764527711129,
-    0.1521609265673855740323133199165117535523,
-    0.4939969170032484246907175893227876844296,
-    -0.2943031171403250441557244744092703429139,
-    0.08131747232495109999734599440136761892478,
-]
-_V7_BHAT = np.zeros(10)
-_V7_BHAT[[0, 3, 4, 5, 6, 9]] = [
-    0.04460860660634117628731817597479197781432,
-    0.2671640378571372680509102260943837899738,
-    0.2201018300177293019979715776650753096323,
-    0.2188431703143156830983120833512893824578,
-    0.2289871705411202883378173889763552365362,
-    0.02029518466335628222767054793810430358554,
-]
-VERN7 = Tableau(
-    name="vern7",
-    title="Verner's 7(6) Runge–Kutta pair",
-    c=np.array(
-        [
-            0.0,
-            0.005,
-            0.1088888888888888888888888888888888888889,
-            0.1633333333333333333333333333333333333333,
-            0.4555,
-            0.6095094489978381317087004421486024949638,
-            0.884,
-            0.925,
-            1.0,
-            1.0,
-        ]
-    ),
-    a=_lower(
-        [
-            [],
-            [0.005],
-            [-1.076790123456790123456790123456790123457, 1.185679012345679012345679012345679012346],
-            [0.04083333333333333333333333333333333333333, 0.0, 0.1225],
-            [
-                0.6389139236255726780508121615993336109954,
-                0.0,
-                -2.455672638223656809662640566430653894211,
-                2.272258714598084131611828404831320283215,
-            ],
-            [
-                -2.661577375018757131119259297861818119279,
-                0.0,
-                10.80451388645613769565396655365532838482,
-                -8.353914657396199411968048547819291691541,
-                0.8204875949566569791420417341743839209619,
-            ],
-            [
-                6.067741434696770992718360183877276714679,
-                0.0,
-                -24.71127363591108579734203485290746001803,
-                20.42751793078889394045773111748346612697,
-                -1.906157978816647150624096784352757010879,
-                1.006172249242068014790040335899474187268,
-            ],
-            [
-                12.05467007625320299509109452892778311648,
-                0.0,
-                -49.75478495046898932807257615331444758322,
-                41.14288863860467663259698416710157354209,
-                -4.461760149974004185641911603484815375051,
-                2.042334822239174959821717077708608543738,
-                -0.09834843665406107379530801693870224403537,
-            ],
-            [
-                10.13814652288180787641845141981689030769,
-                0.0,
-                -42.64113603171750214622846006736635730625,
-                35.76384003992257007135021178023160054034,
-                -4.348022840392907653340370296908245943710,
-                2.009862268377035895441943593011827554771,
-                0.3487490460338272405953822853053145879140,
-                -0.2714390051048312842371587140910297407572,
-            ],
-            [
-                -45.03007203429867712435322405073769635151,
-                0.0,
-                187.3272437654588840752418206154201997384,
-                -154.0288236935018690596728621034510402582,
-                18.56465306347536233859492332958439136765,
-                -7.141809679295078854925420496823551192821,
-                1.308808578161378625114762706007696696508,
-            ],
-        ]
-    ),
-    b=_V7_B,
-    e=np.append(_V7_B - _V7_BHAT, 0.0),
-    order=7,
-    error_order=6,
-)
-TABLEAUS = {t.name: t for t in (DOPRI5, VERN7)}
-DEFAULT_TABLEAU = VERN7  # what ``integrator="adaptive"`` means
-
-
-def tableau(name: str) -> Tableau:
-    """The pair an integrator name selects: ``"adaptive"`` (the default pair) or its name."""
-    return DEFAULT_TABLEAU if name == "adaptive" else TABLEAUS[name]
-
 
 # Dense output: on each accepted step the position q (block 0) is the quintic Hermite
 # interpolant of q, q̇ = y[1] and q̈ = ẏ[1] at both ends (local error O(h⁶), beyond both pairs'
@@ -258,11 +91,6 @@ class Outcome:
     n_rhs: int  # batched right-hand-side evaluations (stages)
 
 
-def _bad(y: Array, bound: float) -> Array:
-    """Items whose observed state is non-finite or beyond ``bound`` (NaN fails the <=)."""
-    return ~(np.abs(y).max(axis=(0, 2)) <= bound)
-
-
 def rk4(
     system: System,
     y0: Array,
@@ -276,7 +104,11 @@ def rk4(
     """Classic fixed-step RK4: step h = dt / steps_per_sample, grid every ``steps_per_sample``.
 
     ``control_every`` (in steps) calls ``on_breakpoint`` at sampling instants (ZOH control).
+    An item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond ``bound``
+    after a step is flagged diverged there and leaves; that step's sample is not observed.
     """
+    from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
+
     _S, B, _n = y0.shape
     h = dt / steps_per_sample
     y_all = y0.copy()
@@ -300,7 +132,7 @@ def rk4(
         n_rhs += 4
         y = y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
         t_new = (step + 1) * h
-        drop = _bad(y[: system.n_state_blocks], bound)
+        drop, _ = _kernels.beyond(y, system.n_state_blocks, bound, np.ones(rows.size, bool))
         diverged[rows[drop]] = True
         live = np.flatnonzero(~drop)
         if (step + 1) % steps_per_sample == 0 and live.size:
@@ -522,7 +354,7 @@ def adaptive(
     max_steps: int = 1_000_000,
     flush_every: int = 16,
 ) -> Outcome:
-    """An embedded Runge–Kutta pair (default :data:`VERN7`) with a step size for every item.
+    """An embedded Runge–Kutta pair (default :data:`~pdpso.tableaus.VERN7`), a step size per item.
 
     All active items take their stages together (one batched right-hand side per stage); an
     item's step is accepted or rejected on its own error estimate. Items leave the batch when they
@@ -533,15 +365,18 @@ def adaptive(
         y0: initial states (S, B, n).
         dt: output grid spacing [s].
         n_samples: number of grid intervals; t_final = n_samples · dt.
-        tableau: the pair, :data:`VERN7` (default) or :data:`DOPRI5`.
+        tableau: the pair, :data:`~pdpso.tableaus.VERN7` (default) or
+            :data:`~pdpso.tableaus.DOPRI5`.
         rtol, atol: relative and absolute tolerances on the error-controlled blocks.
         max_step: largest step [s].
         control_period: sampling period of a zero-order-hold controller [s]; steps end on its
             instants and ``on_breakpoint`` is called there.
-        bound: an item whose controlled state exceeds this magnitude is flagged diverged.
+        bound: an item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond
+            this magnitude at the end of an accepted step is flagged diverged there and leaves
+            (as in :func:`rk4`, every step is checked); that step's dense output is observed.
         max_steps: per-item cap on attempted steps (an item that needs more is flagged diverged).
-        flush_every: grid observations are made in bulk every this many steps (and before any
-            item leaves); ``should_stop`` is consulted at those moments.
+        flush_every: grid observations are made in bulk every this many steps; ``should_stop``,
+            the step-size collapse and ``max_steps`` are consulted at those moments.
     """
     from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
 
@@ -610,6 +445,9 @@ def adaptive(
             pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR,
         )  # fmt: skip
         accept = err_norm <= 1.0  # False for NaN
+        # every accepted state is held to the bound, not only those at a flush: an item may
+        # cross it and come back, or reach t_final, between flushes
+        bad, n_bad = _kernels.beyond(y_new, ns, bound, accept)
         everyone = accept.all()
         # grid points inside the accepted steps
         last_k = ((t_new + grid_eps) * inv_dt).astype(np.int64)
@@ -659,9 +497,12 @@ def adaptive(
         if max_step < np.inf:
             np.minimum(h, max_step, out=h)
         done = t >= t_final - grid_eps
+        if n_bad:
+            diverged[rows[bad]] = True
+            done |= bad
         if step % flush_every == 0:
-            # non-finite, beyond the bound, the step size collapsed, or out of attempts
-            drop = _bad(y[:ns], bound) | (h < tiny) | (acc + rej >= max_steps)
+            # the step size collapsed, or out of attempts
+            drop = (h < tiny) | (acc + rej >= max_steps)
             diverged[rows[drop]] = True
             done |= drop
             buffer.flush()

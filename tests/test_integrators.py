@@ -1,6 +1,6 @@
-"""Tests of the integrators themselves: the Runge–Kutta pairs' orders, the dense output, and the
-closed-form grid sums, each against an independent reference (a scalar step written out here,
-scipy's solve_ivp, direct sums over the grid points)."""
+"""Tests of the integrators themselves: the Runge–Kutta pairs' orders, the dense output, the
+closed-form grid sums and the divergence bound, each against an independent reference (a scalar
+step written out here, scipy's solve_ivp, direct sums over the grid points, a closed-form path)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pdpso
-from pdpso import ComputedTorque, Quintic, Step, simulate
-from pdpso.integrators import DOPRI5, TABLEAUS, VERN7, DensePieces, _hermite, tableau
+from pdpso import ComputedTorque, Quintic, Step, integrators, simulate
+from pdpso.integrators import DensePieces, _hermite
+from pdpso.tableaus import DOPRI5, TABLEAUS, VERN7, tableau
 
 
 def pendulum(_t, y):
@@ -59,7 +60,8 @@ def test_pair_has_its_order_on_a_nonlinear_problem(tab):
 
 def test_integrator_names_are_the_pairs():
     assert set(TABLEAUS) == {"vern7", "dopri5"}
-    from pdpso.simulate import INTEGRATORS
+    assert integrators.TABLEAUS is TABLEAUS and integrators.tableau is tableau  # re-exported
+    from pdpso.experiment import INTEGRATORS
 
     assert set(INTEGRATORS) == {"rk4", "adaptive", *TABLEAUS}
     assert tableau("adaptive") is VERN7 and tableau("dopri5") is DOPRI5
@@ -182,3 +184,102 @@ def test_step_control_edge_cases():
     )  # fmt: skip
     assert norm[0] == 0.0 and factor[0] == 10.0
     assert np.isnan(norm[1]) and factor[1] == 0.2
+
+
+def test_bound_check_kernel():
+    """Beyond means non-finite or |y| > bound in the checked blocks; the bound itself is inside."""
+    from pdpso import _kernels
+
+    y = np.zeros((3, 6, 2))
+    y[0, 1, 1] = 2.0  # beyond
+    y[1, 2, 0] = -np.inf  # non-finite
+    y[0, 3, 0] = np.nan  # non-finite
+    y[1, 4, 1] = 1.0  # exactly at the bound: inside
+    y[2, 5, 0] = 5.0  # beyond, but in a block that is not checked
+    every = np.ones(6, bool)
+    bad, count = _kernels.beyond(y, 2, 1.0, every)
+    np.testing.assert_array_equal(bad, [0, 1, 1, 1, 0, 0])
+    assert count == 3
+    bad, count = _kernels.beyond(y, 3, 1.0, every)
+    np.testing.assert_array_equal(bad, ~(np.abs(y).max(axis=(0, 2)) <= 1.0))
+    assert count == 4
+    among = np.array([1, 1, 0, 1, 1, 1], bool)  # item 2 is not asked about (a rejected step)
+    bad, count = _kernels.beyond(y, 3, 1.0, among)
+    np.testing.assert_array_equal(bad, [0, 1, 0, 1, 0, 1])
+    assert count == 3
+
+
+class Bumps:
+    """A toy :class:`~pdpso.integrators.System` whose path is known in closed form.
+
+    Item i follows q(t) = A_i exp(−((t − c_i)/w)²) (one joint): ẏ = (q̇, q̈(t)) does not depend
+    on the state, so each item's exact position at any time is at hand. Only q is held to the
+    bound (the steep bumps' velocities are far beyond it).
+    """
+
+    n_blocks = n_error_blocks = n_observed_blocks = 2
+    n_state_blocks = 1
+
+    def __init__(self, height, centre, width):
+        self.a, self.c, self.w = np.asarray(height), np.asarray(centre), width
+        self.observed_t = [[] for _ in self.a]  # grid times handed to observe, per item
+
+    def q(self, t, rows=slice(None)):
+        """Position, velocity and acceleration of items ``rows`` at times t."""
+        u = (t - self.c[rows]) / self.w
+        g = self.a[rows] * np.exp(-(u**2))
+        return g, -2 * u / self.w * g, (4 * u**2 - 2) / self.w**2 * g
+
+    def y0(self):
+        q, v, _ = self.q(0.0)
+        return np.stack([q, v])[:, :, None]
+
+    def crossing(self, bound, rows):
+        """First time |q| of items ``rows`` exceeds ``bound`` (the rising side of the bump)."""
+        return self.c[rows] - self.w * np.sqrt(np.log(self.a[rows] / bound))
+
+    def rhs(self, t, y, rows, out=None):
+        out = np.empty_like(y) if out is None else out
+        out[0] = y[1]
+        out[1, :, 0] = self.q(t, rows)[2]
+        return out
+
+    def observe(self, rows, counts, starts, k, t, y):
+        for row, start, count in zip(rows, starts, counts, strict=True):
+            self.observed_t[row].extend(t[start : start + count])
+
+    def observe_dense(self, pieces):
+        starts, k, t, y = pieces.points()
+        self.observe(pieces.rows, pieces.count, starts, k, t, y)
+
+    def should_stop(self, rows, y):
+        return np.zeros(rows.size, bool)
+
+    def on_breakpoint(self, rows, t, y):
+        pass
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "vern7", "dopri5"])
+def test_every_step_is_checked_against_the_bound(integrator):
+    """Item 0 exceeds the bound only briefly mid-run, item 1 only over the last 3 % of the run,
+    item 2 peaks below it: the first two are diverged at the step that crossed, the third is not.
+    (Item 0's excursion falls between two of the adaptive integrator's 16-step flushes, and item 1
+    reaches t_final before the next one: a check at the flushes alone misses both.)"""
+    bound, dt, max_step = 1.0, 0.01, 0.02
+    system = Bumps(height=[2.0, 1.5, 0.9], centre=[0.3, 1.0, 0.5], width=0.05)
+    if integrator == "rk4":
+        out = integrators.rk4(system, system.y0(), dt, 100, bound=bound)
+        reach = dt
+    else:
+        pair = tableau(integrator)
+        out = integrators.adaptive(
+            system, system.y0(), dt, 100, tableau=pair, max_step=max_step, bound=bound
+        )
+        reach = max_step
+    np.testing.assert_array_equal(out.diverged, [True, True, False])
+    crossed = system.crossing(bound, [0, 1])
+    assert np.all((out.t[:2] >= crossed) & (out.t[:2] <= crossed + reach)), (out.t, crossed)
+    assert np.all(np.abs(out.y[0, :2, 0]) > bound)  # the state reached is the one beyond it
+    assert out.t[2] == pytest.approx(1.0)
+    for i in (0, 1):  # nothing is observed after the item's end
+        assert max(system.observed_t[i]) <= out.t[i] + 1e-12
