@@ -1,43 +1,44 @@
-"""pdpso: computed-torque PD/PID control of URDF arms, tuned by particle swarm optimisation."""
+"""pdpso: computed-torque PD/PID control of URDF arms, tuned by particle swarm optimisation.
 
-from pdpso.baselines import (
-    GAIN_SETS,
-    PAPER_PSO,
-    PAPER_ZN,
-    ZieglerNicholsResult,
-    gain_set,
-    ziegler_nichols,
-)
+General names live here; the paper's own (Table 1, its cases, the reproduction) are reached
+through :mod:`pdpso.paper`.
+"""
+
+from pdpso import paper
 from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID, PDGravity
+from pdpso.costs import EarlyStop
 from pdpso.disturbance import Friction, Loads, SineDisturbance
 from pdpso.exceptions import (
     ConfigError,
     PdpsoError,
     ShapeError,
     UnknownNameError,
+    UnknownOptionError,
     URDFError,
     ZieglerNicholsError,
 )
-from pdpso.metrics import Metrics, Objective
+from pdpso.experiment import Experiment
+from pdpso.metrics import Metrics
 from pdpso.model import ROBOTS, Arm, paper_arm
+from pdpso.objective import Objective
 from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
 from pdpso.references import FunctionReference, Quintic, Sine, Step, Waypoints
 from pdpso.result import RunView, SimResult
 from pdpso.simulate import simulate
 from pdpso.tune import TuningResult, tune
 from pdpso.urdfgen import planar_arm, write_planar_arm
+from pdpso.zn import ZieglerNicholsResult, ziegler_nichols
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "GAIN_SETS",
-    "PAPER_PSO",
-    "PAPER_ZN",
     "ROBOTS",
     "Arm",
     "ComputedTorque",
     "ConfigError",
     "Controller",
+    "EarlyStop",
+    "Experiment",
     "Friction",
     "FunctionReference",
     "GainSet",
@@ -61,12 +62,13 @@ __all__ = [
     "TuningResult",
     "URDFError",
     "UnknownNameError",
+    "UnknownOptionError",
     "Waypoints",
     "ZieglerNicholsError",
     "ZieglerNicholsResult",
     "__version__",
-    "gain_set",
     "minimize",
+    "paper",
     "paper_arm",
     "planar_arm",
     "simulate",

@@ -2,23 +2,94 @@
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
-from typing import Any
+import re
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
-from pdpso.exceptions import ConfigError
+from pdpso.exceptions import ConfigError, UnknownOptionError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+_PI = re.compile(r"^\s*([-+]?[0-9.]*(?:[eE][-+]?[0-9]+)?)\s*\*?\s*pi\s*(?:/\s*([0-9.]+))?\s*$")
 
 
 def positive(name: str, value: Any) -> float:
     """``value`` as a finite float > 0, or a :class:`ConfigError` naming ``name``."""
+    x = real(name, value, "a finite number > 0")
+    if x <= 0:
+        raise ConfigError(name, "a finite number > 0", value)
+    return x
+
+
+def real(name: str, value: Any, expected: str = "a finite number") -> float:
+    """``value`` as a finite float (not a bool, not a string), or a :class:`ConfigError`."""
+    if isinstance(value, bool | str) or value is None:
+        raise ConfigError(name, expected, value)
     try:
         x = float(value)
     except (TypeError, ValueError) as e:
-        raise ConfigError(name, "a finite number > 0", value) from e
-    if not math.isfinite(x) or x <= 0:
-        raise ConfigError(name, "a finite number > 0", value)
+        raise ConfigError(name, expected, value) from e
+    if not math.isfinite(x):
+        raise ConfigError(name, expected, value)
     return x
+
+
+def integer(name: str, value: Any, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (a bool or a float with a fraction is refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer | float):
+        raise ConfigError(name, f"an integer >= {minimum}", value)
+    if int(value) != value or value < minimum:
+        raise ConfigError(name, f"an integer >= {minimum}", value)
+    return int(value)
+
+
+def flag(name: str, value: Any) -> bool:
+    """A real boolean; ``"false"``, 0 or 1 are refused rather than guessed."""
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigError(name, "true or false", value)
+    return bool(value)
+
+
+def choice(name: str, value: Any, choices: tuple[str, ...] | list[str]) -> str:
+    """``value`` if it is one of ``choices``, else a :class:`ConfigError` listing them."""
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(name, " or ".join(repr(c) for c in choices), value)
+    return value
+
+
+def number(value: Any, where: str) -> float:
+    """A float from a number or a string such as ``"5*pi"``, ``"-pi/2"`` or ``"0.3"``."""
+    if isinstance(value, bool):
+        raise ConfigError(where, "a number", value)
+    if isinstance(value, int | float | np.integer | np.floating):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            m = _PI.match(value)
+            if m:
+                head, divisor = m.group(1), m.group(2)
+                try:
+                    factor = float(head) if head not in ("", "+", "-") else float(f"{head}1")
+                    scale = float(divisor) if divisor else 1.0
+                except ValueError:
+                    raise ConfigError(where, "a number (or a string like '5*pi')", value) from None
+                if scale != 0:
+                    return factor * math.pi / scale
+    raise ConfigError(where, "a number (or a string like '5*pi')", value)
+
+
+def numbers(value: Any, where: str) -> float | list:
+    """A number or a (nested) list of numbers, π strings allowed."""
+    if isinstance(value, list | tuple | np.ndarray):
+        return [numbers(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    return number(value, where)
 
 
 def jsonable(value: Any) -> Any:
@@ -34,3 +105,45 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, float | int | str | bool) or value is None:
         return value
     return repr(value)
+
+
+def strict_keywords(fn: F) -> F:
+    """Make ``fn`` (a function or a class) reject unknown keyword arguments with the library's
+    :class:`~pdpso.exceptions.UnknownOptionError`, which lists the keywords it takes.
+
+    Python would raise a bare ``TypeError``; this names the function and the options that exist.
+    A function with ``**kwargs`` checks its own keywords and is left as it is.
+    """
+    target = fn.__init__ if isinstance(fn, type) else fn  # type: ignore[misc]
+    params = inspect.signature(target).parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return fn
+    known = tuple(
+        name
+        for name, p in params.items()
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and name != "self"
+    )
+    label = fn.__qualname__
+
+    def check(kwargs: dict[str, Any]) -> None:
+        for key in kwargs:
+            if key not in known:
+                raise UnknownOptionError(label, key, known)
+
+    if isinstance(fn, type):
+        original = fn.__init__  # type: ignore[misc]
+
+        @functools.wraps(original)
+        def init(self, *args, **kwargs):
+            check(kwargs)
+            original(self, *args, **kwargs)
+
+        fn.__init__ = init  # type: ignore[misc]
+        return fn
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        check(kwargs)
+        return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]

@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from pdpso import experiment
-from pdpso.checks import jsonable
-from pdpso.exceptions import PdpsoError
+from pdpso import config
+from pdpso.checks import jsonable, number
+from pdpso.exceptions import ConfigError, PdpsoError
+from pdpso.experiment import SIMULATION_FIELDS
 
 EXIT_USAGE = 2
 
@@ -31,7 +32,7 @@ class _Parser(argparse.ArgumentParser):
 def _floats(text: str) -> list[float]:
     """'0.5,0' or '5*pi' -> list of floats (π strings allowed)."""
     try:
-        return [experiment.number(part.strip(), "value") for part in text.split(",")]
+        return [number(part.strip(), "value") for part in text.split(",")]
     except PdpsoError as e:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
 
@@ -51,6 +52,15 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         metavar="TOML",
         help="experiment file (see examples/); options given here override it",
     )
+    if controller:
+        g.add_argument(
+            "--from",
+            dest="from_summary",
+            type=Path,
+            metavar="SUMMARY",
+            help="re-run the experiment and controller of a saved summary.json "
+            "(options given here override it)",
+        )
     g = p.add_argument_group("arm")
     g.add_argument("--robot", help="arm by name (see `pdpso robots`; default: paper)")
     g.add_argument("--urdf", type=Path, help="arm from a URDF file")
@@ -89,17 +99,17 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         g.add_argument(
             "--controller",
             dest="controller_kind",
-            choices=sorted(experiment.CONTROLLERS),
+            choices=sorted(config.CONTROLLERS),
             help="control law (default computed_torque)",
         )
         g.add_argument("--kp", type=_floats, help="proportional gain(s) (default 645.477)")
         g.add_argument("--kd", type=_floats, help="derivative gain(s) (default 43.905)")
         g.add_argument("--ki", type=_floats, help="integral gain(s) (default 0)")
     p.add_argument_group("saturation").add_argument(
-        "--torque-limit", help="torque saturation: 'urdf' or N·m (per joint or one)"
+        "--torque-limit", help="actuator saturation: 'urdf' or N·m (per joint or one)"
     )
     g = p.add_argument_group("simulation")
-    g.add_argument("--t-final", type=float, help="simulated time [s] (default 10; tune: 5)")
+    g.add_argument("--t-final", type=float, help="simulated time [s] (default 5)")
     g.add_argument("--dt", type=float, help="sample grid / RK4 step [s] (default 0.001)")
     g.add_argument("--q0", type=_floats, help="initial position [rad] (default q_d(0))")
     g.add_argument("--v0", type=_floats, help="initial velocity [rad/s] (default q̇_d(0))")
@@ -108,11 +118,14 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         choices=["rk4", "adaptive", "vern7", "dopri5"],
         help="default adaptive (= vern7, Verner 7(6)); dopri5 = Dormand-Prince 5(4)",
     )
-    g.add_argument(
-        "--rtol", type=float, help="adaptive relative tolerance (default 1e-6; tune: 3e-5)"
-    )
+    g.add_argument("--rtol", type=float, help="adaptive relative tolerance (default 3e-5)")
     g.add_argument("--atol", type=float, help="adaptive absolute tolerance (default 1e-8)")
     g.add_argument("--control-rate", type=float, help="zero-order-hold control rate [Hz]")
+    g.add_argument(
+        "--error-control",
+        choices=["position", "state"],
+        help="what the adaptive step control measures (default position)",
+    )
     g = p.add_argument_group("plant loads (the controller does not know them)")
     g.add_argument(
         "--disturbance",
@@ -133,37 +146,66 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
-    """The experiment file (if any) with the command-line options on top."""
-    cfg: dict[str, Any] = experiment.load(args.config) if args.config else {}
+    """The experiment file or saved summary (if any) with the command-line options on top."""
+    cfg: dict[str, Any] = config.load(args.config) if args.config else {}
+    source = getattr(args, "from_summary", None)
+    if source is not None:
+        if args.config:
+            raise ConfigError("--from", "either --from or --config, not both", str(source))
+        cfg = _from_summary(source)
 
     def put(section: str, key: str, value: Any) -> None:
         if value is not None:
             cfg.setdefault(section, {})[key] = value
 
     if args.robot is not None or args.urdf is not None:
-        cfg["arm"] = {k: v for k, v in cfg.get("arm", {}).items() if k not in ("robot", "urdf")}
+        cfg["arm"] = {k: v for k, v in (cfg.get("arm") or {}).items() if k not in ("robot", "urdf")}
+        cfg["arm"].pop("package_dirs", None)
+        cfg["arm"].pop("nq", None)
     put("arm", "robot", args.robot)
     put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()))
     put("arm", "package_dirs", args.package_dirs)
     put("arm", "locked_joints", args.locked_joints)
     if args.kind is not None:
         cfg["reference"] = {"kind": args.kind}
-    for key in sorted(experiment.SECTIONS["reference"] - {"kind"}):
+    for key in config.REFERENCE_FIELDS:
         put("reference", key, getattr(args, key, None))  # the file-only fields stay None
     for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
         put("controller", key, getattr(args, attr, None))
     if args.torque_limit is not None:
         limit = args.torque_limit if args.torque_limit == "urdf" else _floats(args.torque_limit)
-        put("controller", "torque_limit", limit)
-        put("tuning", "torque_limit", limit)
-    for key in ("t_final", "dt", "q0", "v0", "integrator", "rtol", "atol", "control_rate"):
-        put("simulation", key, getattr(args, key))
+        put("simulation", "torque_limit", limit)
+    for key in SIMULATION_FIELDS:
+        put("simulation", key, getattr(args, key, None))
     put("disturbance", "amplitude", args.disturbance)
     if args.disturbance is not None or args.disturbance_omega is not None:
         cfg.setdefault("disturbance", {}).setdefault("omega", "5*pi")
     put("disturbance", "omega", args.disturbance_omega)
     put("friction", "viscous", args.viscous)
     put("friction", "coulomb", args.coulomb)
+    return cfg
+
+
+def _from_summary(path: Path) -> dict[str, Any]:
+    """The experiment and controller tables of a summary.json written by ``pdpso simulate`` or
+    ``pdpso tune``."""
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise ConfigError("--from", "a readable summary.json", f"{path} ({e.strerror})") from e
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError("--from", "a summary.json (JSON)", f"{path}: {e}") from e
+    if not isinstance(summary, dict) or not isinstance(summary.get("experiment"), dict):
+        raise ConfigError(
+            "--from",
+            "a summary.json with an 'experiment' entry (pdpso simulate or tune)",
+            str(path),
+        )
+    cfg = {k: v for k, v in summary["experiment"].items() if v is not None}
+    ctrl = summary.get("controller")
+    if isinstance(ctrl, dict):
+        cfg["controller"] = {k: v for k, v in ctrl.items() if v is not None}
+    cfg["_source"] = {"path": str(path)}
     return cfg
 
 
@@ -184,23 +226,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import pdpso
 
     cfg = _config(args)
-    arm = experiment.build_arm(cfg)
-    ref = experiment.build_reference(cfg, arm.nq)
-    ctrl = experiment.build_controller(cfg)
-    dist, fric = experiment.build_loads(cfg)
-    kwargs = experiment.simulation_kwargs(cfg)
+    exp = config.build_experiment(cfg)
+    ctrl = config.build_controller(cfg)
     out = _out_dir(args, "simulate")
-    res = pdpso.simulate(arm, ctrl, ref, disturbance=dist, friction=fric, **kwargs)
+    res = pdpso.simulate(exp, ctrl)
     res.save(out / "result.npz")
     m = res.metrics()
+    arm = exp.arm
     summary = {
         "command": "simulate",
         "arm": arm.describe(),
-        "reference": repr(ref),
-        "controller": repr(ctrl),
-        "disturbance": repr(dist) if dist else None,
-        "friction": repr(fric) if fric else None,
-        "simulation": kwargs,
+        "experiment": exp.to_dict(),
+        "controller": ctrl.to_dict(),
+        "solver": exp.solver(),
         "diverged": res.diverged.tolist(),
         "rms": res.rms().tolist(),
         "metrics": m.to_dict(),
@@ -211,7 +249,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from pdpso import plots
 
         plots.save_figure(
-            plots.plot_result(res, title=f"{arm.name}: {ref!r}"), out / "overview.png"
+            plots.plot_result(res, title=f"{arm.name}: {exp.reference!r}"), out / "overview.png"
         )
         summary["files"]["figures"] = ["overview.png"]
     _write_summary(out, summary)
@@ -228,66 +266,45 @@ def cmd_tune(args: argparse.Namespace) -> int:
     import pdpso
 
     cfg = _config(args)
+    inertia = args.inertia
     for key, value in (
         ("n_particles", args.particles),
         ("iterations", args.iterations),
         ("c1", args.c1),
         ("c2", args.c2),
         ("seed", args.seed),
-        (
-            "inertia",
-            None
-            if args.inertia is None
-            else (args.inertia[0] if len(args.inertia) == 1 else tuple(args.inertia)),
-        ),
+        ("inertia", None if inertia is None else inertia[0] if len(inertia) == 1 else inertia),
     ):
         if value is not None:
             cfg.setdefault("pso", {})[key] = value
     tuning = cfg.setdefault("tuning", {})
-    bounds = dict(tuning.get("bounds", {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}))
+    bounds = dict(tuning.get("bounds", config.DEFAULT_BOUNDS))
     for key in ("kp", "kd", "ki"):
         value = getattr(args, f"bounds_{key}")
         if value is not None:
             bounds[key] = value
-    for key in ("objective", "gains", "effort_weight"):
+    tuning["bounds"] = bounds
+    for key in ("objective", "sharing", "terms", "effort_weight"):
         if getattr(args, key) is not None:
             tuning[key] = getattr(args, key)
-    if args.tune_controller is not None:
-        tuning["controller"] = args.tune_controller
-    arm = experiment.build_arm(cfg)
-    ref = experiment.build_reference(cfg, arm.nq)
-    dist, fric = experiment.build_loads(cfg)
-    sim = experiment.simulation_kwargs(cfg)
-    sim["t_final"] = cfg.get("simulation", {}).get("t_final", 5.0)
-    sim["integrator"] = cfg.get("simulation", {}).get("integrator", "adaptive")
-    controller = tuning.get("controller", "pd")
-    if controller == "pd":
-        bounds.pop("ki", None)
-    limit = tuning.get("torque_limit", cfg.get("controller", {}).get("torque_limit"))
+    exp = config.build_experiment(cfg)
+    options = config.tuning_options(cfg)
+    pso = config.pso_config(cfg)
     out = _out_dir(args, "tune")
     result = pdpso.tune(
-        arm,
-        ref,
-        bounds,
-        objective=tuning.get("objective", "rms"),
-        gains=tuning.get("gains", "shared"),
-        controller=controller,
-        pso=experiment.pso_config(cfg),
-        disturbance=dist,
-        friction=fric,
-        torque_limit=limit,
-        effort_weight=float(tuning.get("effort_weight", 0.0)),
-        early_stopping=bool(tuning.get("early_stopping", True)),
+        exp,
+        **options.kwargs(),
+        pso=pso,
         progress=not args.no_progress,
         checkpoint=args.checkpoint,
         resume=args.resume,
-        **sim,
     )
     result.simulation.save(out / "result.npz")
     summary = {
         "command": "tune",
-        "arm": arm.describe(),
-        "reference": repr(ref),
+        "arm": exp.arm.describe(),
+        "experiment": exp.to_dict(),
+        "controller": result.controller().to_dict(),
         "tuning": result.to_dict(),
         "files": {"result": "result.npz"},
     }
@@ -300,6 +317,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         )
         summary["files"]["figures"] = ["fitness.png", "overview.png"]
     _write_summary(out, summary)
+    if result.diverged:
+        print(
+            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations); "
+            f"no gains found; details in {out}/",
+            file=sys.stderr,
+        )
+        return 1
     gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
     print(
         f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
@@ -394,8 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--bounds-kd", type=_pair, metavar="LO,HI", help="Kd range (default 1,100)")
     g.add_argument("--bounds-ki", type=_pair, metavar="LO,HI", help="Ki range (PID only)")
     g.add_argument("--objective", choices=["rms", "iae", "ise", "itae"], help="default rms")
-    g.add_argument("--gains", choices=["shared", "per_joint"], help="default shared")
-    g.add_argument("--tune-controller", choices=["pd", "pid"], help="default pd")
+    g.add_argument(
+        "--sharing",
+        choices=["shared", "per_joint"],
+        help="the same gains on every joint, or one set per joint (default shared)",
+    )
+    g.add_argument("--terms", choices=["pd", "pid"], help="gains searched (default pd)")
     g.add_argument("--effort-weight", type=float, help="weight of Σ RMS torque (default 0)")
     g = p.add_argument_group("swarm")
     g.add_argument("--particles", type=int, help="swarm size (default 50)")

@@ -49,7 +49,9 @@ class BoundController(ABC):
     #: number of integral states per item (0 for PD, n for PID)
     n_integral: int
 
-    def __init__(self, ctrl: Controller, arm: Arm, batch: int) -> None:
+    def __init__(
+        self, ctrl: Controller, arm: Arm, batch: int, actuator_limit: Array | None = None
+    ) -> None:
         n = arm.nq
         self.n = n
         self.kp = np.ascontiguousarray(np.broadcast_to(ctrl.kp, (batch, n)))
@@ -63,13 +65,15 @@ class BoundController(ABC):
             if limit != "urdf":
                 raise ConfigError("torque_limit", "None, 'urdf', a scalar or (n,) [N·m]", limit)
             limit = arm.effort_limits
-        if limit is None:
-            self.limit = None
-        else:
+        if limit is not None:
             lim = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
             if not np.all(lim > 0):
                 raise ConfigError("torque_limit", "limits > 0 [N·m]", limit)
-            self.limit = lim
+            limit = lim
+        if actuator_limit is not None:  # the actuators saturate whatever the controller asks
+            limit = actuator_limit if limit is None else np.minimum(limit, actuator_limit)
+        # an all-infinite limit clips nothing: skip the clip on the hot path
+        self.limit = None if limit is None or np.all(np.isinf(limit)) else limit
 
     def feedback(self, idx, q, v, qd, vd, z) -> Array:
         """Kp e + Kd ė (+ Ki ∫e) for items ``idx``, as a new (b, n) array."""
@@ -129,12 +133,24 @@ class Controller(ABC):
         """Number of gain sets (1 when every gain is a scalar or (n,))."""
         return _batch_of(self.kp, self.kd, self.ki)
 
-    def bind(self, arm: Arm, batch: int | None = None) -> BoundController:
-        """Check the gains against ``arm`` and broadcast them to (batch, n)."""
+    #: the control law's name in experiment files and summaries
+    kind: str = ""
+
+    def bind(
+        self, arm: Arm, batch: int | None = None, actuator_limit: Array | None = None
+    ) -> BoundController:
+        """Check the gains against ``arm`` and broadcast them to (batch, n).
+
+        Args:
+            arm: the arm the controller's model defaults to.
+            batch: number of batch items (default from the gains).
+            actuator_limit: the actuators' saturation [N·m], (n,) (inf: none), applied on top
+                of the controller's own ``torque_limit``.
+        """
         batch = batch or self.batch_size
         for name in ("kp", "kd", "ki"):
             gain_array(name, getattr(self, name), arm.nq, batch)
-        return self._bound_class()(self, arm, batch)
+        return self._bound_class()(self, arm, batch, actuator_limit)
 
     @abstractmethod
     def _bound_class(self) -> type[BoundController]: ...
@@ -150,6 +166,17 @@ class Controller(ABC):
         Controller.__init__(out, kp, kd, self.ki if ki is None else ki, self.torque_limit)
         return out
 
+    def to_dict(self) -> dict:
+        """JSON-ready description: kind, gains and the controller's own torque limit."""
+        limit = self.torque_limit
+        return {
+            "kind": self.kind,
+            "kp": self.kp.tolist(),
+            "kd": self.kd.tolist(),
+            "ki": self.ki.tolist(),
+            "torque_limit": limit.tolist() if isinstance(limit, np.ndarray) else limit,
+        }
+
     def __repr__(self) -> str:
         return (
             f"{type(self).__name__}(kp={self.kp.tolist()}, kd={self.kd.tolist()}, "
@@ -164,11 +191,13 @@ class _ModelBased(Controller):
         super().__init__(kp, kd, ki, torque_limit)
         self.model = model
 
-    def bind(self, arm: Arm, batch: int | None = None) -> BoundController:
+    def bind(
+        self, arm: Arm, batch: int | None = None, actuator_limit: Array | None = None
+    ) -> BoundController:
         if self.model is not None and self.model.nq != arm.nq:
             name = f"{type(self).__name__}.model"
             raise ShapeError(name, f"an arm with nq = {arm.nq}", self.model.nq)
-        bound = super().bind(arm, batch)
+        bound = super().bind(arm, batch, actuator_limit)
         bound.nominal = self.model or arm  # type: ignore[attr-defined]
         return bound
 
@@ -187,6 +216,8 @@ class ComputedTorque(_ModelBased):
         torque_limit: saturation [N·m]: None (none), ``"urdf"`` (the arm's effort limits),
             a scalar or (n,).
     """
+
+    kind = "computed_torque"
 
     def _bound_class(self):
         return _BoundComputedTorque
@@ -209,6 +240,8 @@ class PDGravity(_ModelBased):
     Gains here are torques: kp [N·m/rad], kd [N·m·s/rad], ki [N·m/(rad·s)].
     """
 
+    kind = "pd_gravity"
+
     def _bound_class(self):
         return _BoundPDGravity
 
@@ -230,6 +263,8 @@ class IndependentPID(Controller):
     Gains are torques: kp [N·m/rad], kd [N·m·s/rad], ki [N·m/(rad·s)]. This is the loop in
     which the Ziegler–Nichols ultimate-gain experiment makes sense.
     """
+
+    kind = "independent_pid"
 
     def _bound_class(self):
         return _BoundIndependentPID

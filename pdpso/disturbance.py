@@ -8,10 +8,11 @@ sees τ − d(t, q, v). The controller never sees these terms.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from pdpso.checks import numbers
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -49,6 +50,14 @@ class SineDisturbance:
         t = np.asarray(t, dtype=float)[..., None]
         return np.broadcast_to(self.amplitude * np.sin(self.omega * t + self.phase), np.shape(q))
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`disturbance_from_dict`)."""
+        return {
+            "amplitude": self.amplitude.tolist(),
+            "omega": self.omega,
+            "phase": self.phase.tolist(),
+        }
+
     def __repr__(self) -> str:
         return f"SineDisturbance(amplitude={self.amplitude.tolist()}, omega={self.omega})"
 
@@ -73,6 +82,14 @@ class Friction:
 
     def __call__(self, t: Array, q: Array, v: Array) -> Array:
         return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing)
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`friction_from_dict`)."""
+        return {
+            "viscous": self.viscous.tolist(),
+            "coulomb": self.coulomb.tolist(),
+            "smoothing": self.smoothing,
+        }
 
     def __repr__(self) -> str:
         return f"Friction(viscous={self.viscous.tolist()}, coulomb={self.coulomb.tolist()})"
@@ -103,3 +120,47 @@ def as_load(load: Load | Callable | Sequence | None, name: str) -> Load | None:
     if not callable(load):
         raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
     return load
+
+
+def _fields(d: Any, where: str, known: tuple[str, ...]) -> dict:
+    if not isinstance(d, dict):
+        raise ConfigError(where, f"a table with fields among {known}", d)
+    for key in d:
+        if key not in known:
+            raise ConfigError(f"{where}.{key}", f"a field among {known}", key)
+    return {key: numbers(value, f"{where}.{key}") for key, value in d.items()}
+
+
+def _width(where: str, value: Array, n: int | None) -> None:
+    if n is not None and value.size not in (1, n):
+        raise ShapeError(where, f"a number or {n} values (one per joint)", value.shape)
+
+
+def disturbance_from_dict(d: dict, n: int | None = None, where: str = "disturbance"):
+    """A :class:`SineDisturbance` from ``{"amplitude", "omega", "phase"}`` (π strings allowed)."""
+    f = _fields(d, where, ("amplitude", "omega", "phase"))
+    if isinstance(f.get("omega"), list):
+        raise ConfigError(f"{where}.omega", "one angular frequency [rad/s]", f["omega"])
+    out = SineDisturbance(f.get("amplitude", 0.0), f.get("omega", 1.0), f.get("phase", 0.0))
+    _width(f"{where}.amplitude", out.amplitude, n)
+    _width(f"{where}.phase", out.phase, n)
+    return out
+
+
+def friction_from_dict(d: dict, n: int | None = None, where: str = "friction") -> Friction:
+    """A :class:`Friction` from ``{"viscous", "coulomb", "smoothing"}``."""
+    f = _fields(d, where, ("viscous", "coulomb", "smoothing"))
+    if isinstance(f.get("smoothing"), list):
+        raise ConfigError(f"{where}.smoothing", "one velocity scale [rad/s]", f["smoothing"])
+    out = Friction(f.get("viscous", 0.0), f.get("coulomb", 0.0), f.get("smoothing", 1e-2))
+    _width(f"{where}.viscous", out.viscous, n)
+    _width(f"{where}.coulomb", out.coulomb, n)
+    return out
+
+
+def load_to_dict(load: Any) -> dict | None:
+    """A load's ``to_dict()`` (None for no load), or ``{"kind": "callable", "repr": ...}``."""
+    if load is None:
+        return None
+    own = getattr(load, "to_dict", None)
+    return own() if callable(own) else {"kind": "callable", "repr": repr(load)}

@@ -62,6 +62,13 @@ class UnknownNameError(PdpsoError, KeyError):
         return f"unknown {self.kind} {self.name!r}; known: {shown}{more}"
 
 
+class UnknownOptionError(UnknownNameError, TypeError):
+    """A function or class was given a keyword argument it does not take."""
+
+    def __init__(self, function: str, name: str, known: list[str] | tuple[str, ...]) -> None:
+        super().__init__(f"option of {function}()", name, known)
+
+
 class ZieglerNicholsError(PdpsoError, RuntimeError):
     """The Ziegler–Nichols ultimate-gain experiment has no ultimate gain for this loop."""
 

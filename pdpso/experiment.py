@@ -1,275 +1,470 @@
-"""Experiment files: a TOML description of an arm, a reference, a controller and a run.
+"""One closed-loop run's settings, except the gains: the :class:`Experiment`.
 
-Used by the command line (``pdpso simulate --config FILE``, ``pdpso tune --config FILE``).
-Sections and fields (all optional except where a command needs them)::
+An experiment says which arm the controller believes in and which arm is really there, what it
+should track from which state, what else pushes on it, how its actuators saturate, how often the
+controller samples, how long to run and how to integrate. :func:`pdpso.simulate`,
+:func:`pdpso.tune`, :func:`pdpso.ziegler_nichols`, experiment files and the command line all
+take one. It is validated once, when it is built; :meth:`Experiment.replace` derives variants;
+:meth:`Experiment.to_dict` / :meth:`Experiment.from_dict` round-trip it through ``summary.json``
+(and the same dict, written as TOML, is an experiment file), so any saved result can be re-run.
 
-    [arm]          robot = "paper" | "ur5" | ...   or   urdf = "path.urdf"
-                   package_dirs = [...], locked_joints = [...]
-    [reference]    kind = "sine" (amplitude, omega, phase, offset) | "step" (final, initial)
-                   | "quintic" (start, end, duration) | "waypoints" (times, positions)
-    [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid"
-                   kp, kd, ki, torque_limit ("urdf", a number or a list)
-    [simulation]   t_final, dt, q0, v0, integrator ("rk4" | "adaptive" | "vern7" | "dopri5"),
-                   rtol, atol, control_rate
-    [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
-    [friction]     viscous, coulomb, smoothing
-    [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]}, objective,
-                   gains ("shared" | "per_joint"), controller ("pd" | "pid"), effort_weight
-    [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
+The defaults, stated once:
 
-Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
+==================  ==========================================================================
+``reference``       ``Step(final=1)`` on every joint, from rest at 0
+``t_final``         5 s
+``dt``              1 ms (the sample grid of the RMS error, eqs. (17)–(18); RK4's step)
+``q0``, ``v0``      the reference's initial state (a :class:`~pdpso.Step`: its ``initial``, at rest)
+``plant``           the arm itself (an exact model)
+``disturbance``     none; ``friction`` none
+``torque_limit``    none (``"urdf"``: the URDF's effort limits; a number or one per joint)
+``control_rate``    continuous control
+``integrator``      ``"adaptive"`` (Verner 7(6), one step size per item, dense output on the grid)
+``rtol``, ``atol``  3e-5, 1e-8 (tracking costs within about 2e-6 of a 1 ms RK4 run)
+``error_control``   ``"position"`` (the step size follows the positions: what costs depend on)
+``max_step``        none; ``substeps`` 1 (RK4 steps per grid interval); ``bound`` 1e4
+==================  ==========================================================================
 """
 
 from __future__ import annotations
 
-import re
-import tomllib
-from dataclasses import fields
-from pathlib import Path
+import dataclasses
+import hashlib
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from pdpso.control import ComputedTorque, IndependentPID, PDGravity
-from pdpso.disturbance import Friction, SineDisturbance
-from pdpso.exceptions import ConfigError, PdpsoError
+from pdpso import integrators
+from pdpso.checks import choice, integer, jsonable, numbers, positive, strict_keywords
+from pdpso.disturbance import (
+    Friction,
+    SineDisturbance,
+    as_load,
+    disturbance_from_dict,
+    friction_from_dict,
+    load_to_dict,
+)
+from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model import Arm
-from pdpso.pso import PSOConfig
-from pdpso.references import Quintic, Sine, Step, Waypoints
+from pdpso.references import (
+    Step,
+    as_reference,
+    initial_state,
+    reference_from_dict,
+    reference_to_dict,
+)
 
-SECTIONS = {
-    "arm": {"robot", "urdf", "package_dirs", "locked_joints", "tool_frame"},
-    "reference": {
-        "kind",
-        "amplitude",
-        "omega",
-        "phase",
-        "offset",
-        "final",
-        "initial",
-        "start",
-        "end",
-        "duration",
-        "t_start",
-        "times",
-        "positions",
-        "bc_type",
-    },
-    "controller": {"kind", "kp", "kd", "ki", "torque_limit"},
-    "simulation": {
-        "t_final",
-        "dt",
-        "q0",
-        "v0",
-        "integrator",
-        "rtol",
-        "atol",
-        "control_rate",
-        "error_control",
-    },
-    "disturbance": {"amplitude", "omega", "phase"},
-    "friction": {"viscous", "coulomb", "smoothing"},
-    "tuning": {
-        "bounds",
-        "objective",
-        "gains",
-        "controller",
-        "effort_weight",
-        "torque_limit",
-        "early_stopping",
-    },
-    "pso": {f.name for f in fields(PSOConfig)},
-}
-CONTROLLERS = {
-    "computed_torque": ComputedTorque,
-    "pd_gravity": PDGravity,
-    "independent_pid": IndependentPID,
-}
-_PI = re.compile(r"^\s*([-+]?[0-9.]*(?:[eE][-+]?[0-9]+)?)\s*\*?\s*pi\s*(?:/\s*([0-9.]+))?\s*$")
+Array = np.ndarray
+
+#: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
+INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
+ERROR_CONTROLS = ("position", "state")
+#: the fields of the [simulation] table of :meth:`Experiment.to_dict`
+SIMULATION_FIELDS = (
+    "t_final",
+    "dt",
+    "q0",
+    "v0",
+    "torque_limit",
+    "control_rate",
+    "integrator",
+    "rtol",
+    "atol",
+    "error_control",
+    "max_step",
+    "substeps",
+    "bound",
+)
+#: the tables of :meth:`Experiment.to_dict` (and of an experiment file's run)
+SECTIONS = ("arm", "plant", "reference", "simulation", "disturbance", "friction")
 
 
-def number(value: Any, where: str) -> float:
-    """A float from a number or a string such as ``"5*pi"``, ``"-pi/2"`` or ``"0.3"``."""
-    if isinstance(value, bool):
-        raise ConfigError(where, "a number", value)
-    if isinstance(value, int | float):
-        return float(value)
-    if isinstance(value, str):
-        try:
-            return float(value)
-        except ValueError:
-            m = _PI.match(value)
-            if m:
-                head = m.group(1)
-                factor = (
-                    float(head) if head not in ("", "+", "-") else (-1.0 if head == "-" else 1.0)
+@strict_keywords
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """Everything that defines a closed-loop run except the gains (see the module for defaults).
+
+    Attributes:
+        arm: the arm the controller's model is (and the plant, unless ``plant`` is given).
+        reference: the desired trajectory (a pdpso reference, any object with ``n`` and
+            ``__call__``, or a callable t -> (q_d, q̇_d, q̈_d)); None: a step to 1 rad on every
+            joint.
+        t_final: simulated time [s], > 0, a multiple of ``dt``.
+        dt: the output grid's spacing [s] (where the RMS error is sampled), and the RK4 step.
+        q0: initial positions [rad], (n,) or (B, n); None: the reference's initial state.
+        v0: initial velocities [rad/s], (n,) or (B, n); None: the reference's initial state.
+        plant: the arm that is really there, if it differs from ``arm`` (same joints).
+        disturbance: torque on the plant only, d(t, q, v) -> (B, n) [N·m] (e.g.
+            :class:`~pdpso.SineDisturbance`), or a list of them; the controller does not know it.
+        friction: friction on the plant only (:class:`~pdpso.Friction`).
+        torque_limit: the actuators' saturation [N·m]: None, ``"urdf"`` (the arm's effort limits;
+            a joint whose URDF gives 0 is unlimited), a number or (n,) (inf: unlimited).
+        control_rate: zero-order-hold sampling rate of the controller [Hz] (its period a
+            multiple of ``dt``); None: continuous control.
+        integrator: ``"adaptive"`` (= ``"vern7"``, Verner's 7(6) pair), ``"dopri5"``
+            (Dormand–Prince 5(4)) or ``"rk4"`` (fixed step ``dt / substeps``).
+        rtol: relative tolerance of the adaptive integrator, > 0.
+        atol: absolute tolerance of the adaptive integrator, > 0.
+        error_control: what the adaptive step control measures: ``"position"`` (positions,
+            and a continuous PID's error integral, but not velocities: about half the steps for
+            the same position accuracy) or ``"state"`` (positions, velocities and the integral).
+        max_step: the largest adaptive step [s], > 0; None: no limit.
+        substeps: RK4 steps per grid interval, an integer >= 1.
+        bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged, > 0.
+    """
+
+    arm: Arm
+    reference: Any = None
+    t_final: float = 5.0
+    dt: float = 1e-3
+    q0: Any = None
+    v0: Any = None
+    plant: Arm | None = None
+    disturbance: Any = None
+    friction: Friction | None = None
+    torque_limit: Any = None
+    control_rate: float | None = None
+    integrator: str = "adaptive"
+    rtol: float = 3e-5
+    atol: float = 1e-8
+    error_control: str = "position"
+    max_step: float | None = None
+    substeps: int = 1
+    bound: float = 1e4
+
+    def __post_init__(self) -> None:
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        if not isinstance(self.arm, Arm):
+            raise ConfigError("arm", "a pdpso.Arm", type(self.arm).__name__)
+        n = self.arm.nq
+        if self.plant is not None:
+            if not isinstance(self.plant, Arm):
+                raise ConfigError("plant", "a pdpso.Arm", type(self.plant).__name__)
+            if self.plant.joint_names != self.arm.joint_names:
+                raise ShapeError(
+                    "plant", f"an arm with joints {self.arm.joint_names}", self.plant.joint_names
                 )
-                return factor * np.pi / (float(m.group(2)) if m.group(2) else 1.0)
-    raise ConfigError(where, "a number (or a string like '5*pi')", value)
-
-
-def numbers(value: Any, where: str) -> float | list:
-    """A number or a (nested) list of numbers, π strings allowed."""
-    if isinstance(value, list | tuple):
-        return [numbers(v, f"{where}[{i}]") for i, v in enumerate(value)]
-    return number(value, where)
-
-
-def load(path: str | Path) -> dict[str, dict[str, Any]]:
-    """Read and check an experiment file: known sections and fields only."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ConfigError("--config", "a readable TOML file", str(path)) from e
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise PdpsoError(f"{path}: not valid TOML: {e}") from e
-    for section, body in data.items():
-        if section not in SECTIONS:
-            raise ConfigError(
-                f"{path}: [{section}]", f"a section among {sorted(SECTIONS)}", section
-            )
-        if not isinstance(body, dict):
-            raise ConfigError(f"{path}: {section}", "a [section] table", body)
-        for key in body:
-            if key not in SECTIONS[section]:
+        ref = Step(np.ones(n)) if self.reference is None else self.reference
+        put("reference", as_reference(ref, n))
+        put("dt", positive("dt", self.dt))
+        put("t_final", positive("t_final", self.t_final))
+        n_samples = round(self.t_final / self.dt)
+        if n_samples < 1 or abs(n_samples * self.dt - self.t_final) > 1e-9 * self.t_final:
+            raise ConfigError("t_final", f"a multiple of dt = {self.dt}", self.t_final)
+        d_q, d_v = initial_state(self.reference)
+        put("q0", _state("q0", self.q0, n))
+        put("v0", _state("v0", self.v0, n))
+        sizes = {a.shape[0] for a in (self.q0, self.v0) if a is not None and a.ndim == 2}
+        if len(sizes) > 1:
+            raise ShapeError("q0, v0", "the same batch size", sorted(sizes))
+        if self.friction is not None and not isinstance(self.friction, Friction):
+            raise ConfigError("friction", "a pdpso.Friction or None", self.friction)
+        for label, load in (("disturbance", self.disturbance), ("friction", self.friction)):
+            for part in load if isinstance(load, list | tuple) else (load,):
+                _check_width(label, part, n)
+        if isinstance(self.disturbance, list):
+            put("disturbance", tuple(self.disturbance))
+        as_load(self.disturbance, "disturbance")
+        put("torque_limit", _torque_limit(self.torque_limit, n))
+        if self.control_rate is not None:
+            rate = positive("control_rate", self.control_rate)
+            ratio = round(1.0 / (rate * self.dt))
+            if ratio < 1 or abs(ratio * self.dt * rate - 1.0) > 1e-9:
                 raise ConfigError(
-                    f"{path}: {section}.{key}", f"a field among {sorted(SECTIONS[section])}", key
+                    "control_rate", f"a rate whose period is a multiple of dt = {self.dt}", rate
                 )
-    data["_source"] = {"path": str(path)}
-    return data
+            put("control_rate", rate)
+        choice("integrator", self.integrator, INTEGRATORS)
+        put("rtol", positive("rtol", self.rtol))
+        put("atol", positive("atol", self.atol))
+        choice("error_control", self.error_control, ERROR_CONTROLS)
+        if self.max_step is not None:
+            put("max_step", positive("max_step", self.max_step))
+        put("substeps", integer("substeps", self.substeps, 1))
+        bound = self.bound
+        if not (isinstance(bound, int | float) and not isinstance(bound, bool) and bound > 0):
+            raise ConfigError("bound", "a number > 0 (inf: never)", bound)
+        put("bound", float(bound))
+        put("_initial", (d_q, d_v))
+        put("_n_samples", n_samples)
 
+    # ------------------------------------------------------------------ derived values
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.arm.nq
 
-def _where(cfg: dict, section: str, key: str) -> str:
-    src = cfg.get("_source", {}).get("path")
-    return f"{src}: {section}.{key}" if src else f"{section}.{key}"
+    @property
+    def true_plant(self) -> Arm:
+        """The arm that is simulated: ``plant``, or ``arm`` when no plant is given."""
+        return self.arm if self.plant is None else self.plant
 
+    @property
+    def n_samples(self) -> int:
+        """N: grid intervals, t_k = k · dt for k = 0 … N."""
+        return self._n_samples  # type: ignore[attr-defined]
 
-def _get(cfg: dict, section: str, key: str, default: Any = None, kind: str = "numbers") -> Any:
-    value = cfg.get(section, {}).get(key, default)
-    if value is None or kind == "raw":
-        return value
-    where = _where(cfg, section, key)
-    if kind == "numbers":
-        return numbers(value, where)
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ConfigError(where, "a string", value)
-        return value
-    raise AssertionError(kind)  # programming error, not user input
+    @property
+    def times(self) -> Array:
+        """The sample grid t_k = k · dt [s], (N + 1,)."""
+        return np.arange(self.n_samples + 1) * self.dt
 
+    @property
+    def initial_q(self) -> Array:
+        """Initial positions [rad], (n,) or (B, n): ``q0``, or the reference's."""
+        return (self.q0 if self.q0 is not None else self._initial[0]).copy()  # type: ignore[attr-defined]
 
-def build_arm(cfg: dict) -> Arm:
-    """The arm of an experiment (default: the paper's arm)."""
-    robot = _get(cfg, "arm", "robot", kind="raw")
-    urdf = _get(cfg, "arm", "urdf", kind="raw")
-    if robot is not None and urdf is not None:
-        raise ConfigError(
-            _where(cfg, "arm", "robot"), "either robot or urdf, not both", (robot, urdf)
+    @property
+    def initial_v(self) -> Array:
+        """Initial velocities [rad/s], (n,) or (B, n): ``v0``, or the reference's."""
+        return (self.v0 if self.v0 is not None else self._initial[1]).copy()  # type: ignore[attr-defined]
+
+    @property
+    def state_batch(self) -> int:
+        """Batch size the initial states ask for (1 when both are (n,))."""
+        sizes = [a.shape[0] for a in (self.q0, self.v0) if a is not None and a.ndim == 2]
+        return sizes[0] if sizes else 1
+
+    @property
+    def control_period(self) -> float | None:
+        """The sampling period [s], a multiple of ``dt``; None for continuous control."""
+        if self.control_rate is None:
+            return None
+        return round(1.0 / (self.control_rate * self.dt)) * self.dt
+
+    @property
+    def loads(self):
+        """Disturbance and friction as one load on the plant, or None."""
+        parts = [d for d in (self.disturbance, self.friction) if d is not None]
+        return as_load(parts or None, "disturbance")
+
+    def actuator_limit(self) -> Array | None:
+        """The saturation per joint [N·m], (n,) (inf: unlimited), or None when there is none."""
+        limit = self.torque_limit
+        if limit is None:
+            return None
+        if isinstance(limit, str):  # "urdf"
+            effort = self.true_plant.effort_limits
+            return np.where(effort > 0, effort, np.inf)
+        return np.broadcast_to(np.asarray(limit, dtype=float), (self.n,)).copy()
+
+    def solver(self) -> dict[str, Any]:
+        """The solver settings in use (recorded in every result)."""
+        adaptive = self.integrator != "rk4"
+        return {
+            "integrator": self.integrator,
+            "method": "fixed-step RK4"
+            if not adaptive
+            else integrators.tableau(self.integrator).title,
+            "dt": self.dt,
+            "rtol": self.rtol if adaptive else None,
+            "atol": self.atol if adaptive else None,
+            "error_control": self.error_control if adaptive else None,
+            "max_step": self.max_step if adaptive else None,
+            "substeps": None if adaptive else self.substeps,
+            "bound": self.bound,
+        }
+
+    # ------------------------------------------------------------------ variants
+    def replace(self, **changes: Any) -> Experiment:
+        """A copy with some settings changed, validated like a new experiment.
+
+        Raises:
+            UnknownOptionError: a name that is not a setting of an experiment.
+        """
+        return type(self)(**{**self._fields(), **changes})
+
+    def _fields(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description: the tables ``arm``, ``plant``, ``reference``, ``simulation``,
+        ``disturbance``, ``friction`` (None where unused).
+
+        The same dict, written as TOML, is an experiment file; :meth:`from_dict` rebuilds it.
+        A reference or load given as a bare callable is recorded as ``{"kind": "callable"}`` and
+        cannot be rebuilt.
+        """
+        sim = {name: getattr(self, name) for name in SIMULATION_FIELDS}
+        limit = sim["torque_limit"]
+        sim["torque_limit"] = _json_limit(limit)
+        for key in ("q0", "v0"):
+            sim[key] = None if sim[key] is None else sim[key].tolist()
+        sim["bound"] = _json_float(sim["bound"])
+        return jsonable(
+            {
+                "arm": self.arm.describe(),
+                "plant": None if self.plant is None else self.plant.describe(),
+                "reference": reference_to_dict(self.reference),
+                "simulation": sim,
+                "disturbance": _disturbance_dict(self.disturbance),
+                "friction": load_to_dict(self.friction),
+            }
         )
-    locked = _get(cfg, "arm", "locked_joints", kind="raw")
-    tool = _get(cfg, "arm", "tool_frame", kind="raw")
-    if urdf is not None:
-        base = Path(cfg.get("_source", {}).get("path", ".")).parent
-        path = Path(urdf) if Path(urdf).is_absolute() else base / urdf
-        dirs = _get(cfg, "arm", "package_dirs", kind="raw")
-        return Arm.from_urdf(path, package_dirs=dirs, locked_joints=locked, tool_frame=tool)
-    kwargs = {"tool_frame": tool} if tool else {}
-    if locked is not None:
-        kwargs["locked_joints"] = locked
-    return Arm.from_robot_data(robot or "paper", **kwargs)
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str = "experiment") -> Experiment:
+        """Rebuild an experiment from :meth:`to_dict`'s dict (or an experiment file's tables).
 
-def build_reference(cfg: dict, n: int):
-    """The reference trajectory (default: the paper's step to q_d = 1 on every joint)."""
-    kind = _get(cfg, "reference", "kind", "step", kind="str")
-    g = lambda key, default=None: _get(cfg, "reference", key, default)  # noqa: E731
-    if kind == "sine":
-        return Sine(g("amplitude", 1.0), g("omega", 1.0), g("phase", 0.0), g("offset", 0.0), n=n)
-    if kind == "step":
-        return Step(
-            np.broadcast_to(g("final", 1.0), (n,)),
-            None if g("initial") is None else np.broadcast_to(g("initial"), (n,)),
+        Every table is optional: ``arm`` defaults to the paper's arm, the rest to the defaults.
+        Numbers may be π strings (``"5*pi"``).
+
+        Raises:
+            ConfigError: an unknown table or field, or a value of the wrong type, width or
+                range; the message names ``where: table.field``.
+        """
+        if not isinstance(d, Mapping):
+            raise ConfigError(where, f"a mapping with tables among {SECTIONS}", d)
+        for key in d:
+            if key not in SECTIONS:
+                raise ConfigError(f"{where}: [{key}]", f"a table among {list(SECTIONS)}", key)
+        at = lambda table: f"{where}: {table}"  # noqa: E731
+        arm = Arm.from_description(d.get("arm") or {"robot": "paper"}, at("arm"))
+        plant = None if not d.get("plant") else Arm.from_description(d["plant"], at("plant"))
+        n = arm.nq
+        kwargs: dict[str, Any] = {"arm": arm, "plant": plant}
+        ref = d.get("reference")
+        if ref is not None:
+            _refuse_callable(ref, at("reference"))
+            kwargs["reference"] = reference_from_dict(ref, n, at("reference"))
+        if d.get("disturbance") is not None:
+            _refuse_callable(d["disturbance"], at("disturbance"))
+            kwargs["disturbance"] = disturbance_from_dict(d["disturbance"], n, at("disturbance"))
+        if d.get("friction") is not None:
+            _refuse_callable(d["friction"], at("friction"))
+            kwargs["friction"] = friction_from_dict(d["friction"], n, at("friction"))
+        sim = d.get("simulation") or {}
+        if not isinstance(sim, Mapping):
+            raise ConfigError(at("simulation"), "a table", sim)
+        for key, value in sim.items():
+            if key not in SIMULATION_FIELDS:
+                raise ConfigError(
+                    f"{at('simulation')}.{key}", f"a field among {list(SIMULATION_FIELDS)}", key
+                )
+            if value is None:
+                continue
+            label = f"{at('simulation')}.{key}"
+            if key in ("integrator", "error_control"):
+                if not isinstance(value, str):
+                    raise ConfigError(label, "a string", value)
+                kwargs[key] = value
+            elif key == "torque_limit" and value == "urdf":
+                kwargs[key] = value
+            else:
+                kwargs[key] = numbers(value, label)
+        try:
+            return cls(**kwargs)
+        except ConfigError as e:
+            if e.name.startswith(where):
+                raise
+            table = "simulation" if e.name in SIMULATION_FIELDS else e.name.split(".")[0]
+            name = e.name if e.name.startswith(table) else f"{table}.{e.name}"
+            raise ConfigError(f"{where}: {name}", e.expected, e.got) from e
+
+    def fingerprint(self) -> str:
+        """A SHA-256 of the canonical :meth:`to_dict` (guards checkpoints against another
+        problem)."""
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def __repr__(self) -> str:
+        changed = [
+            f"{f.name}={getattr(self, f.name)!r}"
+            for f in dataclasses.fields(self)
+            if f.name not in ("arm", "reference") and not _same(getattr(self, f.name), f.default)
+        ]
+        return (
+            f"Experiment({self.arm.name!r}, {self.reference!r}"
+            + "".join(f", {c}" for c in changed)
+            + ")"
         )
-    if kind == "quintic":
-        start, end = g("start", 0.0), g("end", 1.0)
-        return Quintic(
-            np.broadcast_to(start, (n,)),
-            np.broadcast_to(end, (n,)),
-            g("duration", 1.0),
-            g("t_start", 0.0),
-        )
-    if kind == "waypoints":
-        return Waypoints(
-            g("times"), g("positions"), _get(cfg, "reference", "bc_type", "clamped", kind="str")
-        )
-    raise ConfigError(
-        _where(cfg, "reference", "kind"), "'sine', 'step', 'quintic' or 'waypoints'", kind
-    )
 
 
-def build_controller(cfg: dict):
-    """The controller (default: computed torque with the paper's PSO gains)."""
-    kind = _get(cfg, "controller", "kind", "computed_torque", kind="str")
-    if kind not in CONTROLLERS:
-        raise ConfigError(_where(cfg, "controller", "kind"), f"one of {sorted(CONTROLLERS)}", kind)
-    limit = _get(cfg, "controller", "torque_limit", kind="raw")
-    if limit is not None and limit != "urdf":
-        limit = numbers(limit, _where(cfg, "controller", "torque_limit"))
-    return CONTROLLERS[kind](
-        _get(cfg, "controller", "kp", 645.477),
-        _get(cfg, "controller", "kd", 43.905),
-        _get(cfg, "controller", "ki", 0.0),
-        torque_limit=limit,
-    )
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return False
+    return a is b or (type(a) is type(b) and a == b)
 
 
-def build_loads(cfg: dict):
-    """(disturbance, friction) or None each."""
-    dist = None
-    if "disturbance" in cfg:
-        dist = SineDisturbance(
-            _get(cfg, "disturbance", "amplitude", 0.0),
-            _get(cfg, "disturbance", "omega", 1.0),
-            _get(cfg, "disturbance", "phase", 0.0),
-        )
-    fric = None
-    if "friction" in cfg:
-        fric = Friction(
-            _get(cfg, "friction", "viscous", 0.0),
-            _get(cfg, "friction", "coulomb", 0.0),
-            _get(cfg, "friction", "smoothing", 1e-2),
-        )
-    return dist, fric
-
-
-def simulation_kwargs(cfg: dict) -> dict[str, Any]:
-    """Keyword arguments for :func:`pdpso.simulate` from [simulation]."""
-    out = {
-        "t_final": _get(cfg, "simulation", "t_final", 10.0),
-        "dt": _get(cfg, "simulation", "dt", 1e-3),
-        "q0": _get(cfg, "simulation", "q0"),
-        "v0": _get(cfg, "simulation", "v0"),
-        "integrator": _get(cfg, "simulation", "integrator", "adaptive", kind="str"),
-        "control_rate": _get(cfg, "simulation", "control_rate"),
-    }
-    for key in ("rtol", "atol"):
-        if _get(cfg, "simulation", key) is not None:
-            out[key] = _get(cfg, "simulation", key)
-    if _get(cfg, "simulation", "error_control", kind="raw") is not None:
-        out["error_control"] = _get(cfg, "simulation", "error_control", kind="str")
-    return out
-
-
-def pso_config(cfg: dict) -> PSOConfig:
-    """The [pso] section as a :class:`PSOConfig`."""
-    body = dict(cfg.get("pso", {}))
-    for key, value in body.items():
-        if isinstance(value, list):
-            body[key] = tuple(numbers(value, _where(cfg, "pso", key)))
+def _state(name: str, value: Any, n: int) -> Array | None:
+    if value is None:
+        return None
     try:
-        return PSOConfig(**body)
-    except TypeError as e:
-        raise ConfigError(_where(cfg, "pso", "?"), "PSOConfig fields", str(e)) from e
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, f"numbers, shape ({n},) or (B, {n})", value) from e
+    if arr.ndim not in (1, 2) or arr.shape[-1] != n:
+        raise ShapeError(name, f"shape ({n},) or (B, {n})", arr.shape)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(name, "finite values", value)
+    arr.flags.writeable = False
+    return arr
+
+
+def _torque_limit(value: Any, n: int) -> Any:
+    """None, ``"urdf"`` or a read-only (n,) array of limits > 0 (inf allowed)."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value != "urdf":
+            raise ConfigError("torque_limit", "None, 'urdf', a number or one per joint", value)
+        return value
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError("torque_limit", "None, 'urdf', a number or one per joint", value) from e
+    if arr.ndim > 1 or arr.size not in (1, n):
+        raise ShapeError("torque_limit", f"a number or {n} limits [N·m]", arr.shape)
+    if np.any(np.isnan(arr)) or np.any(arr <= 0):
+        raise ConfigError("torque_limit", "limits > 0 [N·m] (inf: unlimited)", value)
+    arr = np.broadcast_to(arr, (n,)).copy()
+    arr.flags.writeable = False
+    return arr
+
+
+def _json_limit(limit: Any) -> Any:
+    if isinstance(limit, np.ndarray):
+        return [_json_float(x) for x in limit]
+    return limit
+
+
+def _json_float(x: Any) -> Any:
+    """inf as the string "inf", which :func:`~pdpso.checks.number` reads back (JSON has no inf)."""
+    return "inf" if isinstance(x, float) and math.isinf(x) else x
+
+
+def _check_width(name: str, load: Any, n: int) -> None:
+    """A load with per-joint coefficients must have 1 or n of them."""
+    if load is None:
+        return
+    if not callable(load):
+        raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
+    for attr in ("amplitude", "phase", "viscous", "coulomb"):
+        values = getattr(load, attr, None)
+        if isinstance(values, np.ndarray) and values.size not in (1, n):
+            raise ShapeError(f"{name}.{attr}", f"a number or {n} values", values.shape)
+
+
+def _disturbance_dict(d: Any) -> dict | None:
+    if d is None:
+        return None
+    if isinstance(d, tuple) and len(d) == 1:
+        d = d[0]
+    if isinstance(d, SineDisturbance):
+        return d.to_dict()
+    return {"kind": "callable", "repr": repr(d)}
+
+
+def _refuse_callable(d: Any, where: str) -> None:
+    if isinstance(d, Mapping) and d.get("kind") == "callable":
+        raise ConfigError(
+            where,
+            "a description pdpso can rebuild (this one was a Python callable, recorded as "
+            f"{d.get('repr')!r})",
+            "callable",
+        )

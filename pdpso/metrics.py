@@ -1,4 +1,4 @@
-"""Tracking metrics and tuning objectives.
+"""Tracking metrics (the tuning cost is :class:`pdpso.objective.Objective`).
 
 The paper's RMS error (eqs. (17)–(18)) is taken on the sample grid t_k = k · dt, k = 1 … N
 (t = 0 excluded): RMS_j = sqrt(Σ_k e_j(t_k)² / N). Integral criteria (IAE, ISE, ITAE, effort)
@@ -12,57 +12,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from pdpso.exceptions import ConfigError
-
 Array = np.ndarray
 
 #: running integrals the simulator can carry as extra states, per joint
 INTEGRALS = ("ise", "iae", "itae", "effort")
-OBJECTIVES = ("rms", "iae", "ise", "itae")
-
-
-@dataclass(frozen=True)
-class Objective:
-    """A tuning cost: the sum over joints of one criterion plus an effort penalty.
-
-    cost = Σ_j criterion_j + effort_weight · Σ_j RMS(τ_j), where RMS(τ_j) = sqrt(∫τ_j² dt / T).
-    Every term only grows as the simulation advances, so a partial cost that already exceeds a
-    threshold proves the final cost does too (this is what makes early stopping exact).
-
-    Attributes:
-        kind: ``"rms"`` (the paper's eqs. (17)–(18) on the grid), ``"iae"`` ∫|e| dt,
-            ``"ise"`` ∫e² dt, ``"itae"`` ∫t|e| dt.
-        effort_weight: weight of the RMS torque [rad/(N·m)] (0: pure tracking cost).
-    """
-
-    kind: str = "rms"
-    effort_weight: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in OBJECTIVES:
-            raise ConfigError("objective", f"one of {', '.join(OBJECTIVES)}", self.kind)
-        if not np.isfinite(self.effort_weight) or self.effort_weight < 0:
-            raise ConfigError("effort_weight", "a finite weight >= 0", self.effort_weight)
-
-    @property
-    def integrals(self) -> tuple[str, ...]:
-        """The running integrals the simulator must carry for this objective."""
-        need = [] if self.kind == "rms" else [self.kind]
-        if self.effort_weight > 0:
-            need.append("effort")
-        return tuple(need)
-
-    def partial(self, sq_sum: Array, integrals: dict[str, Array], n_samples: int, t_final: float):
-        """Cost (b,) of the part simulated so far, from the running sums (b, n)."""
-        if self.kind == "rms":
-            cost = np.sqrt(sq_sum / n_samples).sum(axis=-1)
-        else:
-            cost = integrals[self.kind].sum(axis=-1)
-        if self.effort_weight > 0:
-            cost = cost + self.effort_weight * np.sqrt(
-                np.maximum(integrals["effort"], 0.0) / t_final
-            ).sum(axis=-1)
-        return cost
 
 
 @dataclass(frozen=True)

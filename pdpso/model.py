@@ -175,6 +175,8 @@ class Arm:
             raise UnknownNameError("frame", self.tool_frame, known)
         self.num_threads = num_threads
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
+        self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
+        self._variants: tuple[dict, ...] = ()  # perturbed()/with_locked() since loading, in order
         self._data = model.createData()
 
     # ------------------------------------------------------------------ construction
@@ -227,7 +229,7 @@ class Arm:
         """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
         shipped by example-robot-data (see :data:`ROBOTS`)."""
         if name == PAPER_ROBOT:
-            return paper_arm()
+            return paper_arm(**kwargs)
         if name not in ROBOTS:
             raise UnknownNameError("robot", name, [PAPER_ROBOT, *sorted(ROBOTS)])
         spec = ROBOTS[name]
@@ -282,16 +284,92 @@ class Arm:
         return dict(self._locked)
 
     def describe(self) -> dict:
-        """Where the arm came from, JSON-ready: name, robot (example-robot-data name) or urdf
-        path, locked joints, tool frame. Stored in results so that they can be re-animated."""
+        """Where the arm came from, JSON-ready, enough for :meth:`from_description` to rebuild it:
+        name, robot (a :data:`ROBOTS` name) or absolute urdf path and package_dirs, locked joints,
+        tool frame, nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
+        Stored in results so that they can be re-run and re-animated."""
         return {
             "name": self.name,
             "robot": self.robot,
-            "urdf": None if self.urdf_path is None or self.robot else str(self.urdf_path),
-            "locked_joints": self.locked_joints,
-            "tool_frame": self.tool_frame,
+            "urdf": None if self.urdf_path is None or self.robot else str(self.urdf_path.resolve()),
+            "package_dirs": None if self.robot else list(self.package_dirs),
+            "locked_joints": self._locked_at_load(),
+            "tool_frame": self._source_tool_frame,
             "nq": self.nq,
+            "variants": [dict(v) for v in self._variants],
         }
+
+    def _locked_at_load(self) -> dict[str, float]:
+        later = {k for v in self._variants for k in v.get("locked", {})}
+        return {k: x for k, x in self._locked.items() if k not in later}
+
+    @classmethod
+    def from_description(cls, d: Mapping, where: str = "arm") -> Arm:
+        """Rebuild an arm from :meth:`describe`'s mapping (or a hand-written one).
+
+        Keys: ``robot`` (a :data:`ROBOTS` name, or ``"paper"``) or ``urdf`` (a file), and
+        optionally ``package_dirs``, ``locked_joints`` (names or name → position), ``tool_frame``,
+        ``name``, ``nq`` (checked), ``variants`` (a list of ``{"perturbed": {payload,
+        payload_offset, mass_scale}}`` or ``{"locked": {joint: position}}``, applied in order).
+
+        Raises:
+            ConfigError: a malformed description; the message names ``where.field``.
+            URDFError, UnknownNameError: the file or a name in it does not exist.
+        """
+        known = ("name", "robot", "urdf", "package_dirs", "locked_joints", "tool_frame", "nq")
+        if not isinstance(d, Mapping):
+            raise ConfigError(where, "a table with a 'robot' name or a 'urdf' path", d)
+        for key in d:
+            if key not in (*known, "variants"):
+                raise ConfigError(f"{where}.{key}", f"a field among {[*known, 'variants']}", key)
+        robot, urdf = d.get("robot"), d.get("urdf")
+        if robot is not None and urdf is not None:
+            raise ConfigError(f"{where}.robot", "either robot or urdf, not both", (robot, urdf))
+        for key, value in (("robot", robot), ("urdf", urdf), ("tool_frame", d.get("tool_frame"))):
+            if value is not None and not isinstance(value, str):
+                raise ConfigError(f"{where}.{key}", "a string", value)
+        dirs = d.get("package_dirs")
+        if dirs is not None and (
+            not isinstance(dirs, list | tuple) or not all(isinstance(x, str) for x in dirs)
+        ):
+            raise ConfigError(f"{where}.package_dirs", "a list of folder names", dirs)
+        locked = d.get("locked_joints")
+        if locked is not None and not (
+            isinstance(locked, Mapping)
+            or (isinstance(locked, list | tuple) and all(isinstance(x, str) for x in locked))
+        ):
+            raise ConfigError(
+                f"{where}.locked_joints", "a list of joint names or a table name = position", locked
+            )
+        kwargs = {"locked_joints": locked or None, "tool_frame": d.get("tool_frame")}
+        if urdf is not None:
+            arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
+        else:
+            if not kwargs["locked_joints"]:
+                kwargs.pop("locked_joints")
+            arm = cls.from_robot_data(robot or PAPER_ROBOT, **kwargs)
+        if d.get("name") is not None:
+            arm.name = str(d["name"])
+        variants = d.get("variants") or []
+        if not isinstance(variants, list | tuple):
+            raise ConfigError(f"{where}.variants", "a list of variants", variants)
+        for i, variant in enumerate(variants):
+            label = f"{where}.variants[{i}]"
+            if not isinstance(variant, Mapping) or len(variant) != 1:
+                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
+            ((kind, args),) = variant.items()
+            if kind == "perturbed" and isinstance(args, Mapping):
+                extra = set(args) - {"payload", "payload_offset", "mass_scale"}
+                if extra:
+                    raise ConfigError(label, "payload, payload_offset, mass_scale", sorted(extra))
+                arm = arm.perturbed(**args)
+            elif kind == "locked" and isinstance(args, Mapping):
+                arm = arm.with_locked(args)
+            else:
+                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
+        if d.get("nq") is not None and d["nq"] != arm.nq:
+            raise ConfigError(f"{where}.nq", f"{arm.nq} (the loaded arm's)", d["nq"])
+        return arm
 
     def __repr__(self) -> str:
         return f"Arm({self.name!r}, nq={self.nq}, joints={self.joint_names})"
@@ -417,6 +495,16 @@ class Arm:
         arm.model = model
         arm._data = model.createData()
         arm.__dict__.pop("_pool", None)
+        arm._variants = (
+            *self._variants,
+            {
+                "perturbed": {
+                    "payload": float(payload),
+                    "payload_offset": offset.tolist(),
+                    "mass_scale": scale.tolist(),
+                }
+            },
+        )
         return arm
 
     def with_locked(self, joints: Sequence[str] | Mapping[str, float]) -> Arm:
@@ -426,6 +514,7 @@ class Arm:
         arm.model = _reduce(self.model, locked)
         arm._data = arm.model.createData()
         arm._locked = {**self._locked, **locked}
+        arm._variants = (*self._variants, {"locked": dict(locked)})
         arm.__dict__.pop("_pool", None)
         if not arm.model.existFrame(arm.tool_frame):
             arm.tool_frame = arm._default_tool_frame()
@@ -507,8 +596,19 @@ PAPER_URDF = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
 PAPER_ROBOT = "paper"
 
 
-def paper_arm() -> Arm:
-    """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m."""
-    arm = Arm.from_urdf(PAPER_URDF)
+def paper_arm(
+    *,
+    locked_joints: Sequence[str] | Mapping[str, float] | None = None,
+    tool_frame: str | None = None,
+    name: str | None = None,
+) -> Arm:
+    """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m.
+
+    Args:
+        locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
+        tool_frame: end-effector frame; default ``tool``.
+        name: display name; default the URDF's robot name.
+    """
+    arm = Arm.from_urdf(PAPER_URDF, locked_joints=locked_joints, tool_frame=tool_frame, name=name)
     arm.robot = PAPER_ROBOT
     return arm

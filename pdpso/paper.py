@@ -16,19 +16,54 @@ from typing import Any
 
 import numpy as np
 
-from pdpso.baselines import PAPER_PSO, PAPER_ZN, ziegler_nichols
-from pdpso.checks import jsonable
+from pdpso.checks import integer, jsonable
 from pdpso.control import ComputedTorque, GainSet
 from pdpso.disturbance import Friction, SineDisturbance
-from pdpso.exceptions import PdpsoError
+from pdpso.exceptions import PdpsoError, UnknownNameError, ZieglerNicholsError
+from pdpso.experiment import Experiment
 from pdpso.model import Arm, paper_arm
 from pdpso.pso import PSOConfig
 from pdpso.references import Sine, Step
 from pdpso.result import SimResult
 from pdpso.simulate import simulate
 from pdpso.tune import TuningResult, tune, versions
+from pdpso.zn import ziegler_nichols
+
+__all__ = [
+    "CASES",
+    "GAIN_SETS",
+    "PAPER_PSO",
+    "PAPER_RMS",
+    "PAPER_ZN",
+    "REF1_RMS",
+    "Case",
+    "gain_set",
+    "publish",
+    "reproduce",
+    "tuning_experiment",
+    "write_report",
+]
 
 # ---------------------------------------------------------------------------- the paper's numbers
+#: Table 1 of the paper as named gain sets
+PAPER_PSO = GainSet("paper-pso", kp=645.477, kd=43.905, ki=0.0, source="Table 1, PSO")
+PAPER_ZN = GainSet(
+    "paper-zn", kp=310.0, kd=60.0, ki=400.0, source="Table 1, Ziegler–Nichols (paper's ref. [1])"
+)
+GAIN_SETS: dict[str, GainSet] = {g.name: g for g in (PAPER_PSO, PAPER_ZN)}
+
+
+def gain_set(name: str) -> GainSet:
+    """The named gain set of Table 1 (``"paper-pso"``, ``"paper-zn"``).
+
+    Raises:
+        UnknownNameError: no gain set has this name; the message lists those that exist.
+    """
+    if name not in GAIN_SETS:
+        raise UnknownNameError("gain set", name, sorted(GAIN_SETS))
+    return GAIN_SETS[name]
+
+
 PAPER_RMS = (0.0016, 4.2775e-4)  # reported for case 1 and, identically, for case 2 [rad]
 REF1_RMS = (0.02445, 0.0233)  # the paper's ref. [1], with disturbance [rad]
 
@@ -78,22 +113,49 @@ CASES = (
 )
 
 
-def _simulate_case(
-    arm: Arm, case: Case, gain_sets: list[GainSet], t_final: float, **overrides
-) -> SimResult:
-    """All gain sets of one case in one batched simulation (B = number of gain sets)."""
-    kp = np.array([[g.kp] * 2 for g in gain_sets], dtype=float)
-    kd = np.array([[g.kd] * 2 for g in gain_sets], dtype=float)
-    ki = np.array([[g.ki] * 2 for g in gain_sets], dtype=float)
-    kwargs = dict(
+def tuning_experiment(arm: Arm | None = None) -> Experiment:
+    """The experiment every PSO evaluation runs: the step response from rest to q_d = [1, 1]
+    over :data:`TUNING_T_FINAL`, sampled every :data:`DT` (tuning's solver defaults)."""
+    return Experiment(
+        arm=paper_arm() if arm is None else arm,
+        reference=Step([1, 1]),
+        t_final=TUNING_T_FINAL,
+        dt=DT,
+        q0=[0, 0],
+        v0=[0, 0],
+    )
+
+
+def case_experiment(arm: Arm, case: Case, t_final: float, **changes) -> Experiment:
+    """One tracking case as an experiment (tight tolerances: :data:`ACCURATE`)."""
+    exp = Experiment(
+        arm=arm,
+        reference=case.reference,
+        t_final=t_final,
+        dt=DT,
         q0=case.q0,
         v0=case.v0,
-        dt=DT,
-        **ACCURATE,
         disturbance=DISTURBANCE if case.disturbed else None,
+        **ACCURATE,
     )
-    kwargs.update(overrides)
-    return simulate(arm, ComputedTorque(kp, kd, ki), case.reference, t_final, **kwargs)
+    return exp.replace(**changes) if changes else exp
+
+
+def _gains(gain_sets: list[GainSet]) -> ComputedTorque:
+    """Every gain set as one batched controller (B = number of gain sets)."""
+    return ComputedTorque(
+        *(
+            np.array([[getattr(g, k)] * 2 for g in gain_sets], dtype=float)
+            for k in ("kp", "kd", "ki")
+        )
+    )
+
+
+def _simulate_case(
+    arm: Arm, case: Case, gain_sets: list[GainSet], t_final: float, **changes
+) -> SimResult:
+    """All gain sets of one case in one batched simulation (B = number of gain sets)."""
+    return simulate(case_experiment(arm, case, t_final, **changes), _gains(gain_sets))
 
 
 def _rms_after(res: SimResult, t0: float) -> np.ndarray:
@@ -148,15 +210,8 @@ def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict
     kps = [100.0, 300.0, 645.477, 1000.0]
     kds = np.concatenate([np.linspace(0.5, 2.0, 61) * np.sqrt(kp) for kp in kps])
     kp_col = np.repeat(kps, 61)
-    r = simulate(
-        arm,
-        ComputedTorque(kp_col[:, None], kds[:, None]),
-        Step([1, 1]),
-        TUNING_T_FINAL,
-        dt=DT,
-        record=False,
-        **ACCURATE,
-    )
+    step_exp = tuning_experiment(arm).replace(**ACCURATE)
+    r = simulate(step_exp, ComputedTorque(kp_col[:, None], kds[:, None]), record=False)
     cost = r.rms().sum(axis=1)
     scan = []
     for i, kp in enumerate(kps):
@@ -170,9 +225,7 @@ def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict
             }
         )
     out["pure_rms_optimum_scan"] = scan
-    paper_step = simulate(
-        arm, PAPER_PSO.controller(), Step([1, 1]), TUNING_T_FINAL, dt=DT, record=False, **ACCURATE
-    )
+    paper_step = simulate(step_exp, PAPER_PSO.controller(), record=False)
     out["step_cost_paper_gains"] = float(paper_step.rms().sum())
     out["step_cost_tuned_gains"] = float(tuned.cost)
     return out
@@ -229,25 +282,18 @@ def reproduce(
         (out / "figures").mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise PdpsoError(f"out_dir: cannot create {out}: {e}") from e
+    if iterations is not None:
+        iterations = integer("iterations", iterations, 1)
     arm = paper_arm()
-    n_iter = iterations or (QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"])
+    default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
+    n_iter = default if iterations is None else iterations
     cfg = PSOConfig(**{**PSO_SETTINGS, "iterations": n_iter}, seed=seed)
 
     log(
         f"[1/4] PSO tuning on the step response: {cfg.n_particles} particles x {n_iter} "
         f"iterations, Kp in {TUNING_BOUNDS['kp']}, Kd in {TUNING_BOUNDS['kd']}"
     )
-    tuned = tune(
-        arm,
-        Step([1, 1]),
-        TUNING_BOUNDS,
-        pso=cfg,
-        t_final=TUNING_T_FINAL,
-        q0=[0, 0],
-        v0=[0, 0],
-        dt=DT,
-        progress=progress,
-    )
+    tuned = tune(tuning_experiment(arm), TUNING_BOUNDS, pso=cfg, progress=progress)
     here = GainSet(
         "pso-here",
         kp=float(tuned.gains["kp"][0]),
@@ -266,9 +312,7 @@ def reproduce(
     }
 
     log(f"[2/4] tracking cases 1 and 2, {TRACKING_T_FINAL:g} s, sampled every {DT * 1e3:g} ms")
-    step = _simulate_case(
-        arm, Case("step", Step([1, 1]), (0, 0), (0, 0), False, "step"), gain_sets, TUNING_T_FINAL
-    )
+    step = simulate(tuning_experiment(arm).replace(**ACCURATE), _gains(gain_sets))
     step.save(out / "step.npz")
     results, entries, from_reference = {}, [], {}
     for case in CASES:
@@ -347,6 +391,10 @@ def reproduce(
             "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
         },
         "tuning": tuned.to_dict(),
+        "experiments": {
+            "tuning": tuned.experiment.to_dict(),
+            **{c.name: case_experiment(arm, c, TRACKING_T_FINAL).to_dict() for c in CASES},
+        },
         "cases": entries,
         "analysis": analysis,
         "files": {
@@ -364,23 +412,33 @@ def reproduce(
     return summary
 
 
-ZN_DEMO = dict(loop="independent", friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+ZN_DEMO = dict(friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
 
 
 def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
-    """The ultimate-gain experiment on the paper's loop (no answer) and on one where it exists."""
+    """The ultimate-gain experiment on the paper's loop and on one where it is meaningful; each
+    entry says whether an ultimate gain was found, and what it is or why there is none."""
     notes: dict[str, Any] = {}
-    try:
-        ziegler_nichols(arm, loop="computed_torque")
-        notes["computed_torque_exact_continuous"] = "unexpectedly found an ultimate gain"
-    except PdpsoError as e:
-        notes["computed_torque_exact_continuous"] = str(e)
-    demo = ziegler_nichols(arm, rule="pid", **ZN_DEMO)
-    notes["independent_friction_200hz"] = {
-        "setting": "independent-joint P control, viscous friction 1 N·m·s/rad in the plant, "
-        "zero-order hold at 200 Hz",
-        **demo.to_dict(),
+    settings = {
+        "computed_torque_exact_continuous": (
+            "computed-torque P control of the paper's arm, exact model, continuous control",
+            Experiment(arm=arm),
+            "computed_torque",
+        ),
+        "independent_friction_200hz": (
+            "independent-joint P control, viscous friction 1 N·m·s/rad in the plant, "
+            "zero-order hold at 200 Hz",
+            Experiment(arm=arm, **ZN_DEMO),
+            "independent",
+        ),
     }
+    for key, (setting, exp, loop) in settings.items():
+        try:
+            found = ziegler_nichols(exp, loop=loop, rule="pid")
+        except ZieglerNicholsError as e:
+            notes[key] = {"setting": setting, "found": False, "reason": str(e)}
+        else:
+            notes[key] = {"setting": setting, "found": True, **found.to_dict()}
     return notes
 
 

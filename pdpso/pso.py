@@ -37,8 +37,6 @@ from tqdm import tqdm
 
 from .exceptions import ConfigError, ShapeError
 
-__all__ = ["IterationInfo", "PSOConfig", "PSOHistory", "PSOResult", "minimize"]
-
 Topology = Literal["global", "ring"]
 Boundary = Literal["reflect", "clip", "random"]
 Init = Literal["uniform", "lhs"]
@@ -248,12 +246,12 @@ class PSOResult:
         }
 
 
-Objective = Callable[..., ArrayLike]
+CostFunction = Callable[..., ArrayLike]
 Callback = Callable[[IterationInfo], bool | None]
 
 
 def minimize(
-    f: Objective,
+    f: CostFunction,
     bounds: Sequence[tuple[float, float]] | ArrayLike,
     config: PSOConfig | None = None,
     *,
@@ -432,7 +430,7 @@ class _Swarm:
 
     def __init__(
         self,
-        f: Objective,
+        f: CostFunction,
         lo: NDArray[np.float64],
         hi: NDArray[np.float64],
         cfg: PSOConfig,

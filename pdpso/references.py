@@ -8,7 +8,7 @@ adaptive steps — or (T,) on the output grid.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -23,9 +23,14 @@ Triple = tuple[Array, Array, Array]
 class Reference(Protocol):
     """Anything that maps times to desired (position, velocity, acceleration).
 
-    A reference may also have ``hold_from`` [s]: q_d is constant for t > hold_from. The
-    simulator then sums the squared error of those stretches in closed form instead of point by
-    point (:class:`Step`, :class:`Quintic` and :class:`Waypoints` have it).
+    Any class with ``n`` and ``__call__`` is a reference; three optional members add to it:
+
+    - ``hold_from`` [s]: q_d is constant for t > hold_from. The simulator then sums the squared
+      error of those stretches in closed form instead of point by point (:class:`Step`,
+      :class:`Quintic` and :class:`Waypoints` have it).
+    - ``initial_state()`` -> (q, q̇): where a simulation starts by default (else q_d(0), q̇_d(0)).
+    - ``to_dict()`` -> a JSON-ready ``{"kind": ..., ...}`` that :func:`reference_from_dict`
+      rebuilds (so an experiment using it can be saved and re-run).
     """
 
     n: int
@@ -84,6 +89,16 @@ class Sine:
         c *= a * w
         return self.offset + a * s, c, s * (-a * w * w)
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`reference_from_dict`)."""
+        return {
+            "kind": "sine",
+            "amplitude": self.amplitude.tolist(),
+            "omega": self.omega.tolist(),
+            "phase": self.phase.tolist(),
+            "offset": self.offset.tolist(),
+        }
+
     def __repr__(self) -> str:
         return (
             f"Sine(amplitude={self.amplitude.tolist()}, omega={self.omega.tolist()}, "
@@ -128,6 +143,10 @@ class Step:
         """The state the step starts from: (initial, zeros)."""
         return self.initial.copy(), np.zeros(self.n)
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`reference_from_dict`)."""
+        return {"kind": "step", "final": self.final.tolist(), "initial": self.initial.tolist()}
+
     def __repr__(self) -> str:
         return f"Step(final={self.final.tolist()}, initial={self.initial.tolist()})"
 
@@ -165,6 +184,16 @@ class Quintic:
         delta = self.end - self.start
         return self.start + delta * s, delta * ds * moving, delta * dds * moving
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`reference_from_dict`)."""
+        return {
+            "kind": "quintic",
+            "start": self.start.tolist(),
+            "end": self.end.tolist(),
+            "duration": self.duration,
+            "t_start": self.t_start,
+        }
+
     def __repr__(self) -> str:
         return (
             f"Quintic(start={self.start.tolist()}, end={self.end.tolist()}, "
@@ -198,6 +227,7 @@ class Waypoints:
         if bc_type not in ("clamped", "natural", "not-a-knot"):
             raise ConfigError("bc_type", "'clamped', 'natural' or 'not-a-knot'", bc_type)
         self.times, self.positions, self.n = t, p, p.shape[1]
+        self.bc_type = bc_type
         self._spline = CubicSpline(t, p, bc_type=bc_type, axis=0)
         self.hold_from = float(t[-1])  # held at the last waypoint from then on
 
@@ -206,6 +236,15 @@ class Waypoints:
         inside = ((t > self.times[0]) & (t < self.times[-1]))[..., None]
         s = self._spline
         return s(t), s(t, 1) * inside, s(t, 2) * inside
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`reference_from_dict`)."""
+        return {
+            "kind": "waypoints",
+            "times": self.times.tolist(),
+            "positions": self.positions.tolist(),
+            "bc_type": self.bc_type,
+        }
 
     def __repr__(self) -> str:
         return f"Waypoints({self.times.size} points, n={self.n})"
@@ -230,10 +269,12 @@ class FunctionReference:
 
 
 def as_reference(ref: Reference | Callable[[Array], Triple], n: int) -> Reference:
-    """Accept a pdpso reference or any callable; check that its joint count is ``n``."""
+    """Accept any reference (an object with ``n`` and ``__call__``: the :class:`Reference`
+    protocol) or a bare callable of t (wrapped in a :class:`FunctionReference`); check that its
+    joint count is ``n``."""
     if not callable(ref):
         raise ConfigError("reference", "a reference object or a callable of t", type(ref).__name__)
-    if not isinstance(ref, Sine | Step | Quintic | Waypoints | FunctionReference):
+    if not isinstance(getattr(ref, "n", None), int | np.integer):
         ref = FunctionReference(ref, n)
     if ref.n != n:
         raise ShapeError("reference", f"{n} joints (the arm's nq)", ref.n)
@@ -241,8 +282,96 @@ def as_reference(ref: Reference | Callable[[Array], Triple], n: int) -> Referenc
 
 
 def initial_state(ref: Reference, t0: float = 0.0) -> tuple[Array, Array]:
-    """The state a simulation of ``ref`` starts from by default: q_d(t0), dq_d(t0)."""
-    if isinstance(ref, Step):
-        return ref.initial_state()
-    q, v, _ = ref(np.float64(t0))
-    return np.array(q, dtype=float), np.array(v, dtype=float)
+    """The state a simulation of ``ref`` starts from by default: ``ref.initial_state()`` where
+    the reference defines it, else q_d(t0), q̇_d(t0)."""
+    own = getattr(ref, "initial_state", None)
+    q, v = own() if callable(own) else ref(np.float64(t0))[:2]
+    q, v = np.array(q, dtype=float), np.array(v, dtype=float)
+    if q.shape != (ref.n,) or v.shape != (ref.n,) or not np.all(np.isfinite(np.r_[q, v])):
+        raise ConfigError(
+            "reference", f"a finite initial state of {ref.n} joints at t = {t0:g}", (q, v)
+        )
+    return q, v
+
+
+#: reference kinds that :func:`reference_from_dict` builds, and the fields each takes
+KINDS: dict[str, tuple[str, ...]] = {
+    "sine": ("amplitude", "omega", "phase", "offset"),
+    "step": ("final", "initial"),
+    "quintic": ("start", "end", "duration", "t_start"),
+    "waypoints": ("times", "positions", "bc_type"),
+}
+
+
+def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
+    """Build a reference from ``{"kind": ..., fields}`` for an arm of ``n`` joints.
+
+    Kinds and fields: ``sine`` (amplitude, omega, phase, offset: scalars or n values),
+    ``step`` (final, initial), ``quintic`` (start, end, duration, t_start), ``waypoints``
+    (times (K,), positions (K, n), bc_type). Missing fields take the classes' defaults; a missing
+    ``kind`` is ``"step"`` with ``final`` 1 rad on every joint. Numbers may be π strings
+    (``"pi/2"``).
+
+    Raises:
+        ConfigError: an unknown kind or field, a non-number, or a value of the wrong width;
+            the message names ``where.field``.
+    """
+    from pdpso.checks import numbers
+
+    if not isinstance(d, dict):
+        raise ConfigError(where, "a table with a 'kind' field", d)
+    kind = d.get("kind", "step")
+    if kind not in KINDS:
+        raise ConfigError(f"{where}.kind", " or ".join(map(repr, KINDS)), kind)
+    for key in d:
+        if key != "kind" and key not in KINDS[kind]:
+            raise ConfigError(
+                f"{where}.{key}", f"a field of a {kind} reference: {KINDS[kind]}", key
+            )
+
+    def joints(key: str, default: Any) -> Array | None:
+        value = d.get(key, default)
+        if value is None:
+            return None
+        arr = np.asarray(numbers(value, f"{where}.{key}"), dtype=float)
+        if arr.ndim > 1 or arr.size not in (1, n):
+            raise ShapeError(f"{where}.{key}", f"a number or {n} values (one per joint)", arr.shape)
+        return np.broadcast_to(arr, (n,)).copy()
+
+    def scalar(key: str, default: float) -> float:
+        value = numbers(d.get(key, default), f"{where}.{key}")
+        if isinstance(value, list):
+            raise ConfigError(f"{where}.{key}", "one number", value)
+        return value
+
+    try:
+        if kind == "sine":
+            defaults = dict(zip(KINDS["sine"], (1.0, 1.0, 0.0, 0.0), strict=True))
+            return Sine(*(joints(key, value) for key, value in defaults.items()), n=n)
+        if kind == "step":
+            return Step(joints("final", 1.0), joints("initial", None))
+        if kind == "quintic":
+            return Quintic(
+                joints("start", 0.0),
+                joints("end", 1.0),
+                scalar("duration", 1.0),
+                scalar("t_start", 0.0),
+            )
+        positions = np.asarray(numbers(d.get("positions"), f"{where}.positions"), dtype=float)
+        if positions.ndim == 1 and n == 1:
+            positions = positions[:, None]
+        if positions.ndim != 2 or positions.shape[1] != n:
+            raise ShapeError(f"{where}.positions", f"(K, {n}) joint positions", positions.shape)
+        bc = d.get("bc_type", "clamped")
+        return Waypoints(numbers(d.get("times"), f"{where}.times"), positions, bc)
+    except ConfigError as e:
+        if e.name.startswith(where):
+            raise
+        raise ConfigError(f"{where}.{e.name}", e.expected, e.got) from e
+
+
+def reference_to_dict(ref: Reference) -> dict:
+    """A reference's ``to_dict()``, or ``{"kind": "callable", "repr": ...}`` for one that cannot
+    be written down (it is recorded, but :func:`reference_from_dict` refuses to rebuild it)."""
+    own = getattr(ref, "to_dict", None)
+    return own() if callable(own) else {"kind": "callable", "repr": repr(ref)}

@@ -1,55 +1,64 @@
-"""Batched closed-loop simulation: controller, plant, reference and loads, many gain sets."""
+"""Batched closed-loop simulation of an :class:`~pdpso.experiment.Experiment`, many gain sets.
+
+``simulate(experiment, controller)`` runs every batch item (gain set and/or initial state) of
+one experiment in lockstep: each integrator stage is one batched controller evaluation (an RNEA
+of the controller's model for computed torque) and one batched ABA of the plant.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from pdpso import integrators
-from pdpso.checks import positive
 from pdpso.control import BoundController, Controller
-from pdpso.disturbance import as_load
-from pdpso.exceptions import ConfigError, ShapeError
-from pdpso.metrics import INTEGRALS, Objective
+from pdpso.costs import EarlyStop, RunningCost
+from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.experiment import Experiment
+from pdpso.metrics import INTEGRALS
 from pdpso.model import Arm
-from pdpso.references import Reference, as_reference, initial_state
 from pdpso.result import SimResult
 
 Array = np.ndarray
-#: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
-INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
-_HANKEL = np.add.outer(np.arange(6), np.arange(6))  # m + l
+
+#: the positional parameters of the older call form ``simulate(arm, controller, reference, ...)``
+LEGACY_POSITIONAL = (
+    "reference",
+    "t_final",
+    "q0",
+    "v0",
+    "dt",
+    "integrator",
+    "disturbance",
+    "plant",
+    "control_rate",
+)
 
 
 class ClosedLoop:
     """The batched closed loop as an integrator :class:`~pdpso.integrators.System`.
 
     State blocks: 0 q, 1 q̇, then ∫e dt for continuous PID, then the requested running integrals.
+    The squared-error sums and early stopping live in a :class:`~pdpso.costs.RunningCost`.
     """
 
     def __init__(
         self,
-        plant: Arm,
+        exp: Experiment,
         ctrl: BoundController,
-        ref: Reference,
-        load,
         batch: int,
-        n_samples: int,
-        dt: float,
         integrals: Sequence[str],
-        period: float | None,
         record: bool,
-        objective: Objective | None,
-        thresholds: Array | None,
-        error_control: str = "state",
+        early_stop: EarlyStop | None,
     ) -> None:
-        n = plant.nq
-        self.plant, self.ctrl, self.ref, self.load = plant, ctrl, ref, load
+        n, n_samples, dt = exp.n, exp.n_samples, exp.dt
+        self.plant, self.ctrl, self.ref, self.load = exp.true_plant, ctrl, exp.reference, exp.loads
         self.B, self.n, self.N, self.dt = batch, n, n_samples, dt
+        self.period = period = exp.control_period
         self.sampled = sampled = period is not None
-        self.period = period
         self.pid = ctrl.n_integral > 0
         self.z_block = 2 if (self.pid and not sampled) else None
         first = 2 + (self.z_block is not None)
@@ -57,13 +66,16 @@ class ClosedLoop:
         self.integral_block = {name: first + i for i, name in enumerate(self.integral_names)}
         self.n_blocks = first + len(self.integral_names)
         self.n_state_blocks = first
-        self.n_error_blocks = 1 if error_control == "position" else first
+        # "position" leaves out the velocities only: a continuous PID's error integral drives the
+        # torque as directly as q does (measured: leaving it out erred by 0.02 rad on a
+        # saturated PID step where "state" erred by 8e-6)
+        position_only = exp.error_control == "position" and self.z_block is None
+        self.n_error_blocks = 1 if position_only else first
         self.record = record
         self.n_observed_blocks = first if record else 1
-        self.sq_sum = np.zeros((batch, n))
-        self.grid_ref = np.ascontiguousarray(ref(np.arange(n_samples + 1) * dt)[0])  # q_d(t_k)
-        self.hold_from = getattr(ref, "hold_from", None)  # q_d is constant after this time [s]
-        self.objective, self.thresholds = objective, thresholds
+        grid_ref = self.ref(exp.times)[0]  # q_d(t_k)
+        hold_from = getattr(self.ref, "hold_from", None)  # q_d is constant after this time [s]
+        self.cost = RunningCost(grid_ref, hold_from, batch, exp.t_final, early_stop)
         if sampled:
             self.held = np.zeros((batch, n))
             self.z_discrete = np.zeros((batch, n))
@@ -113,210 +125,110 @@ class ClosedLoop:
             self.tau_samples[rows, j] = tau
 
     def observe_dense(self, pieces: integrators.DensePieces) -> None:
-        if not self.record and self.hold_from is not None:
-            held = pieces.t0 >= self.hold_from
+        hold_from = self.cost.hold_from
+        if not self.record and hold_from is not None:
+            held = pieces.t0 >= hold_from
             if held.all():
-                self._held_squares(pieces)
+                self.cost.add_held(pieces)
                 return
             if held.any():
-                self._held_squares(pieces.subset(held))
+                self.cost.add_held(pieces.subset(held))
                 pieces = pieces.subset(~held)
         starts, k, t, y = pieces.points()
         self.observe(pieces.rows, pieces.count, starts, k, t, y)
 
-    def _held_squares(self, pieces: integrators.DensePieces) -> None:
-        """Σ_k e(t_k)² of pieces where q_d is constant, in closed form from the power sums of θ.
-
-        e(θ) = q_d − q(θ) = Σ_m d_m θ^m (degree 5), so Σ_k e² = Σ_ml d_m d_l Σ_k θ_k^(m+l):
-        a per-step cost instead of a per-grid-point one (the step response's whole run).
-        """
-        d = -pieces.coef[:, 0]  # (6, p, n)
-        d[0] += self.grid_ref[-1]
-        hankel = pieces.power_sums(10)[:, _HANKEL]  # (p, 6, 6)
-        np.add.at(self.sq_sum, pieces.rows, np.einsum("mpn,pml,lpn->pn", d, hankel, d))
-
     def observe(self, rows, counts, starts, k, t, y) -> None:
-        if k[0] != 0:  # the initial state (k = 0) is recorded, but the paper's sums start at k = 1
-            e = self.grid_ref.take(k, axis=0)
-            e -= y[0]
-            e *= e
-            np.add.at(self.sq_sum, rows, np.add.reduceat(e, starts, axis=0))
+        self.cost.add_points(rows, starts, k, y[0])
         if self.record:
             self.series[:, np.repeat(rows, counts), k] = y
 
-    def partial_cost(self, rows: Array, y: Array) -> Array:
-        """The objective of items ``rows`` over the part simulated so far; y (S, b, n)."""
-        integ = {name: y[blk] for name, blk in self.integral_block.items()}
-        return self.objective.partial(self.sq_sum[rows], integ, self.N, self.N * self.dt)
-
     def should_stop(self, rows: Array, y: Array) -> Array:
-        if self.thresholds is None or self.objective is None:
+        if self.cost.early_stop is None:
             return np.zeros(rows.size, bool)
-        return self.partial_cost(rows, y) >= self.thresholds[rows]
-
-
-def _state(name: str, value, n: int) -> Array:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim not in (1, 2) or arr.shape[-1] != n:
-        raise ShapeError(name, f"shape ({n},) or (B, {n})", arr.shape)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(name, "finite values", value)
-    return arr
+        integ = {name: y[blk] for name, blk in self.integral_block.items()}
+        return self.cost.should_stop(rows, integ)
 
 
 def simulate(
-    arm: Arm,
+    experiment: Experiment | Arm,
     controller: Controller,
-    reference: Reference,
-    t_final: float,
-    q0=None,
-    v0=None,
-    dt: float = 1e-3,
-    integrator: str = "rk4",
-    disturbance=None,
-    plant: Arm | None = None,
-    control_rate: float | None = None,
-    *,
-    friction=None,
-    rtol: float = 1e-6,
-    atol: float = 1e-8,
-    max_step: float | None = None,
-    substeps: int = 1,
-    error_control: str = "state",
+    *args: Any,
     record: bool = True,
     integrals: Sequence[str] = (),
-    objective: Objective | None = None,
-    thresholds=None,
-    bound: float = 1e4,
+    early_stop: EarlyStop | None = None,
     batch: int | None = None,
+    **settings: Any,
 ) -> SimResult:
-    """Simulate the closed loop for one or many gain sets (batch items) at once.
+    """Simulate the closed loop of an experiment for one or many gain sets (batch items) at once.
 
-    The controller sees ``arm`` (or its own ``model``); the plant is ``plant`` (default ``arm``)
-    and alone feels ``disturbance`` and ``friction``: M q̈ + C q̇ + G = τ − τ_d − F(q̇).
+    The controller sees ``experiment.arm`` (or its own ``model``); the plant is
+    ``experiment.plant`` (default the arm) and alone feels the disturbance and the friction:
+    M q̈ + C q̇ + G = τ − τ_d − F(q̇). The actuators saturate at ``experiment.torque_limit`` on
+    top of any limit of the controller's own.
+
+    The older form ``simulate(arm, controller, reference, t_final, q0, v0, dt, integrator,
+    disturbance, plant, control_rate, **settings)`` is a thin wrapper: it builds
+    ``Experiment(arm=arm, reference=reference, t_final=t_final, ...)`` from the same names (every
+    :class:`~pdpso.experiment.Experiment` field is accepted as a keyword) and runs that, with the
+    experiment's defaults.
 
     Args:
-        arm: the arm (nominal model, and the plant unless ``plant`` is given).
+        experiment: the run's settings (or, in the older form, the arm).
         controller: e.g. :class:`pdpso.ComputedTorque`; gains of shape (B, n) make a batch.
-        reference: desired trajectory (a pdpso reference or a callable t -> (q, q̇, q̈)).
-        t_final: simulated time [s], > 0, a multiple of ``dt``.
-        q0, v0: initial state [rad], [rad/s], (n,) or (B, n); default the reference's initial
-            state (q_d(0), q̇_d(0); for a :class:`Step` its ``initial`` at rest).
-        dt: output grid spacing [s] (and the RK4 step), > 0.
-        integrator: ``"rk4"`` (fixed step dt / substeps), or an embedded Runge–Kutta pair with a
-            step size per item and dense output onto the grid: ``"adaptive"`` = ``"vern7"``
-            (Verner's 7(6) pair: the fewest stages for tight tolerances and oscillatory
-            responses) or ``"dopri5"`` (Dormand–Prince 5(4), MATLAB's ode45; a larger stability
-            region per stage for loose tolerances on heavily damped loops).
-        disturbance: torque on the plant d(t, q, v) -> (B, n) [N·m], e.g.
-            :class:`pdpso.SineDisturbance`; a list of them is summed.
-        plant: the true arm, if different from ``arm`` (model mismatch).
-        control_rate: sampling rate of a zero-order-hold controller [Hz]; its period must be a
-            multiple of ``dt``. None: continuous control.
-        friction: friction on the plant, e.g. :class:`pdpso.Friction` (added to the loads).
-        rtol, atol: tolerances of the adaptive integrator.
-        max_step: largest adaptive step [s] (default unlimited).
-        substeps: RK4 steps per grid interval.
-        error_control: what the adaptive step-size control measures: ``"state"`` (positions,
-            velocities and the error integral) or ``"position"`` (positions only: about half the
-            steps for the same position accuracy; what tracking costs depend on).
+        *args: the older form's positional settings, in the order above.
         record: keep the time series; False keeps only running sums (for tuning).
-        integrals: running integrals to carry as exact extra states ("ise", "iae", "itae",
-            "effort" = ∫τ² dt).
-        objective: cost used with ``thresholds`` for early stopping (its running integrals are
-            added to ``integrals``).
-        thresholds: (B,) costs; an item stops once its partial ``objective`` cost reaches its
-            threshold (flagged in ``stopped``). Exact: every objective only grows with time.
-        bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged (no arm turns
-            1e4 rad/s; a lower bound ends an unstable run sooner).
-        batch: force a batch size (otherwise from gains or initial states).
+        integrals: running integrals to carry as exact extra states (``"ise"``, ``"iae"``,
+            ``"itae"``, ``"effort"`` = ∫τ² dt).
+        early_stop: stop items whose partial cost reaches their threshold (flagged in
+            ``stopped``); its cost's running integrals are added to ``integrals``. Exact: the
+            cost only grows with time.
+        batch: force a batch size (otherwise from the gains and the initial states).
+        **settings: the older form's keyword settings (Experiment fields); not allowed beside an
+            Experiment (use ``experiment.replace(...)``).
 
     Returns:
-        A :class:`SimResult`.
+        A :class:`SimResult`; its ``info`` records the experiment (``info["experiment"]``) and the
+        solver settings used (``info["solver"]``).
+
+    Raises:
+        ConfigError: a bad setting, or settings beside an Experiment.
+        UnknownOptionError: a keyword that is neither an option nor an Experiment field.
     """
     started = time.perf_counter()
-    if not isinstance(arm, Arm):
-        raise ConfigError("arm", "a pdpso.Arm", type(arm).__name__)
+    exp = _experiment(experiment, args, settings)
     if not isinstance(controller, Controller):
         raise ConfigError("controller", "a pdpso controller (e.g. ComputedTorque)", controller)
-    if integrator not in INTEGRATORS:
-        raise ConfigError("integrator", " or ".join(map(repr, INTEGRATORS)), integrator)
-    dt = positive("dt", dt)
-    t_final = positive("t_final", t_final)
-    n_samples = round(t_final / dt)
-    if n_samples < 1 or abs(n_samples * dt - t_final) > 1e-9 * t_final:
-        raise ConfigError("t_final", f"a multiple of dt = {dt}", t_final)
-    integrals = tuple(integrals) + tuple(
-        name for name in (objective.integrals if objective else ()) if name not in integrals
-    )
+    extra = () if early_stop is None else early_stop.cost.integrals
+    integrals = tuple(integrals) + tuple(name for name in extra if name not in integrals)
     for name in integrals:
         if name not in INTEGRALS:
             raise ConfigError("integrals", f"names among {', '.join(INTEGRALS)}", name)
-    positive("rtol", rtol)
-    positive("atol", atol)
-    if error_control not in ("state", "position"):
-        raise ConfigError("error_control", "'state' or 'position'", error_control)
-    if int(substeps) != substeps or substeps < 1:
-        raise ConfigError("substeps", "an integer >= 1", substeps)
-    plant = arm if plant is None else plant
-    if not isinstance(plant, Arm):
-        raise ConfigError("plant", "a pdpso.Arm", type(plant).__name__)
-    if plant.nq != arm.nq:
-        raise ShapeError("plant", f"an arm with nq = {arm.nq}", plant.nq)
-    n = arm.nq
-    ref = as_reference(reference, n)
-    load = as_load([d for d in (disturbance, friction) if d is not None] or None, "disturbance")
-
-    d_q, d_v = initial_state(ref)
-    q0 = _state("q0", d_q if q0 is None else q0, n)
-    v0 = _state("v0", d_v if v0 is None else v0, n)
-    sizes = {controller.batch_size, q0.shape[0] if q0.ndim == 2 else 1}
-    sizes |= {v0.shape[0] if v0.ndim == 2 else 1}
+    n = exp.n
+    q0, v0 = exp.initial_q, exp.initial_v
+    sizes = {controller.batch_size, exp.state_batch}
     if batch is not None:
         sizes.add(int(batch))
     sizes.discard(1)
     if len(sizes) > 1:
         raise ShapeError("batch", "one batch size across gains, q0, v0 and batch", sorted(sizes))
     B = sizes.pop() if sizes else 1
-    if thresholds is not None:
-        thresholds = np.broadcast_to(np.asarray(thresholds, dtype=float), (B,)).copy()
-    bound_ctrl = controller.bind(arm, B)
-
-    ratio = None
-    if control_rate is not None:
-        period = 1.0 / positive("control_rate", control_rate)
-        ratio = round(period / dt)
-        if ratio < 1 or abs(ratio * dt - period) > 1e-9 * period:
-            raise ConfigError(
-                "control_rate", f"a rate whose period is a multiple of dt = {dt}", control_rate
-            )
-
-    system = ClosedLoop(
-        plant,
-        bound_ctrl,
-        ref,
-        load,
-        B,
-        n_samples,
-        dt,
-        integrals,
-        None if ratio is None else ratio * dt,
-        record,
-        objective,
-        thresholds,
-        error_control,
-    )
+    if early_stop is not None:
+        thresholds = np.broadcast_to(np.asarray(early_stop.thresholds, dtype=float), (B,))
+        early_stop = EarlyStop(early_stop.cost, thresholds.copy())
+    bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
+    system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
     y0 = np.zeros((system.n_blocks, B, n))
     y0[0], y0[1] = q0, v0
-    if integrator == "rk4":
+    ratio = None if exp.control_period is None else round(exp.control_period / exp.dt)
+    if exp.integrator == "rk4":
         out = integrators.rk4(
             system,
             y0,
-            dt,
-            n_samples,
-            steps_per_sample=int(substeps),
-            control_every=ratio and ratio * int(substeps),
-            bound=bound,
+            exp.dt,
+            exp.n_samples,
+            steps_per_sample=exp.substeps,
+            control_every=ratio and ratio * exp.substeps,
+            bound=exp.bound,
         )
         if record:
             system.series[:, :, 0] = y0[: system.n_state_blocks]
@@ -324,34 +236,31 @@ def simulate(
         out = integrators.adaptive(
             system,
             y0,
-            dt,
-            n_samples,
-            tableau=integrators.tableau(integrator),
-            rtol=rtol,
-            atol=atol,
-            max_step=max_step or np.inf,
-            control_period=ratio and ratio * dt,
-            bound=bound,
+            exp.dt,
+            exp.n_samples,
+            tableau=integrators.tableau(exp.integrator),
+            rtol=exp.rtol,
+            atol=exp.atol,
+            max_step=np.inf if exp.max_step is None else exp.max_step,
+            control_period=exp.control_period,
+            bound=exp.bound,
         )
 
-    t = np.arange(n_samples + 1) * dt
+    t = exp.times
     res = SimResult(
         t=t,
-        dt=dt,
+        dt=exp.dt,
         diverged=out.diverged,
         stopped=out.stopped,
-        sq_error=system.sq_sum,
-        joint_names=arm.joint_names,
+        sq_error=system.cost.sq_sum,
+        joint_names=exp.arm.joint_names,
         integrals={name: out.y[blk] for name, blk in system.integral_block.items()},
         info={
-            "arm": arm.describe(),
-            "plant": None if plant is arm else plant.describe(),
-            "integrator": integrator,
-            "dt": dt,
-            "t_final": t_final,
-            "rtol": rtol if integrator != "rk4" else None,
-            "atol": atol if integrator != "rk4" else None,
-            "control_rate": control_rate,
+            "arm": exp.arm.describe(),
+            "plant": None if exp.plant is None else exp.plant.describe(),
+            "experiment": exp.to_dict(),
+            "solver": exp.solver(),
+            "controller": controller.to_dict() if bound_ctrl.kp.shape[0] <= 64 else None,
             "batch_size": B,
             "n_rhs": int(out.n_rhs),
             "steps": out.n_steps.tolist() if B <= 64 else int(out.n_steps.sum()),
@@ -360,16 +269,61 @@ def simulate(
         },
     )
     if record:
-        _fill_series(res, system, ref, load, t, ratio, out.t)
+        _fill_series(res, system, t, ratio, out.t)
     res.info["wall_time"] = time.perf_counter() - started
     return res
 
 
-def _fill_series(
-    res: SimResult, system: ClosedLoop, ref, load, t: Array, ratio, ends: Array
+def _experiment(first: Experiment | Arm, args: tuple, settings: dict[str, Any]) -> Experiment:
+    """The experiment of a call: given, or built from the older form's arguments."""
+    if isinstance(first, Experiment):
+        _refuse_settings(
+            "simulate", first, settings, ["record", "integrals", "early_stop", "batch"]
+        )
+        if args:
+            given = LEGACY_POSITIONAL[: len(args)]
+            raise ConfigError(
+                "simulate",
+                "no settings beside an Experiment (derive one: experiment.replace(...))",
+                given,
+            )
+        return first
+    if not isinstance(first, Arm):
+        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(first).__name__)
+    if len(args) > len(LEGACY_POSITIONAL):
+        raise ConfigError(
+            "simulate", f"at most {2 + len(LEGACY_POSITIONAL)} positional arguments", len(args) + 2
+        )
+    fields = Experiment.__dataclass_fields__
+    for key in settings:
+        if key not in fields or key == "arm":
+            known = ["record", "integrals", "early_stop", "batch", *fields]
+            raise UnknownOptionError("simulate", key, [k for k in known if k != "arm"])
+    given = dict(zip(LEGACY_POSITIONAL, args, strict=False))
+    twice = sorted(set(given) & set(settings))
+    if twice:
+        raise ConfigError("simulate", "each setting once (positional or keyword)", twice)
+    return Experiment(arm=first, **given, **settings)
+
+
+def _refuse_settings(
+    function: str, exp: Experiment, settings: dict[str, Any], options: list[str]
 ) -> None:
+    """Beside an Experiment, a setting is an error (derive a variant); anything else unknown."""
+    for key in settings:
+        if key in Experiment.__dataclass_fields__:
+            raise ConfigError(
+                f"{function}({key}=...)",
+                f"no experiment setting beside an Experiment (use experiment.replace({key}=...))",
+                settings[key],
+            )
+        raise UnknownOptionError(function, key, options)
+
+
+def _fill_series(res: SimResult, system: ClosedLoop, t: Array, ratio, ends: Array) -> None:
     """Recorded states -> q, v, and the torques recomputed on the grid (one batched call)."""
     B, n, T = system.B, system.n, t.size
+    ref, load = system.ref, system.load
     series = system.series
     q, v = series[0], series[1]
     qd, vd, ad = ref(t)

@@ -1,7 +1,9 @@
 """Gain tuning: a particle swarm over batched closed-loop simulations (the paper's method).
 
-Each PSO iteration is one batched :func:`pdpso.simulate` over all particles, keeping running
-costs only (no trajectories). The objective is the sum over joints of the paper's RMS error
+``tune(experiment, bounds)`` searches the gains of a :class:`~pdpso.ComputedTorque` controller
+for one :class:`~pdpso.experiment.Experiment`. Each PSO iteration is one batched
+:func:`pdpso.simulate` of that experiment over all particles, keeping running costs only (no
+trajectories). The objective is the sum over joints of the paper's RMS error
 (eqs. (17)–(18)) or of IAE / ISE / ITAE, plus ``effort_weight`` · Σ_j RMS(τ_j). Diverged runs cost
 inf. Because every objective only grows as the simulation advances, a particle whose partial cost
 already reaches its personal best is stopped early without changing the search.
@@ -10,23 +12,25 @@ already reaches its personal best is stopped early without changing the search.
 from __future__ import annotations
 
 import importlib.metadata
+import inspect
 import platform
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from pdpso.checks import jsonable
+from pdpso.checks import choice, flag, jsonable
 from pdpso.control import ComputedTorque
-from pdpso.exceptions import ConfigError, ShapeError
-from pdpso.metrics import Objective
+from pdpso.costs import EarlyStop
+from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.experiment import Experiment
 from pdpso.model import Arm
+from pdpso.objective import Objective
 from pdpso.pso import PSOConfig, PSOResult, minimize
-from pdpso.references import Reference, as_reference
 from pdpso.result import SimResult
-from pdpso.simulate import simulate
+from pdpso.simulate import _refuse_settings, simulate
 
 Array = np.ndarray
 GAIN_NAMES = ("kp", "kd", "ki")
@@ -40,8 +44,10 @@ class TuningResult:
         gains: the best gains, ``{"kp", "kd", "ki"}`` arrays of shape (n,).
         cost: their objective value (as evaluated inside the search).
         pso: the optimiser's :class:`~pdpso.pso.PSOResult` (history, evaluations, stop reason).
-        simulation: the best gains' closed loop, recorded, with the tuning's settings.
-        config: every setting of the run (JSON-ready).
+        simulation: the best gains' closed loop, recorded, on the same experiment.
+        experiment: the experiment tuned on; ``simulate(result.experiment,
+            result.controller())`` re-runs the best gains.
+        config: every setting of the run (JSON-ready): the experiment's dict and the search's.
         versions: pdpso, Pinocchio, numpy, scipy and Python versions.
         timings: wall times [s] of the search and of the final simulation.
         early_stopped: how many simulations stopped early because they could not win.
@@ -51,22 +57,29 @@ class TuningResult:
     cost: float
     pso: PSOResult
     simulation: SimResult
+    experiment: Experiment
     config: dict[str, Any]
     versions: dict[str, str]
     timings: dict[str, float] = field(default_factory=dict)
     early_stopped: int = 0
 
-    def controller(self, **kwargs) -> ComputedTorque:
-        """A :class:`ComputedTorque` with the tuned gains (and the tuning's torque limit)."""
-        kwargs.setdefault("torque_limit", self.config.get("torque_limit"))
-        return ComputedTorque(self.gains["kp"], self.gains["kd"], self.gains["ki"], **kwargs)
+    def controller(self) -> ComputedTorque:
+        """A :class:`ComputedTorque` with the tuned gains (the experiment's torque limit applies
+        when it is simulated on :attr:`experiment`)."""
+        return ComputedTorque(self.gains["kp"], self.gains["kd"], self.gains["ki"])
+
+    @property
+    def diverged(self) -> bool:
+        """Whether no gain set in the search gave a finite cost."""
+        return not np.isfinite(self.cost)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no time series)."""
         return {
             "gains": {k: v.tolist() for k, v in self.gains.items()},
+            "controller": self.controller().to_dict(),
             "cost": _finite_or_none(self.cost),
-            "rms": self.simulation.rms()[0].tolist(),
+            "rms": [_finite_or_none(x) for x in self.simulation.rms()[0]],
             "pso": self.pso.to_dict(),
             "early_stopped_simulations": self.early_stopped,
             "config": self.config,
@@ -131,13 +144,20 @@ class GainLayout:
             raise ConfigError("bounds", f"keys among {', '.join(self.names)}", unknown)
         missing = [name for name in self.names if name not in bounds]
         if missing:
-            raise ConfigError("bounds", f"a range for each of {', '.join(self.names)}", missing)
+            raise ConfigError(
+                "bounds", f"a range for each of {', '.join(self.names)}", f"no {missing[0]!r}"
+            )
         extra = [name for name in bounds if name not in self.names]
         if extra:
-            raise ConfigError("bounds", f"only {', '.join(self.names)} for this controller", extra)
+            raise ConfigError(
+                "bounds", f"only {', '.join(self.names)} for these terms", f"also {extra[0]!r}"
+            )
         box: list[tuple[float, float]] = []
         for name in self.names:
-            arr = np.asarray(bounds[name], dtype=float)
+            try:
+                arr = np.asarray(bounds[name], dtype=float)
+            except (TypeError, ValueError) as e:
+                raise ConfigError(f"bounds[{name!r}]", "numbers (lo, hi)", bounds[name]) from e
             if arr.shape == (2,):
                 pairs = np.tile(arr, (self.n if self.per_joint else 1, 1))
             elif self.per_joint and arr.shape == (self.n, 2):
@@ -152,129 +172,114 @@ class GainLayout:
         return box
 
 
+#: the positional parameters of the older form ``tune(arm, reference, bounds, ...)`` after bounds
+LEGACY_POSITIONAL = (
+    "objective",
+    "gains",
+    "controller",
+    "pso",
+    "t_final",
+    "q0",
+    "v0",
+    "disturbance",
+    "plant",
+    "torque_limit",
+    "effort_weight",
+    "integrator",
+)
+#: the older form's names for ``sharing``, ``terms`` (and ``model``: the controller's own arm)
+LEGACY_NAMES = {"gains": "sharing", "controller": "terms"}
+
+
 def tune(
-    arm: Arm,
-    reference: Reference | Callable,
-    bounds: Mapping[str, Any],
+    experiment: Experiment | Arm,
+    bounds: Mapping[str, Any] | Any,
+    *args: Any,
     objective: str = "rms",
-    gains: str = "shared",
-    controller: str = "pd",
-    pso: PSOConfig | None = None,
-    t_final: float = 5.0,
-    q0=None,
-    v0=None,
-    disturbance=None,
-    plant: Arm | None = None,
-    torque_limit=None,
     effort_weight: float = 0.0,
-    integrator: str = "adaptive",
-    *,
-    dt: float = 1e-3,
-    rtol: float = 3e-5,
-    atol: float = 1e-8,
-    error_control: str = "position",
-    control_rate: float | None = None,
-    friction=None,
-    model: Arm | None = None,
+    sharing: str = "shared",
+    terms: str = "pd",
+    pso: PSOConfig | None = None,
     early_stopping: bool = True,
     progress: bool = False,
     checkpoint=None,
     checkpoint_every: int = 10,
     resume=None,
     callback=None,
+    **settings: Any,
 ) -> TuningResult:
-    """Tune computed-torque gains by PSO over closed-loop simulations.
+    """Tune computed-torque gains by PSO over closed-loop simulations of an experiment.
+
+    Every particle is one gain set; each iteration simulates all of them in one batch of
+    ``experiment`` (its arm is the controller's model, its plant, loads, torque limit and
+    control rate are what the gains meet) and scores them by ``objective``.
+
+    The older form ``tune(arm, reference, bounds, objective, gains, controller, pso, t_final,
+    q0, v0, disturbance, plant, torque_limit, effort_weight, integrator, **settings)`` is a thin
+    wrapper: it builds the :class:`~pdpso.experiment.Experiment` from those names (and any
+    Experiment field given as a keyword; ``model=`` is the controller's own arm, which becomes the
+    experiment's arm, with ``arm`` as the plant) and tunes on it. ``gains=`` and ``controller=``
+    are its names for ``sharing=`` and ``terms=``.
 
     Args:
-        arm: the arm (the controller's model, and the plant unless ``plant`` is given).
-        reference: the trajectory the cost is measured on (the paper: ``Step([1, 1])``).
+        experiment: the experiment to tune on (or, in the older form, the arm).
         bounds: search ranges, ``{"kp": (lo, hi), "kd": (lo, hi)}`` (+ ``"ki"`` for PID); with
-            ``gains="per_joint"`` a range may also be n pairs, one per joint.
+            ``sharing="per_joint"`` a range may also be n pairs, one per joint. (In the older
+            form: the reference.)
+        *args: the older form's positional arguments after ``reference``.
         objective: ``"rms"`` (the paper's eqs. (17)–(18), summed over joints), ``"iae"``,
             ``"ise"`` or ``"itae"``.
-        gains: ``"shared"`` (same gains on every joint: the paper's 2-D search) or
+        effort_weight: weight of Σ_j RMS(τ_j) in the cost [rad/(N·m)], >= 0.
+        sharing: ``"shared"`` (the same gains on every joint: the paper's 2-D search) or
             ``"per_joint"`` (2n dimensions, 3n for PID).
-        controller: ``"pd"`` or ``"pid"``.
+        terms: ``"pd"`` or ``"pid"`` (which gains are searched; ki = 0 for PD).
         pso: optimiser settings (default: the paper's 50 particles, 300 iterations, c1 = 1.5,
             c2 = 0.75, inertia 0.9 → 0.4).
-        t_final: simulated time per evaluation [s].
-        q0, v0: initial state (default the reference's initial state).
-        disturbance: torque on the plant only (e.g. :class:`pdpso.SineDisturbance`).
-        plant: the true arm when it differs from ``arm`` (robust tuning against mismatch).
-        torque_limit: controller saturation (None, ``"urdf"``, scalar or (n,) [N·m]).
-        effort_weight: weight of Σ_j RMS(τ_j) in the cost [rad/(N·m)].
-        integrator: ``"adaptive"`` (default, Verner 7(6)), ``"dopri5"`` or ``"rk4"``.
-        dt: grid of the RMS samples and the RK4 step [s].
-        rtol, atol, error_control: adaptive integrator settings (see :func:`pdpso.simulate`);
-            the defaults keep random step-response costs within about 2e-6 of a 1 ms RK4
-            evaluation (``benchmarks/bench_simulate.py`` measures it).
-        control_rate: zero-order-hold controller rate [Hz] (None: continuous).
-        friction: friction on the plant (e.g. :class:`pdpso.Friction`).
-        model: the controller's own model if it differs from ``arm``.
         early_stopping: stop simulations whose partial cost reaches their particle's personal
             best (exact: the search is unchanged).
         progress: show a progress bar over PSO iterations.
-        checkpoint, checkpoint_every, resume: see :func:`pdpso.minimize`.
+        checkpoint: file to write the swarm state to every ``checkpoint_every`` iterations
+            (see :func:`pdpso.minimize`).
+        checkpoint_every: iterations between checkpoints, >= 1.
+        resume: a checkpoint file to continue from.
         callback: called after every PSO iteration with its :class:`~pdpso.pso.IterationInfo`.
+        **settings: the older form's keyword settings; not allowed beside an Experiment.
 
     Returns:
-        A :class:`TuningResult`.
+        A :class:`TuningResult`; its ``simulation`` is the best gains' run on the same
+        experiment, so its cost is the search's.
     """
-    if not isinstance(arm, Arm):
-        raise ConfigError("arm", "a pdpso.Arm", type(arm).__name__)
-    if controller not in ("pd", "pid"):
-        raise ConfigError("controller", "'pd' or 'pid'", controller)
-    if gains not in ("shared", "per_joint"):
-        raise ConfigError("gains", "'shared' or 'per_joint'", gains)
+    exp, bounds, given = _tuning_experiment(experiment, bounds, args, settings)
+    objective = given.get("objective", objective)
+    effort_weight = given.get("effort_weight", effort_weight)
+    sharing = given.get("sharing", sharing)
+    terms = given.get("terms", terms)
+    pso = given.get("pso", pso)
+    choice("terms", terms, ("pd", "pid"))
+    choice("sharing", sharing, ("shared", "per_joint"))
     cost_fn = Objective(objective, effort_weight)
-    pso = pso or PSOConfig()
+    early_stopping = flag("early_stopping", early_stopping)
+    pso = PSOConfig() if pso is None else pso
     if not isinstance(pso, PSOConfig):
         raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
-    layout = GainLayout(
-        ("kp", "kd", "ki") if controller == "pid" else ("kp", "kd"), arm.nq, gains == "per_joint"
-    )
+    layout = GainLayout(("kp", "kd", "ki") if terms == "pid" else ("kp", "kd"), exp.n, sharing)
     box = layout.box(bounds)
-    ref = as_reference(reference, arm.nq)
-    sim_kwargs = dict(
-        t_final=t_final,
-        q0=q0,
-        v0=v0,
-        dt=dt,
-        integrator=integrator,
-        disturbance=disturbance,
-        plant=plant,
-        control_rate=control_rate,
-        friction=friction,
-        rtol=rtol,
-        atol=atol,
-        error_control=error_control,
-    )
-    # Check every setting once, with the centre of the box, before the swarm starts.
-    centre = layout.split(np.mean(np.asarray(box), axis=1)[None, :])
-    template = ComputedTorque(
-        centre["kp"][0], centre["kd"][0], centre["ki"][0], model=model, torque_limit=torque_limit
-    )
-    simulate(arm, template, ref, record=False, **{**sim_kwargs, "t_final": dt})
     counters = {"stopped": 0, "simulations": 0}
 
     def evaluate(x: Array, pbest: Array | None = None) -> Array:
         g = layout.split(x)
-        ctrl = ComputedTorque(g["kp"], g["kd"], g["ki"], model=model, torque_limit=torque_limit)
+        stop = EarlyStop(cost_fn, pbest) if early_stopping and pbest is not None else None
         res = simulate(
-            arm,
-            ctrl,
-            ref,
+            exp,
+            ComputedTorque(g["kp"], g["kd"], g["ki"]),
             record=False,
-            objective=cost_fn,
-            thresholds=pbest if early_stopping else None,
+            early_stop=stop,
             batch=x.shape[0],
-            **sim_kwargs,
+            integrals=cost_fn.integrals,
         )
         counters["stopped"] += int(res.stopped.sum())
         counters["simulations"] += x.shape[0]
-        cost = cost_fn.partial(res.sq_error, res.integrals, res.n_samples, res.t[-1])
-        cost[res.diverged] = np.inf
-        return cost
+        return cost_fn.of(res)
 
     started = time.perf_counter()
     found = minimize(
@@ -292,45 +297,28 @@ def tune(
     best = {k: v[0] for k, v in layout.split(found.position[None, :]).items()}
     started = time.perf_counter()
     final = simulate(
-        arm,
-        ComputedTorque(best["kp"], best["kd"], best["ki"], model=model, torque_limit=torque_limit),
-        ref,
-        integrals=cost_fn.integrals,
-        **sim_kwargs,
+        exp, ComputedTorque(best["kp"], best["kd"], best["ki"]), integrals=cost_fn.integrals
     )
     final.info["gains"] = {k: v.tolist() for k, v in best.items()}
     config = {
-        "arm": arm.name,
-        "reference": repr(ref),
+        "experiment": exp.to_dict(),
         "bounds": {name: np.asarray(bounds[name], dtype=float).tolist() for name in layout.names},
         "search_space": layout.labels(),
         "objective": objective,
         "effort_weight": effort_weight,
-        "gains": gains,
-        "controller": controller,
+        "sharing": sharing,
+        "terms": terms,
         "pso": {k: (list(v) if isinstance(v, tuple) else v) for k, v in pso.__dict__.items()},
-        "t_final": t_final,
-        "dt": dt,
-        "q0": None if q0 is None else np.asarray(q0).tolist(),
-        "v0": None if v0 is None else np.asarray(v0).tolist(),
-        "disturbance": repr(disturbance) if disturbance is not None else None,
-        "friction": repr(friction) if friction is not None else None,
-        "plant": None if plant is None else plant.name,
-        "torque_limit": torque_limit
-        if not isinstance(torque_limit, np.ndarray)
-        else torque_limit.tolist(),
-        "integrator": integrator,
-        "rtol": rtol,
-        "atol": atol,
-        "error_control": error_control,
-        "control_rate": control_rate,
         "early_stopping": early_stopping,
+        "solver": exp.solver(),
+        "final_cost": float(cost_fn.of(final)[0]),
     }
     return TuningResult(
         gains=best,
         cost=float(found.cost),
         pso=found,
         simulation=final,
+        experiment=exp,
         config=jsonable(config),
         versions=versions(),
         timings={
@@ -340,3 +328,46 @@ def tune(
         },
         early_stopped=counters["stopped"],
     )
+
+
+def _tuning_experiment(
+    first: Experiment | Arm, bounds: Any, args: tuple, settings: dict[str, Any]
+) -> tuple[Experiment, Any, dict[str, Any]]:
+    """(experiment, bounds, search options given the older way) of a call to :func:`tune`."""
+    if isinstance(first, Experiment):
+        options = [p for p in inspect.signature(tune).parameters if p not in ("args", "settings")]
+        _refuse_settings("tune", first, settings, options[1:])
+        if args:
+            raise ConfigError(
+                "tune",
+                "no positional arguments after bounds beside an Experiment (use keywords)",
+                args,
+            )
+        return first, bounds, {}
+    if not isinstance(first, Arm):
+        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(first).__name__)
+    if not args:
+        raise ConfigError("bounds", "the search ranges after the reference (older form)", None)
+    reference, bounds, rest = bounds, args[0], args[1:]
+    if len(rest) > len(LEGACY_POSITIONAL):
+        raise ConfigError(
+            "tune", f"at most {3 + len(LEGACY_POSITIONAL)} positional arguments", args
+        )
+    given = dict(zip(LEGACY_POSITIONAL, rest, strict=False))
+    fields = set(Experiment.__dataclass_fields__) - {"arm"}
+    for key, value in settings.items():
+        if key in given:
+            raise ConfigError("tune", "each setting once (positional or keyword)", key)
+        if key not in fields | set(LEGACY_NAMES) | {"model"}:
+            known = sorted(fields | set(LEGACY_NAMES) | {"model"})
+            raise UnknownOptionError("tune", key, known)
+        given[key] = value
+    search = {LEGACY_NAMES.get(k, k): given.pop(k) for k in list(given) if k in LEGACY_NAMES}
+    for key in ("objective", "pso", "effort_weight"):
+        if key in given:
+            search[key] = given.pop(key)
+    model = given.pop("model", None)
+    if model is not None:
+        given.setdefault("plant", first)
+        first = model
+    return Experiment(arm=first, reference=reference, **given), bounds, search

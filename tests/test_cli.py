@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import pdpso
-from pdpso import experiment
+from pdpso.checks import number
 from pdpso.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,11 +92,11 @@ def test_robots_lists_the_paper_arm_and_ur5(capsys):
 
 
 def test_pi_strings():
-    assert experiment.number("5*pi", "x") == pytest.approx(5 * np.pi)
-    assert experiment.number("pi/2", "x") == pytest.approx(np.pi / 2)
-    assert experiment.number("-pi", "x") == pytest.approx(-np.pi)
+    assert number("5*pi", "x") == pytest.approx(5 * np.pi)
+    assert number("pi/2", "x") == pytest.approx(np.pi / 2)
+    assert number("-pi", "x") == pytest.approx(-np.pi)
     with pytest.raises(pdpso.ConfigError, match="x"):
-        experiment.number("tau", "x")
+        number("tau", "x")
 
 
 @pytest.mark.parametrize("name", ["case1", "case2"])
@@ -165,8 +165,10 @@ def test_options_override_the_file(tmp_path):
         == 0
     )
     summary = json.loads((out / "summary.json").read_text())
-    assert "kp=[100.0]" in summary["controller"]
-    assert summary["simulation"]["t_final"] == 1.0
+    assert summary["controller"]["kp"] == [100.0] and summary["controller"]["kd"] == [20.0]
+    assert summary["experiment"]["simulation"]["t_final"] == 1.0
+    # the file's other settings survive the override
+    assert summary["experiment"]["simulation"]["rtol"] == 1e-8
     assert not (out / "overview.png").exists()
 
 

@@ -26,6 +26,7 @@ def step_result():
         Step(final=[1.0, 1.0]),
         t_final=T_FINAL,
         dt=DT,
+        integrator="rk4",
         integrals=("ise", "iae", "itae", "effort"),
     )
 
@@ -148,7 +149,8 @@ def test_save_load_round_trip(step_result, tmp_path):
     assert set(back.integrals) == set(res.integrals)
     for name, value in res.integrals.items():
         np.testing.assert_array_equal(back.integrals[name], value)
-    assert back.info["integrator"] == res.info["integrator"]
+    assert back.info["solver"] == res.info["solver"]
+    assert back.info["solver"]["integrator"] == "rk4"
     assert back.info["batch_size"] == 2
     np.testing.assert_array_equal(back.rms(), res.rms())
     np.testing.assert_array_equal(back.metrics().overshoot, res.metrics().overshoot)

@@ -192,7 +192,7 @@ def test_batch_of_initial_states(arm):
 def test_rk4_is_fourth_order_on_a_nonlinear_loop(arm):
     """PD + gravity does not cancel M(q): the closed loop is nonlinear."""
     ctrl = PDGravity([50.0, 30.0], [10.0, 5.0])
-    common = {"t_final": 2.0, "q0": CASE1_Q0, "v0": CASE1_V0, "dt": 0.02}
+    common = {"t_final": 2.0, "q0": CASE1_Q0, "v0": CASE1_V0, "dt": 0.02, "integrator": "rk4"}
     reference = simulate(arm, ctrl, CASE1, substeps=32, **common).q
     coarse = np.max(np.abs(simulate(arm, ctrl, CASE1, substeps=2, **common).q - reference))
     fine = np.max(np.abs(simulate(arm, ctrl, CASE1, substeps=4, **common).q - reference))
@@ -369,6 +369,7 @@ def test_constant_disturbance_sign_convention(arm):
         t_final=3.0,
         dt=1e-3,
         disturbance=dist,
+        rtol=1e-9,
     )
     q_end = res.q[0, -1]
     expected = np.linalg.solve(arm.mass_matrix(q_end), tau_d) / kp
@@ -399,7 +400,7 @@ def _sim(arm, **overrides):
         ({"v0": np.zeros((2, 2, 2))}, ShapeError, "v0"),
         ({"q0": [0.0, float("nan")]}, ConfigError, "q0"),
         ({"v0": [float("inf"), 0.0]}, ConfigError, "v0"),
-        ({"q0": np.zeros((3, 2)), "v0": np.zeros((4, 2))}, ShapeError, "batch"),
+        ({"q0": np.zeros((3, 2)), "v0": np.zeros((4, 2))}, ShapeError, "q0, v0"),
         ({"dt": 0.0}, ConfigError, "dt"),
         ({"dt": -1e-3}, ConfigError, "dt"),
         ({"dt": float("nan")}, ConfigError, "dt"),
@@ -450,7 +451,7 @@ def test_bad_gain_values(gain, bad):
 def test_arm_must_be_an_arm():
     with pytest.raises(ConfigError) as info:
         simulate("two_link_arm", ComputedTorque(1.0, 1.0), CASE1, t_final=0.1, dt=1e-2)
-    assert info.value.name == "arm"
+    assert info.value.name == "experiment"
 
 
 # ---------------------------------------------------------------------- 13. saturation, ZOH

@@ -135,7 +135,12 @@ def test_result_records_configuration_and_versions(arm):
         arm, STEP, BOUNDS, pso=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0), t_final=0.5
     )
     d = res.to_dict()
-    assert d["config"]["pso"]["c1"] == 1.5 and d["config"]["t_final"] == 0.5
+    assert d["config"]["pso"]["c1"] == 1.5
+    assert d["config"]["experiment"]["simulation"]["t_final"] == 0.5
+    # the experiment round-trips: the tuned gains re-run on it give the search's cost
+    again = pdpso.Experiment.from_dict(d["config"]["experiment"])
+    rerun = pdpso.simulate(again, res.controller(), record=False)
+    assert rerun.rms().sum() == pytest.approx(res.cost, rel=1e-12)
     assert {"pdpso", "pin", "numpy"} <= set(d["versions"])
     assert res.timings["search"] > 0
     ctrl = res.controller()
@@ -152,8 +157,8 @@ def test_result_records_configuration_and_versions(arm):
         ({"bounds": {"kp": (1, 2, 3), "kd": (1, 5)}}, "bounds['kp']"),
         ({"bounds": {"kp": (1, 10), "kd": (1, 5), "ki": (0, 1)}}, "bounds"),
         ({"objective": "mse"}, "objective"),
-        ({"gains": "each"}, "gains"),
-        ({"controller": "lqr"}, "controller"),
+        ({"gains": "each"}, "sharing"),
+        ({"controller": "lqr"}, "terms"),
         ({"effort_weight": -1.0}, "effort_weight"),
         ({"t_final": -1.0}, "t_final"),
         ({"integrator": "euler"}, "integrator"),

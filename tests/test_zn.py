@@ -1,4 +1,4 @@
-"""Tests of ``pdpso.baselines``: Table 1 and the simulated Ziegler–Nichols experiment.
+"""Tests of ``pdpso.zn`` (the simulated Ziegler–Nichols experiment) and the paper's Table 1.
 
 The ultimate gain is checked against the exact zero-order-hold discretisation of a damped inertia
 J θ̈ + b θ̇ = τ under P control (scipy's ``cont2discrete``): Ku is the gain at which the closed
@@ -15,15 +15,9 @@ from scipy.optimize import brentq
 from scipy.signal import cont2discrete
 
 import pdpso
-from pdpso.baselines import (
-    GAIN_SETS,
-    PAPER_PSO,
-    PAPER_ZN,
-    ZieglerNicholsResult,
-    gain_set,
-    ziegler_nichols,
-)
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
+from pdpso.paper import GAIN_SETS, PAPER_PSO, PAPER_ZN, gain_set
+from pdpso.zn import ZieglerNicholsResult, ziegler_nichols
 
 RATE = 200.0  # Hz; with dt = 1 / RATE one RK4 step per hold, exact for the held torque
 

@@ -1,6 +1,5 @@
-"""Baseline gains: the paper's Table 1 and a simulated Ziegler–Nichols ultimate-gain experiment.
+"""Ziegler–Nichols tuning: the classic ultimate-gain experiment, run in simulation.
 
-:data:`GAIN_SETS` holds Table 1 as named :class:`~pdpso.control.GainSet` objects.
 :func:`ziegler_nichols` runs the classic closed-loop experiment on each joint of an arm, in
 simulation: the other joints locked, P-only control of a small step, Kp raised until the
 oscillation neither decays nor grows (the ultimate gain Ku, period Tu), then the classic table.
@@ -23,34 +22,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdpso.checks import positive
+from pdpso.checks import integer, positive, strict_keywords
 from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID
 from pdpso.disturbance import Friction
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
+from pdpso.experiment import Experiment
 from pdpso.model import Arm
 from pdpso.references import Step
 from pdpso.simulate import simulate
 
 Array = np.ndarray
-
-# ---------------------------------------------------------------------------------- Table 1
-PAPER_PSO = GainSet("paper-pso", kp=645.477, kd=43.905, ki=0.0, source="Table 1, PSO")
-PAPER_ZN = GainSet(
-    "paper-zn", kp=310.0, kd=60.0, ki=400.0, source="Table 1, Ziegler–Nichols (paper's ref. [1])"
-)
-GAIN_SETS: dict[str, GainSet] = {g.name: g for g in (PAPER_PSO, PAPER_ZN)}
-
-
-def gain_set(name: str) -> GainSet:
-    """The named gain set (``"paper-pso"``, ``"paper-zn"``).
-
-    Raises:
-        UnknownNameError: no gain set has this name; the message lists those that exist.
-    """
-    if name not in GAIN_SETS:
-        raise UnknownNameError("gain set", name, sorted(GAIN_SETS))
-    return GAIN_SETS[name]
-
 
 # ---------------------------------------------------------------------------------- the table
 LOOPS = ("independent", "computed_torque")
@@ -256,27 +237,33 @@ _SATURATION = 1e3
 _STEP_FRACTION = 0.3
 
 
+@strict_keywords
 def ziegler_nichols(
-    arm: Arm,
+    experiment: Experiment | Arm,
     *,
     loop: str = "independent",
     rule: str = "pid",
+    step: float = 0.05,
+    kp_range: tuple[float, float] = (1e-1, 1e5),
+    joints: Sequence[str] | str | None = None,
+    n_gains: int = 24,
+    refinements: int = 2,
     control_rate: float | None = None,
     friction: Friction | None = None,
     plant: Arm | None = None,
     q_op=None,
-    step: float = 0.05,
-    kp_range: tuple[float, float] = (1e-1, 1e5),
-    t_final: float = 5.0,
-    dt: float = 1e-3,
-    joints: Sequence[str] | str | None = None,
-    n_gains: int = 24,
-    refinements: int = 2,
+    t_final: float | None = None,
+    dt: float | None = None,
 ) -> ZieglerNicholsResult:
-    """Run the Ziegler–Nichols ultimate-gain experiment on each joint, in simulation.
+    """Run the Ziegler–Nichols ultimate-gain experiment on each joint of an experiment's arm.
 
-    For each joint the other joints are locked at ``q_op`` (a 1-DOF loop), and P-only control
-    (Kd = Ki = 0) of a step of ``step`` rad from ``q_op`` is simulated for ``n_gains`` Kp values
+    From ``experiment`` it takes the arm (the controller's model), the plant, the friction, the
+    control rate, the horizon ``t_final`` of each response, the grid ``dt`` and the operating
+    point (its initial positions); its reference, disturbance, torque limit and integrator are
+    not used, since the experiment is a P-only step response of its own, integrated by RK4.
+
+    For each joint the other joints are locked at the operating point (a 1-DOF loop), and P-only
+    control (Kd = Ki = 0) of a step of ``step`` rad is simulated for ``n_gains`` Kp values
     log-spaced over ``kp_range`` in one batched call. Each response is judged by its oscillation
     envelope (half the peak-to-peak of q in [0.2, 0.6]·t_final against [0.6, 1]·t_final):
     decaying, sustained, growing (divergence, or hitting a torque limit set 1000× above the
@@ -286,26 +273,29 @@ def ziegler_nichols(
     rate crosses zero (interpolated in log Kp) and Tu is the period measured from zero
     crossings there. Then the classic table (:meth:`ZieglerNicholsResult.from_ultimate`).
 
+    The older form ``ziegler_nichols(arm, control_rate=..., friction=..., plant=..., q_op=...,
+    t_final=5.0, dt=1e-3, ...)`` builds that experiment from an arm; those five keywords are
+    only allowed in it.
+
     Args:
-        arm: the arm (the controller's model, and the plant unless ``plant`` is given).
+        experiment: the experiment (or, in the older form, the arm).
         loop: ``"independent"``: :class:`IndependentPID`, τ = Kp e; gains in N·m/rad etc.
             ``"computed_torque"``: :class:`ComputedTorque`, τ = M̂(q)(Kp e) + Ĉ q̇ + Ĝ; gains
             in 1/s², 1/s, 1/s³.
         rule: ``"pid"``, ``"pd"``, ``"pi"`` or ``"p"``.
-        control_rate: zero-order-hold sampling rate [Hz]; None: continuous control. Sampling is
-            the delay that gives a damped joint an ultimate gain.
-        friction: friction on the plant, which the controller does not know; its coefficients
-            are scalars or one per joint of ``arm``.
-        plant: the true arm, if it differs from ``arm`` (same joints).
-        q_op: operating point [rad], (n,); default zeros. Locked joints stay here.
         step: size of the step [rad], > 0 (small: the experiment is about the linearised loop).
         kp_range: (low, high) bounds of the Kp sweep, 0 < low < high, in the loop's units.
-        t_final: length of each simulated response [s]; longer resolves slower oscillations.
-        dt: output grid and RK4 step [s]; smaller steps are used automatically when the loop
-            is fast.
-        joints: names of the joints to tune (a subset of ``arm.joint_names``); default all.
+        joints: names of the joints to tune (a subset of the arm's joints); default all.
         n_gains: gains per batched sweep, >= 4.
         refinements: sweeps inside the bracket after the first one, >= 0.
+        control_rate: older form: zero-order-hold sampling rate [Hz]; None: continuous. Sampling
+            is the delay that gives a damped joint an ultimate gain.
+        friction: older form: friction on the plant, which the controller does not know.
+        plant: older form: the true arm, if it differs from ``arm`` (same joints).
+        q_op: older form: operating point [rad], (n,); default zeros. Locked joints stay here.
+        t_final: older form: length of each simulated response [s] (default 5).
+        dt: older form: output grid and RK4 step [s] (default 1e-3); smaller steps are used
+            automatically when the loop is fast.
 
     Returns:
         A :class:`ZieglerNicholsResult` over ``joints``.
@@ -317,49 +307,65 @@ def ziegler_nichols(
         ConfigError: an option is invalid.
         UnknownNameError: a joint in ``joints`` does not exist.
     """
-    if not isinstance(arm, Arm):
-        raise ConfigError("arm", "a pdpso.Arm", type(arm).__name__)
+    older = {
+        "control_rate": control_rate,
+        "friction": friction,
+        "plant": plant,
+        "q0": q_op,
+        "t_final": t_final,
+        "dt": dt,
+    }
+    given = {k: v for k, v in older.items() if v is not None}
+    if isinstance(experiment, Experiment):
+        if given:
+            key = next(iter(given))
+            raise ConfigError(
+                f"ziegler_nichols({'q_op' if key == 'q0' else key}=...)",
+                f"no experiment setting beside an Experiment (use experiment.replace({key}=...))",
+                given[key],
+            )
+        exp = experiment
+    elif isinstance(experiment, Arm):
+        exp = Experiment(arm=experiment, **given)
+    else:
+        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(experiment))
     loop = _check_choice("loop", loop, LOOPS)
     rule = _check_choice("rule", rule, tuple(RULES))
-    n = arm.nq
-    names = arm.joint_names
-    if plant is not None and (not isinstance(plant, Arm) or plant.joint_names != names):
-        raise ConfigError("plant", f"a pdpso.Arm with joints {names}", plant)
-    if friction is not None and not isinstance(friction, Friction):
-        raise ConfigError("friction", "a pdpso.Friction or None", friction)
-    q_op_arr = np.zeros(n) if q_op is None else np.asarray(q_op, dtype=float)
-    if q_op_arr.shape != (n,) or not np.all(np.isfinite(q_op_arr)):
-        raise ConfigError("q_op", f"{n} finite joint positions [rad]", q_op)
+    arm, names, n = exp.arm, exp.arm.joint_names, exp.n
+    q_op_arr = exp.initial_q
+    if q_op_arr.shape != (n,):
+        raise ConfigError("q0", f"one operating point of {n} joint positions [rad]", q_op_arr)
     step = positive("step", step)
     kp_lo, kp_hi = _kp_range(kp_range)
-    t_final = positive("t_final", t_final)
-    dt = positive("dt", dt)
-    if t_final / dt < 100:
-        raise ConfigError("t_final", f"at least 100 steps of dt = {dt} s", t_final)
-    if control_rate is not None:
-        control_rate = positive("control_rate", control_rate)
-    if isinstance(n_gains, bool) or int(n_gains) != n_gains or n_gains < 4:
-        raise ConfigError("n_gains", "an integer >= 4", n_gains)
-    if isinstance(refinements, bool) or int(refinements) != refinements or refinements < 0:
-        raise ConfigError("refinements", "an integer >= 0", refinements)
+    if exp.n_samples < 100:
+        raise ConfigError("t_final", f"at least 100 steps of dt = {exp.dt} s", exp.t_final)
+    n_gains = integer("n_gains", n_gains, 4)
+    refinements = integer("refinements", refinements, 0)
     tuned = _joint_list(joints, names)
 
-    setting = _Setting(loop, control_rate, step, t_final, dt, int(n_gains), (kp_lo, kp_hi))
+    setting = _Setting(loop, exp.control_rate, step, exp.t_final, exp.dt, n_gains, (kp_lo, kp_hi))
     ku, tu, sweeps = [], [], []
     for name in tuned:
         j = names.index(name)
         others = {other: float(q_op_arr[k]) for k, other in enumerate(names) if k != j}
         sub_arm = arm.with_locked(others) if others else arm
-        sub_plant = (plant.with_locked(others) if others else plant) if plant else sub_arm
-        sub_friction = _friction_of(friction, j, n)
-        k_u, t_u, sweep = _ultimate(
-            setting, name, sub_arm, sub_plant, sub_friction, float(q_op_arr[j]), refinements
+        sub_plant = (exp.plant.with_locked(others) if others else exp.plant) if exp.plant else None
+        one = Experiment(
+            arm=sub_arm,
+            plant=sub_plant,
+            friction=_friction_of(exp.friction, j, n),
+            t_final=exp.t_final,
+            dt=exp.dt,
+            control_rate=exp.control_rate,
+            integrator="rk4",
+            bound=np.inf,
         )
+        k_u, t_u, sweep = _ultimate(setting, name, one, float(q_op_arr[j]), refinements)
         ku.append(k_u)
         tu.append(t_u)
         sweeps.append(sweep)
     result = ZieglerNicholsResult.from_ultimate(
-        ku, tu, rule=rule, loop=loop, joints=tuned, control_rate=control_rate
+        ku, tu, rule=rule, loop=loop, joints=tuned, control_rate=exp.control_rate
     )
     return dataclasses.replace(result, sweeps=tuple(sweeps))
 
@@ -412,19 +418,15 @@ def _friction_of(friction: Friction | None, j: int, n: int) -> Friction | None:
 
 
 def _ultimate(
-    s: _Setting,
-    joint: str,
-    arm: Arm,
-    plant: Arm,
-    friction: Friction | None,
-    q_j: float,
-    refinements: int,
+    s: _Setting, joint: str, exp: Experiment, q_j: float, refinements: int
 ) -> tuple[float, float, GainSweep]:
-    """Ku and Tu of one 1-DOF loop, and every gain tried."""
-    j_model = float(arm.mass_matrix(np.array([q_j]))[0, 0])
-    j_plant = float(plant.mass_matrix(np.array([q_j]))[0, 0])
+    """Ku and Tu of one 1-DOF loop (``exp``: its arm, plant and friction), and every gain tried."""
+    friction = exp.friction
+    j_model = float(exp.arm.mass_matrix(np.array([q_j]))[0, 0])
+    j_plant = float(exp.true_plant.mass_matrix(np.array([q_j]))[0, 0])
     viscous = 0.0 if friction is None else float(friction.viscous[0])
-    gravity = abs(float(plant.gravity(np.array([q_j]))[0]))
+    gravity = abs(float(exp.true_plant.gravity(np.array([q_j]))[0]))
+    step_exp = exp.replace(reference=Step(final=[q_j + s.step], initial=[q_j]))
 
     def run(kp: Array) -> GainSweep:
         # The fastest rate of the 1-DOF loop: its natural frequency under continuous control
@@ -443,18 +445,7 @@ def _ultimate(
             if s.loop == "independent"
             else ComputedTorque(kp=gains, kd=0.0, torque_limit=limit)
         )
-        res = simulate(
-            arm,
-            ctrl,
-            Step(final=[q_j + s.step], initial=[q_j]),
-            s.t_final,
-            dt=s.dt,
-            plant=plant,
-            control_rate=s.control_rate,
-            friction=friction,
-            substeps=substeps,
-            bound=np.inf,
-        )
+        res = simulate(step_exp.replace(substeps=substeps), ctrl)
         tau = np.abs(res.tau[:, :, 0])
         saturated = np.where(np.isfinite(tau), tau, 0.0).max(axis=1) >= limit * (1 - 1e-9)
         return _judge(joint, kp, res.t, res.q[:, :, 0], res.diverged | saturated, s.step)
