@@ -13,14 +13,8 @@ from typing import Any
 
 import pytest
 
-from pdpso.report import (
-    FIGURE_TITLES,
-    bound_side,
-    initial_error_share,
-    relation,
-    render_report,
-    zn_loop_result,
-)
+from pdpso.report import FIGURE_TITLES, render_report
+from pdpso.report.findings import bound_side, initial_error_share, relation, zn_loop_result
 
 ZN_REASON = (
     "no ultimate gain for joint 'joint1' (computed_torque loop, continuous control). Observed "
