@@ -6,8 +6,8 @@ import functools
 import inspect
 import math
 import re
-from collections.abc import Callable
-from typing import Any, TypeVar
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar, overload
 
 import numpy as np
 
@@ -107,22 +107,63 @@ def jsonable(value: Any) -> Any:
     return repr(value)
 
 
-def strict_keywords(fn: F) -> F:
-    """Make ``fn`` (a function or a class) reject unknown keyword arguments with the library's
-    :class:`~pdpso.exceptions.UnknownOptionError`, which lists the keywords it takes.
+@overload
+def strict_keywords(fn: F, /) -> F: ...
 
-    Python would raise a bare ``TypeError``; this names the function and the options that exist.
-    A function with ``**kwargs`` checks its own keywords and is left as it is.
+
+@overload
+def strict_keywords(*, options: Iterable[str]) -> Callable[[F], F]: ...
+
+
+def strict_keywords(fn: F | None = None, /, *, options: Iterable[str] | None = None) -> Any:
+    """Make ``fn`` (a function, a method or a class) reject unknown keyword arguments with the
+    library's :class:`~pdpso.exceptions.UnknownOptionError`, which lists the keywords it takes.
+
+    Python would raise a bare ``TypeError``, and only after binding the arguments (so a missing
+    positional argument would be reported first); this checks the keywords before anything else
+    and names the function and the options that exist. Used as ``@strict_keywords`` or, for a
+    function that takes ``**options`` on purpose, ``@strict_keywords(options=names)``.
+
+    For a method the ``self`` (or ``cls``) parameter is not a keyword; for a classmethod, apply
+    it below ``@classmethod``::
+
+        @classmethod
+        @strict_keywords
+        def from_file(cls, path): ...
+
+    Args:
+        fn: the function or class (with ``__init__``'s keywords) to check.
+        options: the names that ``fn``'s ``**kwargs`` accepts, besides its named parameters.
+            Without it a function with ``**kwargs`` is taken to check its own keywords and is
+            returned as it is.
+
+    Returns:
+        ``fn`` wrapped (a function) or ``fn`` itself with a checking ``__init__`` (a class); with
+        only ``options``, the decorator.
     """
+    if fn is None:
+        if options is None:
+            raise TypeError("strict_keywords() needs a function or class, or options=")
+        extra = tuple(options)
+        return lambda f: _strict(f, extra)
+    return _strict(fn, None if options is None else tuple(options))
+
+
+def _strict(fn: F, options: tuple[str, ...] | None) -> F:
+    if isinstance(fn, classmethod | staticmethod):
+        raise TypeError("apply @strict_keywords below @classmethod/@staticmethod, not above it")
     target = fn.__init__ if isinstance(fn, type) else fn  # type: ignore[misc]
-    params = inspect.signature(target).parameters
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+    params = list(inspect.signature(target).parameters.values())
+    if (
+        params
+        and params[0].name in ("self", "cls")
+        and params[0].kind is not params[0].KEYWORD_ONLY
+    ):
+        params = params[1:]  # the instance or class a method is bound to is no keyword
+    if options is None and any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
         return fn
-    known = tuple(
-        name
-        for name, p in params.items()
-        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and name != "self"
-    )
+    named = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    known = tuple(dict.fromkeys([*named, *(options or ())]))
     label = fn.__qualname__
 
     def check(kwargs: dict[str, Any]) -> None:

@@ -1,6 +1,10 @@
 """The ``pdpso`` command line: reproduce, simulate, tune, animate, robots.
 
-User errors (missing files, bad options, bad TOML fields) print one line and exit with status 2.
+User errors (missing files, bad options, bad TOML fields) print one line, ``pdpso: error: ...``,
+and exit with status 2: the line names the option (``--dt``) or the field (``file: table.field``)
+and says what was expected and what was given. A value given by an option is named by the
+option and the field it sets: ``--dt (simulation.dt)``. A tuning whose every gain set diverged
+exits with 1, an interrupted run with 130.
 """
 
 from __future__ import annotations
@@ -8,14 +12,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pdpso import config
-from pdpso.checks import jsonable, number
+from pdpso.checks import integer, jsonable, number
 from pdpso.exceptions import ConfigError, PdpsoError
 from pdpso.experiment import SIMULATION_FIELDS
 
@@ -35,6 +40,18 @@ def _floats(text: str) -> list[float]:
         return [number(part.strip(), "value") for part in text.split(",")]
     except PdpsoError as e:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
+
+
+def _limit(text: str) -> str | list[float]:
+    """'urdf', or N·m as for :func:`_floats`."""
+    if text == "urdf":
+        return text
+    try:
+        return _floats(text)
+    except argparse.ArgumentTypeError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected 'urdf' or N·m (one, or per joint), got {text!r}"
+        ) from e
 
 
 def _pair(text: str) -> list[float]:
@@ -106,7 +123,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         g.add_argument("--kd", type=_floats, help="derivative gain(s) (default 43.905)")
         g.add_argument("--ki", type=_floats, help="integral gain(s) (default 0)")
     p.add_argument_group("saturation").add_argument(
-        "--torque-limit", help="actuator saturation: 'urdf' or N·m (per joint or one)"
+        "--torque-limit", type=_limit, help="actuator saturation: 'urdf' or N·m (per joint or one)"
     )
     g = p.add_argument_group("simulation")
     g.add_argument("--t-final", type=float, help="simulated time [s] (default 5)")
@@ -146,44 +163,71 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
-    """The experiment file or saved summary (if any) with the command-line options on top."""
+    """The experiment file or saved summary (if any) with the command-line options on top.
+
+    ``cfg["_options"]`` maps each field an option set (``"simulation.dt"``) to that option
+    (``"--dt"``), for :func:`_named_by_options`.
+    """
     cfg: dict[str, Any] = config.load(args.config) if args.config else {}
     source = getattr(args, "from_summary", None)
     if source is not None:
         if args.config:
             raise ConfigError("--from", "either --from or --config, not both", str(source))
         cfg = _from_summary(source)
+    options: dict[str, str] = {}
 
-    def put(section: str, key: str, value: Any) -> None:
+    def put(section: str, key: str, value: Any, option: str) -> None:
         if value is not None:
             cfg.setdefault(section, {})[key] = value
+            options[f"{section}.{key}"] = option
+
+    def option_of(name: str) -> str:
+        return "--" + name.replace("_", "-")
 
     if args.robot is not None or args.urdf is not None:
         cfg["arm"] = {k: v for k, v in (cfg.get("arm") or {}).items() if k not in ("robot", "urdf")}
         cfg["arm"].pop("package_dirs", None)
         cfg["arm"].pop("nq", None)
-    put("arm", "robot", args.robot)
-    put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()))
-    put("arm", "package_dirs", args.package_dirs)
-    put("arm", "locked_joints", args.locked_joints)
+    put("arm", "robot", args.robot, "--robot")
+    put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()), "--urdf")
+    put("arm", "package_dirs", args.package_dirs, "--package-dir")
+    put("arm", "locked_joints", args.locked_joints, "--lock")
     if args.kind is not None:
-        cfg["reference"] = {"kind": args.kind}
-    for key in config.REFERENCE_FIELDS:
-        put("reference", key, getattr(args, key, None))  # the file-only fields stay None
+        cfg["reference"] = {}
+        put("reference", "kind", args.kind, "--reference")
+    for key in config.REFERENCE_FIELDS:  # the file-only fields stay None
+        put("reference", key, getattr(args, key, None), option_of(key))
     for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
-        put("controller", key, getattr(args, attr, None))
-    if args.torque_limit is not None:
-        limit = args.torque_limit if args.torque_limit == "urdf" else _floats(args.torque_limit)
-        put("simulation", "torque_limit", limit)
+        put("controller", key, getattr(args, attr, None), option_of(attr.removesuffix("_kind")))
     for key in SIMULATION_FIELDS:
-        put("simulation", key, getattr(args, key, None))
-    put("disturbance", "amplitude", args.disturbance)
+        put("simulation", key, getattr(args, key, None), option_of(key))
+    put("disturbance", "amplitude", args.disturbance, "--disturbance")
     if args.disturbance is not None or args.disturbance_omega is not None:
         cfg.setdefault("disturbance", {}).setdefault("omega", "5*pi")
-    put("disturbance", "omega", args.disturbance_omega)
-    put("friction", "viscous", args.viscous)
-    put("friction", "coulomb", args.coulomb)
+    put("disturbance", "omega", args.disturbance_omega, "--disturbance-omega")
+    put("friction", "viscous", args.viscous, "--viscous")
+    put("friction", "coulomb", args.coulomb, "--coulomb")
+    cfg["_options"] = options
     return cfg
+
+
+@contextmanager
+def _named_by_options(options: dict[str, str]) -> Iterator[None]:
+    """Re-raise a :class:`ConfigError` about a field an option set under the option's name.
+
+    Args:
+        options: field (``"simulation.dt"``, or a bare ``"iterations"``) -> option (``"--dt"``).
+    """
+    try:
+        yield
+    except ConfigError as e:
+        field = e.name.rpartition(": ")[2]  # the name is "source: table.field[...]"
+        for key, option in options.items():
+            if field == key or field.startswith((f"{key}[", f"{key}.")):
+                bare = option.removeprefix("--").replace("-", "_")
+                name = option if field == bare else f"{option} ({field})"
+                raise type(e)(name, e.expected, e.got) from e
+        raise
 
 
 def _from_summary(path: Path) -> dict[str, Any]:
@@ -191,7 +235,7 @@ def _from_summary(path: Path) -> dict[str, Any]:
     ``pdpso tune``."""
     try:
         summary = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as e:
+    except OSError as e:  # missing, a folder, not readable
         raise ConfigError("--from", "a readable summary.json", f"{path} ({e.strerror})") from e
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ConfigError("--from", "a summary.json (JSON)", f"{path}: {e}") from e
@@ -205,6 +249,9 @@ def _from_summary(path: Path) -> dict[str, Any]:
     ctrl = summary.get("controller")
     if isinstance(ctrl, dict):
         cfg["controller"] = {k: v for k, v in ctrl.items() if v is not None}
+    elif ctrl is not None:
+        cfg["controller"] = ctrl  # for check_tables to refuse, naming it
+    config.check_tables(cfg, str(path))
     cfg["_source"] = {"path": str(path)}
     return cfg
 
@@ -226,8 +273,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import pdpso
 
     cfg = _config(args)
-    exp = config.build_experiment(cfg)
-    ctrl = config.build_controller(cfg)
+    with _named_by_options(cfg["_options"]):
+        exp = config.build_experiment(cfg)
+        ctrl = config.build_controller(cfg, exp.arm)
     out = _out_dir(args, "simulate")
     res = pdpso.simulate(exp, ctrl)
     res.save(out / "result.npz")
@@ -265,31 +313,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_tune(args: argparse.Namespace) -> int:
     import pdpso
 
-    cfg = _config(args)
-    inertia = args.inertia
-    for key, value in (
-        ("n_particles", args.particles),
-        ("iterations", args.iterations),
-        ("c1", args.c1),
-        ("c2", args.c2),
-        ("seed", args.seed),
-        ("inertia", None if inertia is None else inertia[0] if len(inertia) == 1 else inertia),
-    ):
-        if value is not None:
-            cfg.setdefault("pso", {})[key] = value
-    tuning = cfg.setdefault("tuning", {})
-    bounds = dict(tuning.get("bounds", config.DEFAULT_BOUNDS))
-    for key in ("kp", "kd", "ki"):
-        value = getattr(args, f"bounds_{key}")
-        if value is not None:
-            bounds[key] = value
-    tuning["bounds"] = bounds
-    for key in ("objective", "sharing", "terms", "effort_weight"):
-        if getattr(args, key) is not None:
-            tuning[key] = getattr(args, key)
-    exp = config.build_experiment(cfg)
-    options = config.tuning_options(cfg)
-    pso = config.pso_config(cfg)
+    cfg = _tune_config(args)
+    with _named_by_options(cfg["_options"]):
+        exp = config.build_experiment(cfg)
+        options = config.tuning_options(cfg, exp.n)
+        pso = config.pso_config(cfg)
     out = _out_dir(args, "tune")
     result = pdpso.tune(
         exp,
@@ -333,17 +361,59 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
+    """:func:`_config` with the search options on top: [pso] and [tuning]."""
+    cfg = _config(args)
+    options = cfg["_options"]
+    inertia = args.inertia
+    for key, value, option in (
+        ("n_particles", args.particles, "--particles"),
+        ("iterations", args.iterations, "--iterations"),
+        ("c1", args.c1, "--c1"),
+        ("c2", args.c2, "--c2"),
+        ("seed", args.seed, "--seed"),
+        (
+            "inertia",
+            None if inertia is None else inertia[0] if len(inertia) == 1 else inertia,
+            "--inertia",
+        ),
+    ):
+        if value is not None:
+            cfg.setdefault("pso", {})[key] = value
+            options[f"pso.{key}"] = option
+    tuning = cfg.setdefault("tuning", {})
+    given = {
+        key: value
+        for key in ("kp", "kd", "ki")
+        if (value := getattr(args, f"bounds_{key}")) is not None
+    }
+    if given:
+        bounds = tuning.get("bounds", config.DEFAULT_BOUNDS)
+        # a file's bounds that are not a table stay as they are, for tuning_options to name
+        tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
+        options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
+    for key in ("objective", "sharing", "terms", "effort_weight"):
+        if getattr(args, key) is not None:
+            tuning[key] = getattr(args, key)
+            options[f"tuning.{key}"] = "--" + key.replace("_", "-")
+    return cfg
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pdpso import paper
 
-    paper.reproduce(
-        args.out or Path("results/paper"),
-        quick=args.quick,
-        seed=args.seed,
-        iterations=args.iterations,
-        progress=not args.no_progress,
-        animate=not args.no_animation,
-    )
+    out = _out_dir(args, "paper")
+    with _named_by_options({"iterations": "--iterations", "seed": "--seed"}):
+        if args.iterations is not None:
+            integer("iterations", args.iterations, 1)  # before the long run starts
+        paper.reproduce(
+            out,
+            quick=args.quick,
+            seed=args.seed,
+            iterations=args.iterations,
+            progress=not args.no_progress,
+            animate=not args.no_animation,
+        )
     return 0
 
 
@@ -464,12 +534,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run a command; returns the exit status (0 done, 1 every gain set diverged, 2 bad input,
+    130 interrupted). Only pdpso's own errors become a one-line message: any other exception is
+    a bug and keeps its traceback."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, or a usage error argparse has reported
+        return e.code if isinstance(e.code, int) else 0
     try:
         return args.func(args)
     except PdpsoError as e:
-        print(f"pdpso: error: {e}", file=sys.stderr)
+        message = " ".join(str(e).splitlines())  # one line, whatever the message holds
+        print(f"pdpso: error: {message}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("pdpso: interrupted", file=sys.stderr)

@@ -30,6 +30,7 @@ Every default is :class:`pdpso.Experiment`'s.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -37,12 +38,14 @@ from typing import Any
 
 from pdpso.checks import choice, flag, numbers
 from pdpso.control import ComputedTorque, Controller, IndependentPID, PDGravity
-from pdpso.exceptions import ConfigError, PdpsoError
+from pdpso.exceptions import ConfigError, PdpsoError, UnknownNameError, URDFError
 from pdpso.experiment import SECTIONS as EXPERIMENT_SECTIONS
 from pdpso.experiment import Experiment
+from pdpso.model import Arm
 from pdpso.objective import OBJECTIVES
 from pdpso.pso import PSOConfig
 from pdpso.references import KINDS
+from pdpso.tune import GainLayout
 
 #: the command's own tables and their fields (the experiment's tables are checked by Experiment)
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
@@ -62,36 +65,54 @@ DEFAULT_GAINS = {"kp": 645.477, "kd": 43.905, "ki": 0.0}
 
 
 def load(path: str | Path) -> dict[str, Any]:
-    """Read an experiment file: its tables as a dict (checked: known tables, a table each).
+    """Read an experiment file: its tables as a dict (checked by :func:`check_tables`).
 
     Raises:
-        ConfigError: the file cannot be read, is not UTF-8 or not TOML, or has an unknown table;
-            the message names the file.
+        ConfigError: the file cannot be read, is not UTF-8 or not TOML, or has an unknown table
+            or field; the message names the file.
     """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as e:
         raise ConfigError(str(path), "a UTF-8 text file", f"bytes not UTF-8 at {e.start}") from e
-    except OSError as e:
+    except OSError as e:  # missing, a folder, not readable
         raise ConfigError("--config", "a readable TOML file", f"{path} ({e.strerror})") from e
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise PdpsoError(f"{path}: not valid TOML: {e}") from e
-    known = (*EXPERIMENT_SECTIONS, *COMMAND_SECTIONS)
-    for section, body in data.items():
-        if section not in known:
-            raise ConfigError(f"{path}: [{section}]", f"a table among {list(known)}", section)
-        if not isinstance(body, dict):
-            raise ConfigError(f"{path}: {section}", "a [section] table", body)
-    for section, allowed in COMMAND_SECTIONS.items():
-        for key in data.get(section, {}):
-            if key not in allowed:
-                raise ConfigError(f"{path}: {section}.{key}", f"a field among {list(allowed)}", key)
+    check_tables(data, str(path))
     _resolve_paths(data, path.parent)
     data["_source"] = {"path": str(path)}
     return data
+
+
+def check_tables(data: dict[str, Any], where: str) -> None:
+    """Check the tables of an experiment file (or of a saved summary): every table is known and
+    is a table, and the command's own tables hold only their fields (the experiment's fields
+    are checked by :meth:`pdpso.Experiment.from_dict`).
+
+    Args:
+        data: the tables, ``{"simulation": {...}, ...}``.
+        where: the file, for the messages.
+
+    Raises:
+        ConfigError: an unknown table or field, or a value where a table goes; the message names
+            ``where: table.field``.
+    """
+    known = (*EXPERIMENT_SECTIONS, *COMMAND_SECTIONS)
+    for section, body in data.items():
+        if section not in known:
+            raise ConfigError(f"{where}: [{section}]", f"a table among {list(known)}", section)
+        if not isinstance(body, dict):
+            raise ConfigError(f"{where}: {section}", "a [section] table", body)
+    for section, allowed in COMMAND_SECTIONS.items():
+        for key in data.get(section, {}):
+            if key not in allowed:
+                raise ConfigError(
+                    f"{where}: {section}.{key}", f"a field among {list(allowed)}", key
+                )
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:
@@ -108,14 +129,66 @@ def _where(cfg: dict, section: str, key: str | None = None) -> str:
 
 
 def build_experiment(cfg: dict) -> Experiment:
-    """The experiment of a configuration (default: the paper's arm and a step to 1 rad)."""
+    """The experiment of a configuration (default: the paper's arm and a step to 1 rad).
+
+    Raises:
+        ConfigError: a bad table or field, a missing URDF file or an unknown robot, joint or
+            frame; the message names ``file: table.field``.
+    """
     tables = {k: v for k, v in cfg.items() if k in EXPERIMENT_SECTIONS}
     where = cfg.get("_source", {}).get("path") or "experiment"
-    return Experiment.from_dict(tables, where)
+    try:
+        return Experiment.from_dict(tables, where)
+    except (UnknownNameError, URDFError) as e:
+        located = _arm_error(tables, where, e)
+        if located is None:
+            raise
+        raise located from e
 
 
-def build_controller(cfg: dict) -> Controller:
-    """The controller of [controller] (default: computed torque with :data:`DEFAULT_GAINS`)."""
+#: the [arm] / [plant] field that holds each kind of name an arm loader may not find
+_NAME_FIELDS = {"robot": "robot", "joint": "locked_joints", "frame": "tool_frame"}
+
+
+def _arm_error(tables: dict, where: str, e: UnknownNameError | URDFError) -> ConfigError | None:
+    """An arm loader's error as a ConfigError naming the field it comes from (the loaders do not
+    know the file); None when no field holds the name or file."""
+    arms = [(t, b) for t in ("arm", "plant") if isinstance(b := tables.get(t) or {}, dict)]
+    if isinstance(e, UnknownNameError):
+        key = _NAME_FIELDS.get(e.kind)
+        for table, body in arms:
+            value = body.get(key) if key else None
+            if value == e.name or (isinstance(value, list | dict) and e.name in value):
+                shown = ", ".join(repr(k) for k in e.known[:20])
+                more = "" if len(e.known) <= 20 else f", ... ({len(e.known)} in all)"
+                return ConfigError(
+                    f"{where}: {table}.{key}", f"a {e.kind} among {shown}{more}", e.name
+                )
+        return None
+    for table, body in arms:
+        urdf = body.get("urdf")
+        if isinstance(urdf, str) and Path(urdf) == Path(str(e.path)):
+            return ConfigError(
+                f"{where}: {table}.urdf",
+                "a URDF file of a fixed-base arm",
+                f"{e.path} ({e.problem})",
+            )
+    for table, body in arms:
+        if body.get("robot") is not None:
+            return ConfigError(
+                f"{where}: {table}.robot", "a loadable robot", f"{e.path}: {e.problem}"
+            )
+    return None
+
+
+def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:
+    """The controller of [controller] (default: computed torque with :data:`DEFAULT_GAINS`).
+
+    Args:
+        cfg: the configuration.
+        arm: when given, the gains and the torque limit are also checked against this arm (as
+            a simulation will), so that a wrong width names the field.
+    """
     body = cfg.get("controller", {})
     kind = body.get("kind", "computed_torque")
     choice(_where(cfg, "controller", "kind"), kind, tuple(CONTROLLERS))
@@ -126,9 +199,12 @@ def build_controller(cfg: dict) -> Controller:
     if limit is not None and limit != "urdf":
         limit = numbers(limit, _where(cfg, "controller", "torque_limit"))
     try:
-        return CONTROLLERS[kind](**gains, torque_limit=limit)
+        ctrl = CONTROLLERS[kind](**gains, torque_limit=limit)
+        if arm is not None:
+            ctrl.bind(arm)
     except ConfigError as e:
-        raise ConfigError(_where(cfg, "controller", e.name), e.expected, e.got) from e
+        raise type(e)(_where(cfg, "controller", e.name), e.expected, e.got) from e
+    return ctrl
 
 
 @dataclass(frozen=True)
@@ -160,8 +236,14 @@ class TuningOptions:
 DEFAULT_BOUNDS = {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}
 
 
-def tuning_options(cfg: dict) -> TuningOptions:
-    """The [tuning] table as :class:`TuningOptions` (every field checked, named on error)."""
+def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
+    """The [tuning] table as :class:`TuningOptions` (every field checked, named on error).
+
+    Args:
+        cfg: the configuration.
+        n: the arm's number of joints; when given, the bounds are checked against it (as
+            :func:`pdpso.tune` will), so that a wrong range names the field.
+    """
     body = cfg.get("tuning", {})
     at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
     bounds = body.get("bounds", DEFAULT_BOUNDS)
@@ -169,17 +251,37 @@ def tuning_options(cfg: dict) -> TuningOptions:
         raise ConfigError(at("bounds"), "a table like {kp = [lo, hi], kd = [lo, hi]}", bounds)
     bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
     terms = choice(at("terms"), body.get("terms", "pd"), ("pd", "pid"))
+    sharing = choice(at("sharing"), body.get("sharing", "shared"), ("shared", "per_joint"))
+    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
+    for key in bounds:
+        if key not in names:
+            raise ConfigError(
+                f"{at('bounds')}.{key}",
+                f"ranges for {', '.join(names)} only (terms = {terms!r})",
+                key,
+            )
+    if n is not None:
+        try:
+            GainLayout(names, n, sharing == "per_joint").box(bounds)
+        except ConfigError as e:  # its names are bounds or bounds['kp']
+            field = re.sub(r"\['(\w+)'\]", r".\1", e.name)
+            raise type(e)(f"{_where(cfg, 'tuning')}.{field}", e.expected, e.got) from e
     weight = numbers(body.get("effort_weight", 0.0), at("effort_weight"))
     if isinstance(weight, list) or weight < 0:
         raise ConfigError(at("effort_weight"), "one number >= 0", weight)
     return TuningOptions(
         bounds=bounds,
         objective=choice(at("objective"), body.get("objective", "rms"), OBJECTIVES),
-        sharing=choice(at("sharing"), body.get("sharing", "shared"), ("shared", "per_joint")),
+        sharing=sharing,
         terms=terms,
         effort_weight=weight,
         early_stopping=flag(at("early_stopping"), body.get("early_stopping", True)),
     )
+
+
+#: the [pso] fields that are real numbers, where π strings are read (the others are names,
+#: integers or flags)
+PSO_REALS = ("c1", "c2", "inertia", "velocity_clamp", "ftol", "time_limit")
 
 
 def pso_config(cfg: dict) -> PSOConfig:
@@ -188,7 +290,9 @@ def pso_config(cfg: dict) -> PSOConfig:
     for key, value in body.items():
         if isinstance(value, list):
             body[key] = tuple(numbers(value, _where(cfg, "pso", key)))
+        elif isinstance(value, str) and key in PSO_REALS:
+            body[key] = numbers(value, _where(cfg, "pso", key))
     try:
         return PSOConfig(**body)
     except ConfigError as e:
-        raise ConfigError(_where(cfg, "pso", e.name), e.expected, e.got) from e
+        raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model import Arm
 
@@ -66,7 +67,14 @@ class BoundController(ABC):
                 raise ConfigError("torque_limit", "None, 'urdf', a scalar or (n,) [N·m]", limit)
             limit = arm.effort_limits
         if limit is not None:
-            lim = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
+            try:
+                lim = np.asarray(limit, dtype=float)
+            except (TypeError, ValueError) as e:
+                expected = "None, 'urdf', a scalar or (n,) [N·m]"
+                raise ConfigError("torque_limit", expected, limit) from e
+            if lim.ndim > 1 or lim.size not in (1, n):
+                raise ShapeError("torque_limit", f"a number or {n} limits [N·m]", lim.shape)
+            lim = np.broadcast_to(lim, (n,)).copy()
             if not np.all(lim > 0):
                 raise ConfigError("torque_limit", "limits > 0 [N·m]", limit)
             limit = lim
@@ -111,8 +119,17 @@ class BoundController(ABC):
         return tau, (qd - q) if self.n_integral else None
 
 
+@strict_keywords
 class Controller(ABC):
-    """Gains and options of a feedback law; see the subclasses."""
+    """Gains and options of a feedback law; see the subclasses.
+
+    Args:
+        kp: proportional gain, shape () or (n,) or (B, n), >= 0 (units: see the subclass).
+        kd: derivative gain, shape () or (n,) or (B, n), >= 0.
+        ki: integral gain, shape () or (n,) or (B, n), >= 0; 0 gives PD.
+        torque_limit: saturation [N·m]: None (none), ``"urdf"`` (the arm's effort limits),
+            a scalar or (n,).
+    """
 
     kp: Array
     kd: Array
@@ -202,6 +219,7 @@ class _ModelBased(Controller):
         return bound
 
 
+@strict_keywords
 class ComputedTorque(_ModelBased):
     """Computed-torque PD/PID: τ = M̂(q)(q̈_d + Kp e + Kd ė + Ki ∫e) + Ĉ(q, q̇) q̇ + Ĝ(q).
 
@@ -234,10 +252,19 @@ class _BoundComputedTorque(BoundController):
         return tau
 
 
+@strict_keywords
 class PDGravity(_ModelBased):
     """PD plus gravity compensation: τ = Kp e + Kd ė + Ki ∫e + Ĝ(q).
 
     Gains here are torques: kp [N·m/rad], kd [N·m·s/rad], ki [N·m/(rad·s)].
+
+    Args:
+        kp: proportional gain [N·m/rad], shape () or (n,) or (B, n).
+        kd: derivative gain [N·m·s/rad], shape () or (n,) or (B, n).
+        ki: integral gain [N·m/(rad·s)], shape () or (n,) or (B, n); 0 gives PD.
+        model: the arm whose gravity Ĝ(q) is compensated (nominal model); None = the plant.
+        torque_limit: saturation [N·m]: None (none), ``"urdf"`` (the arm's effort limits),
+            a scalar or (n,).
     """
 
     kind = "pd_gravity"
@@ -257,11 +284,19 @@ class _BoundPDGravity(BoundController):
         return tau
 
 
+@strict_keywords
 class IndependentPID(Controller):
     """Independent-joint PID with no model: τ = Kp e + Kd ė + Ki ∫e.
 
     Gains are torques: kp [N·m/rad], kd [N·m·s/rad], ki [N·m/(rad·s)]. This is the loop in
     which the Ziegler–Nichols ultimate-gain experiment makes sense.
+
+    Args:
+        kp: proportional gain [N·m/rad], shape () or (n,) or (B, n).
+        kd: derivative gain [N·m·s/rad], shape () or (n,) or (B, n).
+        ki: integral gain [N·m/(rad·s)], shape () or (n,) or (B, n); 0 gives PD.
+        torque_limit: saturation [N·m]: None (none), ``"urdf"`` (the arm's effort limits),
+            a scalar or (n,).
     """
 
     kind = "independent_pid"
@@ -275,9 +310,19 @@ class _BoundIndependentPID(BoundController):
         return self.feedback(idx, q, v, qd, vd, z)
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class GainSet:
-    """A named set of gains (Table 1 of the paper, for example)."""
+    """A named set of gains (Table 1 of the paper, for example).
+
+    Attributes:
+        name: the set's name (``"paper-pso"``, ``"zn"``, ...).
+        kp: proportional gain, one value or one per joint (n,); [1/s²] for the
+            :class:`ComputedTorque` that :meth:`controller` builds.
+        kd: derivative gain, one value or (n,); [1/s] for :class:`ComputedTorque`.
+        ki: integral gain, one value or (n,); [1/s³] for :class:`ComputedTorque`; 0 gives PD.
+        source: where the gains come from, in words.
+    """
 
     name: str
     kp: float | tuple[float, ...]

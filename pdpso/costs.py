@@ -15,6 +15,8 @@ from typing import Protocol
 
 import numpy as np
 
+from pdpso.checks import strict_keywords
+
 Array = np.ndarray
 _HANKEL = np.add.outer(np.arange(6), np.arange(6))  # m + l
 
@@ -36,6 +38,7 @@ class PartialCost(Protocol):
         ...
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class EarlyStop:
     """Stop an item once its partial ``cost`` reaches its ``threshold`` (exact for a

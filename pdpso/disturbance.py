@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from pdpso.checks import numbers
+from pdpso.checks import numbers, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -34,11 +34,17 @@ def _vector(name: str, value, allow_zero: bool = True) -> Array:
     return arr
 
 
+@strict_keywords
 class SineDisturbance:
     """τ_d = amplitude · sin(omega · t + phase) per joint [N·m].
 
     The paper's case 2 is ``SineDisturbance([0.4, 0.6], omega=5 * np.pi)`` (its eq. (21) prints
     ``sin(5π)``, which is zero; read as sin(5πt)).
+
+    Args:
+        amplitude: [N·m], scalar or (n,).
+        omega: angular frequency [rad/s], one value for every joint.
+        phase: [rad], scalar or (n,).
     """
 
     def __init__(self, amplitude: Sequence[float] | float, omega: float, phase=0.0):
@@ -62,6 +68,7 @@ class SineDisturbance:
         return f"SineDisturbance(amplitude={self.amplitude.tolist()}, omega={self.omega})"
 
 
+@strict_keywords
 class Friction:
     """Viscous plus smoothed Coulomb friction: F = viscous · q̇ + coulomb · tanh(q̇ / smoothing).
 
@@ -95,8 +102,13 @@ class Friction:
         return f"Friction(viscous={self.viscous.tolist()}, coulomb={self.coulomb.tolist()})"
 
 
+@strict_keywords
 class Loads:
-    """The sum of several loads."""
+    """The sum of several loads.
+
+    Args:
+        *loads: the loads, each d(t (B,), q (B, n), v (B, n)) -> torque (B, n) [N·m].
+    """
 
     def __init__(self, *loads: Load):
         self.loads = loads
@@ -131,6 +143,11 @@ def _fields(d: Any, where: str, known: tuple[str, ...]) -> dict:
     return {key: numbers(value, f"{where}.{key}") for key, value in d.items()}
 
 
+def _field(where: str, name: str) -> str:
+    """``where.name`` for a constructor's error (its "friction" means the whole table)."""
+    return where if name in ("friction", "disturbance") else f"{where}.{name}"
+
+
 def _width(where: str, value: Array, n: int | None) -> None:
     if n is not None and value.size not in (1, n):
         raise ShapeError(where, f"a number or {n} values (one per joint)", value.shape)
@@ -141,7 +158,10 @@ def disturbance_from_dict(d: dict, n: int | None = None, where: str = "disturban
     f = _fields(d, where, ("amplitude", "omega", "phase"))
     if isinstance(f.get("omega"), list):
         raise ConfigError(f"{where}.omega", "one angular frequency [rad/s]", f["omega"])
-    out = SineDisturbance(f.get("amplitude", 0.0), f.get("omega", 1.0), f.get("phase", 0.0))
+    try:
+        out = SineDisturbance(f.get("amplitude", 0.0), f.get("omega", 1.0), f.get("phase", 0.0))
+    except ConfigError as e:
+        raise type(e)(_field(where, e.name), e.expected, e.got) from e
     _width(f"{where}.amplitude", out.amplitude, n)
     _width(f"{where}.phase", out.phase, n)
     return out
@@ -152,7 +172,10 @@ def friction_from_dict(d: dict, n: int | None = None, where: str = "friction") -
     f = _fields(d, where, ("viscous", "coulomb", "smoothing"))
     if isinstance(f.get("smoothing"), list):
         raise ConfigError(f"{where}.smoothing", "one velocity scale [rad/s]", f["smoothing"])
-    out = Friction(f.get("viscous", 0.0), f.get("coulomb", 0.0), f.get("smoothing", 1e-2))
+    try:
+        out = Friction(f.get("viscous", 0.0), f.get("coulomb", 0.0), f.get("smoothing", 1e-2))
+    except ConfigError as e:
+        raise type(e)(_field(where, e.name), e.expected, e.got) from e
     _width(f"{where}.viscous", out.viscous, n)
     _width(f"{where}.coulomb", out.coulomb, n)
     return out

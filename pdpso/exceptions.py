@@ -59,7 +59,7 @@ class UnknownNameError(PdpsoError, KeyError):
     def __str__(self) -> str:
         shown = ", ".join(repr(k) for k in self.known[:40])
         more = "" if len(self.known) <= 40 else f", ... ({len(self.known)} in all)"
-        return f"unknown {self.kind} {self.name!r}; known: {shown}{more}"
+        return f"unknown {self.kind} {self.name!r}; known: {shown or 'none'}{more}"
 
 
 class UnknownOptionError(UnknownNameError, TypeError):

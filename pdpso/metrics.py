@@ -12,12 +12,15 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from pdpso.checks import strict_keywords
+
 Array = np.ndarray
 
 #: running integrals the simulator can carry as extra states, per joint
 INTEGRALS = ("ise", "iae", "itae", "effort")
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class Metrics:
     """Tracking metrics per batch item and joint, each (B, n) (units in brackets).

@@ -19,6 +19,7 @@ import pinocchio as pin
 import yourdfpy
 from lxml import etree
 
+from pdpso.checks import number, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
 
 Array = np.ndarray
@@ -136,6 +137,7 @@ def _validate_urdf(path: Path) -> str:
     return etree.tostring(tree, encoding="unicode")
 
 
+@strict_keywords
 class Arm:
     """A fixed-base robot arm: a Pinocchio model with batched dynamics.
 
@@ -161,6 +163,24 @@ class Arm:
         tool_frame: str | None = None,
         num_threads: int = 1,
     ) -> None:
+        """Wrap a Pinocchio model (the constructors above load one and call this).
+
+        Args:
+            model: the ``pinocchio.Model``, one coordinate per joint (nq = nv).
+            name: display name; default the model's name.
+            urdf_path: the URDF file the model was built from, or None.
+            urdf_xml: that URDF's XML, from which :meth:`geometry_model` builds the geometry;
+                None: the arm has no geometry.
+            package_dirs: folders for resolving ``package://`` mesh URIs.
+            locked_joints: joints already fixed in ``model``, name → position [rad] (the
+                geometry is reduced the same way; :meth:`describe` records them).
+            tool_frame: end-effector frame; default ``tool`` if it exists, else the last frame.
+            num_threads: number of threads of the batched dynamics (a ``pinocchio.ModelPool``).
+
+        Raises:
+            URDFError: the model has nq != nv.
+            UnknownNameError: the tool frame does not exist.
+        """
         if model.nq != model.nv:
             raise URDFError(urdf_path or model.name, f"nq = {model.nq} != nv = {model.nv}")
         self.model = model
@@ -181,6 +201,7 @@ class Arm:
 
     # ------------------------------------------------------------------ construction
     @classmethod
+    @strict_keywords
     def from_urdf(
         cls,
         path: str | Path,
@@ -225,9 +246,20 @@ class Arm:
         )
 
     @classmethod
+    @strict_keywords(options=("locked_joints", "tool_frame"))
     def from_robot_data(cls, name: str, **kwargs) -> Arm:
         """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
-        shipped by example-robot-data (see :data:`ROBOTS`)."""
+        shipped by example-robot-data (see :data:`ROBOTS`).
+
+        Args:
+            name: ``"paper"`` or a :data:`ROBOTS` name (``pdpso robots`` lists them).
+            **kwargs: ``locked_joints`` and ``tool_frame``, as for :meth:`from_urdf`; by default
+                the robot's own locked joints (a gripper's fingers) are fixed.
+
+        Raises:
+            UnknownNameError: no robot has this name; the message lists those that do.
+            UnknownOptionError: a keyword other than ``locked_joints`` and ``tool_frame``.
+        """
         if name == PAPER_ROBOT:
             return paper_arm(**kwargs)
         if name not in ROBOTS:
@@ -304,6 +336,7 @@ class Arm:
         return {k: x for k, x in self._locked.items() if k not in later}
 
     @classmethod
+    @strict_keywords
     def from_description(cls, d: Mapping, where: str = "arm") -> Arm:
         """Rebuild an arm from :meth:`describe`'s mapping (or a hand-written one).
 
@@ -311,6 +344,10 @@ class Arm:
         optionally ``package_dirs``, ``locked_joints`` (names or name → position), ``tool_frame``,
         ``name``, ``nq`` (checked), ``variants`` (a list of ``{"perturbed": {payload,
         payload_offset, mass_scale}}`` or ``{"locked": {joint: position}}``, applied in order).
+
+        Args:
+            d: the description, a mapping with the keys above.
+            where: the description's name in error messages (``where.field``).
 
         Raises:
             ConfigError: a malformed description; the message names ``where.field``.
@@ -342,12 +379,15 @@ class Arm:
                 f"{where}.locked_joints", "a list of joint names or a table name = position", locked
             )
         kwargs = {"locked_joints": locked or None, "tool_frame": d.get("tool_frame")}
-        if urdf is not None:
-            arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
-        else:
-            if not kwargs["locked_joints"]:
-                kwargs.pop("locked_joints")
-            arm = cls.from_robot_data(robot or PAPER_ROBOT, **kwargs)
+        try:
+            if urdf is not None:
+                arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
+            else:
+                if not kwargs["locked_joints"]:
+                    kwargs.pop("locked_joints")
+                arm = cls.from_robot_data(robot or PAPER_ROBOT, **kwargs)
+        except ConfigError as e:  # a bad locked-joint position, say: name this description's field
+            raise type(e)(f"{where}.{e.name}", e.expected, e.got) from e
         if d.get("name") is not None:
             arm.name = str(d["name"])
         variants = d.get("variants") or []
@@ -358,15 +398,19 @@ class Arm:
             if not isinstance(variant, Mapping) or len(variant) != 1:
                 raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
             ((kind, args),) = variant.items()
-            if kind == "perturbed" and isinstance(args, Mapping):
+            if kind not in ("perturbed", "locked") or not isinstance(args, Mapping):
+                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
+            if kind == "perturbed":
                 extra = set(args) - {"payload", "payload_offset", "mass_scale"}
                 if extra:
                     raise ConfigError(label, "payload, payload_offset, mass_scale", sorted(extra))
-                arm = arm.perturbed(**args)
-            elif kind == "locked" and isinstance(args, Mapping):
-                arm = arm.with_locked(args)
-            else:
-                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
+            try:
+                arm = arm.perturbed(**args) if kind == "perturbed" else arm.with_locked(args)
+            except ConfigError as e:
+                raise type(e)(f"{label}.{kind}.{e.name}", e.expected, e.got) from e
+            except UnknownNameError as e:
+                shown = ", ".join(repr(k) for k in e.known[:20])
+                raise ConfigError(f"{label}.{kind}", f"a {e.kind} among {shown}", e.name) from e
         if d.get("nq") is not None and d["nq"] != arm.nq:
             raise ConfigError(f"{where}.nq", f"{arm.nq} (the loaded arm's)", d["nq"])
         return arm
@@ -449,6 +493,7 @@ class Arm:
         return out[0] if single else out
 
     # ------------------------------------------------------------------ variants
+    @strict_keywords
     def perturbed(
         self,
         *,
@@ -467,8 +512,15 @@ class Arm:
         Returns:
             A new :class:`Arm`; this one is unchanged.
         """
-        if not np.isfinite(payload) or payload < 0:
+        payload = real("payload", payload, "a finite mass >= 0 [kg]")
+        if payload < 0:
             raise ConfigError("payload", "a finite mass >= 0 [kg]", payload)
+        try:
+            np.asarray(mass_scale, dtype=float), np.asarray(payload_offset, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(
+                "mass_scale, payload_offset", "numbers", (mass_scale, payload_offset)
+            ) from e
         scale = (
             np.broadcast_to(np.asarray(mass_scale, dtype=float), (self.nq,))
             if np.ndim(mass_scale) == 0
@@ -507,8 +559,20 @@ class Arm:
         )
         return arm
 
+    @strict_keywords
     def with_locked(self, joints: Sequence[str] | Mapping[str, float]) -> Arm:
-        """A copy with more joints fixed (names at 0, or a mapping name → position)."""
+        """A copy with more joints fixed.
+
+        Args:
+            joints: joint names (fixed at 0) or a mapping name → position [rad or m].
+
+        Returns:
+            A new :class:`Arm` with those joints fixed; this one is unchanged. A tool frame that the
+            reduction removed is replaced by the default one.
+
+        Raises:
+            UnknownNameError: a joint that this arm does not have.
+        """
         locked = _locked_mapping(joints)
         arm = copy.copy(self)
         arm.model = _reduce(self.model, locked)
@@ -568,7 +632,7 @@ def _locked_mapping(locked: Sequence[str] | Mapping[str, float] | None) -> dict[
     if isinstance(locked, str):
         raise ConfigError("locked_joints", "a list of joint names or a mapping", locked)
     if isinstance(locked, Mapping):
-        return {str(k): float(v) for k, v in locked.items()}
+        return {str(k): number(v, f"locked_joints[{k!r}]") for k, v in locked.items()}
     return {str(k): 0.0 for k in locked}
 
 
@@ -596,6 +660,7 @@ PAPER_URDF = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
 PAPER_ROBOT = "paper"
 
 
+@strict_keywords
 def paper_arm(
     *,
     locked_joints: Sequence[str] | Mapping[str, float] | None = None,

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
 
 Array = np.ndarray
@@ -18,6 +19,7 @@ Array = np.ndarray
 OBJECTIVES = ("rms", "iae", "ise", "itae")
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class Objective:
     """A tuning cost: the sum over joints of one criterion plus an effort penalty.

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from pdpso.checks import integer, jsonable
+from pdpso.checks import integer, jsonable, strict_keywords
 from pdpso.control import ComputedTorque, GainSet
 from pdpso.disturbance import Friction, SineDisturbance
-from pdpso.exceptions import PdpsoError, UnknownNameError, ZieglerNicholsError
+from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
 from pdpso.experiment import Experiment
 from pdpso.model import Arm, paper_arm
 from pdpso.pso import PSOConfig
@@ -53,8 +53,12 @@ PAPER_ZN = GainSet(
 GAIN_SETS: dict[str, GainSet] = {g.name: g for g in (PAPER_PSO, PAPER_ZN)}
 
 
+@strict_keywords
 def gain_set(name: str) -> GainSet:
     """The named gain set of Table 1 (``"paper-pso"``, ``"paper-zn"``).
+
+    Args:
+        name: ``"paper-pso"`` or ``"paper-zn"``.
 
     Raises:
         UnknownNameError: no gain set has this name; the message lists those that exist.
@@ -81,9 +85,19 @@ QUICK_ITERATIONS = 30
 DISTURBANCE = SineDisturbance([0.4, 0.6], omega=5 * np.pi)  # eq. (21) read as sin(5πt)
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class Case:
-    """One of the paper's tracking experiments."""
+    """One of the paper's tracking experiments.
+
+    Attributes:
+        name: ``"case1"`` or ``"case2"``.
+        reference: q_d(t) [rad], 2 joints.
+        q0: initial positions [rad], (2,).
+        v0: initial velocities [rad/s], (2,).
+        disturbed: whether the plant feels the disturbance of eq. (21).
+        description: one line for reports.
+    """
 
     name: str
     reference: Sine
@@ -113,9 +127,14 @@ CASES = (
 )
 
 
+@strict_keywords
 def tuning_experiment(arm: Arm | None = None) -> Experiment:
     """The experiment every PSO evaluation runs: the step response from rest to q_d = [1, 1]
-    over :data:`TUNING_T_FINAL`, sampled every :data:`DT` (tuning's solver defaults)."""
+    over :data:`TUNING_T_FINAL`, sampled every :data:`DT` (the Experiment's solver defaults).
+
+    Args:
+        arm: the arm; None: the paper's arm.
+    """
     return Experiment(
         arm=paper_arm() if arm is None else arm,
         reference=Step([1, 1]),
@@ -255,6 +274,7 @@ def _reference_state(case: Case):
     return q, v
 
 
+@strict_keywords
 def reproduce(
     out_dir: str | Path = "results/paper",
     *,
@@ -277,13 +297,13 @@ def reproduce(
         log: where progress messages go.
     """
     started = time.perf_counter()
+    if iterations is not None:
+        iterations = integer("iterations", iterations, 1)
     out = Path(out_dir)
     try:
         (out / "figures").mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise PdpsoError(f"out_dir: cannot create {out}: {e}") from e
-    if iterations is not None:
-        iterations = integer("iterations", iterations, 1)
+        raise ConfigError("out_dir", "a folder that can be created", f"{out} ({e.strerror})") from e
     arm = paper_arm()
     default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
     n_iter = default if iterations is None else iterations
@@ -446,14 +466,22 @@ def _fmt(values, digits: int = 4) -> str:
     return " / ".join(f"{v:.{digits}g}" for v in values)
 
 
+@strict_keywords
 def write_report(summary: dict[str, Any], path: str | Path, figure_prefix: str = "figures/"):
-    """Write the reproduction report (Markdown) from a summary; every number comes from it."""
+    """Write the reproduction report (Markdown) from a summary; every number comes from it.
+
+    Args:
+        summary: the reproduction's summary (as in ``summary.json``).
+        path: the Markdown file to write.
+        figure_prefix: the figures' folder relative to ``path``, as used in the links.
+    """
     from pdpso.report import render_report
 
     Path(path).write_text(render_report(summary, figure_prefix))
     return Path(path)
 
 
+@strict_keywords
 def publish(
     results: str | Path = "results/paper",
     doc: str | Path = "docs/reproduction.md",
@@ -463,6 +491,11 @@ def publish(
 
     The report is rendered again from ``summary.json`` with links to ``figures``; nothing is
     recomputed. Run ``python -m pdpso.paper`` after ``make reproduce``.
+
+    Args:
+        results: the folder holding ``summary.json`` and the figures.
+        doc: the report to write.
+        figures: the folder to copy the figures into.
     """
     import shutil
 

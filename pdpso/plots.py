@@ -30,6 +30,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.pso import PSOHistory, PSOResult
 from pdpso.result import RunView, SimResult
@@ -99,6 +100,7 @@ class _Run:
 # --- public figures ------------------------------------------------------------------------
 
 
+@strict_keywords
 def tracking(
     runs: Runs,
     joint: int | str = 0,
@@ -164,6 +166,7 @@ def _tracking(
     return fig
 
 
+@strict_keywords
 def step_response(
     result: Runs,
     labels: Sequence[str] | None = None,
@@ -192,6 +195,7 @@ def step_response(
     return fig
 
 
+@strict_keywords
 def fitness_curve(
     pso_result: PSOResult | PSOHistory,
     log: bool = True,
@@ -235,6 +239,7 @@ def fitness_curve(
     return fig
 
 
+@strict_keywords
 def disturbance(
     result: SimResult | RunView, item: int = 0, *, title: str = "Disturbance torque"
 ) -> Figure:
@@ -268,6 +273,7 @@ def _disturbance(run: _Run, title: str) -> Figure:
     return fig
 
 
+@strict_keywords
 def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None = None) -> Figure:
     """Overview of one run: positions with references, errors and torques, all joints.
 
@@ -301,10 +307,16 @@ def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None
     return fig
 
 
+@strict_keywords
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix, PNG by default); returns the path.
 
     Missing parent folders are created.
+
+    Args:
+        fig: the figure.
+        path: the file to write; its suffix (``.png``, ``.pdf``, ``.svg``, ...) is the format.
+        dpi: resolution of raster formats [dots per inch].
 
     Raises:
         ConfigError: ``path`` cannot be written.
@@ -336,6 +348,7 @@ _WORDS = {
 }
 
 
+@strict_keywords
 def paper_figures(
     results: Mapping[str, Runs],
     pso_result: PSOResult | PSOHistory | None,

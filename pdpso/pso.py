@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm import tqdm
 
+from .checks import strict_keywords
 from .exceptions import ConfigError, ShapeError
 
 Topology = Literal["global", "ring"]
@@ -52,6 +53,7 @@ _CHECKPOINT_FORMAT = "pdpso.pso.checkpoint/1"
 _UNCLAMPED_INITIAL_SPEED = 0.1
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class PSOConfig:
     """Settings of a particle swarm run; validated on construction.
@@ -150,6 +152,7 @@ class PSOConfig:
         return start + (end - start) * fraction
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class IterationInfo:
     """What ``minimize``'s callback sees after each iteration (read-only).
@@ -169,6 +172,7 @@ class IterationInfo:
     elapsed: float
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class PSOHistory:
     """Per-iteration statistics, each an array of shape (I,) with I = number of iterations.
@@ -201,6 +205,7 @@ class PSOHistory:
         }
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class PSOResult:
     """Outcome of :func:`minimize`.
@@ -250,6 +255,7 @@ CostFunction = Callable[..., ArrayLike]
 Callback = Callable[[IterationInfo], bool | None]
 
 
+@strict_keywords
 def minimize(
     f: CostFunction,
     bounds: Sequence[tuple[float, float]] | ArrayLike,

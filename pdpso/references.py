@@ -13,6 +13,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -60,6 +61,7 @@ def _size(**values: Sequence[float] | float | None) -> int:
     return sizes.pop() if sizes else 1
 
 
+@strict_keywords
 class Sine:
     """q_d = offset + amplitude · sin(omega · t + phase), per joint.
 
@@ -106,6 +108,7 @@ class Sine:
         )
 
 
+@strict_keywords
 class Step:
     """A step from ``initial`` (the state at t = 0, default zeros) to ``final`` for t > 0.
 
@@ -151,6 +154,7 @@ class Step:
         return f"Step(final={self.final.tolist()}, initial={self.initial.tolist()})"
 
 
+@strict_keywords
 class Quintic:
     """Point-to-point motion with a quintic time law: rest to rest in ``duration`` seconds.
 
@@ -201,6 +205,7 @@ class Quintic:
         )
 
 
+@strict_keywords
 class Waypoints:
     """A cubic spline through timed waypoints (scipy ``CubicSpline``), held after the last one.
 
@@ -250,8 +255,15 @@ class Waypoints:
         return f"Waypoints({self.times.size} points, n={self.n})"
 
 
+@strict_keywords
 class FunctionReference:
-    """Wrap a callable ``f(t) -> (q_d, dq_d, ddq_d)`` as a reference, checking its output shapes."""
+    """Wrap a callable ``f(t) -> (q_d, dq_d, ddq_d)`` as a reference, checking its output shapes.
+
+    Args:
+        f: maps times ``t`` of shape S [s] to desired position [rad], velocity [rad/s] and
+            acceleration [rad/s²], each broadcastable to S + (n,).
+        n: number of joints.
+    """
 
     def __init__(self, f: Callable[[Array], Triple], n: int):
         self.f, self.n = f, int(n)
@@ -321,7 +333,7 @@ def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
     if not isinstance(d, dict):
         raise ConfigError(where, "a table with a 'kind' field", d)
     kind = d.get("kind", "step")
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise ConfigError(f"{where}.kind", " or ".join(map(repr, KINDS)), kind)
     for key in d:
         if key != "kind" and key not in KINDS[kind]:
@@ -357,7 +369,12 @@ def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
                 scalar("duration", 1.0),
                 scalar("t_start", 0.0),
             )
-        positions = np.asarray(numbers(d.get("positions"), f"{where}.positions"), dtype=float)
+        try:
+            positions = np.asarray(numbers(d.get("positions"), f"{where}.positions"), dtype=float)
+        except ValueError as e:  # ragged rows
+            raise ShapeError(
+                f"{where}.positions", f"(K, {n}) joint positions", "ragged rows"
+            ) from e
         if positions.ndim == 1 and n == 1:
             positions = positions[:, None]
         if positions.ndim != 2 or positions.shape[1] != n:

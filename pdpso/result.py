@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pdpso.checks import jsonable
+from pdpso.checks import jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError
 from pdpso.metrics import Metrics, compute_metrics
 
@@ -16,9 +16,19 @@ Array = np.ndarray
 _SERIES = ("q", "v", "tau", "q_des", "v_des", "tau_load")
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class RunView:
-    """One batch item's time series, without the batch axis: every array (T, n) except t (T,)."""
+    """One batch item's time series, without the batch axis: every array (T, n) except t (T,).
+
+    Attributes:
+        t: grid times [s], (T,).
+        q, v: joint positions [rad] and velocities [rad/s], (T, n).
+        tau: controller torques [N·m], (T, n).
+        q_des, v_des: reference position [rad] and velocity [rad/s], (T, n).
+        tau_load: disturbance + friction torque on the plant [N·m], (T, n), or None.
+        diverged: whether the item went non-finite or beyond the bound.
+    """
 
     t: Array
     q: Array
@@ -35,6 +45,7 @@ class RunView:
         return self.q_des - self.q
 
 
+@strict_keywords
 @dataclass
 class SimResult:
     """Outcome of :func:`pdpso.simulate` for B batch items.
@@ -44,9 +55,10 @@ class SimResult:
 
     Attributes:
         t: grid times [s], (T,) with T = N + 1.
+        dt: the grid's spacing [s].
         q, v: joint positions [rad] and velocities [rad/s], (B, T, n).
         tau: controller torques [N·m], (B, T, n).
-        q_des, v_des: reference position and velocity, (B, T, n).
+        q_des, v_des: reference position [rad] and velocity [rad/s], (B, T, n).
         tau_load: disturbance + friction torque on the plant [N·m], (B, T, n), or None.
         diverged: (B,) items that went non-finite or beyond the bound; their metrics are inf.
         stopped: (B,) items stopped early because their cost passed the threshold.

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from pdpso import integrators
+from pdpso.checks import strict_keywords
 from pdpso.control import BoundController, Controller
 from pdpso.costs import EarlyStop, RunningCost
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
@@ -149,6 +150,7 @@ class ClosedLoop:
         return self.cost.should_stop(rows, integ)
 
 
+@strict_keywords(options=[name for name in Experiment.__dataclass_fields__ if name != "arm"])
 def simulate(
     experiment: Experiment | Arm,
     controller: Controller,

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from pdpso.checks import choice, flag, jsonable
+from pdpso.checks import choice, flag, jsonable, strict_keywords
 from pdpso.control import ComputedTorque
 from pdpso.costs import EarlyStop
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
@@ -36,6 +36,7 @@ Array = np.ndarray
 GAIN_NAMES = ("kp", "kd", "ki")
 
 
+@strict_keywords
 @dataclass
 class TuningResult:
     """Outcome of :func:`tune`.
@@ -167,7 +168,9 @@ class GainLayout:
                 raise ShapeError(f"bounds[{name!r}]", want, arr.shape)
             for lo, hi in pairs:
                 if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo < hi):
-                    raise ConfigError(f"bounds[{name!r}]", "finite 0 <= lo < hi", (lo, hi))
+                    raise ConfigError(
+                        f"bounds[{name!r}]", "finite 0 <= lo < hi", (float(lo), float(hi))
+                    )
                 box.append((float(lo), float(hi)))
         return box
 
@@ -191,6 +194,9 @@ LEGACY_POSITIONAL = (
 LEGACY_NAMES = {"gains": "sharing", "controller": "terms"}
 
 
+@strict_keywords(
+    options=[*(f for f in Experiment.__dataclass_fields__ if f != "arm"), *LEGACY_NAMES, "model"]
+)
 def tune(
     experiment: Experiment | Arm,
     bounds: Mapping[str, Any] | Any,
@@ -262,7 +268,8 @@ def tune(
     pso = PSOConfig() if pso is None else pso
     if not isinstance(pso, PSOConfig):
         raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
-    layout = GainLayout(("kp", "kd", "ki") if terms == "pid" else ("kp", "kd"), exp.n, sharing)
+    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
+    layout = GainLayout(names, exp.n, per_joint=sharing == "per_joint")
     box = layout.box(bounds)
     counters = {"stopped": 0, "simulations": 0}
 

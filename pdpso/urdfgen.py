@@ -9,12 +9,14 @@ about its local z axis, and the joint angles are measured from the horizontal. W
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import yourdfpy
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
 
 _LINK_RGBA = (0.55, 0.60, 0.68, 1.0)
@@ -57,6 +59,7 @@ def _positive_vector(name: str, value: Sequence[float] | float, n: int | None) -
     return arr
 
 
+@strict_keywords
 def planar_arm(
     masses: Sequence[float],
     lengths: Sequence[float],
@@ -192,8 +195,22 @@ def planar_arm(
     return yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
 
 
+#: the keyword-only options of :func:`planar_arm`, which :func:`write_planar_arm` passes on
+PLANAR_OPTIONS = tuple(
+    name for name, p in inspect.signature(planar_arm).parameters.items() if p.kind is p.KEYWORD_ONLY
+)
+
+
+@strict_keywords(options=PLANAR_OPTIONS)
 def write_planar_arm(path: str | Path, masses: Sequence[float], lengths: Sequence[float], **kw):
-    """Build a planar arm with :func:`planar_arm` and write it to ``path``; returns the path."""
+    """Build a planar arm with :func:`planar_arm` and write it to ``path``; returns the path.
+
+    Args:
+        path: the URDF file to write.
+        masses: point mass at the tip of each link [kg], shape (n,).
+        lengths: length of each link [m], shape (n,).
+        **kw: the keyword options of :func:`planar_arm` (``name``, ``effort_limit``, ...).
+    """
     path = Path(path)
     planar_arm(masses, lengths, **kw).write_xml_file(str(path))
     return path

@@ -100,6 +100,7 @@ class GainSweep:
         return "; ".join(parts)
 
 
+@strict_keywords
 @dataclass(frozen=True, eq=False)
 class ZieglerNicholsResult:
     """Ultimate gains and periods per joint, and the gains the classic table gives.
@@ -134,6 +135,7 @@ class ZieglerNicholsResult:
     sweeps: tuple[GainSweep, ...] = ()
 
     @classmethod
+    @strict_keywords
     def from_ultimate(
         cls,
         ku,
@@ -148,6 +150,20 @@ class ZieglerNicholsResult:
 
         P: Kp = 0.5 Ku. PI: Kp = 0.45 Ku, Ti = Tu/1.2. PD: Kp = 0.8 Ku, Td = Tu/8.
         PID: Kp = 0.6 Ku, Ti = Tu/2, Td = Tu/8. Then Ki = Kp/Ti and Kd = Kp·Td.
+
+        Args:
+            ku: ultimate gains, (n,) (or a scalar for one joint), > 0, in the loop's units:
+                [N·m/rad] for ``"independent"``, [1/s²] for ``"computed_torque"``.
+            tu: ultimate periods [s], the shape of ``ku``, > 0.
+            rule: ``"p"``, ``"pi"``, ``"pd"`` or ``"pid"``.
+            loop: ``"independent"`` or ``"computed_torque"`` (sets the units, see the class).
+            joints: the joints' names, n of them; default ``joint1`` … ``jointN``.
+            control_rate: the sampling rate [Hz] the ultimate gains were found at (None:
+                continuous); recorded, not used in the table.
+
+        Raises:
+            ConfigError: an unknown rule or loop, ``ku`` and ``tu`` of different shapes or not
+                finite and > 0, or a wrong number of joint names.
         """
         rule = _check_choice("rule", rule, tuple(RULES))
         loop = _check_choice("loop", loop, LOOPS)

@@ -32,7 +32,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     ("args", "needle"),
     [
         (["simulate", "--kp", "nan"], "kp"),
-        (["simulate", "--robot", "nope"], "unknown robot 'nope'"),
+        (["simulate", "--robot", "nope"], "--robot (arm.robot)"),
         (["simulate", "--bogus"], "unrecognized arguments"),
         (["simulate", "--config", "missing.toml"], "--config"),
         (["simulate", "--dt", "-1"], "dt"),
@@ -40,7 +40,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
         (["simulate", "--q0", "1,2,3"], "q0"),
         (["simulate", "--integrator", "euler"], "invalid choice"),
         (["simulate", "--urdf", "no/such.urdf"], "no such file"),
-        (["tune", "--bounds-kp", "5,1"], "bounds['kp']"),
+        (["tune", "--bounds-kp", "5,1"], "--bounds-kp (tuning.bounds.kp)"),
         (["tune", "--bounds-kp", "1"], "LO,HI"),
         (["tune", "--particles", "1"], "n_particles"),
         (["animate", "no/such/dir"], "no/such/dir"),

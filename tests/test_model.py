@@ -356,3 +356,24 @@ def test_perturbed_bad_inputs(arm, kwargs, name):
         arm.perturbed(**kwargs)
     assert info.value.name == name
     assert str(info.value).startswith(name)
+
+
+def test_paper_by_name_keeps_its_options():
+    """from_robot_data("paper", ...) used to drop locked_joints and tool_frame."""
+    arm = Arm.from_robot_data("paper", locked_joints={"joint2": 0.5}, tool_frame="link1")
+    assert arm.joint_names == ["joint1"] and arm.tool_frame == "link1"
+    assert arm.locked_joints == {"joint2": 0.5}
+
+
+def test_description_rebuilds_the_arm_with_its_variants(tmp_path):
+    path = pdpso.write_planar_arm(tmp_path / "three.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
+    arm = Arm.from_urdf(path).perturbed(payload=0.3).with_locked({"joint3": -0.2})
+    d = arm.describe()
+    assert d["urdf"] == str(path.resolve())
+    assert [next(iter(v)) for v in d["variants"]] == ["perturbed", "locked"]
+    back = Arm.from_description(d)
+    assert back.joint_names == arm.joint_names
+    q = np.array([0.4, -0.3])
+    np.testing.assert_allclose(back.mass_matrix(q), arm.mass_matrix(q), rtol=1e-14)
+    np.testing.assert_allclose(back.gravity(q), arm.gravity(q), rtol=1e-14)
+    assert back.describe() == d

@@ -48,6 +48,16 @@ def test_summary_is_complete(quick_run):
         assert len(c["rms"]) == 2 and all(np.isfinite(c["rms"]))
     tuning = s["tuning"]
     assert tuning["pso"]["n_iterations"] == 30
+    # every run of the reproduction is an experiment that can be rebuilt and re-run
+    for name in ("tuning", "case1", "case2"):
+        exp = pdpso.Experiment.from_dict(s["experiments"][name])
+        assert exp.to_dict() == s["experiments"][name]
+    rerun = pdpso.simulate(
+        pdpso.Experiment.from_dict(s["experiments"]["tuning"]),
+        pdpso.ComputedTorque(tuning["gains"]["kp"], tuning["gains"]["kd"]),
+        record=False,
+    )
+    assert rerun.rms().sum() == pytest.approx(tuning["cost"], rel=1e-12)
     assert 1 <= tuning["gains"]["kp"][0] <= 1000
     assert s["paper"]["table1"]["pso"] == {"kp": 645.477, "kd": 43.905}
 
@@ -73,8 +83,16 @@ def test_all_figures_written(quick_run):
 
 
 def test_report_and_animations(quick_run):
+    """The report states this run's numbers, read from its summary."""
     text = (quick_run / "report.md").read_text()
-    assert "645.477" in text and "## Discussion" in text
     s = json.loads((quick_run / "summary.json").read_text())
+    kp, kd = s["tuning"]["gains"]["kp"][0], s["tuning"]["gains"]["kd"][0]
+    assert f"| **here, PSO** | **{kp:.3f}** | **{kd:.3f}** | – |" in text
+    for c in s["cases"]:
+        row = f"| {c['trajectory']} | {c['gain_set']} | " + " / ".join(f"{x:.4g}" for x in c["rms"])
+        assert row in text, row
+    solver = s["tuning"]["config"]["solver"]
+    assert f"{solver['error_control']} error control" in text
+    assert "## Discussion" in text
     for name in s["files"]["animations"].values():
         assert (quick_run / name).stat().st_size > 10_000

@@ -220,3 +220,51 @@ def test_bad_inputs(build, error, name):
     assert isinstance(info.value, ValueError)
     assert name in info.value.name
     assert name in str(info.value)
+
+
+class _Ramp:
+    """A reference class pdpso does not know: a ramp held at 1 from t = 1 s."""
+
+    n = 2
+    hold_from = 1.0
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)[..., None]
+        moving = (t < 1.0) * np.ones(2)
+        return np.minimum(t, 1.0) * np.ones(2), moving, 0.0 * moving
+
+    def initial_state(self):
+        return np.array([0.25, -0.25]), np.array([0.5, 0.5])
+
+
+def test_any_class_meeting_the_protocol_keeps_its_members():
+    """A new reference class needs no registration: hold_from and initial_state are honoured."""
+    ref = as_reference(_Ramp(), 2)
+    assert isinstance(ref, _Ramp)  # not wrapped, so its members stay visible
+    q, v = initial_state(ref)
+    np.testing.assert_array_equal(q, [0.25, -0.25])
+    np.testing.assert_array_equal(v, [0.5, 0.5])
+    import pdpso
+
+    exp = pdpso.Experiment(arm=pdpso.paper_arm(), reference=ref, t_final=2.0)
+    np.testing.assert_array_equal(exp.initial_q, [0.25, -0.25])
+    # the closed-form sums after hold_from agree with point-by-point sums of the recorded run
+    ctrl = pdpso.ComputedTorque(100.0, 20.0)
+    fast = pdpso.simulate(exp, ctrl, record=False)
+    full = pdpso.simulate(exp, ctrl)
+    np.testing.assert_allclose(fast.sq_error, (full.error[:, 1:] ** 2).sum(axis=1), rtol=1e-9)
+
+
+def test_reference_round_trip_through_dicts():
+    from pdpso.references import reference_from_dict
+
+    for ref in (
+        _sine(),
+        Step(final=[1.0, 0.5], initial=[0.1, 0.0]),
+        Quintic([0, 0], [1, 2], duration=1.5, t_start=0.2),
+        Waypoints([0, 1, 2], [[0, 0], [1, 1], [0, 2]], bc_type="natural"),
+    ):
+        back = reference_from_dict(ref.to_dict(), 2)
+        t = np.linspace(0, 3, 31)
+        for a, b in zip(ref(t), back(t), strict=True):
+            np.testing.assert_array_equal(a, b)

@@ -184,3 +184,15 @@ def test_layout_split():
     np.testing.assert_array_equal(g["kp"], [[1.0, 2.0]])
     np.testing.assert_array_equal(g["kd"], [[3.0, 4.0]])
     np.testing.assert_array_equal(g["ki"], [[0.0, 0.0]])
+
+
+@pytest.mark.parametrize(("sharing", "dim"), [("shared", 2), ("per_joint", 4)])
+def test_sharing_sets_the_search_space(arm, sharing, dim):
+    exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=0.2)
+    res = pdpso.tune(
+        exp, BOUNDS, sharing=sharing, pso=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0)
+    )
+    assert res.pso.position.shape == (dim,)
+    assert len(res.config["search_space"]) == dim
+    if sharing == "shared":
+        assert res.gains["kp"][0] == res.gains["kp"][1] and res.gains["kd"][0] == res.gains["kd"][1]

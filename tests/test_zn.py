@@ -8,6 +8,8 @@ loop's largest eigenvalue modulus reaches 1, and Tu = 2π T / arg(z) of that eig
 from __future__ import annotations
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -52,14 +54,38 @@ def heavy_link(tmp_path_factory) -> pdpso.Arm:
 
 
 # ---------------------------------------------------------------------------------- Table 1
-def test_table1_gain_sets():
-    assert (PAPER_PSO.kp, PAPER_PSO.kd, PAPER_PSO.ki) == (645.477, 43.905, 0.0)
-    assert (PAPER_ZN.kp, PAPER_ZN.kd, PAPER_ZN.ki) == (310.0, 60.0, 400.0)
+PAPER_TEXT = Path(__file__).resolve().parents[2] / "shared" / "paper.md"
+
+
+def _table1_row(label: str) -> list[float]:
+    """The numbers of one row of the paper's Table 1, read from the paper's text."""
+    for line in PAPER_TEXT.read_text(encoding="utf-8").splitlines():
+        if line.strip().startswith(label):
+            return [float(x) for x in re.findall(r"\d+(?:\.\d+)?", line.split(label, 1)[1])]
+    raise AssertionError(f"no Table 1 row {label!r} in {PAPER_TEXT}")
+
+
+@pytest.mark.skipif(not PAPER_TEXT.is_file(), reason="the paper's text is not beside the project")
+def test_table1_gain_sets_are_transcribed_from_the_paper():
+    """The named gain sets carry the numbers printed in Table 1 (a typo here would fail)."""
+    assert _table1_row("PSO algorithm") == [PAPER_PSO.kp, PAPER_PSO.kd]
+    kp, kd, ki = _table1_row("Ziegler-Nichols approach")[1:]  # after the reference "[1]"
+    assert (kp, kd, ki) == (PAPER_ZN.kp, PAPER_ZN.kd, PAPER_ZN.ki)
+    assert PAPER_PSO.ki == 0.0  # "-": a PD controller
     assert set(GAIN_SETS) == {"paper-pso", "paper-zn"}
-    assert gain_set("paper-pso") is PAPER_PSO and gain_set("paper-zn") is PAPER_ZN
-    ctrl = gain_set("paper-zn").controller()
-    assert isinstance(ctrl, pdpso.ComputedTorque)
-    assert (float(ctrl.kp), float(ctrl.kd), float(ctrl.ki)) == (310.0, 60.0, 400.0)
+
+
+def test_gain_set_controller_runs_the_gains():
+    """A gain set's controller is the computed-torque law with those gains on every joint: its
+    step response's error obeys ë + Kd ė + Kp e = 0, checked at one time against the closed form."""
+    arm = pdpso.paper_arm()
+    exp = pdpso.Experiment(arm=arm, t_final=0.1, rtol=1e-10, atol=1e-12, error_control="state")
+    res = pdpso.simulate(exp, gain_set("paper-pso").controller())
+    kp, kd = PAPER_PSO.kp, PAPER_PSO.kd
+    r = np.roots([1.0, kd, kp])  # two real poles for the paper's gains (Kd² > 4 Kp)
+    c = np.linalg.solve(np.array([[1.0, 1.0], r]), [1.0, 0.0])  # e(0) = 1, ė(0) = 0
+    expected = (c * np.exp(r * res.t[-1])).sum()
+    np.testing.assert_allclose(res.error[0, -1], [expected, expected], rtol=1e-6)
 
 
 def test_unknown_gain_set_lists_the_known_ones():
@@ -71,23 +97,19 @@ def test_unknown_gain_set_lists_the_known_ones():
 
 # ---------------------------------------------------------------------------------- the table
 @pytest.mark.parametrize(
-    ("rule", "kp", "ti", "td"),
-    [
-        ("p", 0.5 * 100.0, None, 0.0),
-        ("pi", 0.45 * 100.0, 2.0 / 1.2, 0.0),
-        ("pd", 0.8 * 100.0, None, 2.0 / 8),
-        ("pid", 0.6 * 100.0, 2.0 / 2, 2.0 / 8),
+    ("rule", "kp", "kd", "ki"),
+    [  # the classic table at Ku = 100, Tu = 2 s, worked out by hand
+        ("p", 50.0, 0.0, 0.0),  # Kp = 0.5 Ku
+        ("pi", 45.0, 0.0, 27.0),  # Kp = 0.45 Ku, Ti = Tu / 1.2 = 5/3 s
+        ("pd", 80.0, 20.0, 0.0),  # Kp = 0.8 Ku, Td = Tu / 8 = 0.25 s
+        ("pid", 60.0, 15.0, 60.0),  # Kp = 0.6 Ku, Ti = Tu / 2 = 1 s, Td = 0.25 s
     ],
 )
-def test_classic_table(rule, kp, ti, td):
+def test_classic_table(rule, kp, kd, ki):
     zn = ZieglerNicholsResult.from_ultimate([100.0, 10.0], [2.0, 0.5], rule=rule)
-    assert zn.kp[0] == pytest.approx(kp)
-    assert zn.kd[0] == pytest.approx(kp * td)
-    assert zn.ki[0] == pytest.approx(0.0 if ti is None else kp / ti)
-    # the second joint scales the same way: Kp ∝ Ku, Kd ∝ Ku·Tu, Ki ∝ Ku/Tu
-    assert zn.kp[1] == pytest.approx(zn.kp[0] / 10)
-    assert zn.kd[1] == pytest.approx(zn.kd[0] / 40)
-    assert zn.ki[1] == pytest.approx(zn.ki[0] / 2.5)
+    assert (zn.kp[0], zn.kd[0], zn.ki[0]) == pytest.approx((kp, kd, ki))
+    # the second joint (Ku = 10, Tu = 0.5 s) scales as Kp ∝ Ku, Kd ∝ Ku·Tu, Ki ∝ Ku/Tu
+    assert (zn.kp[1], zn.kd[1], zn.ki[1]) == pytest.approx((kp / 10, kd / 40, ki / 2.5))
 
 
 def test_paper_zn_gains_are_the_classic_pid_rule():

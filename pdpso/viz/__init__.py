@@ -27,15 +27,17 @@ from typing import Any
 
 import numpy as np
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
 from pdpso.model import Arm, paper_arm
 from pdpso.result import SimResult
-from pdpso.viz.scene import CAMERAS, ROOT, _draw, _frames, _Options, export_html
+from pdpso.viz.scene import CAMERAS, ROOT, SCENE_OPTIONS, _draw, _frames, _Options, export_html
 from pdpso.viz.server import MeshcatServer
 
 __all__ = ["CAMERAS", "MeshcatServer", "animate_cli", "arm_for_result", "export_html", "show"]
 
 
+@strict_keywords(options=SCENE_OPTIONS)
 def show(
     arm: Arm,
     result: SimResult,
@@ -60,6 +62,10 @@ def show(
 
     Returns:
         The server when ``block`` is False, else None.
+
+    Raises:
+        UnknownOptionError: a keyword that is neither a parameter nor a scene option.
+        ConfigError, ShapeError, UnknownNameError: as for :func:`export_html`.
     """
     opts = _Options(**options)
     frames = _frames(arm, result, opts)  # validate before starting anything
@@ -96,6 +102,7 @@ def _wait(srv: MeshcatServer, duration: float | None) -> None:
 
 
 # ---------------------------------------------------------------------------------- results
+@strict_keywords
 def arm_for_result(
     result: SimResult, spec: Mapping[str, Any] | None = None, *, base: str | Path | None = None
 ) -> Arm:
@@ -105,6 +112,11 @@ def arm_for_result(
     (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
     and optionally ``"locked_joints"``, ``"tool_frame"``, ``"name"``. With no description, a
     2-joint result is taken to be the paper's arm.
+
+    Args:
+        result: the result, recorded or not (its joint count and names are checked).
+        spec: the arm's description; None: ``result.info["arm"]``.
+        base: folder that a relative ``"urdf"`` path is taken from; None: the current folder.
 
     Raises:
         ConfigError: no description and not 2 joints, or a malformed description.
@@ -142,6 +154,7 @@ def arm_for_result(
     return arm
 
 
+@strict_keywords(options=SCENE_OPTIONS)
 def animate_cli(
     result_path: str | Path,
     html: str | Path | None = None,
@@ -168,6 +181,11 @@ def animate_cli(
 
     Returns:
         The HTML path written, or None when played live.
+
+    Raises:
+        UnknownOptionError: a keyword that is neither a parameter nor a scene option.
+        ConfigError: no result file at ``result_path``, ``html`` given with ``live``, or an
+            unreadable ``summary.json``.
     """
     source = Path(result_path)
     npz = source / "result.npz" if source.is_dir() else source

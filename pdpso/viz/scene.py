@@ -5,13 +5,14 @@ from __future__ import annotations
 import base64
 import gzip
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError
 from pdpso.model import Arm
 from pdpso.result import SimResult
@@ -87,6 +88,11 @@ class _Options:
                 raise ShapeError("camera", "a preset name or a non-zero direction (3,)", d.shape)
         if self.at is not None and not np.isfinite(self.at):
             raise ConfigError("at", "None or a finite time [s]", self.at)
+
+
+#: the scene options: the keyword-only parameters of :func:`export_html`, which :func:`show`
+#: and :func:`animate_cli` take as ``**options``
+SCENE_OPTIONS: tuple[str, ...] = tuple(f.name for f in fields(_Options))
 
 
 @dataclass(frozen=True)
@@ -435,6 +441,7 @@ async function inflate(bytes) {{
 """
 
 
+@strict_keywords
 def export_html(
     arm: Arm,
     result: SimResult,

@@ -1,0 +1,344 @@
+"""Tests of ``pdpso.experiment``: one validated object for a run's settings, and its round trip."""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pdpso
+from pdpso import ComputedTorque, ConfigError, Experiment, ShapeError, Sine, Step
+from pdpso.exceptions import UnknownOptionError
+
+CASE1 = Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
+
+
+@pytest.fixture(scope="module")
+def arm() -> pdpso.Arm:
+    return pdpso.paper_arm()
+
+
+def _same_run(a: pdpso.SimResult, b: pdpso.SimResult) -> None:
+    for name in ("q", "v", "tau", "q_des", "sq_error", "diverged"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+# ---------------------------------------------------------------------- defaults, stated once
+def test_defaults(arm):
+    exp = Experiment(arm=arm)
+    assert isinstance(exp.reference, Step)
+    np.testing.assert_array_equal(exp.reference.final, [1.0, 1.0])
+    np.testing.assert_array_equal(exp.initial_q, [0.0, 0.0])
+    np.testing.assert_array_equal(exp.initial_v, [0.0, 0.0])
+    assert (exp.t_final, exp.dt, exp.n_samples) == (5.0, 1e-3, 5000)
+    assert exp.integrator == "adaptive" and exp.error_control == "position"
+    assert (exp.rtol, exp.atol, exp.bound, exp.substeps) == (3e-5, 1e-8, 1e4, 1)
+    assert exp.plant is None and exp.true_plant is arm
+    assert exp.torque_limit is None and exp.actuator_limit() is None
+    assert exp.control_rate is None and exp.control_period is None
+
+
+def test_older_call_form_uses_the_same_defaults(arm):
+    """simulate(arm, ctrl, ref, t_final) is a thin wrapper: the same numbers as an Experiment."""
+    ctrl = ComputedTorque(100.0, 20.0)
+    old = pdpso.simulate(arm, ctrl, CASE1, 1.0, [0.5, 0.0], [0.1, 0.1])
+    new = pdpso.simulate(
+        Experiment(arm=arm, reference=CASE1, t_final=1.0, q0=[0.5, 0], v0=[0.1, 0.1]), ctrl
+    )
+    _same_run(old, new)
+    assert old.info["solver"] == new.info["solver"]
+    assert new.info["solver"]["integrator"] == "adaptive"
+
+
+def test_tune_older_form_equals_experiment_form(arm):
+    cfg = pdpso.PSOConfig(n_particles=6, iterations=3, seed=1)
+    bounds = {"kp": (10, 500), "kd": (1, 50)}
+    old = pdpso.tune(arm, Step([1, 1]), bounds, pso=cfg, t_final=0.5, sharing="per_joint")
+    new = pdpso.tune(
+        Experiment(arm=arm, reference=Step([1, 1]), t_final=0.5),
+        bounds,
+        pso=cfg,
+        sharing="per_joint",
+    )
+    assert old.cost == new.cost
+    for k in ("kp", "kd"):
+        np.testing.assert_array_equal(old.gains[k], new.gains[k])
+    # the search's cost is what simulate reports for the same experiment and gains
+    again = pdpso.simulate(new.experiment, new.controller(), record=False)
+    assert again.rms().sum() == new.cost
+
+
+def test_settings_beside_an_experiment_are_refused(arm):
+    exp = Experiment(arm=arm, t_final=0.1)
+    with pytest.raises(ConfigError, match=r"experiment\.replace\(dt=\.\.\.\)"):
+        pdpso.simulate(exp, ComputedTorque(1.0, 1.0), dt=1e-2)
+    with pytest.raises(UnknownOptionError):
+        pdpso.simulate(exp, ComputedTorque(1.0, 1.0), speed=2)
+    with pytest.raises(ConfigError, match="replace"):
+        pdpso.tune(exp, {"kp": (1, 2), "kd": (1, 2)}, t_final=1.0)
+    with pytest.raises(UnknownOptionError):
+        pdpso.tune(exp, {"kp": (1, 2), "kd": (1, 2)}, gains="shared")  # the older form's name
+
+
+# ---------------------------------------------------------------------- frozen, validated once
+def test_frozen_and_inputs_copied(arm):
+    q0 = np.array([0.5, 0.0])
+    exp = Experiment(arm=arm, q0=q0)
+    q0[0] = 9.0
+    assert exp.q0[0] == 0.5
+    with pytest.raises(ValueError):
+        exp.q0[0] = 1.0  # read-only
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        exp.t_final = 1.0  # type: ignore[misc]
+
+
+def test_replace_validates_and_keeps_the_rest(arm):
+    exp = Experiment(arm=arm, reference=CASE1, t_final=2.0, q0=[0.5, 0])
+    fast = exp.replace(control_rate=500.0)
+    assert fast.control_rate == 500.0 and fast.t_final == 2.0 and fast.reference is exp.reference
+    np.testing.assert_array_equal(fast.q0, [0.5, 0.0])
+    assert exp.control_rate is None
+    with pytest.raises(ConfigError) as info:
+        exp.replace(dt=-1.0)
+    assert info.value.name == "dt"
+    with pytest.raises(UnknownOptionError) as err:
+        exp.replace(step_size=1e-3)
+    assert isinstance(err.value, TypeError) and "t_final" in str(err.value)
+
+
+def _plant_with_other_joints(tmp_path: Path) -> pdpso.Arm:
+    return pdpso.Arm.from_urdf(
+        pdpso.write_planar_arm(tmp_path / "a.urdf", [1.0, 1.0], [1.0, 1.0], name="x")
+    )
+
+
+@pytest.mark.parametrize(
+    ("changes", "error", "name"),
+    [
+        ({"t_final": 0.0105}, ConfigError, "t_final"),
+        ({"t_final": "5"}, ConfigError, "t_final"),
+        ({"dt": float("nan")}, ConfigError, "dt"),
+        ({"q0": [0.0, 0.0, 0.0]}, ShapeError, "q0"),
+        ({"v0": [[0.0, "a"]]}, ConfigError, "v0"),
+        ({"q0": np.zeros((3, 2)), "v0": np.zeros((4, 2))}, ShapeError, "q0, v0"),
+        ({"reference": Sine(n=3)}, ShapeError, "reference"),
+        ({"reference": 3.0}, ConfigError, "reference"),
+        (
+            {"disturbance": pdpso.SineDisturbance([1, 2, 3], omega=1.0)},
+            ShapeError,
+            "disturbance.amplitude",
+        ),
+        ({"friction": pdpso.Friction(viscous=[1, 2, 3])}, ShapeError, "friction.viscous"),
+        ({"friction": "sticky"}, ConfigError, "friction"),
+        ({"disturbance": 5}, ConfigError, "disturbance"),
+        ({"torque_limit": [1.0, 2.0, 3.0]}, ShapeError, "torque_limit"),
+        ({"torque_limit": -1.0}, ConfigError, "torque_limit"),
+        ({"torque_limit": float("nan")}, ConfigError, "torque_limit"),
+        ({"torque_limit": "max"}, ConfigError, "torque_limit"),
+        ({"control_rate": 30.0}, ConfigError, "control_rate"),
+        ({"control_rate": -5.0}, ConfigError, "control_rate"),
+        ({"integrator": "euler"}, ConfigError, "integrator"),
+        ({"error_control": "speed"}, ConfigError, "error_control"),
+        ({"rtol": 0.0}, ConfigError, "rtol"),
+        ({"atol": float("inf")}, ConfigError, "atol"),
+        ({"max_step": 0.0}, ConfigError, "max_step"),
+        ({"substeps": 1.5}, ConfigError, "substeps"),
+        ({"substeps": True}, ConfigError, "substeps"),
+        ({"bound": -1.0}, ConfigError, "bound"),
+        ({"bound": float("nan")}, ConfigError, "bound"),
+        ({"plant": "ur5"}, ConfigError, "plant"),
+    ],
+)
+def test_bad_settings_name_the_field(arm, changes, error, name):
+    with pytest.raises(error) as info:
+        Experiment(arm=arm, **changes)
+    assert info.value.name == name
+
+
+def test_plant_must_have_the_same_joints(arm, tmp_path):
+    with pytest.raises(ShapeError) as info:
+        Experiment(arm=arm, plant=pdpso.Arm.from_robot_data("ur5"))
+    assert info.value.name == "plant"
+
+
+def test_reference_returning_nan_is_named():
+    arm = pdpso.paper_arm()
+    with pytest.raises(ConfigError) as info:
+        Experiment(arm=arm, reference=lambda t: (np.full((*np.shape(t), 2), np.nan),) * 3)
+    assert info.value.name == "reference"
+
+
+# ---------------------------------------------------------------------- limits
+def test_actuator_and_controller_limits_combine(arm):
+    exp = Experiment(arm=arm, torque_limit=[40.0, np.inf], t_final=1.0)
+    res = pdpso.simulate(exp, ComputedTorque(400.0, 40.0, torque_limit=[100.0, 12.0]))
+    np.testing.assert_allclose(np.abs(res.tau[0]).max(axis=0), [40.0, 12.0])
+    free = pdpso.simulate(exp.replace(torque_limit=None), ComputedTorque(400.0, 40.0))
+    assert np.all(np.abs(free.tau[0]).max(axis=0) > [40.0, 12.0])
+
+
+def test_urdf_limits_and_unlimited_joints(arm):
+    exp = Experiment(arm=arm, torque_limit="urdf")
+    effort = arm.effort_limits
+    np.testing.assert_array_equal(exp.actuator_limit(), np.where(effort > 0, effort, np.inf))
+
+
+# ---------------------------------------------------------------------- to_dict / from_dict
+def _round_trip(exp: Experiment) -> Experiment:
+    text = json.dumps(exp.to_dict(), allow_nan=False)  # strict JSON, as in summary.json
+    back = Experiment.from_dict(json.loads(text))
+    assert back.to_dict() == exp.to_dict()
+    assert back.fingerprint() == exp.fingerprint()
+    return back
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {},
+        {"reference": CASE1, "q0": [0.5, 0.0], "v0": [0.1, 0.1], "t_final": 1.0},
+        {
+            "reference": Sine([1, 1], [1, 1]),
+            "disturbance": pdpso.SineDisturbance([0.4, 0.6], omega=5 * np.pi),
+            "friction": pdpso.Friction(viscous=[0.5, 0.2], coulomb=0.1),
+            "t_final": 1.0,
+        },
+        {"torque_limit": [150.0, np.inf], "control_rate": 500.0, "t_final": 0.5},
+        {
+            "reference": pdpso.Quintic([0, 0], [1, -1], duration=0.5),
+            "integrator": "rk4",
+            "substeps": 2,
+        },
+        {
+            "reference": pdpso.Waypoints([0, 0.3, 0.6], [[0, 0], [1, 0.5], [0.2, 0.1]]),
+            "t_final": 1.0,
+        },
+        {"q0": np.zeros((3, 2)), "t_final": 0.5, "error_control": "state", "max_step": 0.01},
+        {"bound": np.inf, "integrator": "dopri5", "rtol": 1e-7, "t_final": 0.5},
+    ],
+    ids=["defaults", "case1", "loads", "limits", "quintic", "waypoints", "batch", "dopri5"],
+)
+def test_round_trip_reruns_the_same_numbers(arm, changes):
+    exp = Experiment(arm=arm, **changes)
+    back = _round_trip(exp)
+    ctrl = ComputedTorque(200.0, 25.0)
+    _same_run(pdpso.simulate(exp, ctrl), pdpso.simulate(back, ctrl))
+
+
+def test_round_trip_of_plant_variants_and_files(tmp_path):
+    path = pdpso.write_planar_arm(tmp_path / "arm3.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
+    arm = pdpso.Arm.from_urdf(path).with_locked({"joint3": 0.3})
+    plant = arm.perturbed(payload=0.5, mass_scale=[1.1, 0.9])
+    exp = Experiment(arm=arm, plant=plant, t_final=0.5)
+    back = _round_trip(exp)
+    assert back.arm.joint_names == ["joint1", "joint2"]
+    np.testing.assert_allclose(
+        back.true_plant.mass_matrix([0.3, 0.2]), plant.mass_matrix([0.3, 0.2]), rtol=1e-14
+    )
+    assert not np.allclose(back.arm.mass_matrix([0.3, 0.2]), plant.mass_matrix([0.3, 0.2]))
+    ctrl = ComputedTorque(100.0, 20.0)
+    _same_run(pdpso.simulate(exp, ctrl), pdpso.simulate(back, ctrl))
+
+
+def test_robot_data_arm_round_trip():
+    exp = Experiment(arm=pdpso.Arm.from_robot_data("ur5"), t_final=0.1)
+    d = exp.to_dict()
+    assert d["arm"]["robot"] == "ur5" and d["arm"]["urdf"] is None
+    assert Experiment.from_dict(d).arm.joint_names == exp.arm.joint_names
+
+
+def test_fingerprint_follows_every_setting(arm):
+    exp = Experiment(arm=arm)
+    assert exp.fingerprint() == Experiment(arm=pdpso.paper_arm()).fingerprint()
+    for changes in (
+        {"t_final": 4.0},
+        {"rtol": 1e-6},
+        {"reference": Step([1, 0.5])},
+        {"torque_limit": 10.0},
+    ):
+        assert exp.replace(**changes).fingerprint() != exp.fingerprint(), changes
+
+
+@pytest.mark.parametrize(
+    ("d", "name"),
+    [
+        ({"arms": {}}, "experiment: [arms]"),
+        ({"simulation": {"speed": 2}}, "experiment: simulation.speed"),
+        ({"simulation": {"t_final": "long"}}, "experiment: simulation.t_final"),
+        ({"simulation": {"dt": -1}}, "experiment: simulation.dt"),
+        ({"simulation": {"integrator": 4}}, "experiment: simulation.integrator"),
+        ({"reference": {"kind": "step", "amplitude": 1}}, "experiment: reference.amplitude"),
+        ({"reference": {"kind": "step", "final": [1, 1, 1]}}, "experiment: reference.final"),
+        ({"reference": {"kind": "square"}}, "experiment: reference.kind"),
+        ({"reference": {"kind": "callable", "repr": "<lambda>"}}, "experiment: reference"),
+        (
+            {"disturbance": {"amplitude": [1, 2, 3], "omega": 1}},
+            "experiment: disturbance.amplitude",
+        ),
+        ({"friction": {"viscous": "x"}}, "experiment: friction.viscous"),
+        ({"arm": {"robot": 5}}, "experiment: arm.robot"),
+        ({"arm": {"urdf": 5}}, "experiment: arm.urdf"),
+        ({"arm": {"robot": "paper", "colour": "red"}}, "experiment: arm.colour"),
+        ({"arm": {"robot": "paper", "nq": 3}}, "experiment: arm.nq"),
+        (
+            {"plant": {"robot": "paper", "variants": [{"painted": {}}]}},
+            "experiment: plant.variants[0]",
+        ),
+    ],
+)
+def test_from_dict_names_the_bad_field(d, name):
+    with pytest.raises(ConfigError) as info:
+        Experiment.from_dict(d)
+    assert info.value.name == name
+
+
+def test_callables_are_recorded_but_not_rebuilt(arm):
+    exp = Experiment(arm=arm, reference=lambda t: CASE1(t), t_final=0.1)
+    d = exp.to_dict()
+    assert d["reference"]["kind"] == "callable"
+    with pytest.raises(ConfigError, match="callable"):
+        Experiment.from_dict(d)
+
+
+def test_results_record_experiment_and_solver(arm):
+    exp = Experiment(arm=arm, reference=CASE1, t_final=0.2, integrator="dopri5", rtol=1e-7)
+    res = pdpso.simulate(exp, ComputedTorque(100.0, 20.0))
+    assert res.info["experiment"] == exp.to_dict()
+    assert res.info["solver"]["integrator"] == "dopri5" and res.info["solver"]["rtol"] == 1e-7
+    assert res.info["solver"]["method"].startswith("Dormand")
+
+
+# ---------------------------------------------------------------------- layering
+def _imports(module) -> set[str]:
+    tree = ast.parse(Path(module.__file__).read_text())
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+        elif isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+    return names
+
+
+def test_simulator_does_not_import_the_tuner():
+    for name in ("pdpso.simulate", "pdpso.costs", "pdpso.experiment"):
+        module = importlib.import_module(name)
+        imported = _imports(module)
+        assert not {"pdpso.objective", "pdpso.tune", "pdpso.pso"} & imported, name
+
+
+def test_zn_takes_an_experiment(arm):
+    exp = Experiment(arm=arm, friction=pdpso.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+    new = pdpso.ziegler_nichols(exp)
+    old = pdpso.ziegler_nichols(
+        arm, friction=pdpso.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
+    )
+    np.testing.assert_array_equal(new.ku, old.ku)
+    np.testing.assert_array_equal(new.tu, old.tu)
+    with pytest.raises(ConfigError, match="replace"):
+        pdpso.ziegler_nichols(exp, dt=1e-3)
