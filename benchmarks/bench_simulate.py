@@ -5,9 +5,9 @@ item-steps per second (grid samples advanced per second, summed over the batch) 
 1000 and both integrators, and the time of the paper's 50-item, 5 s step-response batch with
 random gains in the paper's bounds, against a hand-written per-item loop measured in the same run.
 Target (issue 2): the 50-item batch, adaptive, costs within 1e-5 relative of RK4 at 1 ms, in
-<= 0.1 s on the 2-core machine and >= 60x faster than the loop. The adaptive run uses the tuning
-defaults (Verner 7(6), rtol 3e-5, position error control); Dormand–Prince 5(4) at the tighter
-rtol it needs for the same accuracy is printed beside it.
+<= 0.1 s on the 2-core machine and >= 60x faster than the loop. The adaptive run uses the
+Experiment defaults (Verner 7(6), rtol 3e-5, position error control); Dormand–Prince 5(4) at the
+tighter rtol it needs for the same accuracy is printed beside it.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from common import DT, STEP, T_FINAL, loop_rk4_rms, random_gains, timed
 
 import pdpso
 
-# the tuning defaults: Verner 7(6), position error control
+# the Experiment defaults, spelled out: Verner 7(6), position error control
 ADAPTIVE = dict(integrator="adaptive", rtol=3e-5, atol=1e-8, error_control="position")
+RK4 = dict(integrator="rk4")
 # Dormand–Prince 5(4) needs a tighter tolerance for the same cost accuracy
 DOPRI5 = dict(integrator="dopri5", rtol=1e-6, atol=1e-8, error_control="position")
 
@@ -31,6 +32,7 @@ def main() -> None:
     parser.add_argument("--loop-items", type=int, default=3, help="items timed in the loop")
     args = parser.parse_args()
     arm = pdpso.paper_arm()
+    step = pdpso.Experiment(arm=arm, reference=STEP, t_final=T_FINAL, dt=DT)
 
     print("== item-steps per second (grid samples x items / wall time) ==")
     print(f"{'B':>6} {'integrator':>10} {'t_final':>8} {'wall [s]':>9} {'item-steps/s':>13}")
@@ -38,31 +40,18 @@ def main() -> None:
         kp, kd = random_gains(batch, seed=1)
         ctrl = pdpso.ComputedTorque(kp, kd)
         t_final = T_FINAL if batch <= 50 else 1.0
-        for name, kw in (("rk4", dict(integrator="rk4")), ("adaptive", ADAPTIVE)):
-            wall, _ = timed(
-                pdpso.simulate,
-                arm,
-                ctrl,
-                STEP,
-                t_final,
-                dt=DT,
-                record=False,
-                repeat=2 if batch <= 50 else 1,
-                **kw,
-            )
+        for name, kw in (("rk4", RK4), ("adaptive", ADAPTIVE)):
+            exp = step.replace(t_final=t_final, **kw)
+            wall, _ = timed(pdpso.simulate, exp, ctrl, record=False, repeat=2 if batch <= 50 else 1)
             rate = batch * round(t_final / DT) / wall
             print(f"{batch:>6} {name:>10} {t_final:>8.1f} {wall:>9.3f} {rate:>13.3e}")
 
     print("\n== the paper's step response: 50 random gain sets, 5 s, costs = sum of joint RMS ==")
     kp, kd = random_gains(50, seed=0)
     ctrl = pdpso.ComputedTorque(kp, kd)
-    t_rk4, ref = timed(pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False)
-    t_ad, res = timed(
-        pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False, repeat=5, **ADAPTIVE
-    )
-    t_dp, res_dp = timed(
-        pdpso.simulate, arm, ctrl, STEP, T_FINAL, dt=DT, record=False, repeat=5, **DOPRI5
-    )
+    t_rk4, ref = timed(pdpso.simulate, step.replace(**RK4), ctrl, record=False)
+    t_ad, res = timed(pdpso.simulate, step.replace(**ADAPTIVE), ctrl, record=False, repeat=5)
+    t_dp, res_dp = timed(pdpso.simulate, step.replace(**DOPRI5), ctrl, record=False, repeat=5)
     cost_rk4 = ref.rms().sum(axis=1)
     rel = np.max(np.abs(res.rms().sum(axis=1) / cost_rk4 - 1))
     rel_dp = np.max(np.abs(res_dp.rms().sum(axis=1) / cost_rk4 - 1))
@@ -142,7 +131,8 @@ def _pinocchio_share(arm, ctrl) -> float:
 
     arm.rnea_into, arm.aba_into = timed_call(rnea), timed_call(aba)
     try:
-        pdpso.simulate(arm, ctrl, STEP, T_FINAL, dt=DT, record=False, **ADAPTIVE)
+        exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=T_FINAL, dt=DT, **ADAPTIVE)
+        pdpso.simulate(exp, ctrl, record=False)
     finally:
         del arm.rnea_into, arm.aba_into
     return spent[0]

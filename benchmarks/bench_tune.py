@@ -39,18 +39,15 @@ def main() -> None:
         n_particles=PARTICLES, iterations=args.iterations, c1=1.5, c2=0.75, seed=args.seed
     )
     rows = []
+    step = pdpso.Experiment(arm=arm, reference=STEP, t_final=T_FINAL, dt=DT)
 
     for early in (True, False):
         start = time.perf_counter()
-        res = pdpso.tune(
-            arm, STEP, BOUNDS, pso=cfg, t_final=T_FINAL, early_stopping=early, progress=False
-        )
+        res = pdpso.tune(step, BOUNDS, pso=cfg, early_stopping=early, progress=False)
         wall = time.perf_counter() - start
         rows.append((f"pdpso.tune (early stopping {'on' if early else 'off'})", wall, res))
     best = rows[0][2]
-    check = pdpso.simulate(
-        arm, best.controller(), STEP, T_FINAL, dt=DT, integrator="rk4", record=False
-    )
+    check = pdpso.simulate(step.replace(integrator="rk4"), best.controller(), record=False)
     rk4_cost = float(check.rms().sum())
     same = np.array_equal(rows[0][2].pso.position, rows[1][2].pso.position)
 

@@ -20,17 +20,15 @@ plant = arm.perturbed(payload=2.0)  # 2 kg at the tool that the controller's mod
 home = np.array([0.0, -1.57, 1.57, 0.0, 0.0, 0.0])
 move = pdpso.Quintic(start=home, end=home + np.array([0.8, -0.4, 0.5, 0.3, 0.3, 0.3]), duration=2.0)
 
-nominal = pdpso.ComputedTorque(kp=100.0, kd=20.0)
-before = pdpso.simulate(arm, nominal, move, 3.0, plant=plant, integrator="adaptive")
+# the controller's model is the nominal UR5; the plant carries the payload; the actuators
+# saturate at the URDF's effort limits
+exp = pdpso.Experiment(arm=arm, plant=plant, reference=move, t_final=3.0, torque_limit="urdf")
+before = pdpso.simulate(exp, pdpso.ComputedTorque(kp=100.0, kd=20.0))
 tuned = pdpso.tune(
-    arm,
-    move,
+    exp,
     {"kp": (10, 2000), "kd": (1, 150)},
-    gains="per_joint",
-    plant=plant,
-    torque_limit="urdf",
+    sharing="per_joint",
     effort_weight=1e-4,
-    t_final=3.0,
     pso=pdpso.PSOConfig(n_particles=30, iterations=40, seed=0),
     progress=True,
 )
