@@ -19,12 +19,10 @@ become a personal or global best.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -37,6 +35,7 @@ from tqdm import tqdm
 
 from .checks import strict_keywords
 from .exceptions import ConfigError, ShapeError
+from .files import atomic_write
 
 Topology = Literal["global", "ring"]
 Boundary = Literal["reflect", "clip", "random"]
@@ -623,17 +622,7 @@ def _save_checkpoint(path: Path, swarm: _Swarm, s: _State, trace: _Trace, elapse
         "rng_state": _to_json(s.rng_state),
     }
     arrays["meta"] = np.array(json.dumps(meta))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda fh: np.savez(fh, **arrays))
 
 
 def _load_checkpoint(
