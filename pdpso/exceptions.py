@@ -73,6 +73,25 @@ class ZieglerNicholsError(PdpsoError, RuntimeError):
     """The Ziegler–Nichols ultimate-gain experiment has no ultimate gain for this loop."""
 
 
+class TuningInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a tuning run; the best gains found so far come with it.
+
+    A ``KeyboardInterrupt``, so code that does not know it still stops.
+
+    Attributes:
+        gains: the best gains so far, ``{"kp", "kd", "ki"}`` lists per joint (None when no
+            iteration completed).
+        cost: their cost (inf when none is finite).
+        n_iterations: completed PSO iterations.
+        checkpoint: the checkpoint file written on the way out, or None.
+    """
+
+    def __init__(self, gains, cost: float, n_iterations: int, checkpoint=None) -> None:
+        self.gains, self.cost, self.n_iterations = gains, cost, n_iterations
+        self.checkpoint = checkpoint
+        super().__init__(f"interrupted after {n_iterations} iterations (best cost {cost:.6g})")
+
+
 def _short(value: Any, limit: int = 120) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
