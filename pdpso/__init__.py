@@ -9,9 +9,12 @@ from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID, P
 from pdpso.costs import EarlyStop
 from pdpso.disturbance import Friction, Loads, SineDisturbance
 from pdpso.exceptions import (
+    CheckpointError,
     ConfigError,
     PdpsoError,
+    SearchInterrupted,
     ShapeError,
+    TuningInterrupted,
     UnknownNameError,
     UnknownOptionError,
     URDFError,
@@ -34,6 +37,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ROBOTS",
     "Arm",
+    "CheckpointError",
     "ComputedTorque",
     "ConfigError",
     "Controller",
@@ -54,11 +58,13 @@ __all__ = [
     "PdpsoError",
     "Quintic",
     "RunView",
+    "SearchInterrupted",
     "ShapeError",
     "SimResult",
     "Sine",
     "SineDisturbance",
     "Step",
+    "TuningInterrupted",
     "TuningResult",
     "URDFError",
     "UnknownNameError",

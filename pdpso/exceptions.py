@@ -6,7 +6,12 @@ exception it resembles, so ``except ValueError`` keeps working for callers that 
 
 from __future__ import annotations
 
-from typing import Any
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pdpso.pso import PSOResult
 
 
 class PdpsoError(Exception):
@@ -90,6 +95,67 @@ class TuningInterrupted(KeyboardInterrupt):
         self.gains, self.cost, self.n_iterations = gains, cost, n_iterations
         self.checkpoint = checkpoint
         super().__init__(f"interrupted after {n_iterations} iterations (best cost {cost:.6g})")
+
+
+class SearchInterrupted(KeyboardInterrupt):
+    """Ctrl-C (a ``KeyboardInterrupt``) stopped :func:`minimize`; the best so far comes with it.
+
+    A ``KeyboardInterrupt``, so code that does not know it still stops.
+
+    Attributes:
+        result: the run up to its last completed iteration (stop reason ``"interrupted"``), or
+            None when the initial swarm's evaluation did not complete.
+        checkpoint: the checkpoint file written on the way out, or None (no checkpoint
+            configured, nothing completed, or a second Ctrl-C stopped the write).
+    """
+
+    def __init__(self, result: PSOResult | None, checkpoint: Path | None = None) -> None:
+        self.result, self.checkpoint = result, checkpoint
+        if result is None:
+            text = "interrupted before the first iteration completed"
+        else:
+            text = (
+                f"interrupted after {result.n_iterations} iterations (best cost {result.cost:.6g})"
+            )
+        super().__init__(text)
+
+
+class CheckpointError(ConfigError):
+    """A checkpoint cannot be resumed: missing, a folder, damaged, of an unknown format, or
+    written for another problem. A :class:`~pdpso.ConfigError` whose one-line message names the
+    argument and the file.
+
+    Attributes:
+        name: the argument, ``"resume"``.
+        path: the checkpoint file.
+        reason: what is wrong, in words (the message after ``name``).
+        field: for a checkpoint of another problem, the dotted path of the first field that
+            differs (e.g. ``experiment.simulation.t_final``); else None.
+        saved: that field's value in the checkpoint (None when ``field`` is None).
+        given: that field's value in this run (None when ``field`` is None).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        reason: str,
+        *,
+        field: str | None = None,
+        saved: Any = None,
+        given: Any = None,
+    ) -> None:
+        super().__init__("resume", "a checkpoint of this run", str(path))
+        self.path, self.reason = Path(path), reason
+        self.field, self.saved, self.given = field, saved, given
+        self.args = (f"{self.name}: {reason}",)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        kwargs = {"field": self.field, "saved": self.saved, "given": self.given}
+        return (_rebuild_checkpoint_error, (self.path, self.reason, kwargs))
+
+
+def _rebuild_checkpoint_error(path: Path, reason: str, kwargs: dict[str, Any]) -> CheckpointError:
+    return CheckpointError(path, reason, **kwargs)
 
 
 def _short(value: Any, limit: int = 120) -> str:

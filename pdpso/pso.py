@@ -15,16 +15,25 @@ objective per particle) and 299 velocity updates.
 
 Non-finite costs (nan, ±inf) are treated as +inf: worse than every finite cost, so they never
 become a personal or global best.
+
+A run can be checkpointed and resumed bit for bit; a checkpoint may carry a JSON description of
+the problem it was written for (``minimize(problem=...)``), and a resume under another problem, a
+damaged file or one of an unknown format is refused with a :class:`CheckpointError` naming the
+file. Ctrl-C raises :class:`SearchInterrupted`, which carries the best found so far.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
+import struct
 import time
-from collections.abc import Callable, Sequence
+import zipfile
+import zlib
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -34,20 +43,36 @@ from numpy.typing import ArrayLike, NDArray
 from tqdm import tqdm
 
 from .checks import strict_keywords
-from .exceptions import ConfigError, ShapeError
+from .exceptions import CheckpointError, ConfigError, SearchInterrupted, ShapeError
 from .files import atomic_write
 
 Topology = Literal["global", "ring"]
 Boundary = Literal["reflect", "clip", "random"]
 Init = Literal["uniform", "lhs"]
-StopReason = Literal["iterations", "stall", "max_evaluations", "time_limit", "callback"]
+StopReason = Literal[
+    "iterations", "stall", "max_evaluations", "time_limit", "callback", "interrupted"
+]
 
 _TOPOLOGIES = ("global", "ring")
 _BOUNDARIES = ("reflect", "clip", "random")
 _INITS = ("uniform", "lhs")
 # Fields that only decide when to stop; a resumed run may change them (all others must match).
 _STOPPING_FIELDS = ("iterations", "stall_iterations", "ftol", "max_evaluations", "time_limit")
+# Format 1 stores the problem (optional, added later) in its JSON metadata: an older file without
+# it has the same layout, so the version did not change.
 _CHECKPOINT_FORMAT = "pdpso.pso.checkpoint/1"
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+# What a damaged or foreign file makes np.load / zipfile raise (found by overwriting bytes).
+_UNREADABLE = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    RuntimeError,
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+)
 # Initial speed bound, as a fraction of each dimension's range, when velocities are not clamped.
 _UNCLAMPED_INITIAL_SPEED = 0.1
 
@@ -140,6 +165,17 @@ class PSOConfig:
             raise ConfigError("record_positions", "True or False", self.record_positions)
         put("record_positions", bool(self.record_positions))
 
+    def to_dict(self, *, stopping: bool = True) -> dict[str, Any]:
+        """The settings as JSON types (the inertia pair as a list).
+
+        Args:
+            stopping: include the stopping fields (``iterations``, ``stall_iterations``,
+                ``ftol``, ``max_evaluations``, ``time_limit``), which a resumed run may change;
+                False gives the fields a checkpoint must match.
+        """
+        settings = json.loads(json.dumps(dataclasses.asdict(self)))
+        return {k: v for k, v in settings.items() if stopping or k not in _STOPPING_FIELDS}
+
     def inertia_at(self, update: int) -> float:
         """Inertia weight of velocity update number ``update`` (1 … ``iterations - 1``)."""
         if not isinstance(self.inertia, tuple):
@@ -215,8 +251,9 @@ class PSOResult:
         history: per-iteration statistics.
         n_evaluations: objective evaluations (``n_iterations * n_particles``).
         n_iterations: swarm evaluations, the initial one included.
-        stop_reason: ``"iterations"``, ``"stall"``, ``"max_evaluations"``, ``"time_limit"`` or
-            ``"callback"``.
+        stop_reason: ``"iterations"``, ``"stall"``, ``"max_evaluations"``, ``"time_limit"``,
+            ``"callback"``, or ``"interrupted"`` (the partial result of a
+            :class:`SearchInterrupted`).
         wall_time: wall time [s], time spent before a resumed checkpoint included.
         positions: every iteration's positions, shape (I, P, D), if ``record_positions``.
         costs: every iteration's costs as returned by the objective (non-finite → inf), shape
@@ -250,6 +287,19 @@ class PSOResult:
         }
 
 
+def problem_fingerprint(problem: Mapping[str, Any]) -> str:
+    """A short SHA-256 (16 hex digits) of a problem's canonical JSON (sorted keys, no spaces).
+
+    Two problems with the same fingerprint are the same; a checkpoint stores it beside the
+    problem so that runs can be matched quickly (a mismatch is still reported field by field).
+
+    Args:
+        problem: a JSON-ready mapping, as given to :func:`minimize`.
+    """
+    text = json.dumps(_canonical_problem(problem), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 CostFunction = Callable[..., ArrayLike]
 Callback = Callable[[IterationInfo], bool | None]
 
@@ -267,6 +317,7 @@ def minimize(
     resume: str | os.PathLike[str] | None = None,
     progress: bool = False,
     thresholds: bool = False,
+    problem: Mapping[str, Any] | None = None,
 ) -> PSOResult:
     """Minimise ``f`` over the box ``bounds`` with a particle swarm.
 
@@ -283,15 +334,18 @@ def minimize(
             :class:`IterationInfo`; returning True stops the run with reason ``"callback"``.
         checkpoint: file to write the full optimiser state to (NPZ, no pickle) every
             ``checkpoint_every`` iterations, at the end, and when a KeyboardInterrupt stops the
-            run (the state of the last completed iteration; the interrupt is then re-raised).
-            Written atomically: a temporary file in the same folder, then ``os.replace``.
+            run (the state of the last completed iteration; a :class:`SearchInterrupted` is
+            then raised). Written atomically: a temporary file in the same folder, then
+            ``os.replace``. Not a folder.
         checkpoint_every: iterations between checkpoint writes, >= 1.
         resume: checkpoint file to continue from. The result is bit-for-bit that of an
-            uninterrupted run. ``config`` must match the checkpoint's except for the stopping
-            fields (``iterations``, ``stall_iterations``, ``ftol``, ``max_evaluations``,
-            ``time_limit``), so a larger ``iterations`` continues a finished run; a linear
-            inertia schedule is then recomputed over the new ``iterations``. ``bounds`` must
-            equal the checkpoint's. May be the same path as ``checkpoint``.
+            uninterrupted run. ``problem``, ``config`` and ``bounds`` must match the
+            checkpoint's, except for the stopping fields of ``config`` (``iterations``,
+            ``stall_iterations``, ``ftol``, ``max_evaluations``, ``time_limit``), so a larger
+            ``iterations`` continues a finished run; a linear inertia schedule is then
+            recomputed over the new ``iterations``. The saved state is checked (shapes,
+            finite values, positions inside ``bounds``) before the run goes on. May be the same
+            path as ``checkpoint``.
         progress: show a tqdm bar over iterations with the best cost.
         thresholds: early-stopping contract. ``f`` is called ``f(X, pbest_costs)`` where
             ``pbest_costs`` (P,) are the particles' current personal-best costs (inf before the
@@ -301,6 +355,14 @@ def minimize(
             statistic (global best, history, stall detection) is computed from personal bests,
             the run is exactly the same as with the full costs. Only ``PSOResult.costs`` shows
             the values returned.
+        problem: what ``f`` computes, as a JSON-ready mapping (nested dicts, lists, strings,
+            numbers, booleans, None), for example the settings of a simulation ``f`` runs. The
+            optimiser does not read it: it is stored in the checkpoint's metadata with its
+            :func:`problem_fingerprint`, and a resume compares it with the checkpoint's, so
+            that a run is never continued under another problem. A resume with a problem
+            refuses a checkpoint that records none (written without ``problem``, or by an
+            older pdpso) and the other way round. None: nothing beyond ``config`` and
+            ``bounds`` is checked.
 
     Returns:
         The best position and cost, the history and the reason for stopping.
@@ -308,7 +370,13 @@ def minimize(
     Raises:
         ConfigError: bad ``bounds`` (named ``bounds`` or ``bounds[i]``), bad arguments, ``f``
             returning something that is not P finite-or-not floats (named
-            ``return value of f``), or a checkpoint that does not match ``config``/``bounds``.
+            ``return value of f``).
+        CheckpointError: a ``resume`` file that is missing, a folder, damaged (unreadable,
+            missing entries, NaN, positions outside the bounds), of an unknown format, or
+            written for another ``problem``, ``config`` or ``bounds``; the message names the
+            file and, for a mismatch, the first field that differs with both values.
+        SearchInterrupted: a KeyboardInterrupt (Ctrl-C) stopped the run; it carries the
+            result up to the last completed iteration.
     """
     cfg = PSOConfig() if config is None else config
     if not isinstance(cfg, PSOConfig):
@@ -321,13 +389,18 @@ def minimize(
         raise ConfigError("rng", "a numpy.random.Generator or None", rng)
     checkpoint_every = _integer("checkpoint_every", checkpoint_every, 1)
     lo, hi = _check_bounds(bounds)
+    described = None if problem is None else _canonical_problem(problem)
     checkpoint_path = None if checkpoint is None else Path(checkpoint)
     if checkpoint_path is not None and not checkpoint_path.parent.is_dir():
         raise ConfigError("checkpoint", "a file path in an existing folder", str(checkpoint))
+    if checkpoint_path is not None and checkpoint_path.is_dir():
+        raise ConfigError("checkpoint", "a file path, not a folder", f"{checkpoint} (a folder)")
 
     began = time.perf_counter()
     if resume is not None:
-        state, trace, generator, elapsed_before = _load_checkpoint(Path(resume), cfg, lo, hi)
+        state, trace, generator, elapsed_before = _load_checkpoint(
+            Path(resume), cfg, lo, hi, described
+        )
     else:
         generator = rng if rng is not None else np.random.default_rng(cfg.seed)
         state, trace, elapsed_before = None, _Trace(cfg.record_positions), 0.0
@@ -338,7 +411,7 @@ def minimize(
 
     def save(s: _State) -> None:
         if checkpoint_path is not None:
-            _save_checkpoint(checkpoint_path, swarm, s, trace, elapsed())
+            _save_checkpoint(checkpoint_path, swarm, s, trace, elapsed(), described)
 
     bar = tqdm(
         total=cfg.iterations,
@@ -378,11 +451,17 @@ def minimize(
         while reason is None:
             state = swarm.step(state, trace)
             reason = after_iteration(state)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         # `state` is only ever rebound to a completed iteration, so this is a consistent snapshot.
-        if state is not None:
+        if state is None:
+            raise SearchInterrupted(None) from e
+        written = None
+        try:
             save(state)
-        raise
+            written = checkpoint_path
+        except KeyboardInterrupt:
+            pass  # a second Ctrl-C during the write: the best so far still reaches the caller
+        raise SearchInterrupted(_result(state, trace, "interrupted", elapsed()), written) from e
     finally:
         bar.close()
     save(state)
@@ -596,8 +675,18 @@ def _result(s: _State, trace: _Trace, reason: StopReason, wall_time: float) -> P
 
 # --- checkpoints ---------------------------------------------------------------------------
 
+_HISTORY = ("best", "mean", "median", "diversity")
+_MISSING = object()  # a field one of two compared problems does not have
 
-def _save_checkpoint(path: Path, swarm: _Swarm, s: _State, trace: _Trace, elapsed: float) -> None:
+
+def _save_checkpoint(
+    path: Path,
+    swarm: _Swarm,
+    s: _State,
+    trace: _Trace,
+    elapsed: float,
+    problem: dict[str, Any] | None,
+) -> None:
     n = s.n_iterations
     history = trace.history(n)
     arrays: dict[str, NDArray[Any]] = {
@@ -607,14 +696,16 @@ def _save_checkpoint(path: Path, swarm: _Swarm, s: _State, trace: _Trace, elapse
         "pbest_costs": s.pbest_costs,
         "stall_reference": np.array(s.stall_reference),
         "bounds": np.stack([swarm.lo, swarm.hi], axis=1),
-        **{f"history_{k}": getattr(history, k) for k in ("best", "mean", "median", "diversity")},
+        **{f"history_{k}": getattr(history, k) for k in _HISTORY},
     }
     if trace.record_positions:
         arrays["record_positions"] = np.array(trace.positions[:n])
         arrays["record_costs"] = np.array(trace.costs[:n])
     meta = {
         "format": _CHECKPOINT_FORMAT,
-        "config": _config_json(swarm.cfg),
+        "problem": problem,
+        "problem_fingerprint": None if problem is None else problem_fingerprint(problem),
+        "config": swarm.cfg.to_dict(),
         "n_iterations": n,
         "n_evaluations": n * swarm.cfg.n_particles,
         "stall_count": s.stall_count,
@@ -626,30 +717,160 @@ def _save_checkpoint(path: Path, swarm: _Swarm, s: _State, trace: _Trace, elapse
 
 
 def _load_checkpoint(
-    path: Path, cfg: PSOConfig, lo: NDArray[np.float64], hi: NDArray[np.float64]
+    path: Path,
+    cfg: PSOConfig,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    problem: dict[str, Any] | None,
 ) -> tuple[_State, _Trace, np.random.Generator, float]:
+    """Read, check and restore a checkpoint; every way it can fail is a CheckpointError."""
+    arrays, meta = _read_checkpoint(path)
+    _check_same_problem(path, meta, arrays, cfg, lo, hi, problem)
+    return _restore(path, meta, arrays, cfg, lo, hi)
+
+
+def _read_checkpoint(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    if not path.exists():
+        raise CheckpointError(path, f"checkpoint {path} does not exist")
+    if path.is_dir():
+        raise CheckpointError(path, f"{path} is a folder, not a checkpoint file")
+    if path.stat().st_size == 0:
+        raise CheckpointError(path, f"checkpoint {path} is empty")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):
+            with data:
+                arrays = {k: data[k] for k in data.files}
+    except _UNREADABLE as e:
+        why = " ".join(f"{type(e).__name__}: {e}".split())
+        raise CheckpointError(
+            path, f"checkpoint {path} is damaged or not an NPZ archive ({_clip(why)})"
+        ) from e
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise CheckpointError(path, f"{path} holds a single array, not a checkpoint")
+    if "meta" not in arrays:
+        raise _damaged(path, "it has no metadata ('meta')")
+    try:
         meta = json.loads(arrays.pop("meta").item())
-        if meta["format"] != _CHECKPOINT_FORMAT:
-            raise ValueError(meta["format"])
-    except (OSError, ValueError, KeyError) as e:
-        raise ConfigError("resume", "the path of a pdpso.pso checkpoint file", str(path)) from e
+    except (TypeError, ValueError) as e:
+        raise _damaged(path, "its metadata is not JSON") from e
+    if not isinstance(meta, dict):
+        raise _damaged(path, "its metadata is not a JSON object")
+    if meta.get("format") is None:
+        raise CheckpointError(path, f"{path} records no format: not a pdpso.pso checkpoint")
+    if meta["format"] != _CHECKPOINT_FORMAT:
+        raise CheckpointError(
+            path,
+            f"checkpoint {path} has format {meta['format']!r}; "
+            f"this pdpso reads {_CHECKPOINT_FORMAT!r}",
+        )
+    return arrays, meta
 
-    saved, current = meta["config"], _config_json(cfg)
-    for name, value in current.items():
-        if name not in _STOPPING_FIELDS and saved.get(name) != value:
-            expected = f"{saved.get(name)!r}, the value in checkpoint {path}"
-            raise ConfigError(f"config.{name}", expected, getattr(cfg, name))
-    if not np.array_equal(arrays["bounds"], np.stack([lo, hi], axis=1)):
-        expected = f"the bounds in checkpoint {path}: {arrays['bounds'].tolist()}"
-        raise ConfigError("bounds", expected, np.stack([lo, hi], axis=1).tolist())
 
-    rng_state = _from_json(meta["rng_state"])
-    generator = np.random.Generator(getattr(np.random, rng_state["bit_generator"])())
-    generator.bit_generator.state = rng_state
-    n = int(meta["n_iterations"])
+def _check_same_problem(
+    path: Path,
+    meta: dict[str, Any],
+    arrays: dict[str, NDArray[Any]],
+    cfg: PSOConfig,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    problem: dict[str, Any] | None,
+) -> None:
+    saved = meta.get("problem")
+    if saved is None and problem is not None:
+        raise CheckpointError(
+            path,
+            f"checkpoint {path} does not record the problem it was written for (minimize() "
+            "without problem=, or an older pdpso), so it cannot be checked against this one; "
+            "start a new run instead",
+        )
+    if saved is not None:
+        fingerprint = meta.get("problem_fingerprint")
+        if not isinstance(saved, dict) or fingerprint != problem_fingerprint(saved):
+            raise _damaged(path, "its problem does not match its fingerprint")
+        if problem is None:
+            raise CheckpointError(
+                path,
+                f"checkpoint {path} was written for a described problem (fingerprint "
+                f"{fingerprint}); pass that problem (problem=) to resume it",
+            )
+        if fingerprint != problem_fingerprint(problem):
+            _refuse_difference(path, "another problem", saved, problem)
+    config = meta.get("config")
+    if not isinstance(config, dict):
+        raise _damaged(path, "it records no PSO settings ('config')")
+    kept = {k: v for k, v in config.items() if k not in _STOPPING_FIELDS}
+    _refuse_difference(
+        path, "other PSO settings", {"config": kept}, {"config": cfg.to_dict(stopping=False)}
+    )
+    if "bounds" not in arrays:
+        raise _damaged(path, "it has no 'bounds' array")
+    here = np.stack([lo, hi], axis=1).tolist()
+    _refuse_difference(
+        path, "other bounds", {"bounds": arrays["bounds"].tolist()}, {"bounds": here}
+    )
+
+
+def _restore(
+    path: Path,
+    meta: dict[str, Any],
+    arrays: dict[str, NDArray[Any]],
+    cfg: PSOConfig,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+) -> tuple[_State, _Trace, np.random.Generator, float]:
+    n, stall_count, elapsed = (meta.get(k) for k in ("n_iterations", "stall_count", "elapsed"))
+    if not _is_int(n) or n < 1:
+        raise _damaged(path, f"n_iterations is {n!r}, expected an integer >= 1")
+    if not _is_int(stall_count) or not 0 <= stall_count < n:
+        raise _damaged(path, f"stall_count is {stall_count!r}, expected 0 … {n - 1}")
+    if not _is_number(elapsed) or not (math.isfinite(elapsed) and elapsed >= 0):
+        raise _damaged(path, f"elapsed is {elapsed!r}, expected a time >= 0 [s]")
+    p, d = cfg.n_particles, len(lo)
+    shapes = {
+        "positions": (p, d),
+        "velocities": (p, d),
+        "pbest_positions": (p, d),
+        "pbest_costs": (p,),
+        "stall_reference": (),
+        **{f"history_{k}": (n,) for k in _HISTORY},
+    }
+    if cfg.record_positions:
+        shapes.update(record_positions=(n, p, d), record_costs=(n, p))
+    for name, shape in shapes.items():
+        if name not in arrays:
+            raise _damaged(path, f"it has no {name!r} array")
+        a = arrays[name]
+        if a.dtype != np.float64 or a.shape != shape:
+            raise _damaged(path, f"{name} is {a.dtype} {a.shape}, expected float64 {shape}")
+    for name in ("positions", "velocities", "pbest_positions", "record_positions"):
+        if name in shapes and not np.isfinite(arrays[name]).all():
+            raise _damaged(path, f"{name} holds NaN or inf")
+    costs = ("pbest_costs", "stall_reference", "history_best", "history_mean", "history_median")
+    for name in (*costs, "record_costs"):
+        if name in shapes and (np.isnan(arrays[name]) | (arrays[name] == -np.inf)).any():
+            raise _damaged(path, f"{name} holds NaN or -inf (costs are finite or +inf)")
+    if not np.isfinite(arrays["history_diversity"]).all():
+        raise _damaged(path, "history_diversity holds NaN or inf")
+    for name in ("positions", "pbest_positions", "record_positions"):
+        if name in shapes:
+            outside = np.argwhere((arrays[name] < lo) | (arrays[name] > hi))
+            if len(outside):
+                at, j = tuple(int(i) for i in outside[0]), int(outside[0][-1])
+                where = f"{name}[{', '.join(map(str, at))}] = {float(arrays[name][at])!r}"
+                raise _damaged(path, f"{where} lies outside bounds[{j}] = [{lo[j]}, {hi[j]}]")
+    if arrays["history_best"][-1] != arrays["pbest_costs"].min():
+        raise _damaged(path, "its history does not end at the best of its personal bests")
+    try:
+        rng_state = _from_json(meta["rng_state"])
+        name = rng_state["bit_generator"]
+        if name not in _BIT_GENERATORS:
+            raise ValueError(name)
+        generator = np.random.Generator(getattr(np.random, name)())
+        generator.bit_generator.state = rng_state
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise _damaged(path, "its random generator state is not valid") from e
+
     state = _State(
         positions=arrays["positions"],
         velocities=arrays["velocities"],
@@ -657,7 +878,7 @@ def _load_checkpoint(
         pbest_costs=arrays["pbest_costs"],
         n_iterations=n,
         stall_reference=float(arrays["stall_reference"]),
-        stall_count=int(meta["stall_count"]),
+        stall_count=stall_count,
         rng_state=rng_state,
     )
     trace = _Trace(cfg.record_positions)
@@ -666,12 +887,80 @@ def _load_checkpoint(
     if cfg.record_positions:
         trace.positions = list(arrays["record_positions"])
         trace.costs = list(arrays["record_costs"])
-    return state, trace, generator, float(meta["elapsed"])
+    return state, trace, generator, float(elapsed)
 
 
-def _config_json(cfg: PSOConfig) -> dict[str, Any]:
-    # The JSON round trip turns the inertia tuple into a list, as it comes back from a file.
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+def _damaged(path: Path, what: str) -> CheckpointError:
+    return CheckpointError(path, f"checkpoint {path} is damaged: {what}")
+
+
+def _refuse_difference(path: Path, what: str, saved: Any, given: Any) -> None:
+    """Raise a CheckpointError naming the first field where ``saved`` and ``given`` differ."""
+    found = _first_difference(saved, given, "")
+    if found is None:
+        return
+    field, there, here = found
+    raise CheckpointError(
+        path,
+        f"checkpoint {path} was written for {what}: "
+        f"{field} is {_show(there)} there, {_show(here)} here",
+        field=field,
+        saved=None if there is _MISSING else there,
+        given=None if here is _MISSING else here,
+    )
+
+
+def _first_difference(there: Any, here: Any, at: str) -> tuple[str, Any, Any] | None:
+    """(dotted path, value there, value here) of the first difference of two JSON values."""
+    if isinstance(there, dict) and isinstance(here, dict):
+        for key in [*there, *(k for k in here if k not in there)]:
+            where = f"{at}.{key}" if at else key
+            if key not in there or key not in here:
+                return where, there.get(key, _MISSING), here.get(key, _MISSING)
+            found = _first_difference(there[key], here[key], where)
+            if found is not None:
+                return found
+        return None
+    if isinstance(there, list) and isinstance(here, list) and len(there) == len(here):
+        for i, (a, b) in enumerate(zip(there, here, strict=True)):
+            found = _first_difference(a, b, f"{at}[{i}]")
+            if found is not None:
+                return found
+        return None
+    return None if _same_leaf(there, here) else (at, there, here)
+
+
+def _same_leaf(a: Any, b: Any) -> bool:
+    if _is_number(a) and _is_number(b):
+        return a == b or (math.isnan(a) and math.isnan(b))
+    return type(a) is type(b) and a == b
+
+
+def _canonical_problem(problem: Any) -> dict[str, Any]:
+    """The problem as it reads back from JSON (tuples become lists, keys strings)."""
+    expected = "a JSON-ready mapping (dicts, lists, strings, numbers, booleans, None) or None"
+    if not isinstance(problem, Mapping):
+        raise ConfigError("problem", expected, problem)
+    try:
+        return json.loads(json.dumps(dict(problem)))
+    except (TypeError, ValueError) as e:
+        raise ConfigError("problem", expected, problem) from e
+
+
+def _show(value: Any) -> str:
+    return "missing" if value is _MISSING else _clip(repr(value))
+
+
+def _clip(text: str, limit: int = 80) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _to_json(value: Any) -> Any:

@@ -7,6 +7,10 @@ trajectories). The objective is the sum over joints of the paper's RMS error
 (eqs. (17)–(18)) or of IAE / ISE / ITAE, plus ``effort_weight`` · Σ_j RMS(τ_j). Diverged runs cost
 inf. Because every objective only grows as the simulation advances, a particle whose partial cost
 already reaches its personal best is stopped early without changing the search.
+
+A checkpoint of a tuning run records the whole problem (:func:`tuning_problem`), so resuming it
+under another arm, reference, objective, bounds or search space is refused; Ctrl-C raises
+:class:`~pdpso.exceptions.TuningInterrupted` with the best gains found so far.
 """
 
 from __future__ import annotations
@@ -14,9 +18,11 @@ from __future__ import annotations
 import importlib.metadata
 import inspect
 import platform
+import re
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,11 +30,17 @@ import numpy as np
 from pdpso.checks import choice, flag, jsonable, strict_keywords
 from pdpso.control import ComputedTorque
 from pdpso.costs import EarlyStop
-from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.exceptions import ConfigError, ShapeError, TuningInterrupted, UnknownOptionError
 from pdpso.experiment import Experiment
 from pdpso.model import Arm
 from pdpso.objective import Objective
-from pdpso.pso import PSOConfig, PSOResult, minimize
+from pdpso.pso import (
+    PSOConfig,
+    PSOResult,
+    SearchInterrupted,
+    minimize,
+    problem_fingerprint,
+)
 from pdpso.result import SimResult
 from pdpso.simulate import _refuse_settings, simulate
 
@@ -245,15 +257,29 @@ def tune(
             best (exact: the search is unchanged).
         progress: show a progress bar over PSO iterations.
         checkpoint: file to write the swarm state to every ``checkpoint_every`` iterations
-            (see :func:`pdpso.minimize`).
+            (see :func:`pdpso.minimize`); it records the whole problem (see
+            :func:`tuning_problem`).
         checkpoint_every: iterations between checkpoints, >= 1.
-        resume: a checkpoint file to continue from.
+        resume: a checkpoint file to continue from. It must have been written for the same
+            problem: the same experiment (``Experiment.to_dict()``), bounds, objective, effort
+            weight, sharing, terms, early stopping and PSO settings, except the PSO's stopping
+            fields (``iterations``, ``stall_iterations``, ``ftol``, ``max_evaluations``,
+            ``time_limit``), which may change. A checkpoint that does not record its problem
+            (written before checkpoints did) is refused.
         callback: called after every PSO iteration with its :class:`~pdpso.pso.IterationInfo`.
         **settings: the older form's keyword settings; not allowed beside an Experiment.
 
     Returns:
         A :class:`TuningResult`; its ``simulation`` is the best gains' run on the same
         experiment, so its cost is the search's.
+
+    Raises:
+        ConfigError: a bad argument, or a ``resume`` checkpoint that is missing, damaged or of
+            another problem (a :class:`~pdpso.exceptions.CheckpointError` naming the file and the
+            first field that differs, with both values).
+        TuningInterrupted: Ctrl-C (a KeyboardInterrupt) during the search or the final
+            simulation; it carries the best gains so far (None if no iteration completed),
+            their cost, the completed iterations and the checkpoint written, if any.
     """
     exp, bounds, given = _tuning_experiment(experiment, bounds, args, settings)
     objective = given.get("objective", objective)
@@ -271,6 +297,9 @@ def tune(
     names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
     layout = GainLayout(names, exp.n, per_joint=sharing == "per_joint")
     box = layout.box(bounds)
+    problem = tuning_problem(
+        exp, box, layout, objective, effort_weight, sharing, terms, early_stopping, pso
+    )
     counters = {"stopped": 0, "simulations": 0}
 
     def evaluate(x: Array, pbest: Array | None = None) -> Array:
@@ -289,23 +318,32 @@ def tune(
         return cost_fn.of(res)
 
     started = time.perf_counter()
-    found = minimize(
-        evaluate,
-        box,
-        pso,
-        callback=callback,
-        checkpoint=checkpoint,
-        checkpoint_every=checkpoint_every,
-        resume=resume,
-        progress=progress,
-        thresholds=early_stopping,
-    )
+    try:
+        found = minimize(
+            evaluate,
+            box,
+            pso,
+            callback=callback,
+            checkpoint=checkpoint,
+            checkpoint_every=checkpoint_every,
+            resume=resume,
+            progress=progress,
+            thresholds=early_stopping,
+            problem=problem,
+        )
+    except SearchInterrupted as e:
+        raise _interrupted(layout, e.result, e.checkpoint) from e
     search_time = time.perf_counter() - started
-    best = {k: v[0] for k, v in layout.split(found.position[None, :]).items()}
+    best = _gains(layout, found.position)
     started = time.perf_counter()
-    final = simulate(
-        exp, ComputedTorque(best["kp"], best["kd"], best["ki"]), integrals=cost_fn.integrals
-    )
+    try:
+        final = simulate(
+            exp, ComputedTorque(best["kp"], best["kd"], best["ki"]), integrals=cost_fn.integrals
+        )
+    except KeyboardInterrupt as e:
+        # The search is complete (and its last checkpoint written): keep its answer.
+        written = None if checkpoint is None else Path(checkpoint)
+        raise _interrupted(layout, found, written) from e
     final.info["gains"] = {k: v.tolist() for k, v in best.items()}
     config = {
         "experiment": exp.to_dict(),
@@ -315,10 +353,11 @@ def tune(
         "effort_weight": effort_weight,
         "sharing": sharing,
         "terms": terms,
-        "pso": {k: (list(v) if isinstance(v, tuple) else v) for k, v in pso.__dict__.items()},
+        "pso": pso.to_dict(),
         "early_stopping": early_stopping,
         "solver": exp.solver(),
         "final_cost": float(cost_fn.of(final)[0]),
+        "problem_fingerprint": problem_fingerprint(problem),
     }
     return TuningResult(
         gains=best,
@@ -335,6 +374,83 @@ def tune(
         },
         early_stopped=counters["stopped"],
     )
+
+
+def tuning_problem(
+    experiment: Experiment,
+    box: list[tuple[float, float]],
+    layout: GainLayout,
+    objective: str,
+    effort_weight: float,
+    sharing: str,
+    terms: str,
+    early_stopping: bool,
+    pso: PSOConfig,
+) -> dict[str, Any]:
+    """The description of a tuning problem that its checkpoints record (JSON-ready).
+
+    Everything that decides what a particle costs, or where the swarm goes, is in it; the PSO's
+    stopping fields are not (a resumed run may change them), nor are the progress bar or the
+    checkpoint's path. A reference or load given as a bare callable is described by its
+    ``repr`` without memory addresses (pdpso cannot look inside it), so it is compared by name.
+
+    Args:
+        experiment: the experiment tuned on; its :meth:`~pdpso.experiment.Experiment.to_dict`.
+        box: the search box, one ``(lo, hi)`` per coordinate (:meth:`GainLayout.box`).
+        layout: the gains layout; its labels name the box's coordinates.
+        objective: ``"rms"``, ``"iae"``, ``"ise"`` or ``"itae"``.
+        effort_weight: weight of the RMS torque [rad/(N·m)].
+        sharing: ``"shared"`` or ``"per_joint"``.
+        terms: ``"pd"`` or ``"pid"``.
+        early_stopping: whether simulations that cannot win are stopped early.
+        pso: the optimiser's settings.
+
+    Returns:
+        ``{"experiment", "objective", "effort_weight", "sharing", "terms", "search_space",
+        "bounds", "early_stopping", "pso"}``, with ``bounds`` keyed by coordinate label.
+    """
+    labels = layout.labels()
+    return jsonable(
+        {
+            "experiment": _without_addresses(experiment.to_dict()),
+            "objective": objective,
+            "effort_weight": float(effort_weight),
+            "sharing": sharing,
+            "terms": terms,
+            "search_space": labels,
+            "bounds": {label: [lo, hi] for label, (lo, hi) in zip(labels, box, strict=True)},
+            "early_stopping": early_stopping,
+            "pso": pso.to_dict(stopping=False),
+        }
+    )
+
+
+_ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
+
+
+def _without_addresses(d: Any) -> Any:
+    """A callable's recorded ``repr`` without ``at 0x…``, which changes from run to run."""
+    if isinstance(d, dict):
+        if d.get("kind") == "callable" and isinstance(d.get("repr"), str):
+            return {**d, "repr": _ADDRESS.sub("", d["repr"])}
+        return {k: _without_addresses(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_without_addresses(v) for v in d]
+    return d
+
+
+def _gains(layout: GainLayout, position: Array) -> dict[str, Array]:
+    """One particle's position -> gains (n,) per name."""
+    return {k: v[0] for k, v in layout.split(position[None, :]).items()}
+
+
+def _interrupted(
+    layout: GainLayout, found: PSOResult | None, checkpoint: Path | None
+) -> TuningInterrupted:
+    if found is None:
+        return TuningInterrupted(None, float("inf"), 0, checkpoint)
+    gains = {k: v.tolist() for k, v in _gains(layout, found.position).items()}
+    return TuningInterrupted(gains, float(found.cost), found.n_iterations, checkpoint)
 
 
 def _tuning_experiment(
