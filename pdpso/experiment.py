@@ -168,7 +168,9 @@ class Experiment:
                 _check_width(label, part, n)
         if isinstance(self.disturbance, list):
             put("disturbance", tuple(self.disturbance))
-        as_load(self.disturbance, "disturbance")
+        q_start = d_q if self.q0 is None else self.q0
+        v_start = d_v if self.v0 is None else self.v0
+        _check_load("disturbance", as_load(self.disturbance, "disturbance"), q_start, v_start)
         put("torque_limit", _torque_limit(self.torque_limit, n))
         if self.control_rate is not None:
             rate = positive("control_rate", self.control_rate)
@@ -448,6 +450,25 @@ def _check_width(name: str, load: Any, n: int) -> None:
         values = getattr(load, attr, None)
         if isinstance(values, np.ndarray) and values.size not in (1, n):
             raise ShapeError(f"{name}.{attr}", f"a number or {n} values", values.shape)
+
+
+def _check_load(name: str, load: Any, q0: Array, v0: Array) -> None:
+    """Call a load once at t = 0 on the initial state: it must give one finite torque per joint
+    (a callable of the wrong width would otherwise fail deep inside the integrator)."""
+    if load is None:
+        return
+    q, v = np.atleast_2d(q0), np.atleast_2d(v0)
+    q, v = np.broadcast_arrays(q, v)
+    try:
+        tau = np.asarray(load(np.zeros(q.shape[0]), q.copy(), v.copy()), dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, "a callable d(t (B,), q (B, n), v (B, n)) -> (B, n)", str(e)) from e
+    try:
+        np.broadcast_to(tau, q.shape)
+    except ValueError as e:
+        raise ShapeError(name, f"torques of shape {q.shape} (one per joint)", tau.shape) from e
+    if not np.all(np.isfinite(tau)):
+        raise ConfigError(name, "finite torques at t = 0", tau.tolist())
 
 
 def _disturbance_dict(d: Any) -> dict | None:

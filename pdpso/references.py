@@ -273,7 +273,11 @@ class FunctionReference:
         if not isinstance(out, tuple) or len(out) != 3:
             raise ConfigError("reference", "a callable returning (q_d, dq_d, ddq_d)", type(out))
         shape = (*np.shape(t), self.n)
-        arrays = tuple(np.broadcast_to(np.asarray(o, dtype=float), shape) for o in out)
+        try:
+            arrays = tuple(np.broadcast_to(np.asarray(o, dtype=float), shape) for o in out)
+        except ValueError as e:  # the wrong width, or not numbers
+            shapes = [np.shape(o) for o in out]
+            raise ShapeError("reference", f"(q_d, dq_d, ddq_d) of shape {shape}", shapes) from e
         return arrays  # type: ignore[return-value]
 
     def __repr__(self) -> str:

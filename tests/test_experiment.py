@@ -342,3 +342,20 @@ def test_zn_takes_an_experiment(arm):
     np.testing.assert_array_equal(new.tu, old.tu)
     with pytest.raises(ConfigError, match="replace"):
         pdpso.ziegler_nichols(exp, dt=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("changes", "error", "name"),
+    [
+        ({"disturbance": lambda t, q, v: np.ones((len(t), 3))}, ShapeError, "disturbance"),
+        ({"disturbance": lambda t, q, v: np.nan * q}, ConfigError, "disturbance"),
+        ({"disturbance": lambda t: 0.0}, ConfigError, "disturbance"),
+        ({"reference": lambda t: (np.zeros((*np.shape(t), 3)),) * 3}, ShapeError, "reference"),
+    ],
+    ids=["disturbance-width", "disturbance-nan", "disturbance-signature", "reference-width"],
+)
+def test_callables_are_checked_once_before_simulating(arm, changes, error, name):
+    """A callable of the wrong width used to end in a bare numpy broadcast error mid-run."""
+    with pytest.raises(error) as info:
+        Experiment(arm=arm, **changes)
+    assert info.value.name == name
