@@ -31,6 +31,14 @@ def stage_state(w: Array, k: Array, y: Array, h: Array, out: Array) -> None:
                 out[s, b, j] = y[s, b, j] + hb * acc
 
 
+#: :func:`step_control`'s status of an item: the step stands or is retried with a smaller h
+OK = 0
+#: the error estimate is not finite: a stage (a right-hand side) went NaN or infinite
+NON_FINITE = 1
+#: a rejected step asks for a step below the floor: the step size collapsed
+UNDERFLOW = 2
+
+
 @numba.njit(cache=True, nogil=True)
 def step_control(
     e: Array,
@@ -48,18 +56,33 @@ def step_control(
     safety: float,
     min_factor: float,
     max_factor: float,
-) -> tuple[Array, Array, Array]:
-    """Error norm, step-size factor and err^k_p of each item (PI control).
+    max_step: float,
+    tiny: float,
+) -> tuple[Array, Array, Array, Array, int]:
+    """Error norm, next step size and err^k_p of each item (PI control), and its status.
 
     err = h Σ_i e_i k_i over the first ``n_err`` blocks, scaled by atol + rtol·max(|y|, |y_new|),
-    root-mean-square over blocks and joints. factor = safety · err^(−k_i) · prev_pow within
-    [min_factor, max_factor], at most 1 for a rejected step (err > 1) and min_factor for a
-    non-finite one.
+    root-mean-square over blocks and joints. The next step is h · factor, at most ``max_step``,
+    factor = safety · err^(−k_i) · prev_pow within [min_factor, max_factor], at most 1 for a
+    rejected step (err > 1).
+
+    Status (int8 (b,)): :data:`NON_FINITE` where err is not finite or the last stage
+    k[-1] = f(t + h, y_new) has a non-finite entry. Together these see a NaN or inf in any
+    stage of the first two blocks: every weight multiplies every stage (0 · NaN is NaN), a
+    stage's acceleration reaches every later stage's velocity and, through b, y_new's velocity
+    = k[-1]'s first block. Such an item cannot be saved by a smaller step (its right-hand side
+    itself is non-finite): the caller drops it rather than shrinking h forever, and the step is
+    rejected (norm NaN). :data:`UNDERFLOW` where a rejected step asks for a next step below
+    ``tiny`` (or a non-finite one). The count of items that are not :data:`OK` spares the
+    caller a numpy call per step.
     """
     n_b, n_n = y.shape[1], y.shape[2]
+    last = k.shape[0] - 1
     norm = np.empty(n_b)
-    factor = np.empty(n_b)
+    h_next = np.empty(n_b)
     new_pow = np.empty(n_b)
+    status = np.zeros(n_b, np.int8)
+    flagged = 0
     for b in range(n_b):
         ss = 0.0
         for s in range(n_err):
@@ -71,16 +94,27 @@ def step_control(
                 r = h[b] * acc / scale
                 ss += r * r
         en = math.sqrt(ss / (n_err * n_n))
+        if math.isfinite(en):
+            for s in range(k.shape[1]):
+                for j in range(n_n):
+                    if not math.isfinite(k[last, s, b, j]):
+                        en = math.nan
         norm[b] = en
         if not math.isfinite(en):
-            factor[b] = min_factor
+            h_next[b] = h[b] * min_factor
             new_pow[b] = 1.0
+            status[b] = NON_FINITE
+            flagged += 1
             continue
         f = max_factor if en == 0.0 else safety * en ** (-k_i) * prev_pow[b]
         f = min(max(f, min_factor), max_factor)
-        factor[b] = f if en <= 1.0 else min(f, 1.0)
+        hn = h[b] * (f if en <= 1.0 else min(f, 1.0))
+        h_next[b] = min(hn, max_step)
         new_pow[b] = max(en**k_p, pow_floor)
-    return norm, factor, new_pow
+        if en > 1.0 and not hn >= tiny:  # NaN fails the >=
+            status[b] = UNDERFLOW
+            flagged += 1
+    return norm, h_next, new_pow, status, flagged
 
 
 @numba.njit(cache=True, nogil=True)

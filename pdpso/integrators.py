@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -48,6 +49,11 @@ _QUINTIC = np.array(
 # not accuracy, limits the step (stiff, heavily damped gain sets).
 _PI_I, _PI_P = 0.7, 0.4
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+#: the adaptive integrator's default step limit per item: this many attempted steps per grid
+#: interval, at least MIN_MAX_STEPS. On the paper's arm at dt = 1 ms and the default tolerances,
+#: its gains take 44 steps in 5000 intervals, Kd = 1e4 /s about 2 per interval, 1e5 /s about 21.
+STEPS_PER_SAMPLE = 25
+MIN_MAX_STEPS = 20_000
 
 
 class System(Protocol):
@@ -84,11 +90,40 @@ class Outcome:
 
     t: Array  # (B,) time reached [s]
     y: Array  # (S, B, n) state reached
-    diverged: Array  # (B,) bool: non-finite or beyond the bound
+    diverged: Array  # (B,) bool: non-finite, beyond the bound, or the step size collapsed
     stopped: Array  # (B,) bool: stopped early by System.should_stop
     n_steps: Array  # (B,) accepted steps
     n_rejected: Array  # (B,) rejected steps
     n_rhs: int  # batched right-hand-side evaluations (stages)
+    reason: list[str | None] = field(default_factory=list)  # (B,) why an item diverged, or None
+
+
+#: what the first two blocks' derivatives are (block 1 is the time derivative of block 0)
+_RATE_NAMES = ("velocity", "acceleration")
+
+
+def _when(t: float) -> str:
+    """A time in a reason: ``t=0.0123 s``."""
+    return f"t={t:.6g} s"
+
+
+def _nonfinite_reason(stages: Sequence[Array], times: Sequence[float]) -> str | None:
+    """Which derivative went non-finite first, and when: the stages (S, n) of one item's step in
+    the order they were evaluated, at ``times`` [s]; None if every stage is finite."""
+    for stage, when in zip(stages, times, strict=True):
+        bad = ~np.isfinite(stage)
+        if bad.any():
+            block = int(np.flatnonzero(bad.any(axis=1))[0])
+            what = _RATE_NAMES[block] if block < 2 else f"derivative of state block {block}"
+            return f"non-finite {what} at {_when(when)}"
+    return None
+
+
+def _state_reason(y: Array, bound: float, t: float) -> str:
+    """Why a state (S, n) that the divergence check refused is refused."""
+    if not np.all(np.isfinite(y)):
+        return f"non-finite state at {_when(t)}"
+    return f"state beyond bound {bound:.3g} at {_when(t)}"
 
 
 def rk4(
@@ -100,29 +135,34 @@ def rk4(
     steps_per_sample: int = 1,
     control_every: int | None = None,
     bound: float = 1e8,
+    skip: Sequence[str | None] | None = None,
 ) -> Outcome:
     """Classic fixed-step RK4: step h = dt / steps_per_sample, grid every ``steps_per_sample``.
 
     ``control_every`` (in steps) calls ``on_breakpoint`` at sampling instants (ZOH control).
     An item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond ``bound``
-    after a step is flagged diverged there and leaves; that step's sample is not observed.
+    after a step is flagged diverged there and leaves, with the reason (the first non-finite
+    stage, or the state); that step's sample is not observed. ``skip`` gives, per item, a
+    reason not to integrate it at all (e.g. RK4 would be unstable for it) or None: such an item
+    is flagged diverged at t = 0 with that reason.
     """
     from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
 
     _S, B, _n = y0.shape
     h = dt / steps_per_sample
     y_all = y0.copy()
-    rows = np.arange(B)
-    y = y0.copy()
-    diverged = np.zeros(B, bool)
+    reason: list[str | None] = [None] * B if skip is None else list(skip)
+    diverged = np.array([r is not None for r in reason], bool)
+    rows = np.flatnonzero(~diverged)
+    y = y0.copy() if skip is None else np.ascontiguousarray(y0[:, rows])
     stopped = np.zeros(B, bool)
     t_end = np.zeros(B)
     steps_done = np.zeros(B, np.int64)
     n_rhs = 0
     so = system.n_observed_blocks
-    if control_every:
-        system.on_breakpoint(rows, np.zeros(B), y)
-    for step in range(n_steps * steps_per_sample):
+    if control_every and rows.size:
+        system.on_breakpoint(rows, np.zeros(rows.size), y)
+    for step in range(n_steps * steps_per_sample if rows.size else 0):
         t = step * h
         tb = np.full(rows.size, t)
         k1 = system.rhs(tb, y, rows)
@@ -132,8 +172,15 @@ def rk4(
         n_rhs += 4
         y = y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
         t_new = (step + 1) * h
-        drop, _ = _kernels.beyond(y, system.n_state_blocks, bound, np.ones(rows.size, bool))
-        diverged[rows[drop]] = True
+        drop, n_bad = _kernels.beyond(y, system.n_state_blocks, bound, np.ones(rows.size, bool))
+        if n_bad:  # rare: say why, from the stages (a non-finite rhs) or the state
+            times = (t, t + h / 2, t + h / 2, t + h)
+            for i in np.flatnonzero(drop):
+                stages = (k1[:, i], k2[:, i], k3[:, i], k4[:, i])
+                reason[rows[i]] = _nonfinite_reason(stages, times) or _state_reason(
+                    y[: system.n_state_blocks, i], bound, t_new
+                )
+            diverged[rows[drop]] = True
         live = np.flatnonzero(~drop)
         if (step + 1) % steps_per_sample == 0 and live.size:
             system.observe(
@@ -160,7 +207,8 @@ def rk4(
     y_all[:, rows] = y
     t_end[rows] = n_steps * dt
     steps_done[rows] = n_steps * steps_per_sample
-    return Outcome(t_end, y_all, diverged, stopped, steps_done, np.zeros(B, np.int64), n_rhs)
+    rejected = np.zeros(B, np.int64)
+    return Outcome(t_end, y_all, diverged, stopped, steps_done, rejected, n_rhs, reason)
 
 
 def _item_mean(a: Array) -> Array:
@@ -173,7 +221,17 @@ def _item_mean(a: Array) -> Array:
 
 
 def _initial_step(system, t, y, f0, rows, rtol, atol, ne, order=5):
-    """Hairer's starting step size, vectorised over items (scipy's ``select_initial_step``)."""
+    """Hairer's starting step size, vectorised over items (scipy's ``select_initial_step``).
+
+    An item whose derivative is not finite here (at the start, or at the trial Euler step)
+    gets 1e-6 s; the first step's control then drops it or grows its step.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        h = _hairer_step(system, t, y, f0, rows, rtol, atol, ne, order)
+    return np.where(np.isfinite(h) & (h > 0), h, 1e-6)
+
+
+def _hairer_step(system, t, y, f0, rows, rtol, atol, ne, order):
     scale = atol + np.abs(y[:ne]) * rtol
     d0 = np.sqrt(_item_mean((y[:ne] / scale) ** 2))
     d1 = np.sqrt(_item_mean((f0[:ne] / scale) ** 2))
@@ -352,7 +410,7 @@ def adaptive(
     max_step: float = np.inf,
     control_period: float | None = None,
     bound: float = 1e8,
-    max_steps: int = 1_000_000,
+    max_steps: int | None = None,
     flush_every: int = 16,
 ) -> Outcome:
     """An embedded Runge–Kutta pair (default :data:`~pdpso.tableaus.VERN7`), a step size per item.
@@ -375,9 +433,17 @@ def adaptive(
         bound: an item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond
             this magnitude at the end of an accepted step is flagged diverged there and leaves
             (as in :func:`rk4`, every step is checked); that step's dense output is observed.
-        max_steps: per-item cap on attempted steps (an item that needs more is flagged diverged).
-        flush_every: grid observations are made in bulk every this many steps; ``should_stop``,
-            the step-size collapse and ``max_steps`` are consulted at those moments.
+        max_steps: per-item cap on attempted steps; an item that needs more is flagged diverged.
+            None: :data:`STEPS_PER_SAMPLE` per grid interval, at least :data:`MIN_MAX_STEPS`
+            (an item that needs more is a loop too stiff or chattering for the pair; at about
+            0.1 ms per batched step, the million steps allowed before held a batch for minutes).
+        flush_every: grid observations are made in bulk every this many steps; ``should_stop``
+            and ``max_steps`` are consulted at those moments.
+
+    Every item's outcome is decided within a few steps of its failure: a stage that is not
+    finite (a NaN or infinite right-hand side: a singular mass matrix, say) drops the item at
+    that step, and so does a rejected step that would shrink the step size below
+    1e-14 · max(t_final, 1 s). ``Outcome.reason`` says which, and when.
     """
     from pdpso import _kernels  # numba: compiled (or loaded from its cache) on first use
 
@@ -388,6 +454,8 @@ def adaptive(
     S, B, n = y0.shape
     ne, so, ns = system.n_error_blocks, system.n_observed_blocks, system.n_state_blocks
     t_final = n_samples * dt
+    if max_steps is None:
+        max_steps = max(MIN_MAX_STEPS, STEPS_PER_SAMPLE * n_samples)
     grid_eps = 1e-9 * dt
     inv_dt = 1.0 / dt
     # Per-item arrays hold the active items only (rows are their batch indices); t, h and
@@ -398,6 +466,7 @@ def adaptive(
     y_all = y0.copy()
     t_all = np.zeros(B)
     diverged = np.zeros(B, bool)
+    reason: list[str | None] = [None] * B
     stopped = np.zeros(B, bool)
     n_acc = np.zeros(B, np.int64)  # per batch item, filled in when an item leaves
     n_rej = np.zeros(B, np.int64)
@@ -441,11 +510,11 @@ def adaptive(
         t_new = np.where(hits, stop_at, t + h)
         system.rhs(t_new, y_new, rows, K[n_st])
         n_rhs += n_st
-        err_norm, factor, new_pow = _kernels.step_control(
+        err_norm, h_next, new_pow, status, n_failed = _kernels.step_control(
             tab.e, K, y, y_new, h, ne, rtol, atol, prev_pow, _PI_I / k_err, _PI_P / k_err,
-            pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR,
+            pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR, max_step, tiny,
         )  # fmt: skip
-        accept = err_norm <= 1.0  # False for NaN
+        accept = err_norm <= 1.0  # False for NaN (and for every failed item)
         # every accepted state is held to the bound, not only those at a flush: an item may
         # cross it and come back, or reach t_final, between flushes
         bad, n_bad = _kernels.beyond(y_new, ns, bound, accept)
@@ -494,18 +563,35 @@ def adaptive(
                 stop_at = np.minimum(next_break, t_final)
                 K[0][:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
                 n_rhs += 1
-        h = h * factor
-        if max_step < np.inf:
-            np.minimum(h, max_step, out=h)
         done = t >= t_final - grid_eps
         if n_bad:
+            for i in np.flatnonzero(bad):
+                reason[rows[i]] = _state_reason(y_new[:ns, i], bound, t_new[i])
             diverged[rows[bad]] = True
             done |= bad
+        if n_failed:  # rare: a non-finite stage, or the step size collapsed; no retry helps
+            failed = status != _kernels.OK
+            for i in np.flatnonzero(failed):
+                if status[i] == _kernels.NON_FINITE:
+                    times = np.concatenate([[t[i]], stage_t[1:, i], [t_new[i]]])
+                    reason[rows[i]] = _nonfinite_reason(K[:, :, i], times) or (
+                        f"non-finite error estimate at {_when(t[i])}"
+                    )
+                else:
+                    reason[rows[i]] = f"step size underflow (h = {h[i]:.3g} s) at {_when(t[i])}"
+            diverged[rows[failed]] = True
+            done |= failed
+        h = h_next
         if step % flush_every == 0:
-            # the step size collapsed, or out of attempts
-            drop = (h < tiny) | (acc + rej >= max_steps)
-            diverged[rows[drop]] = True
-            done |= drop
+            out_of_steps = (acc + rej >= max_steps) & ~done
+            if out_of_steps.any():
+                for i in np.flatnonzero(out_of_steps):
+                    reason[rows[i]] = (
+                        f"step limit: {max_steps} steps by {_when(t[i])} (step size about "
+                        f"{h[i]:.3g} s: a loop too stiff or chattering for the adaptive pair)"
+                    )
+                diverged[rows[out_of_steps]] = True
+                done |= out_of_steps
             buffer.flush()
             halt = system.should_stop(rows, y) & ~done
             if halt.any():
@@ -523,4 +609,4 @@ def adaptive(
             ys = np.empty((S, rows.size, n))
             next_k, next_break, stop_at = next_k[keep], next_break[keep], stop_at[keep]
     buffer.flush()
-    return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs)
+    return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs, reason)

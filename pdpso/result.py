@@ -1,19 +1,29 @@
-"""The result of a (batched) closed-loop simulation."""
+"""The result of a (batched) closed-loop simulation, and its NPZ file."""
 
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
 from pdpso.checks import jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError
+from pdpso.files import atomic_write
 from pdpso.metrics import Metrics, compute_metrics
 
 Array = np.ndarray
 _SERIES = ("q", "v", "tau", "q_des", "v_des", "tau_load")
+#: the arrays every file written by :meth:`SimResult.save` holds (older files lack the reasons)
+_REQUIRED = ("meta", "t", "diverged", "stopped", "sq_error")
+#: what reading a damaged NPZ raises, from zipfile, zlib, numpy's format parser or the JSON
+_READ_ERRORS = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
+_EXPECTED_FILE = "an NPZ file written by SimResult.save"
 
 
 @strict_keywords
@@ -28,6 +38,7 @@ class RunView:
         q_des, v_des: reference position [rad] and velocity [rad/s], (T, n).
         tau_load: disturbance + friction torque on the plant [N·m], (T, n), or None.
         diverged: whether the item went non-finite or beyond the bound.
+        divergence_reason: why it diverged, and when (None if it did not).
     """
 
     t: Array
@@ -38,6 +49,7 @@ class RunView:
     v_des: Array
     tau_load: Array | None
     diverged: bool
+    divergence_reason: str | None = None
 
     @property
     def error(self) -> Array:
@@ -60,12 +72,16 @@ class SimResult:
         tau: controller torques [N·m], (B, T, n).
         q_des, v_des: reference position [rad] and velocity [rad/s], (B, T, n).
         tau_load: disturbance + friction torque on the plant [N·m], (B, T, n), or None.
-        diverged: (B,) items that went non-finite or beyond the bound; their metrics are inf.
+        diverged: (B,) items that went non-finite or beyond the bound, whose step size
+            collapsed, or that RK4 could not integrate stably; their metrics are inf.
         stopped: (B,) items stopped early because their cost passed the threshold.
         sq_error: Σ_{k=1..N} e(t_k)², (B, n) (the paper's RMS numerator).
         integrals: running integrals carried as states ("ise", "iae", "itae", "effort"), (B, n).
         joint_names: the arm's joint names.
         info: provenance (integrator, tolerances, evaluation counts, wall time).
+        divergence_reason: (B,) why each diverged item diverged and when, e.g. ``"non-finite
+            acceleration at t=0.0123 s"``, ``"state beyond bound 1e+04 at t=…"``, ``"step size
+            underflow …"``, ``"RK4 unstable: …"``; None for the others (and where unknown).
     """
 
     t: Array
@@ -82,6 +98,19 @@ class SimResult:
     tau_load: Array | None = None
     integrals: dict[str, Array] = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    divergence_reason: list[str | None] | None = None
+
+    def __post_init__(self) -> None:
+        batch = int(np.shape(self.diverged)[0])
+        reasons = self.divergence_reason
+        if reasons is None:
+            reasons = [None] * batch
+        reasons = [None if r is None or str(r) == "" else str(r) for r in reasons]
+        if len(reasons) != batch:
+            raise ConfigError(
+                "divergence_reason", f"one reason (or None) per batch item ({batch})", reasons
+            )
+        self.divergence_reason = reasons
 
     @property
     def batch_size(self) -> int:
@@ -119,6 +148,28 @@ class SimResult:
                 getattr(m, name)[...] = np.where(self.diverged[:, None], np.inf, value)
         return m
 
+    def take(self, items: slice | Sequence[int]) -> SimResult:
+        """Batch items ``items`` (a slice or indices) as a result of their own (shared grid and
+        info; the arrays are views or copies as numpy indexing gives them)."""
+        index = items if isinstance(items, slice) else np.asarray(items, dtype=int)
+        series = {
+            name: None if getattr(self, name) is None else getattr(self, name)[index]
+            for name in _SERIES
+        }
+        reasons = list(np.asarray(self.divergence_reason, dtype=object)[index])
+        return SimResult(
+            t=self.t,
+            dt=self.dt,
+            diverged=self.diverged[index],
+            stopped=self.stopped[index],
+            sq_error=self.sq_error[index],
+            joint_names=self.joint_names,
+            integrals={k: v[index] for k, v in self.integrals.items()},
+            info=dict(self.info),
+            divergence_reason=reasons,
+            **series,
+        )
+
     def item(self, i: int = 0) -> RunView:
         """Batch item ``i`` without the batch axis."""
         self._need_series("item()")
@@ -134,6 +185,7 @@ class SimResult:
             self.v_des[i],
             load,
             bool(self.diverged[i]),
+            self.divergence_reason[i],  # type: ignore[index]
         )
 
     def _need_series(self, what: str) -> None:
@@ -142,13 +194,26 @@ class SimResult:
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | Path) -> Path:
-        """Write the result as NPZ (arrays) with its metadata as JSON inside; returns the path."""
+        """Write the result as NPZ (arrays) with its metadata as JSON inside; returns the path.
+
+        The file is replaced atomically (:func:`pdpso.files.atomic_write`): a crash or a SIGKILL
+        during the save leaves the previous file whole. Such a kill can leave one hidden
+        temporary file ``.<name>.<random>.tmp`` beside it (nothing else does); it is not
+        removed later, as it may be another process's save in progress.
+
+        Raises:
+            ConfigError: the path is a folder, or its folder is missing or cannot be written.
+        """
         path = Path(path)
         arrays = {
             "t": self.t,
             "diverged": self.diverged,
             "stopped": self.stopped,
             "sq_error": self.sq_error,
+            # "" for None: a string array loads without pickle
+            "divergence_reason": np.array(
+                ["" if r is None else r for r in self.divergence_reason or ()], dtype=str
+            ),
         }
         for name in _SERIES:
             value = getattr(self, name)
@@ -157,35 +222,95 @@ class SimResult:
         for name, value in self.integrals.items():
             arrays[f"integral_{name}"] = value
         meta = {"dt": self.dt, "joint_names": self.joint_names, "info": jsonable(self.info)}
+
+        def write(fh: IO) -> None:
+            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+
         try:
-            with open(path, "wb") as fh:
-                np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
-        except OSError as e:
-            raise ConfigError("path", "a writable file path", str(path)) from e
-        return path
+            return atomic_write(path, write)
+        except OSError as e:  # a disk that fills up, a folder that vanishes while writing
+            raise ConfigError(str(path), "a writable file path", e.strerror or str(e)) from e
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:
-        """Read a result written by :meth:`save`."""
+        """Read a result written by :meth:`save`.
+
+        Raises:
+            ConfigError: the file is missing, a folder, empty, truncated or otherwise not an
+                NPZ file, lacks arrays a result needs, or holds inconsistent ones; the message
+                names the file and what is wrong with it.
+        """
         path = Path(path)
+        if path.is_dir():
+            raise ConfigError(str(path), _EXPECTED_FILE, "a folder")
+        if not path.is_file():
+            raise ConfigError(str(path), _EXPECTED_FILE, "no such file")
         try:
             data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError) as e:
-            raise ConfigError("path", "an NPZ file written by SimResult.save", str(path)) from e
+        except _READ_ERRORS as e:
+            raise _damaged(path, e) from e
+        if not isinstance(data, np.lib.npyio.NpzFile):  # a bare .npy array
+            raise ConfigError(str(path), _EXPECTED_FILE, "a .npy array, not an NPZ archive")
         with data:
-            if "meta" not in data or "t" not in data:
-                raise ConfigError("path", "an NPZ file written by SimResult.save", str(path))
-            meta = json.loads(str(data["meta"]))
-            series = {name: data[name] for name in _SERIES if name in data}
-            integrals = {k[9:]: data[k] for k in data.files if k.startswith("integral_")}
-            return cls(
-                t=data["t"],
-                dt=float(meta["dt"]),
-                diverged=data["diverged"],
-                stopped=data["stopped"],
-                sq_error=data["sq_error"],
-                joint_names=list(meta["joint_names"]),
-                integrals=integrals,
-                info=meta.get("info", {}),
-                **series,
-            )
+            missing = [name for name in _REQUIRED if name not in data.files]
+            if missing:
+                raise ConfigError(str(path), _EXPECTED_FILE, f"no array {', '.join(missing)}")
+            try:  # members are read (and decompressed) only here: damage shows up here too
+                meta = json.loads(str(data["meta"]))
+                series = {name: data[name] for name in _SERIES if name in data.files}
+                integrals = {k[9:]: data[k] for k in data.files if k.startswith("integral_")}
+                reasons = (
+                    data["divergence_reason"].tolist()
+                    if "divergence_reason" in data.files
+                    else None
+                )
+                fields = {
+                    "t": data["t"],
+                    "dt": float(meta["dt"]),
+                    "diverged": data["diverged"],
+                    "stopped": data["stopped"],
+                    "sq_error": data["sq_error"],
+                    "joint_names": list(meta["joint_names"]),
+                    "info": meta.get("info", {}),
+                }
+            except _READ_ERRORS as e:
+                raise _damaged(path, e) from e
+        _check_consistent(path, fields, series, reasons)
+        try:
+            return cls(**fields, integrals=integrals, divergence_reason=reasons, **series)
+        except ConfigError as e:
+            raise ConfigError(str(path), _EXPECTED_FILE, f"{e.name}: {e.expected}") from e
+
+
+def _damaged(path: Path, e: BaseException) -> ConfigError:
+    """The error for a file that cannot be read: empty, truncated or corrupt."""
+    try:
+        empty = path.stat().st_size == 0
+    except OSError:  # gone since: say what reading it said
+        empty = False
+    what = "an empty file" if empty else "a truncated or corrupt file"
+    detail = str(e).splitlines()[0] if str(e) else ""
+    return ConfigError(str(path), _EXPECTED_FILE, f"{what} ({type(e).__name__}: {detail})")
+
+
+def _check_consistent(path: Path, fields: dict, series: dict, reasons: list | None) -> None:
+    """The arrays of a result agree on B, T and n (a file patched by hand may not)."""
+    t, diverged, sq = fields["t"], fields["diverged"], fields["sq_error"]
+    problem = None
+    if t.ndim != 1 or diverged.ndim != 1 or sq.ndim != 2:
+        problem = "arrays t, diverged and sq_error of shapes (T,), (B,) and (B, n)"
+    else:
+        batch, n = sq.shape
+        shapes = {"diverged": (batch,), "stopped": (batch,)}
+        shapes.update({name: (batch, t.size, n) for name in series})
+        for name, shape in shapes.items():
+            value = fields.get(name, series.get(name))
+            if np.shape(value) != shape:
+                problem = f"{name} of shape {shape}, not {np.shape(value)}"
+                break
+        if problem is None and reasons is not None and len(reasons) != batch:
+            problem = f"{batch} divergence reasons, not {len(reasons)}"
+        if problem is None and len(fields["joint_names"]) != n:
+            problem = f"{n} joint names, not {len(fields['joint_names'])}"
+    if problem is not None:
+        raise ConfigError(str(path), f"{_EXPECTED_FILE} (consistent arrays)", problem)

@@ -158,8 +158,9 @@ def test_kernels_match_numpy():
     e = rng.standard_normal(11) * 1e-3
     prev = rng.uniform(0.5, 1.0, 5)
     rtol, atol, ki, kp = 1e-3, 1e-6, 0.1, 0.057
-    norm, factor, new_pow = _kernels.step_control(
-        e, k, y, y_new, h, 2, rtol, atol, prev, ki, kp, 0.59, 0.9, 0.2, 10.0
+    max_step = 0.02
+    norm, h_next, new_pow, status, n_failed = _kernels.step_control(
+        e, k, y, y_new, h, 2, rtol, atol, prev, ki, kp, 0.59, 0.9, 0.2, 10.0, max_step, 1e-14
     )
     scale = atol + rtol * np.maximum(np.abs(y[:2]), np.abs(y_new[:2]))
     err = h[:, None] * np.tensordot(e, k[:, :2], 1) / scale
@@ -167,23 +168,33 @@ def test_kernels_match_numpy():
     np.testing.assert_allclose(norm, expect, rtol=1e-13)
     f = np.clip(0.9 * expect**-ki * prev, 0.2, 10.0)
     f = np.where(expect <= 1, f, np.minimum(f, 1.0))
-    np.testing.assert_allclose(factor, f, rtol=1e-13)
+    np.testing.assert_allclose(h_next, np.minimum(h * f, max_step), rtol=1e-13)
+    assert (h * f > max_step).any()  # the cap was exercised
     np.testing.assert_allclose(new_pow, np.maximum(expect**kp, 0.59), rtol=1e-13)
+    assert n_failed == 0 and not status.any()
 
 
 def test_step_control_edge_cases():
-    """Zero error grows the step by the maximum; a non-finite attempt shrinks it by the minimum."""
+    """Zero error grows the step by the maximum; a non-finite stage (in the error estimate, or
+    only in the last stage's acceleration, which the estimate does not see) fails the item and
+    shrinks its step by the minimum; a rejected step below the floor is an underflow."""
     from pdpso import _kernels
 
-    k = np.zeros((3, 1, 2, 1))
+    k = np.zeros((3, 2, 4, 1))
     k[0, 0, 1, 0] = np.nan  # item 1's attempt went non-finite
-    y = np.ones((1, 2, 1))
-    norm, factor, _ = _kernels.step_control(
-        np.array([1.0, -1.0, 0.0]), k, y, y, np.ones(2), 1, 1e-6, 1e-9,
-        np.ones(2), 0.1, 0.05, 0.5, 0.9, 0.2, 10.0,
+    k[2, 1, 2, 0] = np.inf  # item 2's acceleration at the step's end is infinite
+    k[:2, 0, 3, 0] = [1e20, -1e20]  # item 3's error is large: rejected ...
+    h = np.array([1.0, 1.0, 1.0, 1e-14])  # ... and already at the floor
+    y = np.ones((2, 4, 1))
+    norm, h_next, _, status, n_failed = _kernels.step_control(
+        np.array([1.0, -1.0, 0.0]), k, y, y, h, 1, 1e-6, 1e-9,
+        np.ones(4), 0.1, 0.05, 0.5, 0.9, 0.2, 10.0, np.inf, 1e-14,
     )  # fmt: skip
-    assert norm[0] == 0.0 and factor[0] == 10.0
-    assert np.isnan(norm[1]) and factor[1] == 0.2
+    assert norm[0] == 0.0 and h_next[0] == 10.0
+    assert np.isnan(norm[1]) and h_next[1] == 0.2 and status[1] == _kernels.NON_FINITE
+    assert np.isnan(norm[2]) and status[2] == _kernels.NON_FINITE
+    assert norm[3] > 1 and h_next[3] < 1e-14 and status[3] == _kernels.UNDERFLOW
+    assert status[0] == _kernels.OK and n_failed == 3
 
 
 def test_bound_check_kernel():

@@ -185,7 +185,7 @@ def test_load_rejects_other_files(tmp_path):
     np.savez(other, x=np.zeros(3))
     with pytest.raises(ConfigError) as info:
         SimResult.load(other)
-    assert info.value.name == "path"
+    assert info.value.name == str(other)  # the message names the file
     with pytest.raises(ConfigError):
         SimResult.load(tmp_path / "missing.npz")
     text = tmp_path / "text.npz"
