@@ -20,7 +20,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed
 
 reproduce: $(VENV)/.installed
-	$(BIN)/pdpso reproduce --out $(RESULTS)
+	$(BIN)/pdpso reproduce --out $(RESULTS) --overwrite
 
 # Copy the reproduction's report and figures into docs/ (after `make reproduce`).
 publish: $(VENV)/.installed

@@ -5,12 +5,29 @@ and exit with status 2: the line names the option (``--dt``) or the field (``fil
 and says what was expected and what was given. A value given by an option is named by the
 option and the field it sets: ``--dt (simulation.dt)``. A tuning whose every gain set diverged
 exits with 1, an interrupted run with 130.
+
+A table, field or option that belongs to another command or another kind of reference
+(``[pso]`` given to ``simulate``, ``--kp`` to ``tune``, ``amplitude`` on a step) is dropped with
+one line, ``pdpso: warning: ...``; ``--strict`` refuses it instead (exit 2).
+
+Nothing is overwritten by surprise, and problems are found before the work starts: the results
+folder (``--out``) and the checkpoint's folder are made and checked writable first. A results
+folder that holds another run's files (:data:`RUN_FILES`) is refused unless ``--overwrite``,
+which first removes those files, and only those, so that a folder holds one run's files. An
+existing ``--checkpoint`` file (other than the one given to ``--resume``) and an existing
+``--html`` file are refused unless ``--overwrite``. Every file is written atomically
+(:func:`pdpso.files.atomic_write`). Ctrl-C during ``tune`` prints the best gains so far and, without
+a checkpoint, writes them to ``interrupted.json`` in the results folder (``pdpso simulate --from``
+re-runs them).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import fnmatch
 import json
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -21,10 +38,31 @@ import numpy as np
 
 from pdpso import config
 from pdpso.checks import integer, jsonable, number
-from pdpso.exceptions import ConfigError, PdpsoError
+from pdpso.exceptions import ConfigError, PdpsoError, TuningInterrupted
 from pdpso.experiment import SIMULATION_FIELDS
+from pdpso.files import atomic_write, check_writable
+from pdpso.pso import PSOConfig
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+#: the files pdpso's commands write into a results folder (shell patterns), and the figures
+#: of ``reproduce`` in its ``figures/`` folder: a folder holding one of them holds another run,
+#: and ``--overwrite`` removes these (with the temporary files of interrupted writes), no others
+RUN_FILES = (
+    "summary.json",
+    "interrupted.json",
+    "result.npz",
+    "overview.png",
+    "fitness.png",
+    "report.md",
+    "step.npz",
+    "case1.npz",
+    "case2.npz",
+    "animation.html",
+    "animation_*.html",
+)
+RUN_FIGURES = ("fig[0-9][0-9]_*.png",)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -111,17 +149,21 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument("--start", type=_floats, help="quintic start [rad]")
     g.add_argument("--end", type=_floats, help="quintic end [rad]")
     g.add_argument("--duration", type=float, help="quintic motion time [s]")
-    if controller:
-        g = p.add_argument_group("controller")
-        g.add_argument(
-            "--controller",
-            dest="controller_kind",
-            choices=sorted(config.CONTROLLERS),
-            help="control law (default computed_torque)",
-        )
-        g.add_argument("--kp", type=_floats, help="proportional gain(s) (default 645.477)")
-        g.add_argument("--kd", type=_floats, help="derivative gain(s) (default 43.905)")
-        g.add_argument("--ki", type=_floats, help="integral gain(s) (default 0)")
+    # tune takes the controller options too, unlisted, to warn that it does not use them
+    g = p.add_argument_group("controller") if controller else p
+    hidden = not controller
+    g.add_argument(
+        "--controller",
+        dest="controller_kind",
+        choices=sorted(config.CONTROLLERS),
+        help=argparse.SUPPRESS if hidden else "control law (default computed_torque)",
+    )
+    for name, text in (
+        ("kp", "proportional gain(s) (default 645.477)"),
+        ("kd", "derivative gain(s) (default 43.905)"),
+        ("ki", "integral gain(s) (default 0)"),
+    ):
+        g.add_argument(f"--{name}", type=_floats, help=argparse.SUPPRESS if hidden else text)
     p.add_argument_group("saturation").add_argument(
         "--torque-limit", type=_limit, help="actuator saturation: 'urdf' or N·m (per joint or one)"
     )
@@ -159,7 +201,24 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument("--viscous", type=_floats, help="viscous friction [N·m·s/rad]")
     g.add_argument("--coulomb", type=_floats, help="Coulomb friction [N·m]")
     p.add_argument("--out", type=Path, help="results folder (default results/<command>)")
+    _add_overwrite(p, also=None if controller else "--checkpoint file")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse tables, fields and options this command does not use "
+        "(default: warn and ignore them)",
+    )
     p.add_argument("--no-figures", action="store_true", help="do not draw PNG figures")
+
+
+def _add_overwrite(p: argparse.ArgumentParser, also: str | None = None) -> None:
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace another run's results in --out: its files (summary.json, result.npz, "
+        "figures, animations, report.md) are removed first, other files are kept"
+        + ("" if also is None else f"; also replace an existing {also}"),
+    )
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
@@ -226,8 +285,20 @@ def _named_by_options(options: dict[str, str]) -> Iterator[None]:
             if field == key or field.startswith((f"{key}[", f"{key}.")):
                 bare = option.removeprefix("--").replace("-", "_")
                 name = option if field == bare else f"{option} ({field})"
-                raise type(e)(name, e.expected, e.got) from e
+                raise _renamed(e, name) from e
         raise
+
+
+def _renamed(e: ConfigError, name: str) -> ConfigError:
+    """``e`` under another name: of the same class (whose constructor may take other arguments,
+    like :class:`~pdpso.exceptions.CheckpointError`'s), with the same data and message."""
+    new = type(e).__new__(type(e))
+    new.__dict__.update(e.__dict__)
+    new.name = name
+    message = str(e)
+    rest = message[len(e.name) :] if message.startswith(e.name) else f": {message}"
+    new.args = (f"{name}{rest}",)
+    return new
 
 
 def _from_summary(path: Path) -> dict[str, Any]:
@@ -256,27 +327,120 @@ def _from_summary(path: Path) -> dict[str, Any]:
     return cfg
 
 
+def _write_json(path: Path, content: dict[str, Any]) -> None:
+    atomic_write(path, json.dumps(jsonable(content), indent=2))
+
+
 def _write_summary(out: Path, summary: dict[str, Any]) -> None:
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+    _write_json(out / "summary.json", summary)
 
 
-def _out_dir(args: argparse.Namespace, command: str) -> Path:
-    out = args.out or Path("results") / command
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise PdpsoError(f"--out: cannot create {out}: {e.strerror}") from e
-    return out
+def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
+    """Warn about (and drop) what ``command`` does not use in ``cfg``; refuse it if ``strict``."""
+    for item in config.unused(cfg, command):
+        if strict:
+            raise item.error()
+        print(f"pdpso: warning: {item.warning()}", file=sys.stderr)
+        item.drop(cfg)
+
+
+def _run_files(folder: Path) -> list[Path]:
+    """The files of a run in a results folder: :data:`RUN_FILES` and :data:`RUN_FIGURES` in
+    ``figures/`` (not the temporary files of interrupted writes), sorted."""
+    found = _matching(folder, RUN_FILES)
+    if (folder / "figures").is_dir():
+        found += _matching(folder / "figures", RUN_FIGURES)
+    return found
+
+
+def _matching(folder: Path, patterns: tuple[str, ...], temporary: bool = False) -> list[Path]:
+    """Files of ``folder`` named by ``patterns`` (or, with ``temporary``, the temporary files
+    :func:`~pdpso.files.atomic_write` leaves when killed while writing one: ``.NAME.*.tmp``)."""
+    found = []
+    for entry in sorted(folder.iterdir()):
+        name = entry.name
+        if temporary:
+            if not (name.startswith(".") and name.endswith(".tmp")):
+                continue
+            name = name[1:].rpartition(".")[0].rpartition(".")[0]
+        if any(fnmatch.fnmatchcase(name, p) for p in patterns) and not entry.is_dir():
+            found.append(entry)
+    return found
+
+
+def _results_folder(args: argparse.Namespace, command: str) -> tuple[Path, list[Path]]:
+    """The results folder (``--out``, default ``results/<command>``), made and checked writable;
+    and the files of another run in it, which the caller removes (:func:`_clear`) once every
+    other check has passed.
+
+    Raises:
+        ConfigError: the folder cannot be made or written, or it holds another run's files and
+            ``--overwrite`` was not given.
+    """
+    out = check_writable(Path("results") / command if args.out is None else args.out, "--out")
+    old = _run_files(out)
+    if old and not args.overwrite:
+        shown = ", ".join(p.relative_to(out).as_posix() for p in old[:6])
+        more = "" if len(old) <= 6 else f", ... ({len(old)} files)"
+        raise ConfigError(
+            "--out",
+            "a new or empty folder, or --overwrite to replace the run in it",
+            f"{out} holding {shown}{more}",
+        )
+    return out, old
+
+
+def _clear(out: Path, old: list[Path]) -> None:
+    """Remove another run's files from ``out`` (``--overwrite``), and the temporary files of
+    its interrupted writes; an emptied ``figures/`` goes too."""
+    stale = [*old, *_matching(out, RUN_FILES, temporary=True)]
+    figures = out / "figures"
+    if figures.is_dir():
+        stale += _matching(figures, RUN_FIGURES, temporary=True)
+    for path in stale:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as e:
+            expected = "files that can be removed"
+            raise ConfigError("--overwrite", expected, f"{path} ({e.strerror})") from e
+    if figures.is_dir() and not any(figures.iterdir()):
+        figures.rmdir()
+
+
+def _check_checkpoint(args: argparse.Namespace) -> None:
+    """``--resume`` names an existing file; ``--checkpoint`` a file path in a writable folder,
+    new unless it is the file resumed from or ``--overwrite`` is given."""
+    resume, checkpoint = args.resume, args.checkpoint
+    if resume is not None:
+        if resume.is_dir():
+            raise ConfigError("--resume", "a checkpoint file, not a folder", str(resume))
+        if not resume.is_file():
+            expected = "an existing checkpoint file (written by --checkpoint)"
+            raise ConfigError("--resume", expected, f"{resume} (no such file)")
+    if checkpoint is None:
+        return
+    if checkpoint.is_dir():
+        raise ConfigError("--checkpoint", "a file path, not a folder", str(checkpoint))
+    check_writable(checkpoint.parent, "--checkpoint")
+    resumed = resume is not None and checkpoint.exists() and os.path.samefile(checkpoint, resume)
+    if checkpoint.exists() and not resumed and not args.overwrite:
+        raise ConfigError(
+            "--checkpoint",
+            "a new file, the file given to --resume, or --overwrite to replace it",
+            f"{checkpoint} (exists)",
+        )
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     import pdpso
 
     cfg = _config(args)
+    _drop_unused(cfg, "simulate", args.strict)
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
         ctrl = config.build_controller(cfg, exp.arm)
-    out = _out_dir(args, "simulate")
+    out, old = _results_folder(args, "simulate")
+    _clear(out, old)
     res = pdpso.simulate(exp, ctrl)
     res.save(out / "result.npz")
     m = res.metrics()
@@ -288,6 +452,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "controller": ctrl.to_dict(),
         "solver": exp.solver(),
         "diverged": res.diverged.tolist(),
+        "divergence_reason": res.divergence_reason,
         "rms": res.rms().tolist(),
         "metrics": m.to_dict(),
         "info": res.info,
@@ -304,7 +469,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     rms = ", ".join(f"{x:.4g}" for x in res.rms()[0])
     print(
         f"{arm.name}: RMS error per joint [{rms}] rad"
-        + (" (DIVERGED)" if res.diverged[0] else "")
+        + (f" (DIVERGED: {res.divergence_reason[0]})" if res.diverged[0] else "")
         + f"; results in {out}/"
     )
     return 0
@@ -314,19 +479,27 @@ def cmd_tune(args: argparse.Namespace) -> int:
     import pdpso
 
     cfg = _tune_config(args)
+    _drop_unused(cfg, "tune", args.strict)
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
         options = config.tuning_options(cfg, exp.n)
         pso = config.pso_config(cfg)
-    out = _out_dir(args, "tune")
-    result = pdpso.tune(
-        exp,
-        **options.kwargs(),
-        pso=pso,
-        progress=not args.no_progress,
-        checkpoint=args.checkpoint,
-        resume=args.resume,
-    )
+    out, old = _results_folder(args, "tune")
+    _check_checkpoint(args)
+    _clear(out, old)
+    try:
+        with _named_by_options({"resume": "--resume", "checkpoint": "--checkpoint"}):
+            result = pdpso.tune(
+                exp,
+                **options.kwargs(),
+                pso=pso,
+                progress=not args.no_progress,
+                checkpoint=args.checkpoint,
+                resume=args.resume,
+            )
+    except TuningInterrupted as e:
+        _interrupted(out, e, exp.to_dict(), options, pso)
+        return EXIT_INTERRUPTED
     result.simulation.save(out / "result.npz")
     summary = {
         "command": "tune",
@@ -347,8 +520,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     _write_summary(out, summary)
     if result.diverged:
         print(
-            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations); "
-            f"no gains found; details in {out}/",
+            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations; "
+            f"e.g. {result.simulation.divergence_reason[0]}); no gains found; "
+            f"details in {out}/",
             file=sys.stderr,
         )
         return 1
@@ -359,6 +533,48 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"results in {out}/"
     )
     return 0
+
+
+def _interrupted(
+    out: Path,
+    e: TuningInterrupted,
+    experiment: dict[str, Any],
+    options: config.TuningOptions,
+    pso: PSOConfig,
+) -> None:
+    """Ctrl-C stopped the search: one line with the best gains so far, which (without a
+    checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
+    done = f"pdpso: interrupted after {e.n_iterations} PSO iterations"
+    if e.gains is None:
+        print(f"{done}, before any gains were found", file=sys.stderr)
+        return
+    from pdpso.control import ComputedTorque
+
+    shown = "  ".join(
+        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
+    )
+    best = f"{done}; best {shown}  cost {e.cost:.6g}"
+    if e.checkpoint is not None:
+        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
+        return
+    path = out / "interrupted.json"
+    _write_json(
+        path,
+        {
+            "command": "tune",
+            "interrupted": True,
+            "experiment": experiment,
+            "controller": ComputedTorque(**e.gains).to_dict(),  # so that --from re-runs them
+            "tuning": {
+                "gains": e.gains,
+                "cost": e.cost if np.isfinite(e.cost) else None,
+                "n_iterations": e.n_iterations,
+                "options": options.kwargs(),
+                "pso": dataclasses.asdict(pso),
+            },
+        },
+    )
+    print(f"{best}; written to {path}", file=sys.stderr)
 
 
 def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
@@ -402,10 +618,13 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pdpso import paper
 
-    out = _out_dir(args, "paper")
-    with _named_by_options({"iterations": "--iterations", "seed": "--seed"}):
+    with _named_by_options({"iterations": "--iterations", "seed": "--seed", "out_dir": "--out"}):
+        # before the long run starts
         if args.iterations is not None:
-            integer("iterations", args.iterations, 1)  # before the long run starts
+            integer("iterations", args.iterations, 1)
+        integer("seed", args.seed, 0)
+        out, old = _results_folder(args, "paper")
+        _clear(out, old)
         paper.reproduce(
             out,
             quick=args.quick,
@@ -420,9 +639,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from pdpso import viz
 
-    path = viz.animate_cli(
-        args.result, html=args.html, open_browser=args.open, live=args.live, item=args.item
-    )
+    with _named_by_options({"html": "--html", "item": "--item"}):
+        path = viz.animate_cli(
+            args.result,
+            html=args.html,
+            open_browser=args.open,
+            live=args.live,
+            overwrite=args.overwrite,
+            item=args.item,
+        )
     if path is not None:
         print(f"wrote {path}")
     return 0
@@ -464,6 +689,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=int, help="PSO iterations (overrides --quick)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-animation", action="store_true", help="skip the HTML animations")
+    _add_overwrite(p)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser(
@@ -502,8 +728,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--c2", type=float, help="social coefficient (default 0.75)")
     g.add_argument("--inertia", type=_floats, help="w, or START,END (default 0.9,0.4)")
     g.add_argument("--seed", type=int, help="random seed")
-    g.add_argument("--checkpoint", type=Path, help="write the swarm state here regularly")
-    g.add_argument("--resume", type=Path, help="continue from a checkpoint")
+    g.add_argument(
+        "--checkpoint",
+        type=Path,
+        help="write the swarm state here regularly (a new file, or the --resume file)",
+    )
+    g.add_argument("--resume", type=Path, help="continue from a checkpoint file")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_tune)
 
@@ -517,6 +747,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", type=Path, help="output file (default next to the result)")
     p.add_argument("--item", type=int, default=0, help="batch item to show (default 0)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --html file")
     p.add_argument(
         "--live",
         action="store_true",

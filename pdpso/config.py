@@ -26,6 +26,11 @@ command::
 
 Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
 Every default is :class:`pdpso.Experiment`'s.
+
+A table or field that no command knows is an error. One that belongs to another command or to
+another kind of reference (``[pso]`` in a ``simulate`` file, ``[controller]`` in a ``tune`` file,
+``amplitude`` on a step) is found by :func:`unused`: the command line warns and drops it, or
+refuses it under ``--strict``.
 """
 
 from __future__ import annotations
@@ -73,11 +78,15 @@ def load(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as e:
-        raise ConfigError(str(path), "a UTF-8 text file", f"bytes not UTF-8 at {e.start}") from e
+        raw = path.read_bytes()
     except OSError as e:  # missing, a folder, not readable
         raise ConfigError("--config", "a readable TOML file", f"{path} ({e.strerror})") from e
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        where = f"byte {raw[e.start]:#04x} at line {line} (offset {e.start})"
+        raise ConfigError(str(path), "a UTF-8 text file", f"{where}, not UTF-8") from e
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -113,6 +122,95 @@ def check_tables(data: dict[str, Any], where: str) -> None:
                 raise ConfigError(
                     f"{where}: {section}.{key}", f"a field among {list(allowed)}", key
                 )
+
+
+#: the tables each command does not use, and why
+NOT_USED: dict[str, dict[str, str]] = {
+    "simulate": {"pso": "is not used by simulate", "tuning": "is not used by simulate"},
+    "tune": {"controller": "is not used by tune (it searches the gains)"},
+}
+
+
+@dataclass(frozen=True)
+class Unused:
+    """A table, field or option that a command does not use (see :func:`unused`).
+
+    Attributes:
+        name: where it is: ``"file: [pso]"``, ``"file: reference.amplitude"`` or an option,
+            ``"--kp"``.
+        reason: why it is not used, completing the name: ``"is not used by simulate"``.
+        expected: what ``--strict`` expects there, for its error.
+        section: the table it is in (or is).
+        key: the field; None for the whole table.
+    """
+
+    name: str
+    reason: str
+    expected: str
+    section: str
+    key: str | None = None
+
+    def warning(self) -> str:
+        """The warning: ``"file: [pso] is not used by simulate; ignored"``."""
+        return f"{self.name} {self.reason}; ignored"
+
+    def error(self) -> ConfigError:
+        """The error ``--strict`` raises instead."""
+        return ConfigError(self.name, f"{self.expected} (--strict)", self.name.rpartition(": ")[2])
+
+    def drop(self, cfg: dict[str, Any]) -> None:
+        """Remove it from the configuration ``cfg``."""
+        if self.key is None:
+            cfg.pop(self.section, None)
+        elif isinstance(cfg.get(self.section), dict):
+            cfg[self.section].pop(self.key, None)
+
+
+def unused(cfg: dict[str, Any], command: str) -> list[Unused]:
+    """What ``command`` would silently ignore in a configuration: the tables of another command
+    (:data:`NOT_USED`) and the [reference] fields of another kind of reference.
+
+    A field set by an option (``cfg["_options"]``, see the command line) is named by the option;
+    the rest by ``file: [table]`` or ``file: table.field``. Fields no command knows are not
+    listed: they stay errors.
+
+    Args:
+        cfg: the configuration (:func:`load`, with the command line's options on top).
+        command: ``"simulate"`` or ``"tune"``.
+    """
+    options: dict[str, str] = cfg.get("_options", {})
+    src = cfg.get("_source", {}).get("path") or "experiment"
+    found: list[Unused] = []
+    for section, reason in NOT_USED.get(command, {}).items():
+        body = cfg.get(section)
+        if body is None:
+            continue
+        expected = f"a table that {command} uses"
+        keys = list(body) if isinstance(body, dict) else []
+        by_option = [k for k in keys if f"{section}.{k}" in options]
+        for key in by_option:
+            option = options[f"{section}.{key}"]
+            found.append(Unused(option, reason, f"an option that {command} uses", section, key))
+        if not by_option or len(by_option) < len(keys):
+            found.append(Unused(f"{src}: [{section}]", reason, expected, section))
+    ref = cfg.get("reference")
+    if isinstance(ref, dict):
+        kind = ref.get("kind", "step")
+        if isinstance(kind, str) and kind in KINDS:
+            for key in ref:
+                if key == "kind" or key in KINDS[kind] or key not in REFERENCE_FIELDS:
+                    continue
+                takes = ", ".join(KINDS[kind])
+                found.append(
+                    Unused(
+                        options.get(f"reference.{key}") or f"{src}: reference.{key}",
+                        f"is not a field of a {kind} reference ({takes})",
+                        f"a field of a {kind} reference ({takes})",
+                        "reference",
+                        key,
+                    )
+                )
+    return found
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:

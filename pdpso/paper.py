@@ -21,6 +21,7 @@ from pdpso.control import ComputedTorque, GainSet
 from pdpso.disturbance import Friction, SineDisturbance
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
 from pdpso.experiment import Experiment
+from pdpso.files import atomic_write, check_writable
 from pdpso.model import Arm, paper_arm
 from pdpso.pso import PSOConfig
 from pdpso.references import Sine, Step
@@ -250,25 +251,6 @@ def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict
     return out
 
 
-def _take(res: SimResult, items: slice) -> SimResult:
-    """The batch items ``items`` of a result, as a result of their own."""
-    series = {
-        name: None if getattr(res, name) is None else getattr(res, name)[items]
-        for name in ("q", "v", "tau", "q_des", "v_des", "tau_load")
-    }
-    return SimResult(
-        t=res.t,
-        dt=res.dt,
-        diverged=res.diverged[items],
-        stopped=res.stopped[items],
-        sq_error=res.sq_error[items],
-        joint_names=res.joint_names,
-        integrals={k: v[items] for k, v in res.integrals.items()},
-        info=dict(res.info),
-        **series,
-    )
-
-
 def _reference_state(case: Case):
     q, v, _ = case.reference(np.float64(0.0))
     return q, v
@@ -288,7 +270,9 @@ def reproduce(
     """Reproduce the paper end to end into ``out_dir``; returns the summary (also summary.json).
 
     Args:
-        out_dir: results folder (created).
+        out_dir: results folder (created, and checked writable before the work starts). Files
+            of an earlier reproduction in it are replaced (the command line refuses such a
+            folder without ``--overwrite``); every file is written atomically.
         quick: fewer PSO iterations (:data:`QUICK_ITERATIONS`), same cases.
         seed: PSO seed.
         iterations: override the number of PSO iterations.
@@ -299,11 +283,8 @@ def reproduce(
     started = time.perf_counter()
     if iterations is not None:
         iterations = integer("iterations", iterations, 1)
-    out = Path(out_dir)
-    try:
-        (out / "figures").mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError("out_dir", "a folder that can be created", f"{out} ({e.strerror})") from e
+    out = check_writable(out_dir, "out_dir")
+    check_writable(out / "figures", "out_dir")
     arm = paper_arm()
     default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
     n_iter = default if iterations is None else iterations
@@ -348,7 +329,7 @@ def reproduce(
             "v0": v_ref.tolist(),
             "rms": both.rms()[n_sets].tolist(),
         }
-        res = _take(both, slice(0, n_sets))
+        res = both.take(slice(0, n_sets))
         res.info["gain_sets"] = [g.name for g in gain_sets]
         res.save(out / f"{case.name}.npz")
         results[case.name] = [(labels[g.name], res, i) for i, g in enumerate(gain_sets)]
@@ -426,7 +407,7 @@ def reproduce(
         "wall_time": None,
     }
     summary["wall_time"] = time.perf_counter() - started
-    (out / "summary.json").write_text(json.dumps(jsonable(summary), indent=2, allow_nan=False))
+    atomic_write(out / "summary.json", json.dumps(jsonable(summary), indent=2, allow_nan=False))
     write_report(summary, out / "report.md", figure_prefix="figures/")
     log(f"done in {summary['wall_time']:.1f} s: {out / 'summary.json'}, {out / 'report.md'}")
     return summary
@@ -472,13 +453,16 @@ def write_report(summary: dict[str, Any], path: str | Path, figure_prefix: str =
 
     Args:
         summary: the reproduction's summary (as in ``summary.json``).
-        path: the Markdown file to write.
+        path: the Markdown file to write (atomically: it is rendered in full first, and a crash
+            while writing leaves the previous file whole).
         figure_prefix: the figures' folder relative to ``path``, as used in the links.
+
+    Raises:
+        ConfigError: ``path``'s folder does not exist or cannot be written.
     """
     from pdpso.report import render_report
 
-    Path(path).write_text(render_report(summary, figure_prefix))
-    return Path(path)
+    return atomic_write(path, render_report(summary, figure_prefix))
 
 
 @strict_keywords
@@ -490,21 +474,38 @@ def publish(
     """Copy a reproduction's report and figures into the documentation folder.
 
     The report is rendered again from ``summary.json`` with links to ``figures``; nothing is
-    recomputed. Run ``python -m pdpso.paper`` after ``make reproduce``.
+    recomputed. Run ``python -m pdpso.paper`` after ``make reproduce``. Everything is checked
+    before anything is written, and every file is written atomically.
 
     Args:
         results: the folder holding ``summary.json`` and the figures.
         doc: the report to write.
-        figures: the folder to copy the figures into.
-    """
-    import shutil
+        figures: the folder to copy the figures into (inside ``doc``'s folder).
 
+    Raises:
+        ConfigError: no readable reproduction summary in ``results``, a figure it lists is
+            missing, ``figures`` is not inside ``doc``'s folder, or a folder cannot be written.
+    """
     results, doc, figures = Path(results), Path(doc), Path(figures)
-    summary = json.loads((results / "summary.json").read_text())
-    figures.mkdir(parents=True, exist_ok=True)
-    for rel in summary["files"]["figures"].values():
-        shutil.copy2(results / rel, figures / Path(rel).name)
-    prefix = f"{figures.relative_to(doc.parent).as_posix()}/"
+    source = results / "summary.json"
+    try:
+        summary = json.loads(source.read_text(encoding="utf-8"))
+        listed = summary["files"]["figures"]
+        copies = {figures / Path(rel).name: results / rel for rel in listed.values()}
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError, AttributeError) as e:
+        expected = "a reproduction's summary.json (pdpso reproduce)"
+        raise ConfigError("results", expected, f"{source} ({e})") from e
+    missing = [str(p) for p in copies.values() if not p.is_file()]
+    if missing:
+        raise ConfigError("results", "the figures its summary.json lists", f"missing {missing}")
+    try:
+        prefix = f"{figures.resolve().relative_to(doc.parent.resolve()).as_posix()}/"
+    except ValueError as e:
+        raise ConfigError("figures", f"a folder inside {doc.parent}", str(figures)) from e
+    check_writable(doc.parent, "doc")
+    check_writable(figures, "figures")
+    for target, rel in copies.items():
+        atomic_write(target, rel.read_bytes())
     return write_report(summary, doc, figure_prefix=prefix)
 
 

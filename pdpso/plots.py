@@ -32,6 +32,7 @@ from matplotlib.figure import Figure
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, UnknownNameError
+from pdpso.files import atomic_write
 from pdpso.pso import PSOHistory, PSOResult
 from pdpso.result import RunView, SimResult
 
@@ -311,7 +312,8 @@ def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix, PNG by default); returns the path.
 
-    Missing parent folders are created.
+    Missing parent folders are created. The file is written atomically
+    (:func:`pdpso.files.atomic_write`): a crash while saving leaves the previous file whole.
 
     Args:
         fig: the figure.
@@ -319,14 +321,22 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
         dpi: resolution of raster formats [dots per inch].
 
     Raises:
-        ConfigError: ``path`` cannot be written.
+        ConfigError: ``path`` cannot be written, or its suffix is not a format matplotlib writes.
     """
     path = Path(path)
+    fmt = path.suffix.removeprefix(".").lower() or "png"
+    formats = fig.canvas.get_supported_filetypes()
+    if fmt not in formats:
+        raise ConfigError("path", f"a file name ending in one of {sorted(formats)}", str(path))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
     except OSError as e:
-        raise ConfigError("path", "a writable file path", str(path)) from e
+        expected = "a file path whose folder can be created"
+        raise ConfigError("path", expected, f"{path} ({e.strerror})") from e
+    try:
+        atomic_write(path, lambda fh: fig.savefig(fh, dpi=dpi, format=fmt))
+    except ConfigError as e:  # it names the file; the argument is `path`
+        raise ConfigError("path", "a writable file path", f"{path} ({e.got})") from e
     return path
 
 

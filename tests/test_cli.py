@@ -83,6 +83,8 @@ def test_help_documents_every_option():
     text = run_cli("simulate", "--help").stdout
     for option in ("--config", "--robot", "--urdf", "--kp", "--q0", "--disturbance", "--out"):
         assert option in text
+    for option in ("--overwrite", "--strict"):
+        assert option in text
 
 
 def test_robots_lists_the_paper_arm_and_ur5(capsys):

@@ -153,7 +153,13 @@ CASES = [
     toml("t_final = 1\n", "[t_final]", id="top-level-key"),
     tune_toml('[tuning]\ngains = "shared"\n', "tuning.gains", id="tuning-gains"),
     toml("[simulation]\nspeed = 1\n", "simulation.speed", id="simulation-speed"),
-    toml('[reference]\nkind = "step"\namplitude = 1\n', "reference.amplitude", id="step-amp"),
+    _case(
+        "simulate",
+        ["--config", "{tmp}/bad.toml", "--strict"],  # without --strict: a warning
+        "reference.amplitude",
+        {"bad.toml": '[reference]\nkind = "step"\namplitude = 1\n'},
+        id="step-amp-strict",
+    ),
     tune_toml("[pso]\nflock = 3\n", "pso.flock", id="pso-flock"),
     toml("[controller]\nmodel = 1\n", "controller.model", id="controller-model"),
     toml("simulation = 3\n", "simulation", id="table-not-table"),

@@ -29,6 +29,7 @@ import numpy as np
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
+from pdpso.files import check_writable
 from pdpso.model import Arm, paper_arm
 from pdpso.result import SimResult
 from pdpso.viz.scene import CAMERAS, ROOT, SCENE_OPTIONS, _draw, _frames, _Options, export_html
@@ -161,6 +162,7 @@ def animate_cli(
     *,
     open_browser: bool = False,
     live: bool = False,
+    overwrite: bool = False,
     **options: Any,
 ) -> Path | None:
     """Animate a saved run: the hook behind ``pdpso animate``.
@@ -174,9 +176,11 @@ def animate_cli(
     Args:
         result_path: the folder or file.
         html: the HTML file to write; default ``animation.html`` beside ``result.npz``, or
-            ``animation_<stem>.html`` beside another ``<stem>.npz``.
+            ``animation_<stem>.html`` beside another ``<stem>.npz``. Its folder is made and
+            checked writable before the scene is drawn.
         open_browser: open the page (or the live viewer) in the default browser.
         live: play in a live viewer (:func:`show`, until Ctrl-C) instead of writing a file.
+        overwrite: replace ``html`` if it exists (otherwise an existing file is refused).
         **options: scene options of :func:`export_html`.
 
     Returns:
@@ -184,7 +188,8 @@ def animate_cli(
 
     Raises:
         UnknownOptionError: a keyword that is neither a parameter nor a scene option.
-        ConfigError: no result file at ``result_path``, ``html`` given with ``live``, or an
+        ConfigError: no result file at ``result_path``, a damaged one, ``html`` given with
+            ``live``, ``html`` exists (without ``overwrite``) or cannot be written, or an
             unreadable ``summary.json``.
     """
     source = Path(result_path)
@@ -195,12 +200,23 @@ def animate_cli(
         )
     if live and html is not None:
         raise ConfigError("html", "no output file when playing live", str(html))
+    if not live:
+        if html is None:
+            name = "animation.html" if npz.name == "result.npz" else f"animation_{npz.stem}.html"
+            html = npz.parent / name
+        html = Path(html)
+        if html.is_dir():
+            raise ConfigError("html", "a file path, not a folder", str(html))
+        if html.exists() and not overwrite:
+            expected = "a new file (overwrite=True, --overwrite, replaces it)"
+            raise ConfigError("html", expected, f"{html} (exists)")
+        check_writable(html.parent, "html")
     result = SimResult.load(npz)
     summary, spec = npz.parent / "summary.json", None
     if summary.is_file():
         try:
             spec = json.loads(summary.read_text(encoding="utf-8")).get("arm")
-        except (json.JSONDecodeError, AttributeError) as e:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError) as e:
             raise ConfigError(
                 "summary.json", 'a JSON object like {"arm": {...}}', str(summary)
             ) from e
@@ -208,9 +224,6 @@ def animate_cli(
     if live:
         show(arm, result, open_browser=open_browser, **options)
         return None
-    if html is None:
-        name = "animation.html" if npz.name == "result.npz" else f"animation_{npz.stem}.html"
-        html = npz.parent / name
     out = export_html(arm, result, html, **options)
     if open_browser:
         webbrowser.open(out.resolve().as_uri(), new=2)

@@ -14,6 +14,7 @@ import pinocchio as pin
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError
+from pdpso.files import atomic_write
 from pdpso.model import Arm
 from pdpso.result import SimResult
 
@@ -468,7 +469,8 @@ def export_html(
         arm: the arm the run belongs to (see :func:`arm_for_result`).
         result: a recorded :class:`~pdpso.SimResult`; a diverged item is shown up to its last
             finite sample.
-        path: the HTML file to write.
+        path: the HTML file to write (atomically: a crash while writing leaves the previous
+            file whole).
         item: which batch item to show.
         fps: animation frame rate [1/s]; joint angles are interpolated linearly onto it.
         decimate: instead of ``fps``, use every ``decimate``-th recorded sample as a frame.
@@ -512,7 +514,7 @@ def export_html(
     vis = meshcat.Visualizer(window=_RecordingWindow())
     _draw(vis, arm, frames, opts)
     try:
-        path.write_text(vis.static_html(), encoding="utf-8")
-    except OSError as e:
-        raise ConfigError("path", "a writable file path", f"{path} ({e.strerror})") from e
+        atomic_write(path, vis.static_html())  # a crash while writing leaves the old file whole
+    except ConfigError as e:  # it names the file; the argument is `path`
+        raise ConfigError("path", "a writable file path", f"{path} ({e.got})") from e
     return path
