@@ -6,7 +6,8 @@ tables of the experiment are exactly those of :meth:`pdpso.Experiment.to_dict` (
 command::
 
     [arm]          robot = "paper" | "ur5" | ...   or   urdf = "path.urdf" (relative to the file)
-                   package_dirs = [...], locked_joints = [...], tool_frame = "..."
+                   package_dirs = [...], locked_joints = [...], tool_frame = "...",
+                   inertia = "error" | "warn"
     [plant]        the true arm when it differs: the same fields as [arm], and
                    variants = [{perturbed = {payload = 2.0, mass_scale = 1.1}}]
     [reference]    kind = "sine" (amplitude, omega, phase, offset) | "step" (final, initial)

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yourdfpy
 from lxml import etree
 
-from pdpso.checks import number, real, strict_keywords
+from pdpso.checks import choice, number, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
+from pdpso.urdfcheck import INERTIA_MODES, MOVING_TYPES, check_dynamics, validate_urdf
 
 Array = np.ndarray
 
@@ -91,42 +91,19 @@ ROBOTS: dict[str, RobotSpec] = {
 }
 
 
-def _validate_urdf(path: Path) -> str:
-    """Check a URDF with yourdfpy and return its XML with continuous joints made revolute."""
-    if not path.is_file():
-        raise URDFError(path, "no such file")
-    try:
-        urdf = yourdfpy.URDF.load(
-            str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False
-        )
-    except etree.XMLSyntaxError as e:
-        raise URDFError(path, f"malformed XML: {e}") from e
-    except (ValueError, KeyError, TypeError, AttributeError) as e:
-        raise URDFError(path, f"not a valid URDF: {type(e).__name__}: {e}") from e
-    robot = urdf.robot
-    links = {link.name for link in robot.links}
-    for joint in robot.joints:
-        for role, link in (("parent", joint.parent), ("child", joint.child)):
-            if link not in links:
-                raise URDFError(path, f"joint {joint.name!r} names unknown {role} link {link!r}")
-        if joint.type == "floating" or joint.type == "planar":
-            raise URDFError(path, f"joint {joint.name!r} is {joint.type}; pdpso needs a fixed base")
-    movable = [j for j in robot.joints if j.type in ("revolute", "continuous", "prismatic")]
-    if not movable:
-        raise URDFError(path, "has no revolute, continuous or prismatic joint")
-    for joint in movable:
-        for inertial_link in (joint.child,):
-            link = next(lk for lk in robot.links if lk.name == inertial_link)
-            if (
-                link.inertial is not None
-                and link.inertial.mass is not None
-                and link.inertial.mass < 0
-            ):
-                raise URDFError(path, f"link {link.name!r} has negative mass {link.inertial.mass}")
-    # Continuous joints have (cos, sin) coordinates in Pinocchio (nq != nv); as unbounded revolute
-    # joints they keep one angle per joint, which is what a joint-space controller wants.
-    tree = etree.parse(str(path))
-    for node in tree.getroot().iter("joint"):
+def _pinocchio_xml(tree: etree._ElementTree) -> str:
+    """A validated URDF's XML with continuous joints made revolute, for Pinocchio."""
+    tree = copy.deepcopy(tree)
+    for node in tree.getroot().findall("joint"):
+        axis = node.find("axis")
+        if node.get("type") in MOVING_TYPES and axis is not None and axis.get("xyz") is not None:
+            # Pinocchio divides by the norm, which overflows for an axis like (1e200, 0, 0);
+            # scaled first, any non-zero axis (the validator ensures it) has a unit direction.
+            xyz = np.array([float(x) for x in axis.get("xyz").split()])
+            xyz /= np.abs(xyz).max()
+            axis.set("xyz", " ".join(repr(float(x)) for x in xyz / np.linalg.norm(xyz)))
+        # Continuous joints have (cos, sin) coordinates in Pinocchio (nq != nv); as unbounded
+        # revolute joints they keep one angle per joint, which a joint-space controller wants.
         if node.get("type") == "continuous":
             node.set("type", "revolute")
             limit = node.find("limit")
@@ -149,6 +126,9 @@ class Arm:
         urdf_path: the URDF file it came from, or None.
         package_dirs: folders against which ``package://`` mesh URIs are resolved.
         tool_frame: name of the frame used as end effector (payload, traces).
+        inertia: how the URDF's impossible inertias were treated at load time, ``"error"`` or
+            ``"warn"`` (see :meth:`from_urdf`), None for a model not loaded from a URDF;
+            :meth:`describe` records it.
     """
 
     def __init__(
@@ -196,6 +176,7 @@ class Arm:
         self.num_threads = num_threads
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
+        self.inertia: str | None = None  # from_urdf sets what it was asked for
         self._variants: tuple[dict, ...] = ()  # perturbed()/with_locked() since loading, in order
         self._data = model.createData()
 
@@ -210,32 +191,49 @@ class Arm:
         *,
         tool_frame: str | None = None,
         name: str | None = None,
+        inertia: str = "error",
     ) -> Arm:
         """Load an arm from a URDF file.
+
+        The file is checked before Pinocchio reads it (:mod:`pdpso.urdfcheck` lists the rules:
+        finite numbers, one tree, possible inertias, non-zero axes, ordered limits) and the
+        model after: its mass matrix at the neutral pose must be positive definite and its
+        forward dynamics there numerically sound.
 
         Args:
             path: the URDF file.
             package_dirs: folders for resolving ``package://`` mesh URIs (visualisation only);
                 default: the file's folder and its parents.
-            locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
+            locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]);
+                at least one joint must stay free.
             tool_frame: end-effector frame; default ``tool`` if it exists, else the last frame.
             name: display name; default the URDF's robot name.
+            inertia: a physically impossible inertia (negative moment, not positive
+                semi-definite, triangle inequality broken, mass 0 with a non-zero inertia) is an
+                error (``"error"``), or a ``UserWarning`` naming the link, loaded as it is
+                (``"warn"``). Either way the mass matrix must be positive definite.
 
         Raises:
-            URDFError: the file is missing, malformed or not a fixed-base arm.
+            URDFError: the file is missing, malformed, not a fixed-base arm, has a non-finite,
+                impossible or inconsistent value (the message names the link or joint and the
+                value), or a joint that moves no mass.
+            ConfigError: ``inertia`` is neither ``"error"`` nor ``"warn"``, or every joint is
+                locked.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
         path = Path(path)
-        xml = _validate_urdf(path)
+        inertia = choice("inertia", inertia, INERTIA_MODES)
+        xml = _pinocchio_xml(validate_urdf(path, inertia=inertia))
         try:
             full = pin.buildModelFromXML(xml)
         except (RuntimeError, ValueError) as e:
             raise URDFError(path, f"Pinocchio could not build it: {e}") from e
         locked = _locked_mapping(locked_joints)
         model = _reduce(full, locked)
+        check_dynamics(model, path)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
-        return cls(
+        arm = cls(
             model,
             name=name,
             urdf_path=path,
@@ -244,21 +242,25 @@ class Arm:
             locked_joints=locked,
             tool_frame=tool_frame,
         )
+        arm.inertia = inertia
+        return arm
 
     @classmethod
-    @strict_keywords(options=("locked_joints", "tool_frame"))
+    @strict_keywords(options=("locked_joints", "tool_frame", "inertia"))
     def from_robot_data(cls, name: str, **kwargs) -> Arm:
         """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
         shipped by example-robot-data (see :data:`ROBOTS`).
 
         Args:
             name: ``"paper"`` or a :data:`ROBOTS` name (``pdpso robots`` lists them).
-            **kwargs: ``locked_joints`` and ``tool_frame``, as for :meth:`from_urdf`; by default
-                the robot's own locked joints (a gripper's fingers) are fixed.
+            **kwargs: ``locked_joints``, ``tool_frame`` and ``inertia``, as for :meth:`from_urdf`;
+                by default the robot's own locked joints (a gripper's fingers) are fixed. Every
+                shipped robot loads with the default ``inertia="error"``.
 
         Raises:
             UnknownNameError: no robot has this name; the message lists those that do.
-            UnknownOptionError: a keyword other than ``locked_joints`` and ``tool_frame``.
+            UnknownOptionError: a keyword other than ``locked_joints``, ``tool_frame`` and
+                ``inertia``.
         """
         if name == PAPER_ROBOT:
             return paper_arm(**kwargs)
@@ -318,8 +320,9 @@ class Arm:
     def describe(self) -> dict:
         """Where the arm came from, JSON-ready, enough for :meth:`from_description` to rebuild it:
         name, robot (a :data:`ROBOTS` name) or absolute urdf path and package_dirs, locked joints,
-        tool frame, nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
-        Stored in results so that they can be re-run and re-animated."""
+        tool frame, inertia (``"error"`` or ``"warn"``), nq, and the variants (:meth:`perturbed`,
+        :meth:`with_locked`) applied since. Stored in results so that they can be re-run and
+        re-animated."""
         return {
             "name": self.name,
             "robot": self.robot,
@@ -327,6 +330,7 @@ class Arm:
             "package_dirs": None if self.robot else list(self.package_dirs),
             "locked_joints": self._locked_at_load(),
             "tool_frame": self._source_tool_frame,
+            "inertia": self.inertia,
             "nq": self.nq,
             "variants": [dict(v) for v in self._variants],
         }
@@ -342,8 +346,9 @@ class Arm:
 
         Keys: ``robot`` (a :data:`ROBOTS` name, or ``"paper"``) or ``urdf`` (a file), and
         optionally ``package_dirs``, ``locked_joints`` (names or name → position), ``tool_frame``,
-        ``name``, ``nq`` (checked), ``variants`` (a list of ``{"perturbed": {payload,
-        payload_offset, mass_scale}}`` or ``{"locked": {joint: position}}``, applied in order).
+        ``name``, ``inertia`` (``"error"``, the default, or ``"warn"``), ``nq`` (checked),
+        ``variants`` (a list of ``{"perturbed": {payload, payload_offset, mass_scale}}`` or
+        ``{"locked": {joint: position}}``, applied in order).
 
         Args:
             d: the description, a mapping with the keys above.
@@ -353,7 +358,16 @@ class Arm:
             ConfigError: a malformed description; the message names ``where.field``.
             URDFError, UnknownNameError: the file or a name in it does not exist.
         """
-        known = ("name", "robot", "urdf", "package_dirs", "locked_joints", "tool_frame", "nq")
+        known = (
+            "name",
+            "robot",
+            "urdf",
+            "package_dirs",
+            "locked_joints",
+            "tool_frame",
+            "inertia",
+            "nq",
+        )
         if not isinstance(d, Mapping):
             raise ConfigError(where, "a table with a 'robot' name or a 'urdf' path", d)
         for key in d:
@@ -378,7 +392,11 @@ class Arm:
             raise ConfigError(
                 f"{where}.locked_joints", "a list of joint names or a table name = position", locked
             )
-        kwargs = {"locked_joints": locked or None, "tool_frame": d.get("tool_frame")}
+        kwargs = {
+            "locked_joints": locked or None,
+            "tool_frame": d.get("tool_frame"),
+            "inertia": "error" if d.get("inertia") is None else d["inertia"],
+        }
         try:
             if urdf is not None:
                 arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
@@ -572,10 +590,13 @@ class Arm:
 
         Raises:
             UnknownNameError: a joint that this arm does not have.
+            ConfigError: every joint would be locked.
         """
         locked = _locked_mapping(joints)
         arm = copy.copy(self)
         arm.model = _reduce(self.model, locked)
+        # Fixing joints away from 0 evaluates the rest at a new pose, which a 0 check did not see.
+        check_dynamics(arm.model, self.urdf_path or self.name)
         arm._data = arm.model.createData()
         arm._locked = {**self._locked, **locked}
         arm._variants = (*self._variants, {"locked": dict(locked)})
@@ -650,6 +671,9 @@ def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
     for name in locked:
         if name not in known:
             raise UnknownNameError("joint", name, known)
+    if not set(known) - set(locked):
+        # A model without joints has nq = 0; the simulator would divide by it.
+        raise ConfigError("locked_joints", "at least one joint left free", sorted(locked))
     ids = [full.getJointId(n) for n in locked]
     return pin.buildReducedModel(full, ids, _locked_q(full, locked))
 
@@ -666,6 +690,7 @@ def paper_arm(
     locked_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool_frame: str | None = None,
     name: str | None = None,
+    inertia: str = "error",
 ) -> Arm:
     """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m.
 
@@ -673,7 +698,12 @@ def paper_arm(
         locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
         tool_frame: end-effector frame; default ``tool``.
         name: display name; default the URDF's robot name.
+        inertia: ``"error"`` or ``"warn"``, as for :meth:`Arm.from_urdf` (the arm's point
+            masses pass either way; accepted so that :meth:`Arm.from_robot_data` takes it for
+            every name).
     """
-    arm = Arm.from_urdf(PAPER_URDF, locked_joints=locked_joints, tool_frame=tool_frame, name=name)
+    arm = Arm.from_urdf(
+        PAPER_URDF, locked_joints=locked_joints, tool_frame=tool_frame, name=name, inertia=inertia
+    )
     arm.robot = PAPER_ROBOT
     return arm

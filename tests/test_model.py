@@ -227,7 +227,7 @@ def test_missing_file(tmp_path):
 def test_malformed_xml(tmp_path):
     path = tmp_path / "broken.urdf"
     path.write_text("<robot name='x'><link name='a'></robot")
-    _check_urdf_error(path)
+    _check_urdf_error(path, "malformed XML")
 
 
 _TWO_LINKS = """<?xml version="1.0"?>
