@@ -18,6 +18,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from clirun import one_error, run_cli
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -27,13 +28,6 @@ from pdpso.cli import main
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 TINY = ["--t-final", "0.01", "--no-figures"]
 TINY_TUNE = [*TINY, "--iterations", "1", "--particles", "2", "--no-progress"]
-
-
-def _run(capsys, *argv: str) -> tuple[int, list[str], str]:
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in out + err
-    return status, err.splitlines(), out
 
 
 def _summary(folder: Path) -> dict:
@@ -88,7 +82,7 @@ def _not_used_argv(tmp_path: Path, command: str, body: str | None, extra: list[s
 def test_what_the_command_does_not_use_is_one_warning_and_dropped(
     tmp_path, capsys, command, body, extra, name, reason
 ):
-    status, err, _ = _run(capsys, *_not_used_argv(tmp_path, command, body, extra))
+    status, err, _ = run_cli(capsys, *_not_used_argv(tmp_path, command, body, extra))
     name = name.format(file=tmp_path / "x.toml")
     assert status == 0, err
     assert err == [f"pdpso: warning: {name} {reason}; ignored"]
@@ -104,7 +98,7 @@ def test_strict_refuses_what_the_command_does_not_use(
     tmp_path, capsys, command, body, extra, name, reason
 ):
     argv = [*_not_used_argv(tmp_path, command, body, extra), "--strict"]
-    status, err, _ = _run(capsys, *argv)
+    status, err, _ = run_cli(capsys, *argv)
     name = name.format(file=tmp_path / "x.toml")
     assert status == 2
     assert len(err) == 1 and err[0].startswith(f"pdpso: error: {name}: expected "), err
@@ -119,7 +113,7 @@ def test_the_warned_run_is_the_run_without_it(tmp_path, capsys):
     (tmp_path / "b.toml").write_text(sine, encoding="utf-8")
     for name in ("a", "b"):
         argv = ["simulate", "--config", tmp_path / f"{name}.toml", *TINY, "--out", tmp_path / name]
-        assert _run(capsys, *argv)[0] == 0
+        assert run_cli(capsys, *argv)[0] == 0
     a, b = _summary(tmp_path / "a"), _summary(tmp_path / "b")
     assert a["experiment"] == b["experiment"] and a["rms"] == b["rms"]
 
@@ -137,13 +131,13 @@ def test_the_warned_run_is_the_run_without_it(tmp_path, capsys):
 def test_a_typo_of_no_command_stays_an_error(tmp_path, capsys, strict, command, body, needle):
     (tmp_path / "x.toml").write_text(body, encoding="utf-8")
     argv = _not_used_argv(tmp_path, command, body, []) + ["--strict"] * strict
-    status, err, _ = _run(capsys, *argv)
+    status, err, _ = run_cli(capsys, *argv)
     assert status == 2 and len(err) == 1 and err[0].startswith("pdpso: error:"), err
     assert needle in err[0]
 
 
 def test_an_option_of_no_command_stays_an_error(tmp_path, capsys):
-    status, err, _ = _run(capsys, "tune", "--kpp", "1", "--out", tmp_path)
+    status, err, _ = run_cli(capsys, "tune", "--kpp", "1", "--out", tmp_path)
     assert status == 2 and len(err) == 1 and "unrecognized arguments: --kpp" in err[0]
 
 
@@ -155,36 +149,29 @@ def test_tune_help_does_not_list_the_controller_options(capsys):
 
 
 # ------------------------------------------------------------------------------ damaged inputs
-def _one_error(capsys, argv: list, *needles: str) -> str:
-    status, err, _ = _run(capsys, *argv)
-    assert status == 2, err
-    assert len(err) == 1 and err[0].startswith("pdpso: error:"), err
-    for needle in needles:
-        assert needle in err[0], err
-    return err[0]
 
 
 def test_a_toml_file_that_is_not_utf8(tmp_path, capsys):
     path = tmp_path / "latin1.toml"
     path.write_bytes(b"[arm]\nrobot = 'caf\xe9'\n")
-    line = _one_error(capsys, ["simulate", "--config", path, *TINY], str(path), "UTF-8")
+    line = one_error(capsys, ["simulate", "--config", path, *TINY], str(path), "UTF-8")
     assert "byte 0xe9 at line 2" in line  # where the bad byte is
 
 
 def test_a_checkpoint_that_is_a_folder(tmp_path, capsys):
     argv = ["tune", *TINY_TUNE, "--checkpoint", tmp_path, "--out", tmp_path / "o"]
-    _one_error(capsys, argv, "--checkpoint", str(tmp_path), "folder")
+    one_error(capsys, argv, "--checkpoint", str(tmp_path), "folder")
 
 
 def test_resume_from_a_folder(tmp_path, capsys):
     argv = ["tune", *TINY_TUNE, "--resume", tmp_path, "--out", tmp_path / "o"]
-    _one_error(capsys, argv, "--resume", str(tmp_path), "folder")
+    one_error(capsys, argv, "--resume", str(tmp_path), "folder")
 
 
 def test_resume_from_a_missing_file(tmp_path, capsys):
     missing = tmp_path / "nothing.npz"
     argv = ["tune", *TINY_TUNE, "--resume", missing, "--out", tmp_path / "o"]
-    _one_error(capsys, argv, "--resume", str(missing), "no such file")
+    one_error(capsys, argv, "--resume", str(missing), "no such file")
 
 
 @pytest.mark.parametrize(
@@ -196,7 +183,7 @@ def test_resume_from_a_damaged_checkpoint(tmp_path, capsys, content):
     ck = tmp_path / "swarm.npz"
     ck.write_bytes(content)
     argv = ["tune", *TINY_TUNE, "--resume", ck, "--checkpoint", ck, "--out", tmp_path / "o"]
-    _one_error(capsys, argv, "--resume", "swarm.npz")
+    one_error(capsys, argv, "--resume", "swarm.npz")
     assert ck.read_bytes() == content
 
 
@@ -206,7 +193,7 @@ def test_resume_checks_come_before_the_search(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(pdpso, "tune", no_search)
     argv = ["tune", *TINY_TUNE, "--resume", tmp_path / "x.npz", "--out", tmp_path / "o"]
-    _one_error(capsys, argv, "--resume")
+    one_error(capsys, argv, "--resume")
 
 
 @pytest.fixture(scope="module")
@@ -233,18 +220,18 @@ def saved_run(tmp_path_factory) -> Path:
 def test_animate_a_damaged_result(saved_run, tmp_path, capsys, damage):
     bad = tmp_path / "result.npz"
     bad.write_bytes(damage((saved_run / "result.npz").read_bytes()))
-    _one_error(capsys, ["animate", bad], str(bad))
+    one_error(capsys, ["animate", bad], str(bad))
     assert not (tmp_path / "animation.html").exists()
 
 
 def test_animate_beside_a_summary_that_is_not_utf8(saved_run, tmp_path, capsys):
     (tmp_path / "result.npz").write_bytes((saved_run / "result.npz").read_bytes())
     (tmp_path / "summary.json").write_bytes(b'{"arm": "\xff"}')
-    _one_error(capsys, ["animate", tmp_path], "summary.json")
+    one_error(capsys, ["animate", tmp_path], "summary.json")
 
 
 def test_animate_into_an_html_path_that_is_a_folder(saved_run, tmp_path, capsys):
-    _one_error(capsys, ["animate", saved_run, "--html", tmp_path], "--html", "folder")
+    one_error(capsys, ["animate", saved_run, "--html", tmp_path], "--html", "folder")
 
 
 # ------------------------------------------------------------------ mutated experiment files

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import one_error, run_cli
 from PIL import Image
 
 import pdpso
@@ -30,22 +31,6 @@ from pdpso.exceptions import ConfigError, TuningInterrupted
 
 TINY = ["--t-final", "0.01", "--no-figures"]
 TINY_TUNE = [*TINY, "--iterations", "1", "--particles", "2", "--no-progress"]
-
-
-def _run(capsys, *argv) -> tuple[int, list[str], str]:
-    status = main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    assert "Traceback" not in out + err
-    return status, err.splitlines(), out
-
-
-def _one_error(capsys, argv: list, *needles: str) -> str:
-    status, err, _ = _run(capsys, *argv)
-    assert status == 2, err
-    assert len(err) == 1 and err[0].startswith("pdpso: error:"), err
-    for needle in needles:
-        assert needle in err[0], err
-    return err[0]
 
 
 def _contents(folder: Path) -> dict[str, bytes]:
@@ -220,10 +205,10 @@ def test_save_figure_refuses_a_format_matplotlib_does_not_write(tmp_path):
 # ------------------------------------------------------------------- another run's results
 def test_another_runs_folder_is_refused_and_left_as_it_was(tmp_path, capsys):
     out = tmp_path / "out"
-    assert _run(capsys, "simulate", *TINY, "--kp", "100", "--out", out)[0] == 0
+    assert run_cli(capsys, "simulate", *TINY, "--kp", "100", "--out", out)[0] == 0
     before = _contents(out)
     argv = ["simulate", *TINY, "--kp", "200", "--out", out]
-    _one_error(capsys, argv, "--out", str(out), "summary.json", "--overwrite")
+    one_error(capsys, argv, "--out", str(out), "summary.json", "--overwrite")
     assert _contents(out) == before
 
 
@@ -241,7 +226,7 @@ def test_another_runs_folder_is_refused_before_the_work(
     (tmp_path / "result.npz").write_bytes(b"a run")
     owner, _, name = work.rpartition(".")
     monkeypatch.setattr(pdpso.paper if owner else pdpso, name, _must_not_run)
-    _one_error(capsys, [command, *args, "--out", tmp_path], "--out", "result.npz")
+    one_error(capsys, [command, *args, "--out", tmp_path], "--out", "result.npz")
     assert (tmp_path / "result.npz").read_bytes() == b"a run"
 
 
@@ -251,7 +236,7 @@ def _must_not_run(*args, **kwargs):
 
 def test_overwrite_replaces_the_run_and_keeps_other_files(tmp_path, capsys):
     out = tmp_path / "out"
-    assert _run(capsys, "simulate", "--t-final", "0.01", "--kp", "100", "--out", out)[0] == 0
+    assert run_cli(capsys, "simulate", "--t-final", "0.01", "--kp", "100", "--out", out)[0] == 0
     assert (out / "overview.png").is_file()
     # the user's files, another command's outputs, and a write a kill interrupted
     (out / "notes.txt").write_text("mine")
@@ -264,7 +249,7 @@ def test_overwrite_replaces_the_run_and_keeps_other_files(tmp_path, capsys):
     (out / ".result.npz.abc123.tmp").write_bytes(b"half a file")
 
     argv = ["simulate", *TINY, "--kp", "200", "--out", out, "--overwrite"]
-    status, err, _ = _run(capsys, *argv)
+    status, err, _ = run_cli(capsys, *argv)
     assert status == 0 and not err
     assert sorted(_contents(out)) == [
         "figures/sketch.png",
@@ -282,28 +267,28 @@ def test_overwrite_removes_an_emptied_figures_folder(tmp_path, capsys):
     (tmp_path / "figures").mkdir()
     (tmp_path / "figures" / "fig05_fitness.png").write_bytes(b"old")
     (tmp_path / "summary.json").write_text("{}")
-    assert _run(capsys, "simulate", *TINY, "--out", tmp_path, "--overwrite")[0] == 0
+    assert run_cli(capsys, "simulate", *TINY, "--out", tmp_path, "--overwrite")[0] == 0
     assert not (tmp_path / "figures").exists()
 
 
 def test_a_folder_of_other_files_is_not_a_run(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("mine")
     (tmp_path / "data.npz").write_bytes(b"mine")
-    assert _run(capsys, "simulate", *TINY, "--out", tmp_path)[0] == 0
+    assert run_cli(capsys, "simulate", *TINY, "--out", tmp_path)[0] == 0
     assert (tmp_path / "notes.txt").read_text() == "mine"
     assert (tmp_path / "data.npz").read_bytes() == b"mine"
 
 
 def test_an_interrupted_write_is_not_a_run_and_is_cleaned_up(tmp_path, capsys):
     (tmp_path / ".summary.json.x1y2.tmp").write_text('{"half')
-    assert _run(capsys, "simulate", *TINY, "--out", tmp_path)[0] == 0
+    assert run_cli(capsys, "simulate", *TINY, "--out", tmp_path)[0] == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["result.npz", "summary.json"]
 
 
 def test_a_tune_run_replaces_a_simulate_run_only_with_overwrite(tmp_path, capsys):
-    assert _run(capsys, "simulate", "--t-final", "0.01", "--out", tmp_path)[0] == 0
-    _one_error(capsys, ["tune", *TINY_TUNE, "--out", tmp_path], "--out", "overview.png")
-    assert _run(capsys, "tune", *TINY_TUNE, "--out", tmp_path, "--overwrite")[0] == 0
+    assert run_cli(capsys, "simulate", "--t-final", "0.01", "--out", tmp_path)[0] == 0
+    one_error(capsys, ["tune", *TINY_TUNE, "--out", tmp_path], "--out", "overview.png")
+    assert run_cli(capsys, "tune", *TINY_TUNE, "--out", tmp_path, "--overwrite")[0] == 0
     assert _summary(tmp_path)["command"] == "tune"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["result.npz", "summary.json"]
 
@@ -313,9 +298,9 @@ def test_html_onto_an_existing_file(saved_run, tmp_path, capsys):
     target = tmp_path / "a.html"
     target.write_text("mine")
     argv = ["animate", saved_run, "--html", target]
-    _one_error(capsys, argv, "--html", str(target), "--overwrite")
+    one_error(capsys, argv, "--html", str(target), "--overwrite")
     assert target.read_text() == "mine"
-    status, err, out = _run(capsys, *argv, "--overwrite")
+    status, err, out = run_cli(capsys, *argv, "--overwrite")
     assert status == 0 and not err and str(target) in out
     assert "meshcat" in target.read_text(encoding="utf-8")
 
@@ -323,25 +308,25 @@ def test_html_onto_an_existing_file(saved_run, tmp_path, capsys):
 def test_the_default_animation_is_not_replaced_by_surprise(saved_run, tmp_path, capsys):
     for name in ("result.npz", "summary.json"):
         (tmp_path / name).write_bytes((saved_run / name).read_bytes())
-    assert _run(capsys, "animate", tmp_path)[0] == 0
+    assert run_cli(capsys, "animate", tmp_path)[0] == 0
     before = (tmp_path / "animation.html").read_bytes()
-    _one_error(capsys, ["animate", tmp_path], "--html", "animation.html", "--overwrite")
+    one_error(capsys, ["animate", tmp_path], "--html", "animation.html", "--overwrite")
     assert (tmp_path / "animation.html").read_bytes() == before
-    assert _run(capsys, "animate", tmp_path, "--overwrite", "--item", "0")[0] == 0
+    assert run_cli(capsys, "animate", tmp_path, "--overwrite", "--item", "0")[0] == 0
 
 
 def test_checkpoint_onto_an_existing_file(tmp_path, capsys):
     ck = tmp_path / "swarm.npz"
     ck.write_bytes(b"precious")
     argv = ["tune", *TINY_TUNE, "--checkpoint", ck]
-    _one_error(capsys, [*argv, "--out", tmp_path / "a"], "--checkpoint", str(ck), "exists")
+    one_error(capsys, [*argv, "--out", tmp_path / "a"], "--checkpoint", str(ck), "exists")
     assert ck.read_bytes() == b"precious" and not (tmp_path / "a" / "summary.json").exists()
-    assert _run(capsys, *argv, "--out", tmp_path / "b", "--overwrite")[0] == 0
+    assert run_cli(capsys, *argv, "--out", tmp_path / "b", "--overwrite")[0] == 0
     with np.load(ck) as data:
         assert "pbest_costs" in data
     # continuing from a checkpoint into the same file is what --checkpoint with --resume is for
     more = ["--iterations", "2", "--resume", ck, "--out", tmp_path / "c"]
-    assert _run(capsys, *argv, *more)[0] == 0
+    assert run_cli(capsys, *argv, *more)[0] == 0
     assert _summary(tmp_path / "c")["tuning"]["pso"]["n_iterations"] == 2
 
 
@@ -373,7 +358,7 @@ def test_an_unwritable_output_is_found_before_the_work(
     argv = [
         a.format(file=a_file, tmp=tmp_path, run=saved_run) for a in [command, *args]
     ]  # fmt: skip
-    _one_error(capsys, argv, option, str(a_file))
+    one_error(capsys, argv, option, str(a_file))
 
 
 @pytest.mark.skipif(
@@ -386,7 +371,7 @@ def test_a_read_only_folder_is_found_before_the_search(tmp_path, capsys, monkeyp
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        _one_error(capsys, ["tune", *TINY_TUNE, "--out", locked / sub], "--out", str(locked))
+        one_error(capsys, ["tune", *TINY_TUNE, "--out", locked / sub], "--out", str(locked))
     finally:
         locked.chmod(0o700)
 
@@ -405,7 +390,7 @@ def _interrupted_tune(gains, checkpoint=None):
 def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(pdpso, "tune", _interrupted_tune(GAINS))
     out = tmp_path / "out"
-    status, err, _ = _run(capsys, "tune", *TINY_TUNE, "--out", out)
+    status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--out", out)
     saved = out / "interrupted.json"
     assert status == 130
     assert len(err) == 1 and err[0].startswith("pdpso: interrupted after 3 PSO iterations")
@@ -419,10 +404,10 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     # the gains re-run as they are ...
     monkeypatch.undo()
     again = tmp_path / "again"
-    assert _run(capsys, "simulate", "--from", saved, "--no-figures", "--out", again)[0] == 0
+    assert run_cli(capsys, "simulate", "--from", saved, "--no-figures", "--out", again)[0] == 0
     assert _summary(again)["controller"]["kp"] == GAINS["kp"]
     # ... and are not lost to the next run by surprise
-    _one_error(capsys, ["tune", *TINY_TUNE, "--out", out], "--out", "interrupted.json")
+    one_error(capsys, ["tune", *TINY_TUNE, "--out", out], "--out", "interrupted.json")
 
 
 def test_ctrl_c_during_a_real_search(tmp_path):
@@ -458,7 +443,7 @@ def test_ctrl_c_with_a_checkpoint_says_how_to_resume(tmp_path, capsys, monkeypat
     ck = tmp_path / "swarm.npz"
     monkeypatch.setattr(pdpso, "tune", _interrupted_tune(GAINS, ck))
     out = tmp_path / "out"
-    status, err, _ = _run(capsys, "tune", *TINY_TUNE, "--checkpoint", ck, "--out", out)
+    status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--checkpoint", ck, "--out", out)
     assert status == 130 and len(err) == 1
     assert "kd = [40. 40.]" in err[0] and err[0].endswith(f"continue with --resume {ck}")
     assert not (out / "interrupted.json").exists()
@@ -466,7 +451,7 @@ def test_ctrl_c_with_a_checkpoint_says_how_to_resume(tmp_path, capsys, monkeypat
 
 def test_ctrl_c_before_the_first_iteration(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(pdpso, "tune", _interrupted_tune(None))
-    status, err, _ = _run(capsys, "tune", *TINY_TUNE, "--out", tmp_path)
+    status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--out", tmp_path)
     assert status == 130 and len(err) == 1 and "before any gains were found" in err[0]
     assert not list(tmp_path.iterdir())
 
@@ -476,7 +461,7 @@ def test_ctrl_c_elsewhere_exits_130(tmp_path, capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pdpso, "simulate", interrupted)
-    status, err, _ = _run(capsys, "simulate", *TINY, "--out", tmp_path)
+    status, err, _ = run_cli(capsys, "simulate", *TINY, "--out", tmp_path)
     assert status == 130 and err == ["pdpso: interrupted"]
 
 

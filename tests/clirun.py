@@ -1,0 +1,23 @@
+"""Running the command line in-process, for the tests of its output and exit status."""
+
+from __future__ import annotations
+
+from pdpso.cli import main
+
+
+def run_cli(capsys, *argv) -> tuple[int, list[str], str]:
+    """(exit status, stderr lines, stdout) of ``pdpso argv...``; never a traceback."""
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return status, err.splitlines(), out
+
+
+def one_error(capsys, argv: list, *needles: str) -> str:
+    """The one error line of a command that must exit 2, checked to contain ``needles``."""
+    status, err, _ = run_cli(capsys, *argv)
+    assert status == 2, err
+    assert len(err) == 1 and err[0].startswith("pdpso: error:"), err
+    for needle in needles:
+        assert needle in err[0], err
+    return err[0]
