@@ -355,3 +355,28 @@ def test_a_mutated_experiment_file_is_a_clean_exit_or_one_error(base, mutations,
         assert status == 2 or (status == 1 and command == "tune"), note
         assert len(errors) == 1 and errors[0].startswith("pdpso: error: "), note
         assert lines[-1] == errors[0], note  # the warnings come first
+
+
+# ------------------------------------------------------------------- what used to be ignored
+def test_lock_applies_to_the_paper_arm(tmp_path, capsys):
+    """--lock used to be dropped for the paper's arm (from_robot_data("paper") lost it)."""
+    status, err, _ = run_cli(
+        capsys, "simulate", "--lock", "joint2", "--t-final", "0.1", "--out", tmp_path / "r",
+        "--no-figures",
+    )  # fmt: skip
+    assert status == 0, err
+    summary = _summary(tmp_path / "r")
+    assert summary["experiment"]["arm"]["locked_joints"] == {"joint2": 0.0}
+    assert len(summary["rms"][0]) == 1
+
+
+def test_a_tuning_where_every_gain_set_diverges_fails(tmp_path, capsys):
+    """An all-diverged tuning used to exit 0 with "cost inf"."""
+    cfg = tmp_path / "tight.toml"
+    cfg.write_text("[simulation]\nt_final = 0.1\nbound = 1e-6\n", encoding="utf-8")
+    status, err, _ = run_cli(
+        capsys, "tune", "--config", cfg, "--iterations", "2", "--particles", "3",
+        "--no-progress", "--no-figures", "--out", tmp_path / "r",
+    )  # fmt: skip
+    assert status == 1 and len(err) == 1, err
+    assert "every gain set diverged" in err[0] and "beyond bound" in err[0], err
