@@ -12,8 +12,9 @@ one line, ``pdpso: warning: ...``; ``--strict`` refuses it instead (exit 2).
 
 Nothing is overwritten by surprise, and problems are found before the work starts: the results
 folder (``--out``) and the checkpoint's folder are made and checked writable first. A results
-folder that holds another run's files (:data:`RUN_FILES`) is refused unless ``--overwrite``,
-which first removes those files, and only those, so that a folder holds one run's files. An
+folder that holds another run's files (:data:`pdpso.files.RUN_FILES`) is refused unless
+``--overwrite``, which first removes those files, and only those, so that a folder holds one
+run's files. An
 existing ``--checkpoint`` file (other than the one given to ``--resume``) and an existing
 ``--html`` file are refused unless ``--overwrite``. Every file is written atomically
 (:func:`pdpso.files.atomic_write`). Ctrl-C during ``tune`` prints the best gains so far and, without
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import fnmatch
 import json
 import os
 import sys
@@ -40,31 +40,16 @@ from pdpso import config
 from pdpso.checks import integer, jsonable, number
 from pdpso.exceptions import ConfigError, PdpsoError, TuningInterrupted
 from pdpso.experiment import SIMULATION_FIELDS
-from pdpso.files import atomic_write, check_writable
+from pdpso.files import atomic_write, check_writable, clear_run, results_folder
 from pdpso.pso import PSOConfig
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
+
 #: the files pdpso's commands write into a results folder (shell patterns), and the figures
 #: of ``reproduce`` in its ``figures/`` folder: a folder holding one of them holds another run,
 #: and ``--overwrite`` removes these (with the temporary files of interrupted writes), no others
-RUN_FILES = (
-    "summary.json",
-    "interrupted.json",
-    "result.npz",
-    "overview.png",
-    "fitness.png",
-    "report.md",
-    "step.npz",
-    "case1.npz",
-    "case2.npz",
-    "animation.html",
-    "animation_*.html",
-)
-RUN_FIGURES = ("fig[0-9][0-9]_*.png",)
-
-
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors."""
 
@@ -344,67 +329,11 @@ def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
         item.drop(cfg)
 
 
-def _run_files(folder: Path) -> list[Path]:
-    """The files of a run in a results folder: :data:`RUN_FILES` and :data:`RUN_FIGURES` in
-    ``figures/`` (not the temporary files of interrupted writes), sorted."""
-    found = _matching(folder, RUN_FILES)
-    if (folder / "figures").is_dir():
-        found += _matching(folder / "figures", RUN_FIGURES)
-    return found
-
-
-def _matching(folder: Path, patterns: tuple[str, ...], temporary: bool = False) -> list[Path]:
-    """Files of ``folder`` named by ``patterns`` (or, with ``temporary``, the temporary files
-    :func:`~pdpso.files.atomic_write` leaves when killed while writing one: ``.NAME.*.tmp``)."""
-    found = []
-    for entry in sorted(folder.iterdir()):
-        name = entry.name
-        if temporary:
-            if not (name.startswith(".") and name.endswith(".tmp")):
-                continue
-            name = name[1:].rpartition(".")[0].rpartition(".")[0]
-        if any(fnmatch.fnmatchcase(name, p) for p in patterns) and not entry.is_dir():
-            found.append(entry)
-    return found
-
-
 def _results_folder(args: argparse.Namespace, command: str) -> tuple[Path, list[Path]]:
-    """The results folder (``--out``, default ``results/<command>``), made and checked writable;
-    and the files of another run in it, which the caller removes (:func:`_clear`) once every
-    other check has passed.
-
-    Raises:
-        ConfigError: the folder cannot be made or written, or it holds another run's files and
-            ``--overwrite`` was not given.
-    """
-    out = check_writable(Path("results") / command if args.out is None else args.out, "--out")
-    old = _run_files(out)
-    if old and not args.overwrite:
-        shown = ", ".join(p.relative_to(out).as_posix() for p in old[:6])
-        more = "" if len(old) <= 6 else f", ... ({len(old)} files)"
-        raise ConfigError(
-            "--out",
-            "a new or empty folder, or --overwrite to replace the run in it",
-            f"{out} holding {shown}{more}",
-        )
-    return out, old
-
-
-def _clear(out: Path, old: list[Path]) -> None:
-    """Remove another run's files from ``out`` (``--overwrite``), and the temporary files of
-    its interrupted writes; an emptied ``figures/`` goes too."""
-    stale = [*old, *_matching(out, RUN_FILES, temporary=True)]
-    figures = out / "figures"
-    if figures.is_dir():
-        stale += _matching(figures, RUN_FIGURES, temporary=True)
-    for path in stale:
-        try:
-            path.unlink(missing_ok=True)
-        except OSError as e:
-            expected = "files that can be removed"
-            raise ConfigError("--overwrite", expected, f"{path} ({e.strerror})") from e
-    if figures.is_dir() and not any(figures.iterdir()):
-        figures.rmdir()
+    """The results folder (``--out``, default ``results/<command>``), made and checked writable,
+    and the files of another run in it (see :func:`pdpso.files.results_folder`)."""
+    out = Path("results") / command if args.out is None else args.out
+    return results_folder(out, overwrite=args.overwrite, what="--out")
 
 
 def _check_checkpoint(args: argparse.Namespace) -> None:
@@ -440,7 +369,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         exp = config.build_experiment(cfg)
         ctrl = config.build_controller(cfg, exp.arm)
     out, old = _results_folder(args, "simulate")
-    _clear(out, old)
+    clear_run(out, old)
     res = pdpso.simulate(exp, ctrl)
     res.save(out / "result.npz")
     m = res.metrics()
@@ -486,7 +415,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         pso = config.pso_config(cfg)
     out, old = _results_folder(args, "tune")
     _check_checkpoint(args)
-    _clear(out, old)
+    clear_run(out, old)
     try:
         with _named_by_options({"resume": "--resume", "checkpoint": "--checkpoint"}):
             result = pdpso.tune(
@@ -618,15 +547,16 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pdpso import paper
 
-    with _named_by_options({"iterations": "--iterations", "seed": "--seed", "out_dir": "--out"}):
+    names = {"iterations": "--iterations", "seed": "--seed", "out_dir": "--out"}
+    with _named_by_options({**names, "overwrite": "--overwrite"}):
         # before the long run starts
         if args.iterations is not None:
             integer("iterations", args.iterations, 1)
         integer("seed", args.seed, 0)
-        out, old = _results_folder(args, "paper")
-        _clear(out, old)
+        out, _ = _results_folder(args, "paper")  # refused here, before anything is imported
         paper.reproduce(
             out,
+            overwrite=args.overwrite,
             quick=args.quick,
             seed=args.seed,
             iterations=args.iterations,

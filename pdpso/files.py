@@ -9,6 +9,7 @@ crash or a SIGKILL leaves either the old file or the new one, never a truncated 
 from __future__ import annotations
 
 import contextlib
+import fnmatch
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -76,3 +77,96 @@ def check_writable(folder: str | Path, what: str) -> Path:
     except OSError as e:
         raise ConfigError(what, "a writable folder", f"{folder} ({e.strerror})") from e
     return folder
+
+
+#: the files pdpso writes into a results folder (another run's, when found there)
+RUN_FILES = (
+    "summary.json",
+    "interrupted.json",
+    "result.npz",
+    "overview.png",
+    "fitness.png",
+    "report.md",
+    "step.npz",
+    "case1.npz",
+    "case2.npz",
+    "animation.html",
+    "animation_*.html",
+)
+RUN_FIGURES = ("fig[0-9][0-9]_*.png",)
+
+
+def run_files(folder: Path) -> list[Path]:
+    """The files of a run in a results folder: :data:`RUN_FILES` and :data:`RUN_FIGURES` in
+    ``figures/`` (not the temporary files of interrupted writes), sorted."""
+    found = _matching(folder, RUN_FILES)
+    if (folder / "figures").is_dir():
+        found += _matching(folder / "figures", RUN_FIGURES)
+    return found
+
+
+def _matching(folder: Path, patterns: tuple[str, ...], temporary: bool = False) -> list[Path]:
+    """Files of ``folder`` named by ``patterns`` (or, with ``temporary``, the temporary files
+    :func:`~pdpso.files.atomic_write` leaves when killed while writing one: ``.NAME.*.tmp``)."""
+    found = []
+    for entry in sorted(folder.iterdir()):
+        name = entry.name
+        if temporary:
+            if not (name.startswith(".") and name.endswith(".tmp")):
+                continue
+            name = name[1:].rpartition(".")[0].rpartition(".")[0]
+        if any(fnmatch.fnmatchcase(name, p) for p in patterns) and not entry.is_dir():
+            found.append(entry)
+    return found
+
+
+def results_folder(
+    folder: str | Path, *, overwrite: bool = False, what: str = "out_dir"
+) -> tuple[Path, list[Path]]:
+    """Make ``folder``, check that it can be written, and find another run's files in it.
+
+    A results folder holds one run: a folder holding another run's files (:func:`run_files`) is
+    refused unless ``overwrite``; the caller removes them (:func:`clear_run`) once every other
+    check has passed, so a refused run leaves the old one whole.
+
+    Args:
+        folder: the results folder.
+        overwrite: accept a folder holding another run (its files are returned for removal).
+        what: the argument or option named in errors.
+
+    Returns:
+        The folder and the other run's files in it (empty for a new or foreign folder).
+
+    Raises:
+        ConfigError: the folder cannot be made or written, or it holds another run's files and
+            ``overwrite`` is False.
+    """
+    out = check_writable(folder, what)
+    old = run_files(out)
+    if old and not overwrite:
+        shown = ", ".join(p.relative_to(out).as_posix() for p in old[:6])
+        more = "" if len(old) <= 6 else f", ... ({len(old)} files)"
+        option = "--overwrite" if what.startswith("--") else "overwrite=True"
+        raise ConfigError(
+            what,
+            f"a new or empty folder, or {option} to replace the run in it",
+            f"{out} holding {shown}{more}",
+        )
+    return out, old
+
+
+def clear_run(out: Path, old: list[Path], what: str = "--overwrite") -> None:
+    """Remove another run's files from ``out`` (``--overwrite``), and the temporary files of
+    its interrupted writes; an emptied ``figures/`` goes too."""
+    stale = [*old, *_matching(out, RUN_FILES, temporary=True)]
+    figures = out / "figures"
+    if figures.is_dir():
+        stale += _matching(figures, RUN_FIGURES, temporary=True)
+    for path in stale:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as e:
+            expected = "files that can be removed"
+            raise ConfigError(what, expected, f"{path} ({e.strerror})") from e
+    if figures.is_dir() and not any(figures.iterdir()):
+        figures.rmdir()

@@ -21,7 +21,7 @@ from pdpso.control import ComputedTorque, GainSet
 from pdpso.disturbance import Friction, SineDisturbance
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
 from pdpso.experiment import Experiment
-from pdpso.files import atomic_write, check_writable
+from pdpso.files import atomic_write, check_writable, clear_run, results_folder
 from pdpso.model import Arm, paper_arm
 from pdpso.pso import PSOConfig
 from pdpso.references import Sine, Step
@@ -265,14 +265,17 @@ def reproduce(
     iterations: int | None = None,
     progress: bool = True,
     animate: bool = True,
+    overwrite: bool = False,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Reproduce the paper end to end into ``out_dir``; returns the summary (also summary.json).
 
     Args:
-        out_dir: results folder (created, and checked writable before the work starts). Files
-            of an earlier reproduction in it are replaced (the command line refuses such a
-            folder without ``--overwrite``); every file is written atomically.
+        out_dir: results folder (created, and checked writable before the work starts); every
+            file is written atomically.
+        overwrite: replace the files of an earlier run in ``out_dir`` (removed first, and only
+            pdpso's own: :data:`pdpso.files.RUN_FILES`); without it such a folder is refused
+            before any work.
         quick: fewer PSO iterations (:data:`QUICK_ITERATIONS`), same cases.
         seed: PSO seed.
         iterations: override the number of PSO iterations.
@@ -283,8 +286,10 @@ def reproduce(
     started = time.perf_counter()
     if iterations is not None:
         iterations = integer("iterations", iterations, 1)
-    out = check_writable(out_dir, "out_dir")
+    out, old = results_folder(out_dir, overwrite=overwrite, what="out_dir")
     check_writable(out / "figures", "out_dir")
+    clear_run(out, old, what="overwrite")
+    check_writable(out / "figures", "out_dir")  # clear_run removes an emptied figures/
     arm = paper_arm()
     default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
     n_iter = default if iterations is None else iterations

@@ -480,3 +480,16 @@ def test_publish_checks_everything_before_writing(tmp_path):
     with pytest.raises(ConfigError, match="figures"):
         pdpso.paper.publish(results, doc, tmp_path / "elsewhere")
     assert not (tmp_path / "docs").exists() and not (tmp_path / "elsewhere").exists()
+
+
+def test_reproduce_from_python_keeps_an_earlier_run(tmp_path):
+    """The overwrite policy is the library's, not only the command line's."""
+    import pdpso.paper
+
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "summary.json").write_text("{}", encoding="utf-8")
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    with pytest.raises(pdpso.ConfigError, match="overwrite=True"):
+        pdpso.paper.reproduce(out, iterations=1, animate=False, progress=False)
+    assert (out / "summary.json").read_text(encoding="utf-8") == "{}"
