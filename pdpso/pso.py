@@ -25,14 +25,10 @@ file. Ctrl-C raises :class:`SearchInterrupted`, which carries the best found so 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import os
-import struct
 import time
-import zipfile
-import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,9 +38,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm import tqdm
 
+from . import checkpoint as checkpoint_file
+from .checkpoint import (
+    canonical_problem,
+    check_problem,
+    damaged,
+    from_json,
+    is_int,
+    is_number,
+    problem_fingerprint,
+    refuse_difference,
+    to_json,
+)
 from .checks import strict_keywords
-from .exceptions import CheckpointError, ConfigError, SearchInterrupted, ShapeError
-from .files import atomic_write
+from .exceptions import ConfigError, SearchInterrupted, ShapeError
 
 Topology = Literal["global", "ring"]
 Boundary = Literal["reflect", "clip", "random"]
@@ -58,21 +65,7 @@ _BOUNDARIES = ("reflect", "clip", "random")
 _INITS = ("uniform", "lhs")
 # Fields that only decide when to stop; a resumed run may change them (all others must match).
 _STOPPING_FIELDS = ("iterations", "stall_iterations", "ftol", "max_evaluations", "time_limit")
-# Format 1 stores the problem (optional, added later) in its JSON metadata: an older file without
-# it has the same layout, so the version did not change.
-_CHECKPOINT_FORMAT = "pdpso.pso.checkpoint/1"
 _BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
-# What a damaged or foreign file makes np.load / zipfile raise (found by overwriting bytes).
-_UNREADABLE = (
-    OSError,
-    EOFError,
-    ValueError,
-    KeyError,
-    RuntimeError,
-    zipfile.BadZipFile,
-    zlib.error,
-    struct.error,
-)
 # Initial speed bound, as a fraction of each dimension's range, when velocities are not clamped.
 _UNCLAMPED_INITIAL_SPEED = 0.1
 
@@ -287,19 +280,6 @@ class PSOResult:
         }
 
 
-def problem_fingerprint(problem: Mapping[str, Any]) -> str:
-    """A short SHA-256 (16 hex digits) of a problem's canonical JSON (sorted keys, no spaces).
-
-    Two problems with the same fingerprint are the same; a checkpoint stores it beside the
-    problem so that runs can be matched quickly (a mismatch is still reported field by field).
-
-    Args:
-        problem: a JSON-ready mapping, as given to :func:`minimize`.
-    """
-    text = json.dumps(_canonical_problem(problem), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 CostFunction = Callable[..., ArrayLike]
 Callback = Callable[[IterationInfo], bool | None]
 
@@ -358,11 +338,11 @@ def minimize(
         problem: what ``f`` computes, as a JSON-ready mapping (nested dicts, lists, strings,
             numbers, booleans, None), for example the settings of a simulation ``f`` runs. The
             optimiser does not read it: it is stored in the checkpoint's metadata with its
-            :func:`problem_fingerprint`, and a resume compares it with the checkpoint's, so
-            that a run is never continued under another problem. A resume with a problem
-            refuses a checkpoint that records none (written without ``problem``, or by an
-            older pdpso) and the other way round. None: nothing beyond ``config`` and
-            ``bounds`` is checked.
+            :func:`~pdpso.checkpoint.problem_fingerprint`, and a resume compares it with the
+            checkpoint's, so that a run is never continued under another problem. A resume
+            with a problem refuses a checkpoint that records none (written without
+            ``problem``, or by an older pdpso) and the other way round. None: nothing beyond
+            ``config`` and ``bounds`` is checked.
 
     Returns:
         The best position and cost, the history and the reason for stopping.
@@ -389,7 +369,7 @@ def minimize(
         raise ConfigError("rng", "a numpy.random.Generator or None", rng)
     checkpoint_every = _integer("checkpoint_every", checkpoint_every, 1)
     lo, hi = _check_bounds(bounds)
-    described = None if problem is None else _canonical_problem(problem)
+    described = None if problem is None else canonical_problem(problem)
     checkpoint_path = None if checkpoint is None else Path(checkpoint)
     if checkpoint_path is not None and not checkpoint_path.parent.is_dir():
         raise ConfigError("checkpoint", "a file path in an existing folder", str(checkpoint))
@@ -676,7 +656,6 @@ def _result(s: _State, trace: _Trace, reason: StopReason, wall_time: float) -> P
 # --- checkpoints ---------------------------------------------------------------------------
 
 _HISTORY = ("best", "mean", "median", "diversity")
-_MISSING = object()  # a field one of two compared problems does not have
 
 
 def _save_checkpoint(
@@ -702,7 +681,6 @@ def _save_checkpoint(
         arrays["record_positions"] = np.array(trace.positions[:n])
         arrays["record_costs"] = np.array(trace.costs[:n])
     meta = {
-        "format": _CHECKPOINT_FORMAT,
         "problem": problem,
         "problem_fingerprint": None if problem is None else problem_fingerprint(problem),
         "config": swarm.cfg.to_dict(),
@@ -710,10 +688,9 @@ def _save_checkpoint(
         "n_evaluations": n * swarm.cfg.n_particles,
         "stall_count": s.stall_count,
         "elapsed": elapsed,
-        "rng_state": _to_json(s.rng_state),
+        "rng_state": to_json(s.rng_state),
     }
-    arrays["meta"] = np.array(json.dumps(meta))
-    atomic_write(path, lambda fh: np.savez(fh, **arrays))
+    checkpoint_file.write(path, arrays, meta)
 
 
 def _load_checkpoint(
@@ -724,47 +701,9 @@ def _load_checkpoint(
     problem: dict[str, Any] | None,
 ) -> tuple[_State, _Trace, np.random.Generator, float]:
     """Read, check and restore a checkpoint; every way it can fail is a CheckpointError."""
-    arrays, meta = _read_checkpoint(path)
+    arrays, meta = checkpoint_file.read(path)
     _check_same_problem(path, meta, arrays, cfg, lo, hi, problem)
     return _restore(path, meta, arrays, cfg, lo, hi)
-
-
-def _read_checkpoint(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
-    if not path.exists():
-        raise CheckpointError(path, f"checkpoint {path} does not exist")
-    if path.is_dir():
-        raise CheckpointError(path, f"{path} is a folder, not a checkpoint file")
-    if path.stat().st_size == 0:
-        raise CheckpointError(path, f"checkpoint {path} is empty")
-    try:
-        data = np.load(path, allow_pickle=False)
-        if isinstance(data, np.lib.npyio.NpzFile):
-            with data:
-                arrays = {k: data[k] for k in data.files}
-    except _UNREADABLE as e:
-        why = " ".join(f"{type(e).__name__}: {e}".split())
-        raise CheckpointError(
-            path, f"checkpoint {path} is damaged or not an NPZ archive ({_clip(why)})"
-        ) from e
-    if not isinstance(data, np.lib.npyio.NpzFile):
-        raise CheckpointError(path, f"{path} holds a single array, not a checkpoint")
-    if "meta" not in arrays:
-        raise _damaged(path, "it has no metadata ('meta')")
-    try:
-        meta = json.loads(arrays.pop("meta").item())
-    except (TypeError, ValueError) as e:
-        raise _damaged(path, "its metadata is not JSON") from e
-    if not isinstance(meta, dict):
-        raise _damaged(path, "its metadata is not a JSON object")
-    if meta.get("format") is None:
-        raise CheckpointError(path, f"{path} records no format: not a pdpso.pso checkpoint")
-    if meta["format"] != _CHECKPOINT_FORMAT:
-        raise CheckpointError(
-            path,
-            f"checkpoint {path} has format {meta['format']!r}; "
-            f"this pdpso reads {_CHECKPOINT_FORMAT!r}",
-        )
-    return arrays, meta
 
 
 def _check_same_problem(
@@ -776,39 +715,18 @@ def _check_same_problem(
     hi: NDArray[np.float64],
     problem: dict[str, Any] | None,
 ) -> None:
-    saved = meta.get("problem")
-    if saved is None and problem is not None:
-        raise CheckpointError(
-            path,
-            f"checkpoint {path} does not record the problem it was written for (minimize() "
-            "without problem=, or an older pdpso), so it cannot be checked against this one; "
-            "start a new run instead",
-        )
-    if saved is not None:
-        fingerprint = meta.get("problem_fingerprint")
-        if not isinstance(saved, dict) or fingerprint != problem_fingerprint(saved):
-            raise _damaged(path, "its problem does not match its fingerprint")
-        if problem is None:
-            raise CheckpointError(
-                path,
-                f"checkpoint {path} was written for a described problem (fingerprint "
-                f"{fingerprint}); pass that problem (problem=) to resume it",
-            )
-        if fingerprint != problem_fingerprint(problem):
-            _refuse_difference(path, "another problem", saved, problem)
+    check_problem(path, meta, problem)
     config = meta.get("config")
     if not isinstance(config, dict):
-        raise _damaged(path, "it records no PSO settings ('config')")
+        raise damaged(path, "it records no PSO settings ('config')")
     kept = {k: v for k, v in config.items() if k not in _STOPPING_FIELDS}
-    _refuse_difference(
+    refuse_difference(
         path, "other PSO settings", {"config": kept}, {"config": cfg.to_dict(stopping=False)}
     )
     if "bounds" not in arrays:
-        raise _damaged(path, "it has no 'bounds' array")
+        raise damaged(path, "it has no 'bounds' array")
     here = np.stack([lo, hi], axis=1).tolist()
-    _refuse_difference(
-        path, "other bounds", {"bounds": arrays["bounds"].tolist()}, {"bounds": here}
-    )
+    refuse_difference(path, "other bounds", {"bounds": arrays["bounds"].tolist()}, {"bounds": here})
 
 
 def _restore(
@@ -820,12 +738,12 @@ def _restore(
     hi: NDArray[np.float64],
 ) -> tuple[_State, _Trace, np.random.Generator, float]:
     n, stall_count, elapsed = (meta.get(k) for k in ("n_iterations", "stall_count", "elapsed"))
-    if not _is_int(n) or n < 1:
-        raise _damaged(path, f"n_iterations is {n!r}, expected an integer >= 1")
-    if not _is_int(stall_count) or not 0 <= stall_count < n:
-        raise _damaged(path, f"stall_count is {stall_count!r}, expected 0 … {n - 1}")
-    if not _is_number(elapsed) or not (math.isfinite(elapsed) and elapsed >= 0):
-        raise _damaged(path, f"elapsed is {elapsed!r}, expected a time >= 0 [s]")
+    if not is_int(n) or n < 1:
+        raise damaged(path, f"n_iterations is {n!r}, expected an integer >= 1")
+    if not is_int(stall_count) or not 0 <= stall_count < n:
+        raise damaged(path, f"stall_count is {stall_count!r}, expected 0 … {n - 1}")
+    if not is_number(elapsed) or not (math.isfinite(elapsed) and elapsed >= 0):
+        raise damaged(path, f"elapsed is {elapsed!r}, expected a time >= 0 [s]")
     p, d = cfg.n_particles, len(lo)
     shapes = {
         "positions": (p, d),
@@ -839,37 +757,37 @@ def _restore(
         shapes.update(record_positions=(n, p, d), record_costs=(n, p))
     for name, shape in shapes.items():
         if name not in arrays:
-            raise _damaged(path, f"it has no {name!r} array")
+            raise damaged(path, f"it has no {name!r} array")
         a = arrays[name]
         if a.dtype != np.float64 or a.shape != shape:
-            raise _damaged(path, f"{name} is {a.dtype} {a.shape}, expected float64 {shape}")
+            raise damaged(path, f"{name} is {a.dtype} {a.shape}, expected float64 {shape}")
     for name in ("positions", "velocities", "pbest_positions", "record_positions"):
         if name in shapes and not np.isfinite(arrays[name]).all():
-            raise _damaged(path, f"{name} holds NaN or inf")
+            raise damaged(path, f"{name} holds NaN or inf")
     costs = ("pbest_costs", "stall_reference", "history_best", "history_mean", "history_median")
     for name in (*costs, "record_costs"):
         if name in shapes and (np.isnan(arrays[name]) | (arrays[name] == -np.inf)).any():
-            raise _damaged(path, f"{name} holds NaN or -inf (costs are finite or +inf)")
+            raise damaged(path, f"{name} holds NaN or -inf (costs are finite or +inf)")
     if not np.isfinite(arrays["history_diversity"]).all():
-        raise _damaged(path, "history_diversity holds NaN or inf")
+        raise damaged(path, "history_diversity holds NaN or inf")
     for name in ("positions", "pbest_positions", "record_positions"):
         if name in shapes:
             outside = np.argwhere((arrays[name] < lo) | (arrays[name] > hi))
             if len(outside):
                 at, j = tuple(int(i) for i in outside[0]), int(outside[0][-1])
                 where = f"{name}[{', '.join(map(str, at))}] = {float(arrays[name][at])!r}"
-                raise _damaged(path, f"{where} lies outside bounds[{j}] = [{lo[j]}, {hi[j]}]")
+                raise damaged(path, f"{where} lies outside bounds[{j}] = [{lo[j]}, {hi[j]}]")
     if arrays["history_best"][-1] != arrays["pbest_costs"].min():
-        raise _damaged(path, "its history does not end at the best of its personal bests")
+        raise damaged(path, "its history does not end at the best of its personal bests")
     try:
-        rng_state = _from_json(meta["rng_state"])
+        rng_state = from_json(meta["rng_state"])
         name = rng_state["bit_generator"]
         if name not in _BIT_GENERATORS:
             raise ValueError(name)
         generator = np.random.Generator(getattr(np.random, name)())
         generator.bit_generator.state = rng_state
     except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise _damaged(path, "its random generator state is not valid") from e
+        raise damaged(path, "its random generator state is not valid") from e
 
     state = _State(
         positions=arrays["positions"],
@@ -888,98 +806,6 @@ def _restore(
         trace.positions = list(arrays["record_positions"])
         trace.costs = list(arrays["record_costs"])
     return state, trace, generator, float(elapsed)
-
-
-def _damaged(path: Path, what: str) -> CheckpointError:
-    return CheckpointError(path, f"checkpoint {path} is damaged: {what}")
-
-
-def _refuse_difference(path: Path, what: str, saved: Any, given: Any) -> None:
-    """Raise a CheckpointError naming the first field where ``saved`` and ``given`` differ."""
-    found = _first_difference(saved, given, "")
-    if found is None:
-        return
-    field, there, here = found
-    raise CheckpointError(
-        path,
-        f"checkpoint {path} was written for {what}: "
-        f"{field} is {_show(there)} there, {_show(here)} here",
-        field=field,
-        saved=None if there is _MISSING else there,
-        given=None if here is _MISSING else here,
-    )
-
-
-def _first_difference(there: Any, here: Any, at: str) -> tuple[str, Any, Any] | None:
-    """(dotted path, value there, value here) of the first difference of two JSON values."""
-    if isinstance(there, dict) and isinstance(here, dict):
-        for key in [*there, *(k for k in here if k not in there)]:
-            where = f"{at}.{key}" if at else key
-            if key not in there or key not in here:
-                return where, there.get(key, _MISSING), here.get(key, _MISSING)
-            found = _first_difference(there[key], here[key], where)
-            if found is not None:
-                return found
-        return None
-    if isinstance(there, list) and isinstance(here, list) and len(there) == len(here):
-        for i, (a, b) in enumerate(zip(there, here, strict=True)):
-            found = _first_difference(a, b, f"{at}[{i}]")
-            if found is not None:
-                return found
-        return None
-    return None if _same_leaf(there, here) else (at, there, here)
-
-
-def _same_leaf(a: Any, b: Any) -> bool:
-    if _is_number(a) and _is_number(b):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    return type(a) is type(b) and a == b
-
-
-def _canonical_problem(problem: Any) -> dict[str, Any]:
-    """The problem as it reads back from JSON (tuples become lists, keys strings)."""
-    expected = "a JSON-ready mapping (dicts, lists, strings, numbers, booleans, None) or None"
-    if not isinstance(problem, Mapping):
-        raise ConfigError("problem", expected, problem)
-    try:
-        return json.loads(json.dumps(dict(problem)))
-    except (TypeError, ValueError) as e:
-        raise ConfigError("problem", expected, problem) from e
-
-
-def _show(value: Any) -> str:
-    return "missing" if value is _MISSING else _clip(repr(value))
-
-
-def _clip(text: str, limit: int = 80) -> str:
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _to_json(value: Any) -> Any:
-    """Bit-generator states hold ints (PCG64) or arrays (MT19937, Philox); make them JSON."""
-    if isinstance(value, dict):
-        return {k: _to_json(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return {"__ndarray__": value.tolist(), "dtype": str(value.dtype)}
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
-def _from_json(value: Any) -> Any:
-    if isinstance(value, dict):
-        if "__ndarray__" in value:
-            return np.array(value["__ndarray__"], dtype=value["dtype"])
-        return {k: _from_json(v) for k, v in value.items()}
-    return value
 
 
 # --- validation ----------------------------------------------------------------------------

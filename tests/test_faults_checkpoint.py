@@ -508,7 +508,9 @@ def test_second_ctrl_c_during_the_exit_write_still_hands_over(tmp_path, monkeypa
     def interrupted_write(*args: Any, **kwargs: Any) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pso_module, "atomic_write", interrupted_write)
+    monkeypatch.setattr(
+        importlib.import_module("pdpso.checkpoint"), "atomic_write", interrupted_write
+    )
     with pytest.raises(SearchInterrupted) as err:
         minimize(sphere, BOX, CFG, checkpoint=tmp_path / "run.npz", checkpoint_every=1)
     # The periodic write after iteration 0 was interrupted, then the exit write too.
