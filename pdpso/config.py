@@ -44,7 +44,7 @@ from typing import Any
 
 from pdpso.checks import choice, flag, numbers
 from pdpso.control import ComputedTorque, Controller, IndependentPID, PDGravity
-from pdpso.exceptions import ConfigError, PdpsoError, UnknownNameError, URDFError
+from pdpso.exceptions import ConfigError, PdpsoError, URDFError
 from pdpso.experiment import SECTIONS as EXPERIMENT_SECTIONS
 from pdpso.experiment import Experiment
 from pdpso.model import Arm
@@ -238,46 +238,17 @@ def build_experiment(cfg: dict) -> Experiment:
     where = cfg.get("_source", {}).get("path") or "experiment"
     try:
         return Experiment.from_dict(tables, where)
-    except (UnknownNameError, URDFError) as e:
-        located = _arm_error(tables, where, e)
-        if located is None:
+    except URDFError as e:  # it names the file; name the field that gave it, too
+        for table in ("arm", "plant"):
+            body = tables.get(table)
+            if isinstance(body, dict) and body.get("urdf") is not None:
+                if Path(str(body["urdf"])) == Path(str(e.path)):
+                    expected = "a URDF file of a fixed-base arm"
+                    raise ConfigError(f"{where}: {table}.urdf", expected, str(e)) from e
+        robot = next((t for t in ("arm", "plant") if (tables.get(t) or {}).get("robot")), None)
+        if robot is None:
             raise
-        raise located from e
-
-
-#: the [arm] / [plant] field that holds each kind of name an arm loader may not find
-_NAME_FIELDS = {"robot": "robot", "joint": "locked_joints", "frame": "tool_frame"}
-
-
-def _arm_error(tables: dict, where: str, e: UnknownNameError | URDFError) -> ConfigError | None:
-    """An arm loader's error as a ConfigError naming the field it comes from (the loaders do not
-    know the file); None when no field holds the name or file."""
-    arms = [(t, b) for t in ("arm", "plant") if isinstance(b := tables.get(t) or {}, dict)]
-    if isinstance(e, UnknownNameError):
-        key = _NAME_FIELDS.get(e.kind)
-        for table, body in arms:
-            value = body.get(key) if key else None
-            if value == e.name or (isinstance(value, list | dict) and e.name in value):
-                shown = ", ".join(repr(k) for k in e.known[:20])
-                more = "" if len(e.known) <= 20 else f", ... ({len(e.known)} in all)"
-                return ConfigError(
-                    f"{where}: {table}.{key}", f"a {e.kind} among {shown}{more}", e.name
-                )
-        return None
-    for table, body in arms:
-        urdf = body.get("urdf")
-        if isinstance(urdf, str) and Path(urdf) == Path(str(e.path)):
-            return ConfigError(
-                f"{where}: {table}.urdf",
-                "a URDF file of a fixed-base arm",
-                f"{e.path} ({e.problem})",
-            )
-    for table, body in arms:
-        if body.get("robot") is not None:
-            return ConfigError(
-                f"{where}: {table}.robot", "a loadable robot", f"{e.path}: {e.problem}"
-            )
-    return None
+        raise ConfigError(f"{where}: {robot}.robot", "a loadable robot", str(e)) from e
 
 
 def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:

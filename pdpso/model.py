@@ -355,8 +355,9 @@ class Arm:
             where: the description's name in error messages (``where.field``).
 
         Raises:
-            ConfigError: a malformed description; the message names ``where.field``.
-            URDFError, UnknownNameError: the file or a name in it does not exist.
+            ConfigError: a malformed description, or an unknown robot, joint or frame; the
+                message names ``where.field``.
+            URDFError: the URDF file is missing or does not load (the message names it).
         """
         known = (
             "name",
@@ -406,6 +407,13 @@ class Arm:
                 arm = cls.from_robot_data(robot or PAPER_ROBOT, **kwargs)
         except ConfigError as e:  # a bad locked-joint position, say: name this description's field
             raise type(e)(f"{where}.{e.name}", e.expected, e.got) from e
+        except UnknownNameError as e:  # the loaders do not know which field held the name
+            field = {"robot": "robot", "joint": "locked_joints", "frame": "tool_frame"}
+            shown = ", ".join(repr(k) for k in e.known[:20])
+            more = "" if len(e.known) <= 20 else f", ... ({len(e.known)} in all)"
+            raise ConfigError(
+                f"{where}.{field.get(e.kind, e.kind)}", f"a {e.kind} among {shown}{more}", e.name
+            ) from e
         if d.get("name") is not None:
             arm.name = str(d["name"])
         variants = d.get("variants") or []
