@@ -148,9 +148,19 @@ def _field(where: str, name: str) -> str:
     return where if name in ("friction", "disturbance") else f"{where}.{name}"
 
 
-def _width(where: str, value: Array, n: int | None) -> None:
-    if n is not None and value.size not in (1, n):
-        raise ShapeError(where, f"a number or {n} values (one per joint)", value.shape)
+def check_width(where: str, load: Any, n: int | None) -> None:
+    """A load's per-joint coefficients (amplitude, phase, viscous, coulomb) are 1 or ``n`` each.
+
+    Raises:
+        ShapeError: naming ``where.coefficient``.
+    """
+    if n is None:
+        return
+    for attr in ("amplitude", "phase", "viscous", "coulomb"):
+        values = getattr(load, attr, None)
+        if isinstance(values, np.ndarray) and values.size not in (1, n):
+            expected = f"a number or {n} values (one per joint)"
+            raise ShapeError(f"{where}.{attr}", expected, values.shape)
 
 
 def disturbance_from_dict(d: dict, n: int | None = None, where: str = "disturbance"):
@@ -162,8 +172,7 @@ def disturbance_from_dict(d: dict, n: int | None = None, where: str = "disturban
         out = SineDisturbance(f.get("amplitude", 0.0), f.get("omega", 1.0), f.get("phase", 0.0))
     except ConfigError as e:
         raise type(e)(_field(where, e.name), e.expected, e.got) from e
-    _width(f"{where}.amplitude", out.amplitude, n)
-    _width(f"{where}.phase", out.phase, n)
+    check_width(where, out, n)
     return out
 
 
@@ -176,8 +185,7 @@ def friction_from_dict(d: dict, n: int | None = None, where: str = "friction") -
         out = Friction(f.get("viscous", 0.0), f.get("coulomb", 0.0), f.get("smoothing", 1e-2))
     except ConfigError as e:
         raise type(e)(_field(where, e.name), e.expected, e.got) from e
-    _width(f"{where}.viscous", out.viscous, n)
-    _width(f"{where}.coulomb", out.coulomb, n)
+    check_width(where, out, n)
     return out
 
 

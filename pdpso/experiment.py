@@ -44,6 +44,7 @@ from pdpso.disturbance import (
     Friction,
     SineDisturbance,
     as_load,
+    check_width,
     disturbance_from_dict,
     friction_from_dict,
     load_to_dict,
@@ -441,15 +442,12 @@ def _json_float(x: Any) -> Any:
 
 
 def _check_width(name: str, load: Any, n: int) -> None:
-    """A load with per-joint coefficients must have 1 or n of them."""
+    """A load is callable, with 1 or n of each per-joint coefficient."""
     if load is None:
         return
     if not callable(load):
         raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
-    for attr in ("amplitude", "phase", "viscous", "coulomb"):
-        values = getattr(load, attr, None)
-        if isinstance(values, np.ndarray) and values.size not in (1, n):
-            raise ShapeError(f"{name}.{attr}", f"a number or {n} values", values.shape)
+    check_width(name, load, n)
 
 
 def _check_load(name: str, load: Any, q0: Array, v0: Array) -> None:
