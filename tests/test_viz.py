@@ -452,3 +452,12 @@ def test_animate_cli_reads_a_results_folder(paper, tmp_path):
         viz.animate_cli(tmp_path / "nothing-here")
     with pytest.raises(ConfigError, match="html"):
         viz.animate_cli(folder, html=tmp_path / "x.html", live=True)
+
+
+def test_arm_for_result_keeps_the_arms_variants():
+    """The saved description is rebuilt by Arm.from_description, variants included."""
+    arm = pdpso.paper_arm().perturbed(payload=0.7).with_locked({"joint2": 0.3})
+    res = pdpso.simulate(pdpso.Experiment(arm=arm, t_final=0.05), pdpso.ComputedTorque(100, 20))
+    again = viz.arm_for_result(res)
+    assert again.joint_names == ["joint1"] and again.locked_joints == {"joint2": 0.3}
+    np.testing.assert_allclose(again.gravity([0.2]), arm.gravity([0.2]), rtol=1e-14)

@@ -111,8 +111,9 @@ def arm_for_result(
 
     The arm is described by ``spec`` or else ``result.info["arm"]``: a mapping with ``"robot"``
     (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
-    and optionally ``"locked_joints"``, ``"tool_frame"``, ``"name"``. With no description, a
-    2-joint result is taken to be the paper's arm.
+    and the other fields of :meth:`pdpso.Arm.describe` (rebuilt by
+    :meth:`pdpso.Arm.from_description`, variants included). With no description, a 2-joint
+    result is taken to be the paper's arm.
 
     Args:
         result: the result, recorded or not (its joint count and names are checked).
@@ -136,14 +137,13 @@ def arm_for_result(
         return paper_arm()
     if not isinstance(spec, Mapping) or not (spec.get("robot") or spec.get("urdf")):
         raise ConfigError("arm", "a mapping with a 'robot' name or a 'urdf' path", spec)
-    kwargs = {k: spec[k] for k in ("locked_joints", "tool_frame") if spec.get(k) is not None}
-    if spec.get("robot"):
-        arm = Arm.from_robot_data(str(spec["robot"]), **kwargs)
-    else:
+    # the joint count is checked below against the result, with a message about the result
+    description = {k: v for k, v in spec.items() if k != "nq"}
+    if not spec.get("robot"):
         urdf = Path(spec["urdf"])
         if not urdf.is_absolute() and base is not None:
-            urdf = Path(base) / urdf
-        arm = Arm.from_urdf(urdf, name=spec.get("name"), **kwargs)
+            description["urdf"] = str(Path(base) / urdf)
+    arm = Arm.from_description(description)
     if arm.nq != n:
         raise ShapeError("result", f"{arm.nq} joints like arm {arm.name!r}", f"{n} joints")
     if result.joint_names and list(result.joint_names) != arm.joint_names:
