@@ -13,7 +13,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from pdpso.checks import strict_keywords
+from pdpso.checks import real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -316,6 +316,7 @@ KINDS: dict[str, tuple[str, ...]] = {
     "step": ("final", "initial"),
     "quintic": ("start", "end", "duration", "t_start"),
     "waypoints": ("times", "positions", "bc_type"),
+    "moves": ("poses", "durations", "dwell", "t_start"),
 }
 
 
@@ -324,7 +325,8 @@ def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
 
     Kinds and fields: ``sine`` (amplitude, omega, phase, offset: scalars or n values),
     ``step`` (final, initial), ``quintic`` (start, end, duration, t_start), ``waypoints``
-    (times (K,), positions (K, n), bc_type). Missing fields take the classes' defaults; a missing
+    (times (K,), positions (K, n), bc_type), ``moves`` (poses (K+1, n), durations and dwell:
+    scalars or K values, t_start). Missing fields take the classes' defaults; a missing
     ``kind`` is ``"step"`` with ``final`` 1 rad on every joint. Numbers may be π strings
     (``"pi/2"``).
 
@@ -360,6 +362,19 @@ def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
             raise ConfigError(f"{where}.{key}", "one number", value)
         return value
 
+    def rows(key: str) -> Array:
+        try:
+            arr = np.asarray(numbers(d.get(key), f"{where}.{key}"), dtype=float)
+        except ValueError as e:  # ragged rows
+            if isinstance(e, ConfigError):
+                raise
+            raise ShapeError(f"{where}.{key}", f"(K, {n}) joint positions", "ragged rows") from e
+        if arr.ndim == 1 and n == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2 or arr.shape[1] != n:
+            raise ShapeError(f"{where}.{key}", f"(K, {n}) joint positions", arr.shape)
+        return arr
+
     try:
         if kind == "sine":
             defaults = dict(zip(KINDS["sine"], (1.0, 1.0, 0.0, 0.0), strict=True))
@@ -373,18 +388,15 @@ def reference_from_dict(d: dict, n: int, where: str = "reference") -> Reference:
                 scalar("duration", 1.0),
                 scalar("t_start", 0.0),
             )
-        try:
-            positions = np.asarray(numbers(d.get("positions"), f"{where}.positions"), dtype=float)
-        except ValueError as e:  # ragged rows
-            raise ShapeError(
-                f"{where}.positions", f"(K, {n}) joint positions", "ragged rows"
-            ) from e
-        if positions.ndim == 1 and n == 1:
-            positions = positions[:, None]
-        if positions.ndim != 2 or positions.shape[1] != n:
-            raise ShapeError(f"{where}.positions", f"(K, {n}) joint positions", positions.shape)
+        if kind == "moves":
+            return Moves(
+                rows("poses"),
+                numbers(d.get("durations", 1.0), f"{where}.durations"),
+                numbers(d.get("dwell", 0.0), f"{where}.dwell"),
+                scalar("t_start", 0.0),
+            )
         bc = d.get("bc_type", "clamped")
-        return Waypoints(numbers(d.get("times"), f"{where}.times"), positions, bc)
+        return Waypoints(numbers(d.get("times"), f"{where}.times"), rows("positions"), bc)
     except ConfigError as e:
         if e.name.startswith(where):
             raise
@@ -396,3 +408,84 @@ def reference_to_dict(ref: Reference) -> dict:
     be written down (it is recorded, but :func:`reference_from_dict` refuses to rebuild it)."""
     own = getattr(ref, "to_dict", None)
     return own() if callable(own) else {"kind": "callable", "repr": repr(ref)}
+
+
+@strict_keywords
+class Moves:
+    """Rest-to-rest quintic moves through a list of poses, each with its duration and a dwell.
+
+    Move k (k = 0 … K−1) goes from ``poses[k]`` to ``poses[k + 1]`` in ``durations[k]`` seconds
+    with the time law of :class:`Quintic` (s = 10τ³ − 15τ⁴ + 6τ⁵: zero velocity and
+    acceleration at every pose), then holds ``poses[k + 1]`` for ``dwell[k]`` seconds before the
+    next move starts. Before ``t_start`` the reference holds ``poses[0]``; after the last move it
+    holds ``poses[K]``.
+
+    Args:
+        poses: the poses [rad or m], (K+1, n), the start pose first, K >= 1; a 1-D sequence is
+            one joint's poses.
+        durations: each move's time [s], > 0, scalar or (K,).
+        dwell: time held at each move's end pose before the next move [s], >= 0, scalar or
+            (K,). The last dwell does not change q_d (the pose is held from then on anyway) but
+            counts in :attr:`t_end`.
+        t_start: when the first move starts [s].
+
+    Attributes:
+        n: number of joints.
+        hold_from: end of the last move [s]; q_d is constant after it.
+        t_end: ``hold_from`` plus the last dwell [s]: a natural ``t_final`` for a simulation.
+    """
+
+    def __init__(self, poses, durations=1.0, dwell=0.0, t_start: float = 0.0):
+        try:
+            p = np.array(poses, dtype=float)  # a copy: the caller's array stays theirs
+        except (TypeError, ValueError) as e:  # ragged rows, or not numbers
+            raise ConfigError("poses", "(K+1, n) numbers", poses) from e
+        if p.ndim == 1:
+            p = p[:, None]
+        if p.ndim != 2 or p.shape[0] < 2:
+            raise ShapeError("poses", "(K+1, n) poses, K >= 1 moves", p.shape)
+        if not np.all(np.isfinite(p)):
+            raise ConfigError("poses", "finite values", poses)
+        k = p.shape[0] - 1
+        times = _vector("durations", durations, k)
+        if not np.all(times > 0):
+            raise ConfigError("durations", "times > 0 [s]", durations)
+        rests = _vector("dwell", dwell, k)
+        if not np.all(rests >= 0):
+            raise ConfigError("dwell", "times >= 0 [s]", dwell)
+        p.flags.writeable = False
+        self.poses, self.durations, self.dwell = p, times, rests
+        self.n, self.t_start = p.shape[1], real("t_start", t_start, "a finite time [s]")
+        # move k starts at t_start + the durations and dwells of the moves before it
+        starts = self.t_start + np.concatenate(([0.0], np.cumsum(times + rests)[:-1]))
+        starts.flags.writeable = False
+        self.starts = starts
+        self._delta = np.diff(p, axis=0)
+        self.hold_from = float(starts[-1] + times[-1])
+        self.t_end = self.hold_from + float(rests[-1])
+
+    def __call__(self, t: Array) -> Triple:
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, self.starts.size - 1)
+        T = self.durations[k]
+        tau = np.clip((t - self.starts[k]) / T, 0.0, 1.0)
+        moving = ((tau > 0) & (tau < 1))[..., None]
+        tau, T = tau[..., None], T[..., None]
+        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+        ds = 30 * tau**2 * (1 - tau) ** 2 / T
+        dds = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
+        delta = self._delta[k]
+        return self.poses[k] + delta * s, delta * ds * moving, delta * dds * moving
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (rebuilt by :func:`reference_from_dict`)."""
+        return {
+            "kind": "moves",
+            "poses": self.poses.tolist(),
+            "durations": self.durations.tolist(),
+            "dwell": self.dwell.tolist(),
+            "t_start": self.t_start,
+        }
+
+    def __repr__(self) -> str:
+        return f"Moves({self.durations.size} moves, n={self.n}, t_end={self.t_end:g})"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pdpso import ConfigError, FunctionReference, Quintic, ShapeError, Sine, Step, Waypoints
-from pdpso.references import as_reference, initial_state
+from pdpso.references import Moves, as_reference, initial_state
 
 H = 1e-5  # central-difference step [s]
 
@@ -268,3 +268,152 @@ def test_reference_round_trip_through_dicts():
         t = np.linspace(0, 3, 31)
         for a, b in zip(ref(t), back(t), strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+# ---------------------------------------------------------------------------- Moves
+def _moves():
+    poses = [[0.0, 1.0], [1.0, -0.5], [0.3, 0.8], [0.3, 0.0]]
+    # no join on the grid of test_derivatives_match_finite_differences (the jerk jumps there)
+    return Moves(poses, durations=[1.0, 0.8, 1.5], dwell=[0.25, 0.0, 0.4], t_start=0.3)
+
+
+def test_moves_timing_and_poses():
+    ref = _moves()
+    np.testing.assert_allclose(ref.starts, [0.3, 1.55, 2.35])
+    assert ref.hold_from == pytest.approx(3.85) and ref.t_end == pytest.approx(4.25)
+    # at rest at every pose: before the start, at each move's end (and through its dwell), after
+    ends = [0.0, 1.3, 1.4, 1.55, 2.35, 3.85, 5.0]
+    want = [0, 1, 1, 1, 2, 3, 3]
+    q, dq, ddq = ref(np.array(ends))
+    np.testing.assert_allclose(q, ref.poses[want], atol=1e-15)
+    # (the decimal times land a rounding error off the joins)
+    np.testing.assert_allclose(dq, 0.0, atol=1e-12)
+    np.testing.assert_allclose(ddq, 0.0, atol=1e-9)
+    assert ref(np.float64(7.0))[0].shape == (2,)
+
+
+def test_moves_are_continuous_at_the_boundaries():
+    ref = _moves()
+    eps = 1e-9
+    for t in (*ref.starts, *(ref.starts + ref.durations)):
+        before, after = ref(np.array(t - eps)), ref(np.array(t + eps))
+        for a, b, scale in zip(before, after, (1e-8, 1e-7, 1e-6), strict=True):
+            np.testing.assert_allclose(a, b, atol=scale)
+        q, dq, _ = ref(np.array(t))
+        assert np.abs(dq).max() < 1e-15  # rest at every pose, exactly
+        assert np.any(np.all(np.isclose(ref.poses, q, atol=1e-12), axis=1))
+
+
+def test_moves_derivatives_match_finite_differences(monkeypatch):
+    """The shared check, on a grid through three moves, a dwell and the joins between them."""
+    monkeypatch.setitem(REFERENCES, "moves", _moves)
+    test_derivatives_match_finite_differences("moves")
+
+
+def test_one_move_is_a_quintic():
+    moves = Moves([[0.0, 1.0], [1.0, -0.5]], durations=2.0, t_start=0.5)
+    quintic = Quintic(start=[0.0, 1.0], end=[1.0, -0.5], duration=2.0, t_start=0.5)
+    t = np.linspace(-1.0, 4.0, 101)
+    for a, b in zip(moves(t), quintic(t), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-14)
+    assert moves.hold_from == quintic.hold_from
+
+
+@pytest.mark.parametrize("shape", [(), (5,), (3, 4)])
+def test_moves_vectorised_shapes(monkeypatch, shape):
+    monkeypatch.setitem(REFERENCES, "moves", _moves)
+    test_vectorised_shapes("moves", shape)
+
+
+def test_moves_one_joint_and_scalar_fields():
+    ref = Moves([0.0, 1.0, -1.0], durations=1.0, dwell=0.5)
+    assert ref.n == 1 and ref.durations.tolist() == [1.0, 1.0] and ref.dwell.tolist() == [0.5, 0.5]
+    assert ref.hold_from == 2.5 and ref.t_end == 3.0
+    assert ref(np.array([0.5, 1.2]))[0].tolist() == [[0.5], [1.0]]
+
+
+def test_moves_copy_their_inputs():
+    poses = np.array([[0.0, 0.0], [1.0, 1.0]])
+    durations = np.array([1.0])
+    ref = Moves(poses, durations)
+    poses[1] = 5.0
+    durations[0] = 9.0
+    assert ref.poses[1].tolist() == [1.0, 1.0] and ref.durations.tolist() == [1.0]
+    with pytest.raises(ValueError):
+        ref.poses[0, 0] = 1.0
+
+
+def test_moves_round_trip_through_dicts_and_json():
+    import json
+
+    from pdpso.references import KINDS, reference_from_dict
+
+    ref = _moves()
+    d = json.loads(json.dumps(ref.to_dict()))
+    assert d["kind"] == "moves" and set(d) - {"kind"} == set(KINDS["moves"])
+    back = reference_from_dict(d, 2)
+    t = np.linspace(0, 5, 51)
+    for a, b in zip(ref(t), back(t), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert back.t_end == ref.t_end
+    one = reference_from_dict({"kind": "moves", "poses": [0, "pi/2"], "dwell": 0.25}, 1)
+    assert one.poses[-1, 0] == pytest.approx(np.pi / 2) and one.t_end == 1.25
+
+
+@pytest.mark.parametrize(
+    ("d", "name"),
+    [
+        ({"kind": "moves"}, "reference.poses"),
+        ({"kind": "moves", "poses": [[0, 0, 0], [1, 1, 1]]}, "reference.poses"),
+        ({"kind": "moves", "poses": [[0, 0], [1]]}, "reference.poses"),
+        ({"kind": "moves", "poses": [[0, 0], [1, 1]], "durations": [1, 2]}, "reference.durations"),
+        ({"kind": "moves", "poses": [[0, 0], [1, 1]], "dwell": -1}, "reference.dwell"),
+        ({"kind": "moves", "poses": [[0, 0], [1, 1]], "t_start": [1]}, "reference.t_start"),
+        ({"kind": "moves", "poses": [[0, 0], [1, 1]], "times": [1]}, "reference.times"),
+    ],
+)
+def test_moves_from_dict_errors_name_the_field(d, name):
+    from pdpso.references import reference_from_dict
+
+    with pytest.raises(ConfigError) as info:
+        reference_from_dict(d, 2)
+    assert info.value.name == name
+
+
+@pytest.mark.parametrize(
+    ("build", "error", "name"),
+    [
+        (lambda: Moves([[0.0, 0.0]]), ShapeError, "poses"),
+        (lambda: Moves(np.zeros((2, 2, 2))), ShapeError, "poses"),
+        (lambda: Moves([[0.0, 0.0], [1.0]]), ConfigError, "poses"),
+        (lambda: Moves([[0.0, float("nan")], [1.0, 1.0]]), ConfigError, "poses"),
+        (lambda: Moves(np.zeros((3, 2)), durations=[1.0, 0.0]), ConfigError, "durations"),
+        (lambda: Moves(np.zeros((3, 2)), durations=[1.0, 1.0, 1.0]), ShapeError, "durations"),
+        (lambda: Moves(np.zeros((3, 2)), durations=float("inf")), ConfigError, "durations"),
+        (lambda: Moves(np.zeros((3, 2)), dwell=[0.0, -0.1]), ConfigError, "dwell"),
+        (lambda: Moves(np.zeros((3, 2)), t_start=float("nan")), ConfigError, "t_start"),
+        (lambda: Moves(np.zeros((3, 2)), t_start="0"), ConfigError, "t_start"),
+    ],
+)
+def test_moves_bad_inputs(build, error, name):
+    with pytest.raises(error) as info:
+        build()
+    assert info.value.name == name
+    assert name in str(info.value)
+
+
+def test_moves_closed_form_hold_sums_agree_with_the_recorded_run():
+    """hold_from is right: the simulator's closed-form sums after it match point-by-point sums."""
+    import pdpso
+
+    ref = Moves([[0.0, 0.0], [0.5, -0.3], [0.2, 0.4]], durations=[0.4, 0.3], dwell=[0.1, 0.3])
+    exp = pdpso.Experiment(arm=pdpso.paper_arm(), reference=ref, t_final=ref.t_end, q0=[0.05, 0])
+    ctrl = pdpso.ComputedTorque(100.0, 20.0)
+    fast = pdpso.simulate(exp, ctrl, record=False)
+    full = pdpso.simulate(exp, ctrl)
+    np.testing.assert_allclose(fast.sq_error, (full.error[:, 1:] ** 2).sum(axis=1), rtol=1e-9)
+
+
+def test_moves_call_is_not_wrapped():
+    """The integrator calls a reference at every stage: no per-call keyword check."""
+    assert not hasattr(Moves.__call__, "__wrapped__")
