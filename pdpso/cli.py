@@ -569,13 +569,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from pdpso import viz
 
-    with _named_by_options({"html": "--html", "item": "--item"}):
+    names = {"html": "--html", "item": "--item", "urdf": "--urdf", "package_dirs": "--package-dir"}
+    with _named_by_options(names):
         path = viz.animate_cli(
             args.result,
             html=args.html,
             open_browser=args.open,
             live=args.live,
             overwrite=args.overwrite,
+            urdf=args.urdf,
+            package_dirs=args.package_dirs,
             item=args.item,
         )
     if path is not None:
@@ -682,6 +685,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--live",
         action="store_true",
         help="play it live in a local meshcat viewer instead (Ctrl-C to stop)",
+    )
+    p.add_argument(
+        "--urdf", type=Path, help="the arm's URDF, if it moved since the run (default: as recorded)"
+    )
+    p.add_argument(
+        "--package-dir",
+        action="append",
+        default=[],
+        type=Path,
+        dest="package_dirs",
+        metavar="DIR",
+        help="folder for package:// mesh URIs, searched before the recorded ones (repeatable)",
     )
     p.set_defaults(func=cmd_animate)
 

@@ -26,8 +26,9 @@ import umsgpack
 
 import pdpso
 from pdpso import viz
-from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
-from pdpso.model import PAPER_URDF
+from pdpso.cli import main as cli_main
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
+from pdpso.model import PAPER_URDF, robot_data_share
 from pdpso.viz import scene
 
 PROCFS = pytest.mark.skipif(
@@ -70,6 +71,69 @@ def _robot_run(name: str, t_final: float = 10.0):
 @pytest.fixture(scope="module")
 def ur5():
     return _robot_run("ur5")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return _robot_run("panda", t_final=10.0)
+
+
+ROBOTS = "example-robot-data/robots"
+#: real example-robot-data meshes, copied into a package of the test's own: an OBJ with its
+#: MTL library (orange), a textured Collada file (JPEG), STL files with and without a URDF colour
+MESHES = {
+    "trunk.obj": "laikago_description/meshes/trunk.obj",
+    "trunk.mtl": "laikago_description/meshes/trunk.mtl",
+    "battery.dae": "anymal_c_simple_description/meshes/battery.dae",
+    "battery.jpg": "anymal_c_simple_description/meshes/battery.jpg",
+    "link0.stl": "panda_description/meshes/collision/link0.stl",
+    "link1.stl": "panda_description/meshes/collision/link1.stl",
+}
+MIXED_URDF = """<?xml version="1.0"?>
+<robot name="mixed">
+  <link name="base">
+    <visual><geometry><mesh filename="package://mixed/meshes/link0.stl"/></geometry></visual>
+  </link>
+  <link name="body">
+    <inertial><origin xyz="0.3 0 0"/><mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>
+    <visual><origin xyz="0.3 0 0"/>
+      <geometry><mesh filename="package://mixed/meshes/trunk.obj"/></geometry></visual>
+    <visual><origin xyz="0.7 0 0"/>
+      <geometry><mesh filename="package://mixed/meshes/battery.dae"/></geometry></visual>
+    <visual><origin xyz="0.9 0 0"/>
+      <geometry><mesh filename="package://mixed/meshes/link1.stl" scale="0.5 0.5 0.5"/></geometry>
+      <material name="red"><color rgba="0.8 0.1 0.1 1"/></material></visual>
+  </link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="body"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="tool_joint" type="fixed"><parent link="body"/><child link="tool"/>
+    <origin xyz="1.0 0 0"/></joint>
+</robot>
+"""
+
+
+def _mixed_arm(root: Path) -> tuple[Path, Path]:
+    """(URDF file, folder holding the package ``mixed``) below ``root``; the package is not
+    among the URDF's own folders and parents."""
+    meshes = root / "pkgs" / "mixed" / "meshes"
+    meshes.mkdir(parents=True)
+    share = robot_data_share() / ROBOTS
+    for name, source in MESHES.items():
+        shutil.copy(share / source, meshes / name)
+    urdf = root / "robot" / "mixed.urdf"
+    urdf.parent.mkdir()
+    urdf.write_text(MIXED_URDF)
+    return urdf, root / "pkgs"
+
+
+def _cli(capsys, *argv) -> tuple[int, str, str]:
+    """(exit status, stdout, stderr) of ``pdpso argv...`` run in-process; never a traceback."""
+    status = cli_main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in out + err
+    return status, out, err
 
 
 @pytest.fixture(scope="module")
@@ -235,8 +299,8 @@ def test_decimate_and_divergence_choose_the_frames(paper, tmp_path):
 
 
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
-def test_mesh_arm_export(robot, ur5, tmp_path):
-    arm, res = ur5 if robot == "ur5" else _robot_run(robot, t_final=10.0)
+def test_mesh_arm_export(robot, ur5, panda, tmp_path):
+    arm, res = ur5 if robot == "ur5" else panda
     start = time.perf_counter()
     html = viz.export_html(arm, res, tmp_path / f"{robot}.html")
     elapsed = time.perf_counter() - start
@@ -249,6 +313,96 @@ def test_mesh_arm_export(robot, ur5, tmp_path):
     assert len(collada) == arm.geometry_model("visual").ngeoms  # each visual mesh file once
     assert all("/arm/" in c["path"] for c in collada)  # the ghost does not resend them
     assert any("/ghost/" in path for path in _animation(html))
+
+
+def _set_objects(html: Path) -> dict[str, dict]:
+    """meshcat path -> the object of its set_object command."""
+    return {c["path"]: c["object"] for c in _commands(html) if c["type"] == "set_object"}
+
+
+def _short_run(arm: pdpso.Arm) -> pdpso.SimResult:
+    ref = pdpso.Sine(amplitude=0.5, omega=1.0, n=arm.nq)
+    return pdpso.simulate(arm, pdpso.ComputedTorque(100, 20), ref, t_final=1.0, dt=0.01)
+
+
+def test_panda_keeps_the_materials_of_its_collada_meshes(panda, tmp_path):
+    """Panda's visual meshes are Collada files with Phong effects (white and dark grey parts)
+    and no images: each is embedded whole, with no material to override its own."""
+    arm, res = panda
+    objects = _set_objects(viz.export_html(arm, res, tmp_path / "panda.html"))
+    diffuse = set()
+    for geom in arm.geometry_model("visual").geometryObjects:
+        obj = objects[f"/meshcat/pdpso/arm/visuals/{geom.name}"]
+        assert obj["object"]["type"] == "_meshfile_object" and obj["object"]["format"] == "dae"
+        assert obj["object"]["data"] == Path(geom.meshPath).read_text(encoding="utf-8")
+        assert obj["materials"] == [] and obj["object"]["resources"] == {}
+        diffuse |= set(re.findall(r'<color sid="diffuse">([^<]*)<', obj["object"]["data"]))
+    assert {"1 1 1 1", "0.2509804 0.2509804 0.2509804 1"} <= diffuse
+
+
+def test_mesh_colours_come_from_the_file_then_the_urdf(tmp_path):
+    urdf, pkgs = _mixed_arm(tmp_path)
+    arm = pdpso.Arm.from_urdf(urdf, package_dirs=[pkgs])
+    html = viz.export_html(arm, _short_run(arm), tmp_path / "mixed.html")
+    objects = _set_objects(html)
+    meshes = pkgs / "mixed" / "meshes"
+    sent = {}
+    for geom in arm.geometry_model("visual").geometryObjects:
+        key = Path(geom.meshPath).name + ("@red" if geom.overrideMaterial else "")
+        sent[key] = objects[f"/meshcat/pdpso/arm/visuals/{geom.name}"]
+    obj = sent["trunk.obj"]["object"]  # with its MTL library: orange
+    assert obj["format"] == "obj" and obj["mtl_library"] == (meshes / "trunk.mtl").read_text()
+    assert "Kd 1.0 0.423529411765 0.0392156862745" in obj["mtl_library"]
+    obj = sent["battery.dae"]["object"]  # the texture embedded, as the file names it
+    jpeg = base64.b64encode((meshes / "battery.jpg").read_bytes()).decode()
+    assert obj["resources"] == {"battery.jpg": f"data:image/jpeg;base64,{jpeg}"}
+    # no colour of their own: the URDF's, else Pinocchio's grey (0.9)
+    assert [m["color"] for m in sent["link1.stl@red"]["materials"]] == [0xCC1919]
+    assert [m["color"] for m in sent["link0.stl"]["materials"]] == [0xE5E5E5]
+    assert str(tmp_path) not in html.read_text()  # nothing is left to load from the disk
+    # An MTL library that is missing leaves the URDF's colour; a missing image is an error.
+    (meshes / "trunk.mtl").unlink()
+    objects = _set_objects(viz.export_html(arm, _short_run(arm), tmp_path / "no-mtl.html"))
+    assert sum(o["object"].get("format") == "obj" for o in objects.values()) == 0
+    (meshes / "battery.jpg").unlink()
+    with pytest.raises(URDFError, match=r"battery\.dae.*'battery\.jpg'"):
+        viz.export_html(arm, _short_run(arm), tmp_path / "no-jpg.html")
+
+
+def test_a_moved_results_folder_still_animates(tmp_path, capsys):
+    urdf, pkgs = _mixed_arm(tmp_path)
+    status, _, err = _cli(
+        capsys, "simulate", "--urdf", urdf, "--package-dir", pkgs, "--t-final", 0.5,
+        "--dt", 0.01, "--no-figures", "--out", tmp_path / "A",
+    )  # fmt: skip
+    assert status == 0, err
+    moved = tmp_path / "B"
+    shutil.move(tmp_path / "A", moved)
+    status, out, err = _cli(capsys, "animate", moved)
+    assert status == 0, err
+    html = moved / "animation.html"
+    assert out.strip() == f"wrote {html}" and str(tmp_path) not in html.read_text()
+    assert sum(o["object"].get("format") == "obj" for o in _set_objects(html).values()) == 1
+    # The mesh package moved: the error names the mesh and the option; --package-dir finds it.
+    elsewhere = tmp_path / "elsewhere"
+    shutil.move(pkgs, elsewhere)
+    status, _, err = _cli(capsys, "animate", moved, "--overwrite")
+    assert status == 2 and "package://mixed/meshes/" in err and "--package-dir DIR" in err
+    status, _, err = _cli(capsys, "animate", moved, "--overwrite", "--package-dir", elsewhere)
+    assert status == 0, err
+    # The URDF moved: the error names the recorded path and the options; --urdf gives the new.
+    new = tmp_path / "robot2" / "mixed.urdf"
+    new.parent.mkdir()
+    shutil.move(urdf, new)
+    status, _, err = _cli(capsys, "animate", moved, "--overwrite", "--package-dir", elsewhere)
+    assert status == 2 and str(urdf.resolve()) in err, err
+    assert "--urdf FILE" in err and "--package-dir DIR" in err
+    argv = ["animate", moved, "--overwrite", "--urdf", new, "--package-dir", elsewhere]
+    status, _, err = _cli(capsys, *argv)
+    assert status == 0, err
+    for option, value in (("--package-dir", tmp_path / "none"), ("--urdf", tmp_path / "x.urdf")):
+        status, _, err = _cli(capsys, "animate", moved, "--overwrite", option, value)
+        assert status == 2 and err.startswith(f"pdpso: error: {option}") and value.name in err
 
 
 # ---------------------------------------------------------------------------------- browser
@@ -281,6 +435,35 @@ def test_browser_draws_a_mesh_arm(ur5, chromium, tmp_path):
     shot = _screenshots(chromium, pages, tmp_path)
     assert _changed(shot["ur5"], shot["blank"]) > 5000
     assert _green(shot["ur5"]) > 500  # the ghost: q_d(0) = 0, q(0) = 0.2 rad per joint
+
+
+def _dark(img: np.ndarray) -> int:  # dark grey, as Panda's joint rings
+    return int(((img.max(axis=2) < 90) & (np.ptp(img, axis=2) < 20)).sum())
+
+
+def _red(img: np.ndarray) -> int:  # the URDF's red, rgba (0.8, 0.1, 0.1)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 110) & (r - g > 80) & (np.abs(g - b) < 25)).sum())
+
+
+def test_browser_draws_mesh_files_in_their_colours(panda, chromium, tmp_path):
+    arm, res = panda
+    mixed_urdf, pkgs = _mixed_arm(tmp_path)
+    mixed = pdpso.Arm.from_urdf(mixed_urdf, package_dirs=[pkgs])
+    bare = {"at": 0.0, "ghost": False, "traces": False}
+    pages = {
+        "visual": (viz.export_html(arm, res, tmp_path / "visual.html", **bare), 8000),
+        "collision": (
+            viz.export_html(arm, res, tmp_path / "collision.html", geometry="collision", **bare),
+            8000,
+        ),
+        "mixed": (viz.export_html(mixed, _short_run(mixed), tmp_path / "mixed.html", **bare), 6000),
+    }
+    shot = _screenshots(chromium, pages, tmp_path)
+    # Panda's Collada effects: dark grey rings, which its uniform grey collision meshes lack
+    assert _dark(shot["visual"]) > _dark(shot["collision"]) + 500
+    assert _orange(shot["mixed"]) > 2000  # the OBJ file's MTL colour
+    assert _red(shot["mixed"]) > 200  # the URDF's colour of an STL file
 
 
 # ---------------------------------------------------------------------------------- server

@@ -1,9 +1,11 @@
 """Browser animation of tracking runs with meshcat: a live viewer, or one self-contained HTML file.
 
 The scene holds the arm's URDF geometry (loaded by Pinocchio's ``MeshcatVisualizer`` from the
-arm's ``GeometryModel``, meshes resolved through ``arm.package_dirs``), a translucent "ghost" of
-the arm at the desired configuration q_des, and the tool frame's desired and actual paths as
-lines. Every mesh is sent once; the animation carries one transform track per moving object.
+arm's ``GeometryModel``, meshes resolved through ``arm.package_dirs``; Collada and OBJ files
+with their own materials and textures are sent whole, see :mod:`pdpso.viz.meshes`), a
+translucent "ghost" of the arm at the desired configuration q_des, and the tool frame's desired
+and actual paths as lines. Every mesh is sent once; the animation carries one transform track
+per moving object.
 
 :func:`export_html` needs no server: a recording window keeps the meshcat commands in order and
 writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
@@ -21,14 +23,14 @@ import contextlib
 import json
 import time
 import webbrowser
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pdpso.checks import strict_keywords
-from pdpso.exceptions import ConfigError, PdpsoError, ShapeError
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
 from pdpso.files import check_writable
 from pdpso.model import Arm, paper_arm
 from pdpso.result import SimResult
@@ -105,7 +107,12 @@ def _wait(srv: MeshcatServer, duration: float | None) -> None:
 # ---------------------------------------------------------------------------------- results
 @strict_keywords
 def arm_for_result(
-    result: SimResult, spec: Mapping[str, Any] | None = None, *, base: str | Path | None = None
+    result: SimResult,
+    spec: Mapping[str, Any] | None = None,
+    *,
+    base: str | Path | None = None,
+    urdf: str | Path | None = None,
+    package_dirs: Sequence[str | Path] = (),
 ) -> Arm:
     """The arm a saved result belongs to.
 
@@ -113,20 +120,32 @@ def arm_for_result(
     (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
     and the other fields of :meth:`pdpso.Arm.describe` (rebuilt by
     :meth:`pdpso.Arm.from_description`, variants included). With no description, a 2-joint
-    result is taken to be the paper's arm.
+    result is taken to be the paper's arm. :meth:`~pdpso.Arm.describe` records absolute paths,
+    so a results folder can be moved or copied; a URDF that moved itself is given by ``urdf``.
 
     Args:
         result: the result, recorded or not (its joint count and names are checked).
         spec: the arm's description; None: ``result.info["arm"]``.
         base: folder that a relative ``"urdf"`` path is taken from; None: the current folder.
+        urdf: a URDF file to load instead of the described robot or file (the same arm, moved);
+            its meshes are looked for from its own folder and its parents, then as described.
+        package_dirs: more folders for resolving ``package://`` mesh URIs, searched before
+            those of the description.
 
     Raises:
-        ConfigError: no description and not 2 joints, or a malformed description.
+        ConfigError: no description and not 2 joints, a malformed description, ``urdf`` is
+            not a file, or a ``package_dirs`` entry is not a folder.
         ShapeError: the described arm's joints do not match the result's.
+        URDFError: the URDF file is missing (the message names it and the options that help)
+            or does not load.
     """
+    extra = [Path(d) for d in package_dirs]
+    for i, folder in enumerate(extra):
+        if not folder.is_dir():
+            raise ConfigError(f"package_dirs[{i}]", "an existing folder", str(folder))
     spec = result.info.get("arm") if spec is None else spec
     n = result.q.shape[-1] if result.recorded else len(result.joint_names)
-    if not spec:
+    if not spec and urdf is None:
         if n != 2:
             raise ConfigError(
                 "result.info['arm']",
@@ -134,15 +153,33 @@ def arm_for_result(
                 f"or {{'urdf': path}}) for a {n}-joint result",
                 None,
             )
-        return paper_arm()
-    if not isinstance(spec, Mapping) or not (spec.get("robot") or spec.get("urdf")):
+        return _with_package_dirs(paper_arm(), extra, ())
+    spec = spec or {}
+    if not isinstance(spec, Mapping) or not (spec.get("robot") or spec.get("urdf") or urdf):
         raise ConfigError("arm", "a mapping with a 'robot' name or a 'urdf' path", spec)
     # the joint count is checked below against the result, with a message about the result
     description = {k: v for k, v in spec.items() if k != "nq"}
-    if not spec.get("robot"):
-        urdf = Path(spec["urdf"])
-        if not urdf.is_absolute() and base is not None:
-            description["urdf"] = str(Path(base) / urdf)
+    recorded = list(description.pop("package_dirs", None) or [])
+    if urdf is not None:
+        description.pop("robot", None)
+        description["urdf"] = str(Path(urdf))
+        if not Path(urdf).is_file():
+            raise ConfigError("urdf", "an existing URDF file", f"{urdf} (no such file)")
+    elif not description.get("robot"):
+        path = Path(description["urdf"])
+        if not path.is_absolute() and base is not None:
+            path = Path(base) / path
+        if not path.is_file():
+            raise URDFError(
+                path,
+                "the arm's URDF recorded in the result is not there any more; give its new "
+                "place with urdf=... (`pdpso animate --urdf FILE`) and, if its meshes moved "
+                "too, their package folders with package_dirs=... (`--package-dir DIR`)",
+            )
+        description["urdf"] = str(path)
+        if recorded:
+            description["package_dirs"] = recorded
+            recorded = []
     arm = Arm.from_description(description)
     if arm.nq != n:
         raise ShapeError("result", f"{arm.nq} joints like arm {arm.name!r}", f"{n} joints")
@@ -152,6 +189,13 @@ def arm_for_result(
             f"the joints of arm {arm.name!r}: {arm.joint_names}",
             result.joint_names,
         )
+    return _with_package_dirs(arm, extra, recorded)
+
+
+def _with_package_dirs(arm: Arm, first: Sequence[Path], last: Sequence[str]) -> Arm:
+    """``arm`` searching ``first``, its own folders, then ``last`` for ``package://`` meshes."""
+    dirs = [str(d.resolve()) for d in first] + arm.package_dirs + [str(d) for d in last]
+    arm.package_dirs = list(dict.fromkeys(dirs))
     return arm
 
 
@@ -163,6 +207,8 @@ def animate_cli(
     open_browser: bool = False,
     live: bool = False,
     overwrite: bool = False,
+    urdf: str | Path | None = None,
+    package_dirs: Sequence[str | Path] = (),
     **options: Any,
 ) -> Path | None:
     """Animate a saved run: the hook behind ``pdpso animate``.
@@ -171,7 +217,8 @@ def animate_cli(
     optionally, ``summary.json`` with ``{"arm": {"robot": name}}`` or ``{"arm": {"urdf": path}}``
     (a relative path is taken from the folder; ``Arm.describe()`` writes this), or an ``.npz``
     file itself (a ``summary.json`` beside it is read). The summary's ``"arm"`` wins over the
-    result's ``info["arm"]`` (see :func:`arm_for_result`).
+    result's ``info["arm"]`` (see :func:`arm_for_result`). The recorded paths are absolute, so
+    the folder may be moved or copied.
 
     Args:
         result_path: the folder or file.
@@ -181,6 +228,10 @@ def animate_cli(
         open_browser: open the page (or the live viewer) in the default browser.
         live: play in a live viewer (:func:`show`, until Ctrl-C) instead of writing a file.
         overwrite: replace ``html`` if it exists (otherwise an existing file is refused).
+        urdf: the arm's URDF file, when it is no longer where the result says
+            (``--urdf``; see :func:`arm_for_result`).
+        package_dirs: more folders for resolving ``package://`` mesh URIs, searched before the
+            recorded ones (``--package-dir``, repeatable).
         **options: scene options of :func:`export_html`.
 
     Returns:
@@ -190,7 +241,9 @@ def animate_cli(
         UnknownOptionError: a keyword that is neither a parameter nor a scene option.
         ConfigError: no result file at ``result_path``, a damaged one, ``html`` given with
             ``live``, ``html`` exists (without ``overwrite``) or cannot be written, or an
-            unreadable ``summary.json``.
+            unreadable ``summary.json``, or a bad ``urdf`` or ``package_dirs`` entry.
+        URDFError: the recorded URDF file is missing, or a mesh cannot be found (the messages
+            name the file and the option that helps).
     """
     source = Path(result_path)
     npz = source / "result.npz" if source.is_dir() else source
@@ -220,7 +273,7 @@ def animate_cli(
             raise ConfigError(
                 "summary.json", 'a JSON object like {"arm": {...}}', str(summary)
             ) from e
-    arm = arm_for_result(result, spec, base=npz.parent)
+    arm = arm_for_result(result, spec, base=npz.parent, urdf=urdf, package_dirs=package_dirs)
     if live:
         show(arm, result, open_browser=open_browser, **options)
         return None

@@ -13,10 +13,11 @@ import numpy as np
 import pinocchio as pin
 
 from pdpso.checks import strict_keywords
-from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError
+from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError, URDFError
 from pdpso.files import atomic_write
 from pdpso.model import Arm
 from pdpso.result import SimResult
+from pdpso.viz.meshes import MeshFile, mesh_file
 
 try:
     import meshcat
@@ -219,28 +220,57 @@ def _load(
 ) -> MeshcatVisualizer:
     """Put ``geom`` below /meshcat/pdpso/``name`` through Pinocchio's meshcat visualizer.
 
-    ``rgba`` given (the ghost): only moving links, all in that colour.
+    ``rgba`` given (the ghost): only moving links, all in that colour. Otherwise mesh files with
+    materials of their own are sent whole (:mod:`pdpso.viz.meshes`), the other geometry in the
+    URDF's colour (Pinocchio's grey where the URDF gives none).
     """
     geom = geom.copy()
     if rgba is not None:
         for fixed in [o.name for o in geom.geometryObjects if o.parentJoint == 0]:
             geom.removeGeometryObject(fixed)
+    files: dict[str, MeshFile] = {}
     for obj in geom.geometryObjects:
-        suffix = Path(obj.meshPath).suffix.lower()
-        if suffix in (".stl", ".obj") or (rgba is not None and suffix == ".dae"):
-            # Without the path Pinocchio sends the triangles it loaded (smaller than STL, and
-            # the viewer computes their normals: the UR5's STL files carry zero normals and
-            # were drawn black). Collada files keep their materials, which cannot be made
-            # translucent, so only the arm gets them as files. The loaded triangles are
-            # already scaled.
-            obj.meshPath = ""
-            obj.meshScale = np.ones(3)
-    pv = MeshcatVisualizer(arm.model, collision_model=None, visual_model=geom)
+        if Path(obj.meshPath).suffix.lower() not in _MESH_SUFFIXES:
+            continue
+        found = mesh_file(obj.meshPath) if rgba is None else None
+        if found is not None:
+            files[obj.name] = found
+            continue
+        # Without the path Pinocchio sends the triangles it loaded (smaller than STL, and the
+        # viewer computes their normals: the UR5's STL files carry zero normals and were drawn
+        # black), in the URDF's colour. Files with their own materials cannot be made
+        # translucent, so only the arm gets them. The loaded triangles are already scaled.
+        obj.meshPath = ""
+        obj.meshScale = np.ones(3)
+    pv = _Visualizer(arm.model, collision_model=None, visual_model=geom)
+    pv.files = files
     pv.initViewer(viewer=vis)
     pv.loadViewerModel(
         rootNodeName=f"{ROOT}/{name}", visual_color=None if rgba is None else list(rgba)
     )
     return pv
+
+
+class _Visualizer(MeshcatVisualizer):
+    """Pinocchio's meshcat visualizer, sending the mesh files of ``files`` with their materials.
+
+    Attributes:
+        files: geometry object name -> the mesh file to send for it instead.
+    """
+
+    files: dict[str, MeshFile] = {}  # noqa: RUF012 - replaced per instance, never mutated
+
+    def loadViewerGeometryObject(  # Pinocchio's name and signature
+        self, geometry_object: pin.GeometryObject, geometry_type: Any, color: Any = None
+    ) -> None:
+        """Send ``files[geometry_object.name]`` if there is one, else what Pinocchio sends."""
+        mesh = self.files.get(geometry_object.name)
+        if mesh is None or color is not None:
+            super().loadViewerGeometryObject(geometry_object, geometry_type, color)
+            return
+        node = self.viewer[self.getViewerNodeName(geometry_object, geometry_type)]
+        mesh.path = node.path
+        node.window.send(mesh)
 
 
 class _PoseRecorder:
@@ -341,17 +371,30 @@ def _view(
 
 def _ghost_geometry(arm: Arm, opts: _Options, arm_geom: pin.GeometryModel) -> pin.GeometryModel:
     if opts.ghost_geometry == "auto" and opts.geometry == "visual" and _uses_mesh_files(arm_geom):
-        collision = arm.geometry_model("collision")
+        collision = _geometry(arm, "collision")
         return collision if collision.ngeoms > 0 else arm_geom
     if opts.ghost_geometry in ("auto", opts.geometry):
         return arm_geom
-    return arm.geometry_model(opts.ghost_geometry)
+    return _geometry(arm, opts.ghost_geometry)
+
+
+def _geometry(arm: Arm, kind: str) -> pin.GeometryModel:
+    """``arm.geometry_model(kind)``; a mesh that cannot be found is reported with the folders
+    searched for it and the option that adds one."""
+    try:
+        return arm.geometry_model(kind)
+    except URDFError as e:
+        raise URDFError(
+            e.path,
+            f"{e.problem} package:// URIs were looked for in {arm.package_dirs}; add the folder "
+            "that holds the package to arm.package_dirs (`pdpso animate --package-dir DIR`)",
+        ) from e
 
 
 def _draw(vis: meshcat.Visualizer, arm: Arm, frames: _Frames, opts: _Options) -> None:
     """Send the whole scene (view, arm, ghost, traces, animation) to ``vis``."""
     _view(vis, arm, frames, opts.camera)
-    geom = arm.geometry_model(opts.geometry)
+    geom = _geometry(arm, opts.geometry)
     bodies = [(_load(vis, arm, geom, "arm", None), frames.q, frames.at_q)]
     if opts.ghost:
         ghost = _load(vis, arm, _ghost_geometry(arm, opts, geom), "ghost", GHOST_RGBA)
@@ -432,7 +475,11 @@ async function inflate(bytes) {{
 (async function () {{
   for (var [zipped, text] of commands) {{
     var bytes = Uint8Array.from(atob(text), function (c) {{ return c.charCodeAt(0); }});
-    viewer.handle_command_bytearray(zipped ? await inflate(bytes) : bytes);
+    try {{
+      viewer.handle_command_bytearray(zipped ? await inflate(bytes) : bytes);
+    }} catch (error) {{  // one object the viewer cannot draw must not stop the rest
+      console.error("pdpso: a scene command failed:", error);
+    }}
   }}
   document.body.dataset.pdpsoReady = "1";  // for tools that wait for the scene to load
 }})();
