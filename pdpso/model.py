@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import copy
 import importlib.metadata
+import math
+import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -20,7 +23,14 @@ from lxml import etree
 
 from pdpso.checks import choice, number, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
-from pdpso.urdfcheck import INERTIA_MODES, MOVING_TYPES, check_dynamics, validate_urdf
+from pdpso.urdfcheck import (
+    INERTIA_MODES,
+    MOVING_TYPES,
+    caller_level,
+    check_dynamics,
+    mimic_joints,
+    validate_urdf,
+)
 
 Array = np.ndarray
 
@@ -55,27 +65,67 @@ class RobotSpec:
         urdf: path of the URDF below ``share/example-robot-data/robots``.
         locked_joints: joints fixed at 0 so that only the arm remains (grippers, fingers).
         description: one line for listings.
+        control_rate: the rate the robot's real controller samples at [Hz] (the manufacturer's
+            control loop), None for continuous control.
+        srdf: path of the SRDF below ``share/example-robot-data/robots`` when it is not named
+            like the URDF (:meth:`Arm.from_urdf` finds those); None: look for one.
     """
 
     name: str
     urdf: str
     locked_joints: tuple[str, ...] = ()
     description: str = ""
+    control_rate: float | None = 1000.0
+    srdf: str | None = None
 
 
+#: The arms :meth:`Arm.from_robot_data` loads by name, name → :class:`RobotSpec`.
+#:
+#: Control rates (``Arm.control_rate``, the rate the real controller samples at):
+#:
+#: ===================  =========  ==============================================
+#: robot                rate [Hz]  source
+#: ===================  =========  ==============================================
+#: ``paper``            None       continuous control, as in the paper
+#: ``ur3/ur5/ur10``     500        the e-Series control loop (RTDE, servoj)
+#: ``panda``            1000       Franka Control Interface (libfranka)
+#: every other one      1000       a typical joint-torque loop; not a datasheet
+#: ===================  =========  ==============================================
+#:
+#: SRDFs (home pose, end effector): the ones example-robot-data ships next to the URDF are found
+#: by name (panda, kinova, xarm7, z1); UR5's is named explicitly (``ur5.srdf``, which holds only
+#: collision pairs, so UR5's home is the middle of its limits).
 ROBOTS: dict[str, RobotSpec] = {
     spec.name: spec
     for spec in (
-        RobotSpec("ur3", "ur_description/urdf/ur3_robot.urdf", (), "Universal Robots UR3, 6-DOF"),
-        RobotSpec("ur5", "ur_description/urdf/ur5_robot.urdf", (), "Universal Robots UR5, 6-DOF"),
         RobotSpec(
-            "ur10", "ur_description/urdf/ur10_robot.urdf", (), "Universal Robots UR10, 6-DOF"
+            "ur3",
+            "ur_description/urdf/ur3_robot.urdf",
+            (),
+            "Universal Robots UR3, 6-DOF",
+            control_rate=500.0,
+        ),
+        RobotSpec(
+            "ur5",
+            "ur_description/urdf/ur5_robot.urdf",
+            (),
+            "Universal Robots UR5, 6-DOF",
+            control_rate=500.0,
+            srdf="ur_description/srdf/ur5.srdf",
+        ),
+        RobotSpec(
+            "ur10",
+            "ur_description/urdf/ur10_robot.urdf",
+            (),
+            "Universal Robots UR10, 6-DOF",
+            control_rate=500.0,
         ),
         RobotSpec(
             "panda",
             "panda_description/urdf/panda.urdf",
             ("panda_finger_joint1", "panda_finger_joint2"),
             "Franka Emika Panda, 7-DOF (fingers locked)",
+            control_rate=1000.0,
         ),
         RobotSpec("kinova", "kinova_description/robots/kinova.urdf", (), "Kinova Jaco arm"),
         RobotSpec("xarm7", "xarm_description/urdf/xarm7.urdf", (), "UFactory xArm7, 7-DOF"),
@@ -88,6 +138,50 @@ ROBOTS: dict[str, RobotSpec] = {
             "Double pendulum (2-DOF)",
         ),
     )
+}
+
+#: the control rate [Hz] of an arm loaded from a user's own URDF, unless told otherwise
+DEFAULT_CONTROL_RATE = 1000.0
+
+#: a position limit at least this large is unbounded: continuous joints reach Pinocchio as
+#: revolute joints with limits ±1e10 (see :attr:`Arm.position_limits`)
+UNBOUNDED = 1e10
+
+#: names of the SRDF group states taken as the home pose, in order of preference (else the
+#: file's first group state)
+HOME_STATES = ("default", "home", "ready", "neutral")
+
+#: words in a frame name that mark a gripper part, never the default tool frame
+GRIPPER_WORDS = ("finger", "gripper", "jaw", "claw")
+
+
+@dataclass(frozen=True)
+class JointUnits:
+    """The units of one joint's quantities, for labels in plots and the command line.
+
+    Attributes:
+        position: ``"rad"`` (revolute) or ``"m"`` (prismatic).
+        velocity: ``"rad/s"`` or ``"m/s"``.
+        acceleration: ``"rad/s²"`` or ``"m/s²"``.
+        effort: ``"N·m"`` or ``"N"``.
+    """
+
+    position: str
+    velocity: str
+    acceleration: str
+    effort: str
+
+
+#: the units of each joint kind (:attr:`Arm.joint_kinds`)
+JOINT_UNITS = {
+    "revolute": JointUnits("rad", "rad/s", "rad/s²", "N·m"),
+    "prismatic": JointUnits("m", "m/s", "m/s²", "N"),
+}
+
+# Pinocchio's joint model names (without "JointModel") of each kind
+_KINDS = {
+    "revolute": re.compile(r"R[XYZ]|RUB[XYZ]|RevoluteUnaligned|RevoluteUnboundedUnaligned"),
+    "prismatic": re.compile(r"P[XYZ]|PrismaticUnaligned"),
 }
 
 
@@ -121,14 +215,19 @@ class Arm:
     Build it with :meth:`from_urdf`, :meth:`from_robot_data` or :func:`paper_arm`.
 
     Attributes:
-        model: the ``pinocchio.Model`` (escape hatch for anything pdpso does not wrap).
+        model: the ``pinocchio.Model`` (escape hatch for anything pdpso does not wrap); when the
+            arm has an SRDF, ``model.referenceConfigurations`` holds its group states.
         name: the robot's name.
         urdf_path: the URDF file it came from, or None.
+        srdf_path: the SRDF file its home pose and default tool frame came from, or None.
         package_dirs: folders against which ``package://`` mesh URIs are resolved.
         tool_frame: name of the frame used as end effector (payload, traces).
-        inertia: how the URDF's impossible inertias were treated at load time, ``"error"`` or
-            ``"warn"`` (see :meth:`from_urdf`), None for a model not loaded from a URDF;
-            :meth:`describe` records it.
+        control_rate: the rate the real controller samples at [Hz], None for continuous control
+            (the paper's case); see :data:`ROBOTS`. Informational: an
+            :class:`~pdpso.Experiment` samples at its own ``control_rate``.
+        inertia: how the URDF's impossible inertias were treated at load time, ``"error"``,
+            ``"warn"`` or ``"balance"`` (see :meth:`from_urdf`), None for a model not loaded
+            from a URDF; :meth:`describe` records it.
     """
 
     def __init__(
@@ -142,11 +241,15 @@ class Arm:
         locked_joints: Mapping[str, float] | None = None,
         tool_frame: str | None = None,
         num_threads: int = 1,
+        srdf_path: str | Path | None = None,
+        home: Sequence[float] | Array | None = None,
+        control_rate: float | None = None,
     ) -> None:
         """Wrap a Pinocchio model (the constructors above load one and call this).
 
         Args:
-            model: the ``pinocchio.Model``, one coordinate per joint (nq = nv).
+            model: the ``pinocchio.Model``, one coordinate per joint (nq = nv), revolute and
+                prismatic joints only.
             name: display name; default the model's name.
             urdf_path: the URDF file the model was built from, or None.
             urdf_xml: that URDF's XML, from which :meth:`geometry_model` builds the geometry;
@@ -154,25 +257,47 @@ class Arm:
             package_dirs: folders for resolving ``package://`` mesh URIs.
             locked_joints: joints already fixed in ``model``, name → position [rad] (the
                 geometry is reduced the same way; :meth:`describe` records them).
-            tool_frame: end-effector frame; default ``tool`` if it exists, else the last frame.
+            tool_frame: end-effector frame; default: the SRDF's end effector, else ``tool`` if
+                it exists, else the deepest frame that is no gripper part (:meth:`from_urdf`).
             num_threads: number of threads of the batched dynamics (a ``pinocchio.ModelPool``).
+            srdf_path: an SRDF file for the home pose and the default tool frame, or None.
+            home: the home pose [rad or m], (n,); default: the SRDF's group state (see
+                :attr:`home`), else the middle of the position limits.
+            control_rate: the rate the real controller samples at [Hz], > 0 and finite; None:
+                continuous control.
 
         Raises:
-            URDFError: the model has nq != nv.
+            URDFError: the model has nq != nv, a joint other than revolute or prismatic, or the
+                SRDF is missing, malformed or has a non-finite joint value.
             UnknownNameError: the tool frame does not exist.
+            ConfigError: ``control_rate`` is not a finite rate > 0 nor None, or ``home`` is not
+                finite.
+            ShapeError: ``home`` is not (n,).
         """
         if model.nq != model.nv:
             raise URDFError(urdf_path or model.name, f"nq = {model.nq} != nv = {model.nv}")
+        for j in range(1, model.njoints):
+            if _joint_kind(model, j) is None:
+                raise URDFError(
+                    urdf_path or model.name,
+                    f"joint {model.names[j]!r} is a {model.joints[j].shortname()}; pdpso arms "
+                    "have revolute and prismatic joints",
+                )
         self.model = model
         self.name = name or model.name
         self.urdf_path = Path(urdf_path) if urdf_path is not None else None
         self._urdf_xml = urdf_xml
         self.package_dirs = [str(p) for p in package_dirs]
         self._locked = dict(locked_joints or {})
+        self.control_rate = _control_rate(control_rate)
+        srdf = None if srdf_path is None else _read_srdf(Path(srdf_path))
+        self.srdf_path = None if srdf is None else srdf.path
+        self._srdf_tool = None if srdf is None else srdf.end_effector
         self.tool_frame = tool_frame or self._default_tool_frame()
         if not model.existFrame(self.tool_frame):
             known = [f.name for f in model.frames]
             raise UnknownNameError("frame", self.tool_frame, known)
+        self._home = _home(model, srdf) if home is None else _pose("home", home, model.nq)
         self.num_threads = num_threads
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
@@ -192,13 +317,21 @@ class Arm:
         tool_frame: str | None = None,
         name: str | None = None,
         inertia: str = "error",
+        control_rate: float | None = DEFAULT_CONTROL_RATE,
+        srdf: str | Path | bool = True,
     ) -> Arm:
         """Load an arm from a URDF file.
 
         The file is checked before Pinocchio reads it (:mod:`pdpso.urdfcheck` lists the rules:
         finite numbers, one tree, possible inertias, non-zero axes, ordered limits) and the
-        model after: its mass matrix at the neutral pose must be positive definite and its
-        forward dynamics there numerically sound.
+        model after: its mass matrix at the neutral pose and at the home pose must be positive
+        definite and its forward dynamics there numerically sound.
+
+        Continuous joints become revolute joints without position limits (one angle each, not
+        Pinocchio's (cos, sin) pair). Mimic joints are locked, with a ``UserWarning`` naming
+        them, at the position they take with their leader at 0 (or at its locked position):
+        Pinocchio's forward dynamics (ABA) do not support mimic joints, and as free joints they
+        would be independent degrees of freedom. Locking one yourself silences the warning.
 
         Args:
             path: the URDF file.
@@ -206,31 +339,48 @@ class Arm:
                 default: the file's folder and its parents.
             locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]);
                 at least one joint must stay free.
-            tool_frame: end-effector frame; default ``tool`` if it exists, else the last frame.
+            tool_frame: end-effector frame; default: the SRDF's ``<end_effector parent_link>``,
+                else ``tool`` if it exists, else the deepest frame of the chain (most joints
+                between it and the root, the later frame on a tie) whose name has none of
+                :data:`GRIPPER_WORDS`.
             name: display name; default the URDF's robot name.
             inertia: a physically impossible inertia (negative moment, not positive
                 semi-definite, triangle inequality broken, mass 0 with a non-zero inertia) is an
                 error (``"error"``), or a ``UserWarning`` naming the link, loaded as it is
-                (``"warn"``). Either way the mass matrix must be positive definite.
+                (``"warn"``), or a ``UserWarning`` naming the link and its old and new principal
+                moments, replaced by the nearest possible inertia (``"balance"``, see
+                :func:`pdpso.urdfcheck.balanced_inertia`). Either way the mass matrix must be
+                positive definite.
+            control_rate: the rate the real controller samples at [Hz], finite and > 0; None:
+                continuous control. Recorded as :attr:`control_rate`.
+            srdf: the SRDF file giving the home pose and the default tool frame; True: the file
+                named like the URDF (``arm.urdf`` → ``arm.srdf``) in a ``srdf/`` folder beside
+                the URDF's folder or in the URDF's folder, if there is one; False: none.
 
         Raises:
-            URDFError: the file is missing, malformed, not a fixed-base arm, has a non-finite,
-                impossible or inconsistent value (the message names the link or joint and the
-                value), or a joint that moves no mass.
-            ConfigError: ``inertia`` is neither ``"error"`` nor ``"warn"``, or every joint is
-                locked.
+            URDFError: the file (or the SRDF) is missing, malformed, not a fixed-base arm, has a
+                non-finite, impossible or inconsistent value (the message names the link or
+                joint and the value), or a joint that moves no mass at the neutral or home pose
+                (the message names the joint and the links it moves).
+            ConfigError: ``inertia`` is not one of ``"error"``, ``"warn"``, ``"balance"``,
+                ``control_rate`` is not a finite rate > 0 nor None, ``srdf`` is not a path or a
+                bool, or every joint is locked.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
         path = Path(path)
         inertia = choice("inertia", inertia, INERTIA_MODES)
-        xml = _pinocchio_xml(validate_urdf(path, inertia=inertia))
+        control_rate = _control_rate(control_rate)
+        srdf_path = _srdf_path(path, srdf)
+        tree = validate_urdf(path, inertia=inertia)
+        xml = _pinocchio_xml(tree)
         try:
             full = pin.buildModelFromXML(xml)
         except (RuntimeError, ValueError) as e:
             raise URDFError(path, f"Pinocchio could not build it: {e}") from e
         locked = _locked_mapping(locked_joints)
+        _check_locked(full, locked)  # named against the URDF's joints, before the mimic locks
+        locked = {**_mimic_locks(tree, locked, path), **locked}
         model = _reduce(full, locked)
-        check_dynamics(model, path)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
         arm = cls(
@@ -241,26 +391,30 @@ class Arm:
             package_dirs=package_dirs,
             locked_joints=locked,
             tool_frame=tool_frame,
+            srdf_path=srdf_path,
+            control_rate=control_rate,
         )
+        check_dynamics(model, path, arm.home)
         arm.inertia = inertia
         return arm
 
     @classmethod
-    @strict_keywords(options=("locked_joints", "tool_frame", "inertia"))
+    @strict_keywords(options=("locked_joints", "tool_frame", "inertia", "control_rate"))
     def from_robot_data(cls, name: str, **kwargs) -> Arm:
         """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
         shipped by example-robot-data (see :data:`ROBOTS`).
 
         Args:
             name: ``"paper"`` or a :data:`ROBOTS` name (``pdpso robots`` lists them).
-            **kwargs: ``locked_joints``, ``tool_frame`` and ``inertia``, as for :meth:`from_urdf`;
-                by default the robot's own locked joints (a gripper's fingers) are fixed. Every
+            **kwargs: ``locked_joints``, ``tool_frame``, ``inertia`` and ``control_rate``, as
+                for :meth:`from_urdf`; by default the robot's own locked joints (a gripper's
+                fingers) are fixed and its control rate is the :data:`ROBOTS` table's. Every
                 shipped robot loads with the default ``inertia="error"``.
 
         Raises:
             UnknownNameError: no robot has this name; the message lists those that do.
-            UnknownOptionError: a keyword other than ``locked_joints``, ``tool_frame`` and
-                ``inertia``.
+            UnknownOptionError: a keyword other than ``locked_joints``, ``tool_frame``,
+                ``inertia`` and ``control_rate``.
         """
         if name == PAPER_ROBOT:
             return paper_arm(**kwargs)
@@ -268,18 +422,21 @@ class Arm:
             raise UnknownNameError("robot", name, [PAPER_ROBOT, *sorted(ROBOTS)])
         spec = ROBOTS[name]
         share = robot_data_share()
+        robots = share / "example-robot-data" / "robots"
         kwargs.setdefault("locked_joints", spec.locked_joints or None)
         kwargs.setdefault("name", spec.name)
-        arm = cls.from_urdf(
-            share / "example-robot-data" / "robots" / spec.urdf, package_dirs=[share], **kwargs
-        )
+        kwargs.setdefault("control_rate", spec.control_rate)
+        srdf = True if spec.srdf is None else robots / spec.srdf
+        arm = cls.from_urdf(robots / spec.urdf, package_dirs=[share], srdf=srdf, **kwargs)
         arm.robot = spec.name
         return arm
 
     def _default_tool_frame(self) -> str:
+        if self._srdf_tool is not None and self.model.existFrame(self._srdf_tool):
+            return self._srdf_tool
         if self.model.existFrame("tool"):
             return "tool"
-        return self.model.frames[len(self.model.frames) - 1].name
+        return _deepest_frame(self.model)
 
     # ------------------------------------------------------------------ description
     @property
@@ -289,7 +446,7 @@ class Arm:
 
     @property
     def nv(self) -> int:
-        """Number of joint velocities (equal to nq: pdpso arms have one angle per joint)."""
+        """Number of joint velocities (equal to nq: pdpso arms have one coordinate per joint)."""
         return self.model.nv
 
     @property
@@ -298,19 +455,63 @@ class Arm:
         return [str(n) for n in list(self.model.names)[1:]]
 
     @property
+    def joint_kinds(self) -> list[str]:
+        """``"revolute"`` or ``"prismatic"`` for each joint, in q order (continuous joints are
+        revolute)."""
+        return [str(_joint_kind(self.model, j)) for j in range(1, self.model.njoints)]
+
+    @property
+    def joint_units(self) -> list[JointUnits]:
+        """The units of each joint's position, velocity, acceleration and effort, in q order:
+        ``rad, rad/s, rad/s², N·m`` (revolute) or ``m, m/s, m/s², N`` (prismatic)."""
+        return [JOINT_UNITS[kind] for kind in self.joint_kinds]
+
+    @property
     def position_limits(self) -> tuple[Array, Array]:
-        """Lower and upper joint position limits [rad or m] from the URDF, each (n,)."""
-        return self.model.lowerPositionLimit.copy(), self.model.upperPositionLimit.copy()
+        """Lower and upper joint position limits [rad or m] from the URDF, each (n,).
+
+        Unbounded joints have (−inf, inf): continuous joints (loaded with ±:data:`UNBOUNDED`
+        placeholders), and revolute or prismatic joints whose ``<limit>`` has lower = upper
+        (a range of one point is meaningless; URDF's default when lower and upper are missing
+        is 0 for both)."""
+        return _position_limits(self.model)
 
     @property
     def velocity_limits(self) -> Array:
-        """Joint velocity limits [rad/s or m/s] from the URDF, (n,)."""
-        return self.model.velocityLimit.copy()
+        """Joint velocity limits [rad/s or m/s] from the URDF, (n,); inf where the URDF gives
+        none or 0."""
+        return _unlimited_zero(self.model.velocityLimit)
 
     @property
     def effort_limits(self) -> Array:
-        """Joint effort limits [N·m or N] from the URDF, (n,)."""
-        return self.model.effortLimit.copy()
+        """Joint effort limits [N·m or N] from the URDF, (n,); inf where the URDF gives none
+        or 0."""
+        return _unlimited_zero(self.model.effortLimit)
+
+    @property
+    def damping(self) -> Array:
+        """Viscous joint damping [N·m·s/rad or N·s/m] from the URDF's ``<dynamics damping>``,
+        (n,); 0 where absent."""
+        return self.model.damping.copy()
+
+    @property
+    def coulomb_friction(self) -> Array:
+        """Coulomb (dry) joint friction [N·m or N] from the URDF's ``<dynamics friction>``,
+        (n,); 0 where absent."""
+        return self.model.friction.copy()
+
+    @property
+    def home(self) -> Array:
+        """The home pose [rad or m], (n,).
+
+        With an SRDF (:attr:`srdf_path`): its group state named ``default``, ``home``,
+        ``ready`` or ``neutral`` (the first of these that it has), else its first group state,
+        read by ``pinocchio.loadReferenceConfigurations`` and mapped by joint name (locked
+        joints are left out; a revolute angle outside the limits is moved by whole turns into
+        them, the same pose). Joints that the state does not set, and arms without an SRDF or
+        whose SRDF has no group state, take the middle of their position limits (0 where a
+        limit is infinite, clipped into the limits)."""
+        return self._home.copy()
 
     @property
     def locked_joints(self) -> dict[str, float]:
@@ -319,18 +520,21 @@ class Arm:
 
     def describe(self) -> dict:
         """Where the arm came from, JSON-ready, enough for :meth:`from_description` to rebuild it:
-        name, robot (a :data:`ROBOTS` name) or absolute urdf path and package_dirs, locked joints,
-        tool frame, inertia (``"error"`` or ``"warn"``), nq, and the variants (:meth:`perturbed`,
-        :meth:`with_locked`) applied since. Stored in results so that they can be re-run and
-        re-animated."""
+        name, robot (a :data:`ROBOTS` name or ``"paper"``, else None), the absolute urdf path,
+        package_dirs and srdf path (also for a named robot, for the record), locked joints, tool
+        frame, inertia (``"error"``, ``"warn"`` or ``"balance"``), control rate [Hz] (None:
+        continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
+        Stored in results so that they can be re-run and re-animated."""
         return {
             "name": self.name,
             "robot": self.robot,
-            "urdf": None if self.urdf_path is None or self.robot else str(self.urdf_path.resolve()),
-            "package_dirs": None if self.robot else list(self.package_dirs),
+            "urdf": None if self.urdf_path is None else str(self.urdf_path.resolve()),
+            "package_dirs": list(self.package_dirs),
+            "srdf": None if self.srdf_path is None else str(self.srdf_path.resolve()),
             "locked_joints": self._locked_at_load(),
             "tool_frame": self._source_tool_frame,
             "inertia": self.inertia,
+            "control_rate": self.control_rate,
             "nq": self.nq,
             "variants": [dict(v) for v in self._variants],
         }
@@ -345,10 +549,15 @@ class Arm:
         """Rebuild an arm from :meth:`describe`'s mapping (or a hand-written one).
 
         Keys: ``robot`` (a :data:`ROBOTS` name, or ``"paper"``) or ``urdf`` (a file), and
-        optionally ``package_dirs``, ``locked_joints`` (names or name → position), ``tool_frame``,
-        ``name``, ``inertia`` (``"error"``, the default, or ``"warn"``), ``nq`` (checked),
+        optionally ``package_dirs``, ``srdf`` (a file, or None for none; absent: looked for next
+        to the URDF), ``locked_joints`` (names or name → position), ``tool_frame``, ``name``,
+        ``inertia`` (``"error"``, the default, ``"warn"`` or ``"balance"``), ``control_rate``
+        [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF), ``nq`` (checked),
         ``variants`` (a list of ``{"perturbed": {payload, payload_offset, mass_scale}}`` or
-        ``{"locked": {joint: position}}``, applied in order).
+        ``{"locked": {joint: position}}``, applied in order). With a ``robot`` name, the
+        ``urdf``, ``package_dirs`` and ``srdf`` that :meth:`describe` also records are not read:
+        the name is what rebuilds the arm, wherever the package is installed now (a ``urdf``
+        with another file name than the robot's own is an error).
 
         Args:
             d: the description, a mapping with the keys above.
@@ -357,16 +566,19 @@ class Arm:
         Raises:
             ConfigError: a malformed description, or an unknown robot, joint or frame; the
                 message names ``where.field``.
-            URDFError: the URDF file is missing or does not load (the message names it).
+            URDFError: the URDF (or SRDF) file is missing or does not load (the message names
+                it).
         """
         known = (
             "name",
             "robot",
             "urdf",
             "package_dirs",
+            "srdf",
             "locked_joints",
             "tool_frame",
             "inertia",
+            "control_rate",
             "nq",
         )
         if not isinstance(d, Mapping):
@@ -375,11 +587,17 @@ class Arm:
             if key not in (*known, "variants"):
                 raise ConfigError(f"{where}.{key}", f"a field among {[*known, 'variants']}", key)
         robot, urdf = d.get("robot"), d.get("urdf")
-        if robot is not None and urdf is not None:
-            raise ConfigError(f"{where}.robot", "either robot or urdf, not both", (robot, urdf))
-        for key, value in (("robot", robot), ("urdf", urdf), ("tool_frame", d.get("tool_frame"))):
+        for key in ("robot", "urdf", "srdf", "tool_frame"):
+            value = d.get(key)
             if value is not None and not isinstance(value, str):
                 raise ConfigError(f"{where}.{key}", "a string", value)
+        if robot is not None and urdf is not None and Path(urdf).name != _robot_urdf_name(robot):
+            # describe() records a named robot's own file; another file is a contradiction
+            raise ConfigError(
+                f"{where}.robot",
+                "either robot or urdf (or urdf the robot's own file)",
+                (robot, urdf),
+            )
         dirs = d.get("package_dirs")
         if dirs is not None and (
             not isinstance(dirs, list | tuple) or not all(isinstance(x, str) for x in dirs)
@@ -398,8 +616,12 @@ class Arm:
             "tool_frame": d.get("tool_frame"),
             "inertia": "error" if d.get("inertia") is None else d["inertia"],
         }
+        if "control_rate" in d:
+            kwargs["control_rate"] = d["control_rate"]
         try:
-            if urdf is not None:
+            if robot is None and urdf is not None:
+                srdf = d.get("srdf", True)
+                kwargs["srdf"] = False if srdf is None else srdf
                 arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
             else:
                 if not kwargs["locked_joints"]:
@@ -593,8 +815,9 @@ class Arm:
             joints: joint names (fixed at 0) or a mapping name → position [rad or m].
 
         Returns:
-            A new :class:`Arm` with those joints fixed; this one is unchanged. A tool frame that the
-            reduction removed is replaced by the default one.
+            A new :class:`Arm` with those joints fixed; this one is unchanged. The other joints
+            keep their home positions. A tool frame that the reduction removed is replaced by
+            the default one.
 
         Raises:
             UnknownNameError: a joint that this arm does not have.
@@ -603,8 +826,10 @@ class Arm:
         locked = _locked_mapping(joints)
         arm = copy.copy(self)
         arm.model = _reduce(self.model, locked)
+        home = dict(zip(self.joint_names, self._home, strict=True))
+        arm._home = np.array([home[n] for n in arm.joint_names])
         # Fixing joints away from 0 evaluates the rest at a new pose, which a 0 check did not see.
-        check_dynamics(arm.model, self.urdf_path or self.name)
+        check_dynamics(arm.model, self.urdf_path or self.name, arm._home)
         arm._data = arm.model.createData()
         arm._locked = {**self._locked, **locked}
         arm._variants = (*self._variants, {"locked": dict(locked)})
@@ -672,9 +897,15 @@ def _locked_q(full: pin.Model, locked: Mapping[str, float]) -> Array:
     return q
 
 
-def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
-    if not locked:
-        return full
+def _robot_urdf_name(robot: str) -> str | None:
+    """The file name of a named robot's URDF (None for an unknown name)."""
+    if robot == PAPER_ROBOT:
+        return PAPER_URDF.name
+    return Path(ROBOTS[robot].urdf).name if robot in ROBOTS else None
+
+
+def _check_locked(full: pin.Model, locked: Mapping[str, float]) -> None:
+    """Every locked joint exists and at least one joint stays free."""
     known = [str(n) for n in list(full.names)[1:]]
     for name in locked:
         if name not in known:
@@ -682,8 +913,195 @@ def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
     if not set(known) - set(locked):
         # A model without joints has nq = 0; the simulator would divide by it.
         raise ConfigError("locked_joints", "at least one joint left free", sorted(locked))
+
+
+def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
+    if not locked:
+        return full
+    _check_locked(full, locked)
     ids = [full.getJointId(n) for n in locked]
     return pin.buildReducedModel(full, ids, _locked_q(full, locked))
+
+
+def _mimic_locks(
+    tree: etree._ElementTree, locked: Mapping[str, float], path: Path
+) -> dict[str, float]:
+    """The mimic joints that the caller left free, each at its position with the leader at its
+    locked position (0 when free), with a warning naming them."""
+    mimics = [m for m in mimic_joints(tree) if m.joint not in locked]
+    if not mimics:
+        return {}
+    found = {m.joint: m.position(locked.get(m.leader, 0.0)) for m in mimics}
+    shown = ", ".join(f"{m.joint!r} (follows {m.leader!r}) at {found[m.joint]:g}" for m in mimics)
+    warnings.warn(
+        f"{path}: mimic joints locked: {shown}; Pinocchio {pin.__version__}'s forward dynamics "
+        "(ABA) do not support mimic joints, and as free joints they would be independent degrees "
+        "of freedom (lock them yourself to silence this)",
+        UserWarning,
+        stacklevel=caller_level(),
+    )
+    return found
+
+
+def _control_rate(rate: float | None) -> float | None:
+    expected = "a finite rate > 0 [Hz], or None for continuous control"
+    if rate is None:
+        return None
+    value = real("control_rate", rate, expected)
+    if value <= 0:
+        raise ConfigError("control_rate", expected, rate)
+    return value
+
+
+def _pose(name: str, value: Sequence[float] | Array, n: int) -> Array:
+    try:
+        q = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, f"({n},) finite positions [rad or m]", value) from e
+    if q.shape != (n,):
+        raise ShapeError(name, f"shape ({n},)", q.shape)
+    if not np.all(np.isfinite(q)):
+        raise ConfigError(name, f"({n},) finite positions [rad or m]", value)
+    return q
+
+
+def _position_limits(model: pin.Model) -> tuple[Array, Array]:
+    """:attr:`Arm.position_limits` of a model."""
+    lower = model.lowerPositionLimit.copy()
+    upper = model.upperPositionLimit.copy()
+    lower[lower <= -UNBOUNDED] = -np.inf
+    upper[upper >= UNBOUNDED] = np.inf
+    point = lower == upper
+    lower[point], upper[point] = -np.inf, np.inf
+    return lower, upper
+
+
+def _unlimited_zero(limit: Array) -> Array:
+    """A URDF effort or velocity limit with 0 (URDF's "none given") as inf."""
+    out = np.array(limit, dtype=float)
+    out[out == 0] = np.inf
+    return out
+
+
+def _joint_kind(model: pin.Model, joint: int) -> str | None:
+    """``"revolute"``, ``"prismatic"`` or None (another kind) for a joint id."""
+    short = model.joints[joint].shortname().removeprefix("JointModel")
+    return next((kind for kind, rule in _KINDS.items() if rule.fullmatch(short)), None)
+
+
+def _deepest_frame(model: pin.Model) -> str:
+    """The frame with the most joints between it and the root (the later one on a tie) whose name
+    has no :data:`GRIPPER_WORDS`; the last frame if every name has one."""
+    depth = [0] * model.njoints
+    for j in range(1, model.njoints):
+        depth[j] = depth[model.parents[j]] + 1
+    best, best_key = model.frames[len(model.frames) - 1].name, (-1, -1)
+    for i, frame in enumerate(model.frames):
+        if any(word in frame.name.lower() for word in GRIPPER_WORDS):
+            continue
+        key = (depth[frame.parentJoint], i)
+        if key > best_key:
+            best, best_key = frame.name, key
+    return str(best)
+
+
+# ---------------------------------------------------------------------- SRDF
+@dataclass(frozen=True)
+class _Srdf:
+    """What pdpso reads of an SRDF: the group states in file order and the end effector."""
+
+    path: Path
+    states: dict[str, tuple[str, ...]]  # group state name -> the joints it sets, in file order
+    end_effector: str | None  # the first <end_effector parent_link>
+
+
+def _srdf_path(urdf: Path, srdf: str | Path | bool) -> Path | None:
+    """The SRDF that ``srdf`` (a path, True: look beside the URDF, False: none) names."""
+    if isinstance(srdf, bool):
+        if not srdf:
+            return None
+        for folder in (urdf.parent.parent / "srdf", urdf.parent):
+            candidate = folder / f"{urdf.stem}.srdf"
+            if candidate.is_file():
+                return candidate
+        return None
+    if not isinstance(srdf, str | Path):
+        raise ConfigError("srdf", "an SRDF file, True (look beside the URDF) or False", srdf)
+    path = Path(srdf)
+    if not path.is_file():
+        raise URDFError(path, "no such SRDF file")
+    return path
+
+
+def _read_srdf(path: Path) -> _Srdf:
+    parser = etree.XMLParser(
+        resolve_entities=False, no_network=True, remove_comments=True, remove_pis=True
+    )
+    try:
+        root = etree.parse(str(path), parser).getroot()
+    except etree.XMLSyntaxError as e:
+        raise URDFError(path, f"malformed XML: {e}") from e
+    except OSError as e:
+        raise URDFError(path, f"cannot read it: {e}") from e
+    if root.tag != "robot":
+        raise URDFError(path, f"root element is <{root.tag}>, expected <robot> (an SRDF)")
+    states: dict[str, tuple[str, ...]] = {}
+    for i, state in enumerate(root.findall("group_state")):
+        name = state.get("name")
+        if not name:
+            raise URDFError(path, f"<group_state> number {i + 1} has no name")
+        joints = []
+        for joint in state.findall("joint"):
+            value = joint.get("value", "")
+            try:
+                finite = all(math.isfinite(float(x)) for x in value.split()) and bool(value.split())
+            except ValueError:
+                finite = False
+            if not joint.get("name") or not finite:
+                raise URDFError(
+                    path,
+                    f"group_state {name!r} <joint name={joint.get('name')!r} value={value!r}>: "
+                    "expected a joint name and a finite number",
+                )
+            joints.append(joint.get("name"))
+        states.setdefault(name, tuple(joints))
+    effector = root.find("end_effector")
+    return _Srdf(path, states, None if effector is None else effector.get("parent_link"))
+
+
+def _home(model: pin.Model, srdf: _Srdf | None) -> Array:
+    """The SRDF's preferred group state mapped onto ``model`` by joint name, the middle of the
+    limits for every joint that it does not set (see :attr:`Arm.home`)."""
+    lower, upper = _position_limits(model)
+    bounded = np.isfinite(lower) & np.isfinite(upper)
+    with np.errstate(invalid="ignore"):  # inf - inf where unbounded, replaced just below
+        home = np.where(bounded, (lower + upper) / 2, np.clip(0.0, lower, upper))
+    if srdf is None or not srdf.states:
+        return home
+    state = next((s for s in HOME_STATES if s in srdf.states), next(iter(srdf.states)))
+    try:
+        pin.loadReferenceConfigurations(model, str(srdf.path), False)
+    except (RuntimeError, ValueError) as e:
+        raise URDFError(srdf.path, f"Pinocchio could not read its group states: {e}") from e
+    values = model.referenceConfigurations[state]
+    for name in srdf.states[state]:
+        if not model.existJointName(name):  # a locked joint, or one of another robot
+            continue
+        j = model.getJointId(name)
+        i = model.joints[j].idx_q
+        value = float(values[i])
+        outside = not lower[i] <= value <= upper[i]
+        if outside and np.isfinite(lower[i]) and _joint_kind(model, j) == "revolute":
+            # the same pose a turn away (Kinova's SRDF has -π/2 for a joint limited to 0.3..6)
+            value += 2 * np.pi * math.ceil((lower[i] - value) / (2 * np.pi))
+        if not lower[i] <= value <= upper[i]:
+            raise URDFError(
+                srdf.path,
+                f"group_state {state!r} puts joint {name!r} at {float(values[i]):g}, outside its "
+                f"limits [{lower[i]:g}, {upper[i]:g}]; fix the SRDF or load with srdf=False",
+            )
+        home[i] = value
+    return home
 
 
 PAPER_URDF = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
@@ -699,19 +1117,31 @@ def paper_arm(
     tool_frame: str | None = None,
     name: str | None = None,
     inertia: str = "error",
+    control_rate: float | None = None,
 ) -> Arm:
     """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m.
+
+    The paper states no joint limits, so the arm has none: its effort, velocity and position
+    limits are infinite, and it has no SRDF (its home pose is 0, its tool frame ``tool``).
 
     Args:
         locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
         tool_frame: end-effector frame; default ``tool``.
         name: display name; default the URDF's robot name.
-        inertia: ``"error"`` or ``"warn"``, as for :meth:`Arm.from_urdf` (the arm's point
-            masses pass either way; accepted so that :meth:`Arm.from_robot_data` takes it for
-            every name).
+        inertia: ``"error"``, ``"warn"`` or ``"balance"``, as for :meth:`Arm.from_urdf` (the
+            arm's point masses pass either way; accepted so that :meth:`Arm.from_robot_data`
+            takes it for every name).
+        control_rate: the controller's sampling rate [Hz]; None (default): continuous control,
+            the paper's case.
     """
     arm = Arm.from_urdf(
-        PAPER_URDF, locked_joints=locked_joints, tool_frame=tool_frame, name=name, inertia=inertia
+        PAPER_URDF,
+        locked_joints=locked_joints,
+        tool_frame=tool_frame,
+        name=name,
+        inertia=inertia,
+        control_rate=control_rate,
+        srdf=False,
     )
     arm.robot = PAPER_ROBOT
     return arm

@@ -15,7 +15,9 @@ What is accepted:
 - a joint is fixed, revolute, continuous or prismatic (floating and planar joints need a floating
   base); a moving joint's axis is finite and non-zero; a ``<limit>`` has finite values, effort and
   velocity (which URDF requires) ≥ 0 and, for revolute and prismatic joints, lower ≤ upper;
-  ``<dynamics>`` damping and friction are finite and ≥ 0;
+  ``<dynamics>`` damping and friction are finite and ≥ 0; a ``<mimic>`` names another moving
+  joint and has a finite multiplier and offset (:func:`mimic_joints` lists them; the arm locks
+  them, as Pinocchio's forward dynamics do not support mimic joints);
 - every ``<origin>`` (joint, inertial, visual, collision) has finite xyz and rpy, and the shapes
   of visuals and collisions have finite sizes ≥ 0 (urdfdom drops a shape it cannot read);
 - an ``<inertial>`` has one ``<mass>`` ≥ 0 kg and one ``<inertia>`` with all six entries; a link
@@ -26,10 +28,12 @@ What is accepted:
   principal moment) and each principal moment is at most the sum of the other two (the triangle
   inequality that every mass distribution meets), both up to :data:`INERTIA_RTOL` of the trace
   for rounding in the printed values. With ``inertia="warn"`` an impossible inertia is a warning
-  and the file loads as it is; everything else stays an error;
-- the mass matrix at the neutral pose is positive definite: a joint that moves no mass (massless
-  tip links) would give infinite accelerations, so it is named at load time instead; and the
-  forward dynamics there are numerically sound (:func:`check_dynamics`).
+  and the file loads as it is; with ``inertia="balance"`` it is a warning and the nearest possible
+  inertia is loaded instead (:func:`balanced_inertia`); everything else stays an error;
+- the mass matrix at the neutral pose, and at the arm's home pose, is positive definite: a joint
+  that moves no mass (massless tip links) would give infinite accelerations, so it is named at
+  load time, with the links it moves, instead; and the forward dynamics there are numerically
+  sound (:func:`check_dynamics`).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ import re
 import sys
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,15 +50,20 @@ import pinocchio as pin
 from lxml import etree
 
 from pdpso.checks import choice
-from pdpso.exceptions import URDFError
+from pdpso.exceptions import ConfigError, ShapeError, URDFError
 
-#: what :func:`validate_urdf` does with a physically impossible inertia: raise or warn
-INERTIA_MODES = ("error", "warn")
+#: what :func:`validate_urdf` does with a physically impossible inertia: raise, warn and load it
+#: as it is, or warn and load the nearest possible one (:func:`balanced_inertia`)
+INERTIA_MODES = ("error", "warn", "balance")
 
 #: tolerance of the inertia checks, relative to the sum of the principal moments: URDF exporters
 #: print 6 significant digits or so, and a thin rod's moments (0, I, I) printed that way may miss
 #: the triangle inequality by a few 1e-7 of the trace
 INERTIA_RTOL = 1e-5
+
+#: the smallest principal moment :func:`balanced_inertia` gives, relative to the largest |moment|:
+#: positive, so that the balanced body is strictly positive definite
+BALANCE_FLOOR = 1e-6
 
 #: a mass-matrix eigenvalue (or diagonal entry) at most this fraction of the largest is singular;
 #: the shipped arms have condition numbers up to ~2e4 at the neutral pose
@@ -71,6 +81,7 @@ MOVING_TYPES = ("revolute", "continuous", "prismatic")
 _DECIMAL = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+_INERTIA_INDEX = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 # The sizes of each URDF shape: attribute and number of values (required, finite, >= 0).
 _SHAPE_SIZES = {
@@ -148,16 +159,56 @@ def _inertia_problem(mass: float, mat: np.ndarray) -> str | None:
     return None
 
 
+def balanced_inertia(inertia: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """The physically possible rotational inertia nearest to ``inertia``.
+
+    The principal axes are kept. The principal moments are raised to at least
+    :data:`BALANCE_FLOOR` times the largest moment's magnitude, and then, where the largest is
+    more than the sum of the other two (the triangle inequality), moved to the nearest moments
+    that meet it (the Euclidean projection: the two smaller rise and the largest falls by a third
+    of the excess each, so that the largest equals the sum of the others).
+
+    Args:
+        inertia: a rotational inertia about the centre of mass [kg·m²], (3, 3), finite; its
+            symmetric part is used.
+
+    Returns:
+        The balanced inertia [kg·m²], (3, 3) symmetric, positive definite, its principal moments
+        meeting the triangle inequality; ``inertia`` itself (symmetrised) when it was possible.
+
+    Raises:
+        ConfigError: ``inertia`` is not a finite (3, 3) matrix.
+    """
+    mat = np.asarray(inertia, dtype=float)
+    if mat.shape != (3, 3) or not np.all(np.isfinite(mat)):
+        raise ConfigError("inertia", "a finite (3, 3) matrix [kg·m²]", inertia)
+    peak = float(np.abs(mat).max())
+    if peak == 0 or inertia_problem(1.0, mat) is None:
+        return (mat + mat.T) / 2
+    # scaled to entries <= 1 so that moments near 1e308 cannot overflow on the way
+    moments, axes = np.linalg.eigh((mat / peak + mat.T / peak) / 2)
+    moments = np.maximum(moments, BALANCE_FLOOR * float(np.abs(moments).max()))
+    excess = moments[2] - moments[0] - moments[1]
+    if excess > 0:
+        moments += excess / 3 * np.array([1.0, 1.0, -1.0])
+    out = axes @ np.diag(moments) @ axes.T
+    return (out + out.T) / 2 * peak
+
+
 def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._ElementTree:
     """Parse a URDF file and check it (the module docstring lists the rules).
 
     Args:
         path: the URDF file.
         inertia: ``"error"`` raises on a physically impossible inertia; ``"warn"`` issues a
-            ``UserWarning`` naming the file, link and reason, and accepts it.
+            ``UserWarning`` naming the file, link and reason, and accepts it; ``"balance"``
+            issues a ``UserWarning`` naming the link and its old and new principal moments, and
+            replaces the inertia with :func:`balanced_inertia` (mass 0 with a non-zero inertia
+            has no balanced form: it is accepted as it is, with the warning saying so).
 
     Returns:
-        The parsed document (lxml), comments and processing instructions removed.
+        The parsed document (lxml), comments and processing instructions removed, balanced
+        inertias written into their ``<inertia>`` elements.
 
     Raises:
         URDFError: the file is missing, is not XML ("malformed XML: ..."), or breaks a rule.
@@ -181,39 +232,53 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
     return tree
 
 
-def check_dynamics(model: pin.Model, source: str | Path) -> None:
-    """Check the model's dynamics at the neutral pose q₀ before anything simulates it.
+def check_dynamics(
+    model: pin.Model, source: str | Path, home: Sequence[float] | np.ndarray | None = None
+) -> None:
+    """Check the model's dynamics at the neutral pose q₀, and at ``home``, before anything
+    simulates it.
 
-    Two checks: the joint-space inertia M(q₀) is positive definite (a moving joint whose subtree
-    has no mass, or has it all on the joint axis, makes it singular and the forward dynamics
-    infinite), and the forward dynamics as the simulator computes them (Pinocchio's ABA in the
-    world convention, which ``abaInParallel`` uses) agree with a direct solve of
-    M(q₀) q̈ = τ − G(q₀) to :data:`DYNAMICS_RTOL`. The second catches absurd magnitudes (a
+    Two checks at each pose q: the joint-space inertia M(q) is positive definite (a moving joint
+    whose subtree has no mass, or has it all on the joint axis, makes it singular and the forward
+    dynamics infinite), and the forward dynamics as the simulator computes them (Pinocchio's ABA
+    in the world convention, which ``abaInParallel`` uses) agree with a direct solve of
+    M(q) q̈ = τ − G(q) to :data:`DYNAMICS_RTOL`. The second catches absurd magnitudes (a
     centre of mass 1e24 m away): M stays well conditioned, but ABA's world-frame sums lose every
     digit and return NaN or noise.
 
     Args:
         model: the Pinocchio model, as simulated (locked joints already removed).
         source: the file or arm name for the message.
+        home: a second pose to check [rad or m], (nq,) (the arm's home pose); None: only q₀.
 
     Raises:
-        URDFError: M(q₀) is not finite, or a joint (named, with its child link) moves no inertia,
-            or a combination of joints (named) does, or the forward dynamics are unsound.
+        URDFError: M(q) is not finite, or a joint (named, with the links it moves and whether
+            they carry no inertia or have it on the joint axis) moves no inertia, or a
+            combination of joints (named) does, or the forward dynamics are unsound; the
+            message names the pose.
+        ShapeError: ``home`` is not (nq,).
     """
+    poses = [("the neutral pose", pin.neutral(model))]
+    if home is not None:
+        q = np.asarray(home, dtype=float)
+        if q.shape != (model.nq,):
+            raise ShapeError("home", f"shape ({model.nq},)", q.shape)
+        if not np.array_equal(q, poses[0][1]):
+            poses.append(("the home pose", q))
     # Absurd magnitudes overflow on the way; the non-finite results are reported, not warned.
     with np.errstate(all="ignore"):
-        _check_dynamics(model, source)
+        for pose, q in poses:
+            _check_dynamics(model, source, q, pose)
 
 
-def _check_dynamics(model: pin.Model, source: str | Path) -> None:
+def _check_dynamics(model: pin.Model, source: str | Path, q0: np.ndarray, pose: str) -> None:
     data = model.createData()
-    q0 = pin.neutral(model)
     m = pin.crba(model, data, q0)
     m = np.triu(m) + np.triu(m, 1).T
     if not np.all(np.isfinite(m)):
         raise URDFError(
             source,
-            "the mass matrix at the neutral pose is not finite; a length, mass, inertia or axis "
+            f"the mass matrix at {pose} is not finite; a length, mass, inertia or axis "
             "is absurdly large",
         )
     owner: list[int] = [0] * model.nv  # joint id of each velocity coordinate
@@ -225,14 +290,7 @@ def _check_dynamics(model: pin.Model, source: str | Path) -> None:
     scale = max(float(np.abs(diag).max(initial=0.0)), np.finfo(float).tiny)
     for i, value in enumerate(diag):
         if value <= SINGULAR_RTOL * scale:
-            j = owner[i]
-            what = "moves no inertia" if value >= 0 else "has negative inertia"
-            raise URDFError(
-                source,
-                f"joint {model.names[j]!r} {what} at the neutral pose (M[{i},{i}] = {value:.3g}): "
-                f"link {_child_link(model, j)!r} and the links it carries are massless or have "
-                "their mass on the joint axis; give them an <inertial> or lock the joint",
-            )
+            raise _moves_no_inertia(model, source, pose, i, owner[i], value)
     # scaled to entries <= 1 (the test is homogeneous), LAPACK converges even near 1e308
     moments, vectors = np.linalg.eigh(m / scale)
     moments *= scale
@@ -243,7 +301,7 @@ def _check_dynamics(model: pin.Model, source: str | Path) -> None:
         kind = "singular" if moments[0] >= 0 else "not positive definite"
         raise URDFError(
             source,
-            f"the mass matrix at the neutral pose is {kind} (eigenvalues {moments[0]:.3g} to "
+            f"the mass matrix at {pose} is {kind} (eigenvalues {moments[0]:.3g} to "
             f"{moments[-1]:.3g}): together, joints {named} move no inertia; check their links' "
             "inertials",
         )
@@ -258,10 +316,56 @@ def _check_dynamics(model: pin.Model, source: str | Path) -> None:
     if not error <= DYNAMICS_RTOL * (1.0 + float(np.max(np.abs(fall)))):
         raise URDFError(
             source,
-            f"the forward dynamics at the neutral pose are numerically unsound (ABA is off by "
+            f"the forward dynamics at {pose} are numerically unsound (ABA is off by "
             f"{error:.3g} rad/s² from M⁻¹(τ − G)); a length, mass or inertia is absurdly large "
             "or small",
         )
+    # Relative to the largest entry, a one-joint arm's M[0,0] is never small. Relative to the
+    # inertia its subtree could have about the joint (all of it at right angles to the axis), a
+    # mass on the axis gives rounding noise (1e-33 for 1 kg at 1 m), and the accelerations of
+    # any torque are then noise too.
+    pin.forwardKinematics(model, data, q0)
+    for i, value in enumerate(diag):
+        j = owner[i]
+        origin = data.oMi[j].translation
+        spread = 0.0
+        for k in model.subtrees[j]:
+            body = model.inertias[k]
+            arm = data.oMi[k].act(body.lever) - origin
+            spread += body.mass * float(arm @ arm) + float(np.trace(body.inertia))
+        if value <= SINGULAR_RTOL * spread:
+            raise _moves_no_inertia(model, source, pose, i, j, value)
+
+
+def _moves_no_inertia(
+    model: pin.Model, source: str | Path, pose: str, i: int, joint: int, value: float
+) -> URDFError:
+    """The error of a joint whose own entry M[i, i] of the mass matrix is (nearly) 0 or < 0."""
+    what = "moves no inertia" if value >= 0 else "has negative inertia"
+    return URDFError(
+        source,
+        f"joint {model.names[joint]!r} {what} at {pose} (M[{i},{i}] = {value:.3g}): "
+        f"{_moved_links(model, joint, value >= 0)}; give them an <inertial> or lock the joint",
+    )
+
+
+def _moved_links(model: pin.Model, joint: int, singular: bool) -> str:
+    """What is wrong with the links a joint moves (its child link first), for a message."""
+    subtree = set(model.subtrees[joint])
+    links = [_child_link(model, joint)]
+    for frame in model.frames:
+        if frame.parentJoint in subtree and frame.type == pin.FrameType.BODY:
+            if str(frame.name) not in links:
+                links.append(str(frame.name))
+    named = " and ".join(f"link {name!r}" for name in links)
+    if not singular:
+        return f"the links it moves, {named}, have an impossible inertia among them"
+    # Pinocchio sums the links fixed to a joint into the joint's body: that sum tells apart
+    # links without any inertia from links whose mass lies on the joint axis
+    body = [model.inertias[k] for k in subtree]
+    if all(b.mass == 0 and not np.any(b.inertia) for b in body):
+        return f"the links it moves, {named}, carry no inertia"
+    return f"the links it moves, {named}, have all their mass on the joint axis"
 
 
 def _child_link(model: pin.Model, joint: int) -> str:
@@ -282,16 +386,26 @@ class _Checker:
     def fail(self, problem: str) -> None:
         raise URDFError(self.path, problem)
 
-    def impossible(self, problem: str) -> None:
-        """A physically impossible inertia: an error, or a warning with ``inertia="warn"``."""
-        if self.inertia == "warn":
-            warnings.warn(
-                f"{self.path}: {problem}; loaded as it is (inertia='warn')",
-                UserWarning,
-                stacklevel=_caller_level(),
-            )
-        else:
-            self.fail(f"{problem} (inertia='warn' loads it anyway)")
+    def impossible(
+        self, problem: str, mass: float, matrix: np.ndarray, element: etree._Element
+    ) -> None:
+        """A physically impossible inertia: an error, or a warning with ``inertia="warn"`` (and
+        with ``inertia="balance"`` the nearest possible inertia written into ``element``)."""
+        if self.inertia == "error":
+            self.fail(f"{problem} (inertia='warn' or inertia='balance' loads it anyway)")
+        note = "loaded as it is (inertia='warn')"
+        if self.inertia == "balance":
+            note = "mass 0 has no balanced form; loaded as it is (inertia='balance')"
+            if mass > 0:
+                new = balanced_inertia(matrix)
+                for key, (row, col) in zip(_INERTIA_KEYS, _INERTIA_INDEX, strict=True):
+                    element.set(key, repr(float(new[row, col])))
+                before, after = (_moments(m) for m in (np.asarray(matrix), new))
+                note = (
+                    f"principal moments ({before}) kg·m² replaced by the nearest possible "
+                    f"({after}) kg·m² (inertia='balance')"
+                )
+        warnings.warn(f"{self.path}: {problem}; {note}", UserWarning, stacklevel=caller_level())
 
     # ------------------------------------------------------------------ structure
     def check(self, root: etree._Element) -> None:
@@ -312,6 +426,7 @@ class _Checker:
             self.link(name, link)
         for name, joint in joints.items():
             self.joint(name, joint)
+            self.mimic(name, joint, joints)
         if not any(j.get("type") in MOVING_TYPES for j in joints.values()):
             self.fail("has no revolute, continuous or prismatic joint")
 
@@ -410,7 +525,9 @@ class _Checker:
         ]
         problem = inertia_problem(mass, matrix)
         if problem is not None:
-            self.impossible(f"{owner} <inertia>: {problem}")
+            self.impossible(
+                f"{owner} <inertia>: {problem}", mass, np.array(matrix), inertia_element
+            )
 
     def joint(self, name: str, joint: etree._Element) -> None:
         owner = f"joint {name!r}"
@@ -439,6 +556,20 @@ class _Checker:
             for key in ("damping", "friction"):
                 if self.number(owner, dynamics, key, 0.0) < 0:
                     self.fail(f"{owner} <dynamics {key}={dynamics.get(key)!r}>: must be >= 0")
+
+    def mimic(self, name: str, joint: etree._Element, joints: dict[str, etree._Element]) -> None:
+        """A ``<mimic>`` names another moving joint and has finite multiplier and offset."""
+        mimic = joint.find("mimic")
+        if mimic is None:
+            return
+        owner = f"joint {name!r}"
+        leader = mimic.get("joint")
+        if joint.get("type") not in MOVING_TYPES:
+            self.fail(f"{owner} is {joint.get('type')} and cannot <mimic> another joint")
+        if leader == name or leader not in joints or joints[leader].get("type") not in MOVING_TYPES:
+            self.fail(f"{owner} <mimic joint={leader!r}>: expected another moving joint's name")
+        self.number(owner, mimic, "multiplier", 1.0)
+        self.number(owner, mimic, "offset", 0.0)
 
     def geometry(self, owner: str, geometry: etree._Element | None) -> None:
         """Shape sizes: urdfdom drops a visual or collision whose size it cannot read."""
@@ -493,13 +624,58 @@ class _Checker:
         return values
 
 
-def _caller_level() -> int:
+@dataclass(frozen=True)
+class Mimic:
+    """A URDF ``<mimic>``: ``joint`` follows ``leader`` as q = multiplier · q_leader + offset.
+
+    Attributes:
+        joint: the mimicking joint's name.
+        leader: the joint it follows.
+        multiplier: the factor on the leader's position (dimensionless, or m/rad between kinds).
+        offset: the position when the leader is at 0 [rad or m].
+    """
+
+    joint: str
+    leader: str
+    multiplier: float
+    offset: float
+
+    def position(self, leader: float) -> float:
+        """The mimic joint's position [rad or m] when the leader is at ``leader``."""
+        return self.multiplier * leader + self.offset
+
+
+def mimic_joints(tree: etree._ElementTree) -> list[Mimic]:
+    """The mimic joints of a URDF that :func:`validate_urdf` accepted, in file order."""
+    found = []
+    for joint in tree.getroot().findall("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None:
+            found.append(
+                Mimic(
+                    joint.get("name"),
+                    mimic.get("joint"),
+                    float(mimic.get("multiplier", "1")),
+                    float(mimic.get("offset", "0")),
+                )
+            )
+    return found
+
+
+def caller_level() -> int:
     """The ``stacklevel`` that points a warning at the first caller outside pdpso."""
     package = str(Path(__file__).resolve().parent)
     frame, level = sys._getframe(1), 1
     while frame is not None and frame.f_code.co_filename.startswith(package):
         frame, level = frame.f_back, level + 1
     return level
+
+
+def _moments(inertia: np.ndarray) -> str:
+    """The principal moments of a (3, 3) inertia, ascending, for a message."""
+    peak = max(float(np.abs(inertia).max()), np.finfo(float).tiny)
+    moments = np.linalg.eigvalsh((inertia / peak + inertia.T / peak) / 2) * peak
+    return ", ".join(f"{m:.6g}" for m in moments)
 
 
 def _owner(element: etree._Element) -> str:

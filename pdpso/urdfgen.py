@@ -65,9 +65,9 @@ def planar_arm(
     lengths: Sequence[float],
     *,
     name: str = "planar_arm",
-    effort_limit: float | Sequence[float] = 1000.0,
-    velocity_limit: float | Sequence[float] = 20.0,
-    position_limit: float = 2 * np.pi,
+    effort_limit: float | Sequence[float] | None = None,
+    velocity_limit: float | Sequence[float] | None = None,
+    position_limit: float | None = None,
     link_radius: float = 0.03,
     mass_radius: float = 0.07,
 ) -> yourdfpy.URDF:
@@ -77,25 +77,44 @@ def planar_arm(
         masses: point mass at the tip of each link [kg], shape (n,).
         lengths: length of each link [m], shape (n,).
         name: robot name written into the URDF.
-        effort_limit: joint torque limit [N·m], scalar or (n,); written as ``<limit effort>``.
-        velocity_limit: joint speed limit [rad/s], scalar or (n,).
-        position_limit: joint angle limit [rad]; joints span [−limit, +limit].
+        effort_limit: joint torque limit [N·m], > 0, scalar or (n,); written as
+            ``<limit effort>``. None (default): no limit, written as ``effort="0"``, which
+            :class:`~pdpso.Arm` reads as unlimited.
+        velocity_limit: joint speed limit [rad/s], > 0, scalar or (n,); None (default): no
+            limit, written as ``velocity="0"``.
+        position_limit: joint angle limit [rad], > 0; joints span [−limit, +limit]. None
+            (default): no ``lower`` and ``upper`` (URDF's default, 0 for both), which
+            :class:`~pdpso.Arm` reads as unbounded. The joints stay revolute rather than
+            continuous so that plain Pinocchio also gives one angle per joint (nq = nv).
         link_radius: radius of the cylinders drawn for the links [m] (visual only).
         mass_radius: radius of the spheres drawn for the masses [m] (visual only).
 
     Returns:
         The arm as a ``yourdfpy.URDF``; ``write_xml_file(path)`` saves it. Links are
         ``base_link``, ``link1`` … ``linkN`` and ``tool`` (a frame at the last tip); joints are
-        ``joint1`` … ``jointN``. Inertias are exactly zero: the masses are points.
+        ``joint1`` … ``jointN``. Inertias are exactly zero: the masses are points. The paper's
+        arm (:data:`PAPER_MASSES`, :data:`PAPER_LENGTHS`) is built with the default limits:
+        the paper states none.
     """
     m = _positive_vector("masses", masses, None)
     a = _positive_vector("lengths", lengths, m.size)
     if a.size != m.size:
         raise ConfigError("lengths", f"{m.size} values (one per mass)", lengths)
     n = m.size
-    effort = _positive_vector("effort_limit", effort_limit, n)
-    speed = _positive_vector("velocity_limit", velocity_limit, n)
-    _positive_vector("position_limit", position_limit, 1)
+    # 0 is URDF's "no limit" for effort and velocity; a missing lower/upper is 0 for both
+    effort = (
+        np.zeros(n) if effort_limit is None else _positive_vector("effort_limit", effort_limit, n)
+    )
+    speed = (
+        np.zeros(n)
+        if velocity_limit is None
+        else _positive_vector("velocity_limit", velocity_limit, n)
+    )
+    span = (
+        None
+        if position_limit is None
+        else float(_positive_vector("position_limit", position_limit, 1)[0])
+    )
 
     link_mat = yourdfpy.Material(name="link", color=yourdfpy.Color(rgba=np.array(_LINK_RGBA)))
     mass_mat = yourdfpy.Material(name="mass", color=yourdfpy.Color(rgba=np.array(_MASS_RGBA)))
@@ -173,8 +192,8 @@ def planar_arm(
                 limit=yourdfpy.Limit(
                     effort=float(effort[i]),
                     velocity=float(speed[i]),
-                    lower=-float(position_limit),
-                    upper=float(position_limit),
+                    lower=None if span is None else -span,
+                    upper=span,
                 ),
             )
         )
@@ -216,12 +235,14 @@ def write_planar_arm(path: str | Path, masses: Sequence[float], lengths: Sequenc
     return path
 
 
-# The paper's arm: m1 = m2 = 1 kg, a1 = a2 = 1 m.
+#: the paper's point masses m1 = m2 = 1 kg
 PAPER_MASSES = (1.0, 1.0)
+#: the paper's link lengths a1 = a2 = 1 m
 PAPER_LENGTHS = (1.0, 1.0)
 
 
 if __name__ == "__main__":  # regenerate the committed paper arm: python -m pdpso.urdfgen
+    # urdf/two_link_arm.urdf is a link to this file; no limits: the paper states none
     target = Path(__file__).resolve().parent / "data" / "two_link_arm.urdf"
     write_planar_arm(target, PAPER_MASSES, PAPER_LENGTHS, name="two_link_arm")
     print(f"wrote {target}")

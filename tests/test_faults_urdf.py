@@ -13,6 +13,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
@@ -21,7 +22,7 @@ from lxml import etree
 import pdpso
 from pdpso import Arm, ConfigError, PdpsoError, URDFError
 from pdpso.model import PAPER_URDF, robot_data_share
-from pdpso.urdfcheck import inertia_problem
+from pdpso.urdfcheck import balanced_inertia, inertia_problem
 
 # One moving link with a real (solid) inertia; the fields are the values under test.
 _ARM = """<?xml version="1.0"?>
@@ -140,6 +141,7 @@ _IMPOSSIBLE = [
 def test_impossible_inertia_is_an_error(tmp_path, fields, fragment):
     err = _rejected(_arm_file(tmp_path, **fields), "link 'l1' <inertia>", fragment)
     assert "inertia='warn'" in err.problem  # the message says how to load it anyway
+    assert "inertia='balance'" in err.problem
 
 
 @pytest.mark.parametrize(("fields", "fragment"), _IMPOSSIBLE[:3])
@@ -155,6 +157,66 @@ def test_impossible_inertia_warns_and_loads_with_warn(tmp_path, fields, fragment
     np.testing.assert_allclose(np.diag(arm.model.inertias[1].inertia), [ixx, iyy, izz])
 
 
+@pytest.mark.parametrize(("fields", "fragment"), _IMPOSSIBLE[:4])
+def test_impossible_inertia_is_balanced_with_balance(tmp_path, fields, fragment):
+    path = _arm_file(tmp_path, **fields)
+    with pytest.warns(UserWarning, match="link 'l1' <inertia>") as record:
+        arm = Arm.from_urdf(path, inertia="balance")
+    message = str(record[0].message)
+    assert fragment in message and "replaced by the nearest possible" in message
+    assert record[0].filename == __file__
+    assert arm.inertia == "balance"
+    body = arm.model.inertias[1]
+    assert inertia_problem(body.mass, body.inertia) is None  # possible now
+    small, middle, large = np.linalg.eigvalsh(body.inertia)
+    assert small > 0 and large <= small + middle + 1e-12 * large
+    assert body.mass == 2.0  # only the rotational inertia changes
+    np.testing.assert_allclose(body.lever, [0.5, 0.0, 0.0])
+
+
+def test_balance_reports_old_and_new_moments(tmp_path):
+    """Moments (0.1, 0.1, 0.5) miss the triangle inequality by 0.3: each moves by 0.1."""
+    path = _arm_file(tmp_path, ixx="0.1", iyy="0.1", izz="0.5")
+    with pytest.warns(UserWarning) as record:
+        arm = Arm.from_urdf(path, inertia="balance")
+    assert "(0.1, 0.1, 0.5) kg·m² replaced by the nearest possible (0.2, 0.2, 0.4)" in str(
+        record[0].message
+    )
+    np.testing.assert_allclose(np.diag(arm.model.inertias[1].inertia), [0.2, 0.2, 0.4])
+    # the error names the link and offers both ways out
+    err = _rejected(path, "link 'l1' <inertia>", "triangle inequality")
+    assert "inertia='balance'" in err.problem
+
+
+def test_balanced_inertia_is_the_nearest_possible_one(rng):
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    impossible = rot @ np.diag([1.0, 2.0, 6.0]) @ rot.T
+    balanced = balanced_inertia(impossible)
+    np.testing.assert_allclose(np.linalg.eigvalsh(balanced), [2.0, 3.0, 5.0])
+    np.testing.assert_allclose(balanced, rot @ np.diag([2.0, 3.0, 5.0]) @ rot.T, atol=1e-12)
+    # no possible inertia with the same axes is nearer (the moments move 1 each, √3 in all)
+    for _ in range(200):
+        moments = np.sort(rng.uniform(0.0, 8.0, 3))
+        if moments[2] <= moments[0] + moments[1]:
+            candidate = rot @ np.diag(moments) @ rot.T
+            assert np.linalg.norm(candidate - impossible) >= np.linalg.norm(balanced - impossible)
+    possible = np.diag([1.0, 2.0, 2.5])
+    np.testing.assert_array_equal(balanced_inertia(possible), possible)
+    negative = balanced_inertia(np.diag([-5.0, 0.2, 0.25]))
+    assert np.linalg.eigvalsh(negative)[0] > 0 and inertia_problem(1.0, negative) is None
+    with pytest.raises(ConfigError) as info:
+        balanced_inertia(np.eye(2))
+    assert info.value.name == "inertia"
+
+
+def test_balance_loads_a_massless_inertia_as_it_is(tmp_path):
+    """Mass 0 with a non-zero inertia has no balanced form: warned about, loaded as it is."""
+    path = _arm_file(tmp_path, mass="0", com="0 0 0")
+    with pytest.warns(UserWarning, match="mass 0 has no balanced form"):
+        arm = Arm.from_urdf(path, inertia="balance")
+    np.testing.assert_allclose(arm.mass_matrix(np.zeros(1)), [[0.25]])
+
+
 def test_warn_still_needs_a_positive_definite_mass_matrix(tmp_path):
     """A negative moment about the joint axis makes M(0) negative: an error even with "warn"."""
     path = _arm_file(tmp_path, izz="-5")
@@ -163,8 +225,10 @@ def test_warn_still_needs_a_positive_definite_mass_matrix(tmp_path):
 
 
 def test_unknown_inertia_mode(tmp_path):
-    with pytest.raises(ConfigError, match="inertia: expected 'error' or 'warn', got 'balance'"):
-        Arm.from_urdf(_arm_file(tmp_path), inertia="balance")
+    with pytest.raises(
+        ConfigError, match="inertia: expected 'error' or 'warn' or 'balance', got 'maybe'"
+    ):
+        Arm.from_urdf(_arm_file(tmp_path), inertia="maybe")
 
 
 @pytest.mark.parametrize(
@@ -333,6 +397,49 @@ def test_massless_tip_link_is_rejected_naming_it(tmp_path):
     np.testing.assert_allclose(arm.mass_matrix(np.zeros(1)), [[1.0]])
 
 
+def test_massless_tip_names_every_link_it_moves(tmp_path):
+    """link2 and the tool frame after it carry nothing; the message says so for both."""
+    _rejected(
+        _write(tmp_path, _two_link_text("")),
+        "at the neutral pose",
+        "the links it moves, link 'link2' and link 'tool', carry no inertia",
+    )
+
+
+# A mass at (0, 1, 0) of link l2 turns onto joint j1's z axis when j2 (about x) is at π/2: the
+# home pose, the middle of j2's limits [0, π]. At the neutral pose (0, 0) M is the identity.
+_SINGULAR_AT_HOME = """<robot name="turns"><link name="base"/><link name="l1"/>
+  <link name="l2"><inertial><origin xyz="0 1 0"/><mass value="1"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-1" upper="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <axis xyz="1 0 0"/><limit effort="1" velocity="1" lower="0" upper="3.141592653589793"/></joint>
+</robot>"""
+
+
+def test_mass_matrix_singular_at_home_is_rejected_at_load(tmp_path):
+    path = _write(tmp_path, _SINGULAR_AT_HOME)
+    _rejected(
+        path,
+        "joint 'j1' moves no inertia at the home pose",
+        "link 'l1' and link 'l2'",
+        "have all their mass on the joint axis",
+    )
+    # the same file with the other half of j2's range: home at -π/2, the mass off the axis too
+    other = _write(tmp_path, _SINGULAR_AT_HOME.replace('lower="0" upper', 'lower="-1" upper'), "b")
+    arm = Arm.from_urdf(other)
+    assert np.all(np.linalg.eigvalsh(arm.mass_matrix(arm.home)) > 0)
+
+
+def test_locking_onto_a_singular_pose_is_rejected(tmp_path):
+    arm = Arm.from_urdf(
+        _write(tmp_path, _SINGULAR_AT_HOME.replace('lower="0" upper', 'lower="-1" upper'))
+    )
+    with pytest.raises(URDFError, match="joint 'j1' moves no inertia at the neutral pose"):
+        arm.with_locked({"j2": np.pi / 2})
+
+
 def test_tip_mass_on_the_joint_axis_is_rejected(tmp_path):
     """A point mass at the joint itself moves no inertia either."""
     inertial = """<inertial><origin xyz="0 0 0"/><mass value="1"/>
@@ -360,6 +467,64 @@ def test_absurd_magnitude_is_rejected_before_it_gives_nan(tmp_path):
     root.find("link[@name='link2']/inertial/origin").set("xyz", "1.2 0 3.7e24")
     path = _write(tmp_path, etree.tostring(root, encoding="unicode"))
     _rejected(path, "forward dynamics at the neutral pose are numerically unsound")
+
+
+# ---------------------------------------------------------------------- mimic joints
+# j2 follows j1 as q2 = 2 q1 + 0.1, as a gripper's second finger follows the first.
+_MIMIC = """<robot name="mimic"><link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-1" upper="1"/></joint>
+  <link name="l3"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="1 0 0"/><axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-3" upper="3"/>
+    <mimic joint="{leader}" multiplier="2" offset="0.1"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="1 0 0"/><axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-1" upper="1"/>
+  </joint>
+</robot>"""
+
+
+def test_pinocchio_mimic_models_have_no_forward_dynamics(tmp_path):
+    """Why pdpso locks mimic joints: Pinocchio 4.1 builds them (nq = nv) but its ABA refuses
+    them. If a later Pinocchio runs this, loading them as followers becomes possible."""
+    model = pin.buildModelFromXML(_MIMIC.format(leader="j1"), mimic=True)
+    assert model.nq == model.nv == 2  # j2 is no degree of freedom
+    zero = np.zeros(model.nv)
+    with pytest.raises(RuntimeError, match=r"[Mm]imic"):
+        pin.aba(model, model.createData(), pin.neutral(model), zero, zero)
+
+
+def test_mimic_joint_is_locked_with_a_warning(tmp_path):
+    path = _write(tmp_path, _MIMIC.format(leader="j1"))
+    with pytest.warns(UserWarning, match="mimic joints locked") as record:
+        arm = Arm.from_urdf(path)
+    message = str(record[0].message)
+    assert "'j2' (follows 'j1') at 0.1" in message and "ABA" in message
+    assert message.startswith(f"{path}: ") and record[0].filename == __file__
+    assert arm.nq == 2 and arm.joint_names == ["j1", "j3"]
+    assert arm.locked_joints == {"j2": pytest.approx(0.1)}
+    # a locked leader carries its follower along: 2 · 0.3 + 0.1
+    with pytest.warns(UserWarning, match="at 0.7"):
+        assert Arm.from_urdf(path, locked_joints={"j1": 0.3}).locked_joints["j2"] == 0.7
+    # locking it yourself says you know: no warning, your position
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mine = Arm.from_urdf(path, locked_joints={"j2": -0.5})
+    assert mine.locked_joints == {"j2": -0.5}
+    # the description rebuilds it without a second warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert Arm.from_description(arm.describe()).joint_names == ["j1", "j3"]
+
+
+@pytest.mark.parametrize("leader", ["ghost", "j2", ""])
+def test_mimic_of_no_other_moving_joint_is_rejected(tmp_path, leader):
+    _rejected(_write(tmp_path, _MIMIC.format(leader=leader)), "joint 'j2' <mimic joint=")
 
 
 # ---------------------------------------------------------------------- locking every joint

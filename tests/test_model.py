@@ -201,10 +201,16 @@ def test_description(arm):
     assert arm.joint_names == ["joint1", "joint2"]
     assert arm.tool_frame == "tool"
     assert isinstance(arm.model, pin.Model)
-    np.testing.assert_allclose(arm.effort_limits, [1000.0, 1000.0])
+    # the paper states no limits: the arm has none
+    np.testing.assert_array_equal(arm.effort_limits, [np.inf, np.inf])
+    np.testing.assert_array_equal(arm.velocity_limits, [np.inf, np.inf])
     lo, hi = arm.position_limits
-    np.testing.assert_allclose(hi, [2 * np.pi, 2 * np.pi])
-    np.testing.assert_allclose(lo, -hi)
+    np.testing.assert_array_equal(lo, [-np.inf, -np.inf])
+    np.testing.assert_array_equal(hi, [np.inf, np.inf])
+    np.testing.assert_array_equal(arm.home, [0.0, 0.0])
+    assert arm.control_rate is None and arm.srdf_path is None
+    assert arm.joint_kinds == ["revolute", "revolute"]
+    assert [u.effort for u in arm.joint_units] == ["N·m", "N·m"]
 
 
 # ---------------------------------------------------------------------- errors

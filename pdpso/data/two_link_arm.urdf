@@ -85,14 +85,14 @@
     <child link="link1"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 1.0"/>
-    <limit effort="1000.0" velocity="20.0" lower="-6.283185307179586" upper="6.283185307179586"/>
+    <limit effort="0.0" velocity="0.0"/>
   </joint>
   <joint name="joint2" type="revolute">
     <parent link="link1"/>
     <child link="link2"/>
     <origin xyz="1.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 1.0"/>
-    <limit effort="1000.0" velocity="20.0" lower="-6.283185307179586" upper="6.283185307179586"/>
+    <limit effort="0.0" velocity="0.0"/>
   </joint>
   <joint name="tool_joint" type="fixed">
     <parent link="link2"/>
