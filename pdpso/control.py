@@ -111,6 +111,9 @@ class BoundController(ABC):
         """
         tau = self.raw_torque(idx, q, v, qd, vd, ad, z)
         if self.limit is not None:
+            # the switching functions of saturation, |τ| − limit (b, n), for the integrator's
+            # kink location (pdpso.integrators.adaptive)
+            self.margin = np.abs(tau) - self.limit
             sat = np.clip(tau, -self.limit, self.limit)
             if self.n_integral:
                 # Anti-windup by conditional integration: a saturated joint stops integrating.

@@ -49,6 +49,9 @@ _QUINTIC = np.array(
 # not accuracy, limits the step (stiff, heavily damped gain sets).
 _PI_I, _PI_P = 0.7, 0.4
 _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+#: a step over which a switching function changes sign is redone to end this fraction of its
+#: length past the (secant-estimated) crossing, so that the kink sits at a step's very end
+EVENT_TOL = 1e-3
 #: the adaptive integrator's default step limit per item: this many attempted steps per grid
 #: interval, at least MIN_MAX_STEPS. On the paper's arm at dt = 1 ms and the default tolerances,
 #: its gains take 44 steps in 5000 intervals, Kd = 1e4 /s about 2 per interval, 1e5 /s about 21.
@@ -82,6 +85,10 @@ class System(Protocol):
 
     def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
         """Called when items reach a control sampling instant (zero-order hold update)."""
+
+    # Optional: a system whose right-hand side has kinks (a torque limit under continuous
+    # control) sets ``switching = True`` and, after every rhs call, ``margin`` (b, m): signed
+    # switching functions of the rows just evaluated; a kink is where one changes sign.
 
 
 @dataclass
@@ -440,6 +447,14 @@ def adaptive(
         flush_every: grid observations are made in bulk every this many steps; ``should_stop``
             and ``max_steps`` are consulted at those moments.
 
+    Kinks: when ``system.switching`` is set, a step over which one of the system's switching
+    functions (``system.margin``) changes sign is redone, shortened to end just past the
+    crossing (a secant estimate; :data:`EVENT_TOL`), and the step size from before the kink is
+    resumed after it. The kink then sits at the end of a step instead of inside one, where the
+    pair's error estimate (which assumes a smooth right-hand side) underestimates the error:
+    measured on saturating computed-torque runs, costs at rtol 3e-5 erred by 8e-4 (median)
+    without this and agree with a tight reference to about 1e-6 with it.
+
     Every item's outcome is decided within a few steps of its failure: a stage that is not
     finite (a NaN or infinite right-hand side: a singular mass matrix, say) drops the item at
     that step, and so does a rejected step that would shrink the step size below
@@ -482,6 +497,14 @@ def adaptive(
     # K[0] = f(t, y) (carried from step to step), K[1 … s−1] the stages, K[s] = f(t + h, y_new)
     K = np.empty((n_st + 1, S, B, n))
     K[0] = system.rhs(t, y, rows)
+    switching = bool(getattr(system, "switching", False))
+    if switching:
+        # the switching functions at the step's start, its stages (in time order) and its end
+        stage_order = np.argsort(np.r_[tab.c, 1.0], kind="stable")
+        stage_c = np.r_[tab.c, 1.0][stage_order]
+        G = np.empty((n_st + 1, B, system.margin.shape[1]))
+        G[0] = system.margin
+        h_resume = np.zeros(B)  # the step size to go on with after a located kink (0: none)
     h = np.minimum(_initial_step(system, t, y, K[0], rows, rtol, atol, ne, k_err), max_step)
     n_rhs = 2
     system.observe(
@@ -505,6 +528,8 @@ def adaptive(
         for i in range(1, n_st):
             _kernels.stage_state(a_rows[i], K, y, h, ys)
             system.rhs(stage_t[i], ys, rows, K[i])
+            if switching:
+                G[i] = system.margin
         y_new = np.empty((S, b, n))
         _kernels.stage_state(tab.b, K, y, h, y_new)
         t_new = np.where(hits, stop_at, t + h)
@@ -515,6 +540,11 @@ def adaptive(
             pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR, max_step, tiny,
         )  # fmt: skip
         accept = err_norm <= 1.0  # False for NaN (and for every failed item)
+        if switching:
+            G[n_st] = system.margin  # at (t_new, y_new): the last rhs call
+            accept, h_next, h_resume = _locate_kinks(
+                accept, G[stage_order], stage_c, h, h_next, h_resume, tiny
+            )
         # every accepted state is held to the bound, not only those at a flush: an item may
         # cross it and come back, or reach t_final, between flushes
         bad, n_bad = _kernels.beyond(y_new, ns, bound, accept)
@@ -543,11 +573,15 @@ def adaptive(
             t, y, prev_pow = t_new, y_new, new_pow
             K[0] = K[n_st]
             acc += 1
+            if switching:
+                G[0] = G[n_st]
         else:
             rejected = ~accept
             t = np.where(accept, t_new, t)
             y[:, accept] = y_new[:, accept]
             K[0][:, accept] = K[n_st][:, accept]
+            if switching:
+                G[0][accept] = G[n_st][accept]
             prev_pow = np.where(accept, new_pow, prev_pow)
             acc += accept
             rej += rejected
@@ -608,5 +642,49 @@ def adaptive(
             y, K = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(K[:, :, keep])
             ys = np.empty((S, rows.size, n))
             next_k, next_break, stop_at = next_k[keep], next_break[keep], stop_at[keep]
+            if switching:
+                G, h_resume = np.ascontiguousarray(G[:, keep]), h_resume[keep]
     buffer.flush()
     return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs, reason)
+
+
+def _locate_kinks(
+    accept: Array, G: Array, c: Array, h: Array, h_next: Array, h_resume: Array, tiny: float
+) -> tuple[Array, Array, Array]:
+    """Redo accepted steps over which a switching function changes sign (see :func:`adaptive`).
+
+    ``G`` (s, b, m): the switching functions at each step's start, stages and end, in time
+    order (``c`` (s,): their fractions of the step; ``c[0] = 0``). A function that changes sign
+    and back within the step shows at a stage. Returns the new acceptance, the next step sizes
+    and the step sizes to resume after a kink.
+    """
+    flips = (G > 0) != (G[0] > 0)  # (s, b, m)
+    flipped = flips.any(axis=2)  # (s, b)
+    crossing = accept & flipped.any(axis=0)
+    resumed = accept & ~crossing & (h_resume > 0)
+    if resumed.any():  # past the kink: go on at the step size from before it
+        h_next = np.where(resumed, np.maximum(h_next, h_resume), h_next)
+        h_resume = np.where(resumed, 0.0, h_resume)
+    if not crossing.any():
+        return accept, h_next, h_resume
+    first = flipped.argmax(axis=0)  # the first stage past a crossing (>= 1 where crossing)
+    items = np.arange(G.shape[1])
+    before, after = G[np.maximum(first - 1, 0), items], G[first, items]  # (b, m)
+    c0, c1 = c[np.maximum(first - 1, 0)], c[first]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        where = before / (before - after)  # secant between the two stages
+        frac = np.where(flips[first, items], where, np.inf).min(axis=1)
+    frac = c0 + (c1 - c0) * np.clip(np.nan_to_num(frac, nan=0.5, posinf=1.0), 0.0, 1.0)
+    # a crossing this close to the step's start is where the step begins (the secant reached it
+    # from below, as it does when the dynamics past the kink turn the function faster)
+    near = 1e5 * tiny
+    redo = crossing & (frac < 1.0 - EVENT_TOL) & (frac * h > near)
+    if redo.any():
+        accept = accept & ~redo
+        h_resume = np.where(redo & (h_resume == 0), h_next, h_resume)
+        h_next = np.where(redo, frac * h * (1.0 + 0.5 * EVENT_TOL), h_next)
+    kept = crossing & ~redo  # the kink is at this accepted step's end: resume after it
+    if kept.any():
+        h_next = np.where(kept & (h_resume > 0), np.maximum(h_next, h_resume), h_next)
+        h_resume = np.where(kept, 0.0, h_resume)
+    return accept, h_next, h_resume
