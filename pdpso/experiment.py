@@ -11,19 +11,35 @@ take one. It is validated once, when it is built; :meth:`Experiment.replace` der
 The defaults, stated once:
 
 ==================  ==========================================================================
-``reference``       ``Step(final=1)`` on every joint, from rest at 0
-``t_final``         5 s
+``reference``       :func:`pdpso.tasks.default_task`: for an arm with position limits, moves from
+                    home to two seeded targets inside the limits and back; for one without
+                    (the paper's arm), ``Step(final=1)`` on every joint, from rest at 0
+``t_final``         the reference's ``t_end`` where it has one (the default task's), else 5 s
 ``dt``              1 ms (the sample grid of the RMS error, eqs. (17)–(18); RK4's step)
 ``q0``, ``v0``      the reference's initial state (a :class:`~pdpso.Step`: its ``initial``, at rest)
 ``plant``           the arm itself (an exact model)
 ``disturbance``     none; ``friction`` none
-``torque_limit``    none (``"urdf"``: the URDF's effort limits; a number or one per joint)
-``control_rate``    continuous control
+``torque_limit``    ``"urdf"``: the plant's URDF effort limits (unlimited where it gives none,
+                    as for the paper's arm); None, a number or one per joint
+``control_rate``    ``"arm"``: the arm's own rate (:attr:`pdpso.Arm.control_rate`: UR 500 Hz,
+                    other robots 1 kHz, the paper's arm continuous); None: continuous
+``delay_samples``   0 (latency of the sampled controller, in periods)
+``encoder``         none (``encoder_resolution``: quantised positions, filtered velocities)
+``urdf_friction``   True: the plant feels the URDF's ``<dynamics damping friction>``
+``check_limits``    ``"error"``: a reference leaving a position or velocity limit is refused
 ``integrator``      ``"adaptive"`` (Verner 7(6), one step size per item, dense output on the grid)
-``rtol``, ``atol``  3e-5, 1e-8 (tracking costs within about 2e-6 of a 1 ms RK4 run)
-``error_control``   ``"position"`` (the step size follows the positions: what costs depend on)
+``rtol``, ``atol``  3e-5, 1e-8 (tracking costs within about 2e-6 of a 1 ms RK4 run); rtol 3e-6
+                    where continuous control meets a torque limit (see below)
+``error_control``   ``"position"`` (the step size follows the positions: what costs depend on);
+                    ``"state"`` where continuous control meets a torque limit
 ``max_step``        none; ``substeps`` 1 (RK4 steps per grid interval); ``bound`` 1e4
 ==================  ==========================================================================
+
+Saturation under continuous control puts kinks in the closed loop's right-hand side. The adaptive
+integrator locates them (a step that crosses one is shortened to end on it); with that, and the
+tighter default tolerance above, saturating runs' costs agree with an rtol 1e-10 reference to
+about 1e-6 (measured on the paper's arm at torque_limit 150; at rtol 3e-5 without location they
+erred by 8e-4). Sampled control clips only at the sampling instants, which steps end on.
 """
 
 from __future__ import annotations
@@ -32,6 +48,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -39,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from pdpso import integrators
-from pdpso.checks import choice, integer, jsonable, numbers, positive, strict_keywords
+from pdpso.checks import choice, flag, integer, jsonable, numbers, positive, strict_keywords
 from pdpso.disturbance import (
     Friction,
     SineDisturbance,
@@ -52,18 +69,26 @@ from pdpso.disturbance import (
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model import Arm
 from pdpso.references import (
-    Step,
     as_reference,
     initial_state,
     reference_from_dict,
     reference_to_dict,
 )
+from pdpso.tasks import default_task
 
 Array = np.ndarray
 
 #: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
 INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
 ERROR_CONTROLS = ("position", "state")
+LIMIT_CHECKS = ("error", "warn", "off")
+#: the length of a run [s] whose reference has no ``t_end``
+DEFAULT_T_FINAL = 5.0
+#: the default tolerance where continuous control meets a torque limit (kinks, located)
+KINK_RTOL = 3e-6
+#: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
+#: default low-pass cutoff), at most a fifth of the control rate
+VELOCITY_CUTOFF = 100.0
 #: the fields of the [simulation] table of :meth:`Experiment.to_dict`
 SIMULATION_FIELDS = (
     "t_final",
@@ -72,6 +97,11 @@ SIMULATION_FIELDS = (
     "v0",
     "torque_limit",
     "control_rate",
+    "delay_samples",
+    "encoder_resolution",
+    "velocity_cutoff",
+    "urdf_friction",
+    "check_limits",
     "integrator",
     "rtol",
     "atol",
@@ -92,9 +122,10 @@ class Experiment:
     Attributes:
         arm: the arm the controller's model is (and the plant, unless ``plant`` is given).
         reference: the desired trajectory (a pdpso reference, any object with ``n`` and
-            ``__call__``, or a callable t -> (q_d, q̇_d, q̈_d)); None: a step to 1 rad on every
-            joint.
-        t_final: simulated time [s], > 0, a multiple of ``dt``.
+            ``__call__``, or a callable t -> (q_d, q̇_d, q̈_d)); None: the arm's
+            :func:`~pdpso.tasks.default_task`.
+        t_final: simulated time [s], > 0, a multiple of ``dt``; None: the reference's
+            ``t_end`` where it has one, else 5 s.
         dt: the output grid's spacing [s] (where the RMS error is sampled), and the RK4 step.
         q0: initial positions [rad], (n,) or (B, n); None: the reference's initial state.
         v0: initial velocities [rad/s], (n,) or (B, n); None: the reference's initial state.
@@ -102,17 +133,36 @@ class Experiment:
         disturbance: torque on the plant only, d(t, q, v) -> (B, n) [N·m] (e.g.
             :class:`~pdpso.SineDisturbance`), or a list of them; the controller does not know it.
         friction: friction on the plant only (:class:`~pdpso.Friction`).
-        torque_limit: the actuators' saturation [N·m]: None, ``"urdf"`` (the arm's effort limits;
-            a joint whose URDF gives 0 is unlimited), a number or (n,) (inf: unlimited).
+        torque_limit: the actuators' saturation [N·m or N]: ``"urdf"`` (the plant's effort
+            limits; a joint whose URDF gives none is unlimited), None, a number or (n,) (inf:
+            unlimited).
         control_rate: zero-order-hold sampling rate of the controller [Hz] (its period a
-            multiple of ``dt``); None: continuous control.
+            multiple of ``dt``); ``"arm"``: the arm's :attr:`~pdpso.Arm.control_rate`; None:
+            continuous control.
+        delay_samples: latency of the sampled controller [periods], an integer >= 0: the torque
+            computed at sampling instant k is applied from instant k + delay_samples (zero
+            torque before the first one arrives). Needs sampled control.
+        encoder_resolution: position quantisation of the controller's measurements [rad or m];
+            its velocity is then a first-order low-pass filtered finite difference of the
+            quantised positions (cutoff ``velocity_cutoff``), as on hardware. None: the
+            controller measures the true state. Needs sampled control.
+        velocity_cutoff: that velocity filter's cutoff [Hz], below half the control rate; None:
+            :data:`VELOCITY_CUTOFF` or a fifth of the rate, whichever is lower.
+        urdf_friction: add the plant's URDF ``<dynamics damping friction>`` (viscous and
+            Coulomb; :attr:`~pdpso.Arm.damping`, :attr:`~pdpso.Arm.coulomb_friction`) to the
+            plant's friction; the controller does not know it.
+        check_limits: a reference whose q_d leaves a joint's position limits or whose q̇_d
+            exceeds its velocity limit (on the sample grid) is an error (``"error"``, naming
+            joint, time, value and limit), a warning (``"warn"``) or allowed (``"off"``).
         integrator: ``"adaptive"`` (= ``"vern7"``, Verner's 7(6) pair), ``"dopri5"``
             (Dormand–Prince 5(4)) or ``"rk4"`` (fixed step ``dt / substeps``).
-        rtol: relative tolerance of the adaptive integrator, > 0.
+        rtol: relative tolerance of the adaptive integrator, > 0; None: 3e-5, or
+            :data:`KINK_RTOL` where continuous control meets a torque limit.
         atol: absolute tolerance of the adaptive integrator, > 0.
         error_control: what the adaptive step control measures: ``"position"`` (positions,
             and a continuous PID's error integral, but not velocities: about half the steps for
-            the same position accuracy) or ``"state"`` (positions, velocities and the integral).
+            the same position accuracy) or ``"state"`` (positions, velocities and the integral);
+            None: ``"position"``, or ``"state"`` where continuous control meets a torque limit.
         max_step: the largest adaptive step [s], > 0; None: no limit.
         substeps: RK4 steps per grid interval, an integer >= 1.
         bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged, > 0.
@@ -120,19 +170,24 @@ class Experiment:
 
     arm: Arm
     reference: Any = None
-    t_final: float = 5.0
+    t_final: float | None = None
     dt: float = 1e-3
     q0: Any = None
     v0: Any = None
     plant: Arm | None = None
     disturbance: Any = None
     friction: Friction | None = None
-    torque_limit: Any = None
-    control_rate: float | None = None
+    torque_limit: Any = "urdf"
+    control_rate: float | str | None = "arm"
+    delay_samples: int = 0
+    encoder_resolution: float | None = None
+    velocity_cutoff: float | None = None
+    urdf_friction: bool = True
+    check_limits: str = "error"
     integrator: str = "adaptive"
-    rtol: float = 3e-5
+    rtol: float | None = None
     atol: float = 1e-8
-    error_control: str = "position"
+    error_control: str | None = None
     max_step: float | None = None
     substeps: int = 1
     bound: float = 1e4
@@ -149,9 +204,11 @@ class Experiment:
                 raise ShapeError(
                     "plant", f"an arm with joints {self.arm.joint_names}", self.plant.joint_names
                 )
-        ref = Step(np.ones(n)) if self.reference is None else self.reference
+        ref = default_task(self.arm) if self.reference is None else self.reference
         put("reference", as_reference(ref, n))
         put("dt", positive("dt", self.dt))
+        if self.t_final is None:
+            put("t_final", float(getattr(self.reference, "t_end", DEFAULT_T_FINAL)))
         put("t_final", positive("t_final", self.t_final))
         n_samples = round(self.t_final / self.dt)
         if n_samples < 1 or abs(n_samples * self.dt - self.t_final) > 1e-9 * self.t_final:
@@ -173,18 +230,34 @@ class Experiment:
         v_start = d_v if self.v0 is None else self.v0
         _check_load("disturbance", as_load(self.disturbance, "disturbance"), q_start, v_start)
         put("torque_limit", _torque_limit(self.torque_limit, n))
-        if self.control_rate is not None:
-            rate = positive("control_rate", self.control_rate)
+        rate = self.control_rate
+        if isinstance(rate, str):
+            if rate != "arm":
+                raise ConfigError("control_rate", "'arm', None or a rate > 0 [Hz]", rate)
+            rate = self.arm.control_rate
+        if rate is not None:
+            rate = positive("control_rate", rate)
             ratio = round(1.0 / (rate * self.dt))
             if ratio < 1 or abs(ratio * self.dt * rate - 1.0) > 1e-9:
+                whose = " (the arm's own rate; control_rate=None: continuous)"
                 raise ConfigError(
-                    "control_rate", f"a rate whose period is a multiple of dt = {self.dt}", rate
+                    "control_rate",
+                    f"a rate whose period is a multiple of dt = {self.dt}"
+                    + (whose if self.control_rate == "arm" else ""),
+                    rate,
                 )
-            put("control_rate", rate)
+            if self.control_rate != "arm":
+                put("control_rate", rate)
+        put("_rate", rate)
+        self._check_measurement(rate)
+        put("urdf_friction", flag("urdf_friction", self.urdf_friction))
+        choice("check_limits", self.check_limits, LIMIT_CHECKS)
         choice("integrator", self.integrator, INTEGRATORS)
-        put("rtol", positive("rtol", self.rtol))
+        if self.rtol is not None:
+            put("rtol", positive("rtol", self.rtol))
         put("atol", positive("atol", self.atol))
-        choice("error_control", self.error_control, ERROR_CONTROLS)
+        if self.error_control is not None:
+            choice("error_control", self.error_control, ERROR_CONTROLS)
         if self.max_step is not None:
             put("max_step", positive("max_step", self.max_step))
         put("substeps", integer("substeps", self.substeps, 1))
@@ -194,6 +267,26 @@ class Experiment:
         put("bound", float(bound))
         put("_initial", (d_q, d_v))
         put("_n_samples", n_samples)
+        if self.check_limits != "off":
+            _check_reference_limits(self, self.check_limits)
+
+    def _check_measurement(self, rate: float | None) -> None:
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        put("delay_samples", integer("delay_samples", self.delay_samples, 0))
+        for name in ("delay_samples", "encoder_resolution"):
+            if getattr(self, name) not in (None, 0) and rate is None:
+                raise ConfigError(name, "sampled control (a control_rate)", getattr(self, name))
+        if self.encoder_resolution is not None:
+            put("encoder_resolution", positive("encoder_resolution", self.encoder_resolution))
+        if self.velocity_cutoff is not None:
+            cutoff = positive("velocity_cutoff", self.velocity_cutoff)
+            if rate is not None and cutoff >= rate / 2:
+                raise ConfigError(
+                    "velocity_cutoff",
+                    f"a cutoff below half the control rate ({rate / 2:g} Hz)",
+                    cutoff,
+                )
+            put("velocity_cutoff", cutoff)
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -233,16 +326,57 @@ class Experiment:
         return sizes[0] if sizes else 1
 
     @property
+    def rate(self) -> float | None:
+        """The controller's sampling rate [Hz] (``control_rate`` resolved); None: continuous."""
+        return self._rate  # type: ignore[attr-defined]
+
+    @property
     def control_period(self) -> float | None:
         """The sampling period [s], a multiple of ``dt``; None for continuous control."""
-        if self.control_rate is None:
+        if self.rate is None:
             return None
-        return round(1.0 / (self.control_rate * self.dt)) * self.dt
+        return round(1.0 / (self.rate * self.dt)) * self.dt
+
+    @property
+    def cutoff(self) -> float | None:
+        """The encoder velocity filter's cutoff [Hz] (None without an encoder)."""
+        if self.encoder_resolution is None or self.rate is None:
+            return None
+        if self.velocity_cutoff is not None:
+            return self.velocity_cutoff
+        return min(VELOCITY_CUTOFF, self.rate / 5)
+
+    @property
+    def kinks(self) -> bool:
+        """Continuous control meets a torque limit: the right-hand side has kinks."""
+        limit = self.actuator_limit()
+        return self.rate is None and limit is not None and bool(np.isfinite(limit).any())
+
+    @property
+    def tolerance(self) -> tuple[float, str]:
+        """The adaptive integrator's (rtol, error control) in use (None fields resolved)."""
+        rtol = self.rtol if self.rtol is not None else (KINK_RTOL if self.kinks else 3e-5)
+        control = self.error_control
+        if control is None:
+            control = "state" if self.kinks else "position"
+        return rtol, control
+
+    @property
+    def plant_friction(self) -> Friction | None:
+        """The URDF's damping and Coulomb friction of the plant (with ``urdf_friction``), or
+        None when it has none."""
+        plant = self.true_plant
+        if not self.urdf_friction:
+            return None
+        viscous, coulomb = plant.damping, plant.coulomb_friction
+        if not (np.any(viscous > 0) or np.any(coulomb > 0)):
+            return None
+        return Friction(viscous=viscous, coulomb=coulomb)
 
     @property
     def loads(self):
-        """Disturbance and friction as one load on the plant, or None."""
-        parts = [d for d in (self.disturbance, self.friction) if d is not None]
+        """Disturbance, friction and the URDF's friction as one load on the plant, or None."""
+        parts = [d for d in (self.disturbance, self.friction, self.plant_friction) if d is not None]
         return as_load(parts or None, "disturbance")
 
     def actuator_limit(self) -> Array | None:
@@ -250,9 +384,8 @@ class Experiment:
         limit = self.torque_limit
         if limit is None:
             return None
-        if isinstance(limit, str):  # "urdf"
-            effort = self.true_plant.effort_limits
-            return np.where(effort > 0, effort, np.inf)
+        if isinstance(limit, str):  # "urdf": inf where the URDF gives none
+            return self.true_plant.effort_limits
         return np.broadcast_to(np.asarray(limit, dtype=float), (self.n,)).copy()
 
     def solver(self) -> dict[str, Any]:
@@ -264,9 +397,9 @@ class Experiment:
             if not adaptive
             else integrators.tableau(self.integrator).title,
             "dt": self.dt,
-            "rtol": self.rtol if adaptive else None,
+            "rtol": self.tolerance[0] if adaptive else None,
             "atol": self.atol if adaptive else None,
-            "error_control": self.error_control if adaptive else None,
+            "error_control": self.tolerance[1] if adaptive else None,
             "max_step": self.max_step if adaptive else None,
             "substeps": None if adaptive else self.substeps,
             "bound": self.bound,
@@ -352,11 +485,13 @@ class Experiment:
             if value is None:
                 continue
             label = f"{at('simulation')}.{key}"
-            if key in ("integrator", "error_control"):
+            if key in ("integrator", "error_control", "check_limits"):
                 if not isinstance(value, str):
                     raise ConfigError(label, "a string", value)
                 kwargs[key] = value
-            elif key == "torque_limit" and value == "urdf":
+            elif key == "urdf_friction":
+                kwargs[key] = flag(label, value)
+            elif (key, value) in (("torque_limit", "urdf"), ("control_rate", "arm")):
                 kwargs[key] = value
             else:
                 kwargs[key] = numbers(value, label)
@@ -428,6 +563,49 @@ def _torque_limit(value: Any, n: int) -> Any:
     arr = np.broadcast_to(arr, (n,)).copy()
     arr.flags.writeable = False
     return arr
+
+
+def _check_reference_limits(exp: Experiment, mode: str) -> None:
+    """The reference's q_d inside the plant's position limits and |q̇_d| within its velocity
+    limits on the sample grid (a relative slack of 1e-9); the first violation is reported."""
+    plant = exp.true_plant
+    lower, upper = plant.position_limits
+    vmax = plant.velocity_limits
+    if not (np.isfinite(lower).any() or np.isfinite(upper).any() or np.isfinite(vmax).any()):
+        return
+    t = exp.times
+    q, v, _ = exp.reference(t)
+    units = [u.position for u in plant.joint_units]
+    slack = 1e-9 * np.maximum(
+        1.0, np.abs(np.r_[lower, upper])[np.isfinite(np.r_[lower, upper])].max(initial=1.0)
+    )
+    problems = []
+    bad = (q < lower - slack) | (q > upper + slack)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        problems.append(
+            f"joint {plant.joint_names[j]!r}: q_d = {q[k, j]:.6g} {units[j]} at t = {t[k]:g} s, "
+            f"outside its position limits [{lower[j]:.6g}, {upper[j]:.6g}] {units[j]}"
+        )
+    fast = np.abs(v) > vmax * (1 + 1e-9)
+    if fast.any():
+        k, j = np.argwhere(fast)[0]
+        unit = plant.joint_units[j].velocity
+        problems.append(
+            f"joint {plant.joint_names[j]!r}: q̇_d = {v[k, j]:.6g} {unit} at t = {t[k]:g} s, "
+            f"beyond its velocity limit {vmax[j]:.6g} {unit}"
+        )
+    if not problems:
+        return
+    message = "; ".join(problems)
+    if mode == "error":
+        raise ConfigError(
+            "reference",
+            "a trajectory inside the plant's limits (pdpso.tasks builds one; check_limits='warn' "
+            "or 'off' allows it)",
+            message,
+        )
+    warnings.warn(f"reference leaves the limits: {message}", UserWarning, stacklevel=4)
 
 
 def _json_limit(limit: Any) -> Any:

@@ -15,6 +15,7 @@ import numpy as np
 from pdpso.checks import jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError
 from pdpso.files import atomic_write
+from pdpso.limits import LimitReport, report
 from pdpso.metrics import Metrics, compute_metrics
 
 Array = np.ndarray
@@ -82,6 +83,9 @@ class SimResult:
         divergence_reason: (B,) why each diverged item diverged and when, e.g. ``"non-finite
             acceleration at t=0.0123 s"``, ``"state beyond bound 1e+04 at t=…"``, ``"step size
             underflow …"``, ``"RK4 unstable: …"``; None for the others (and where unknown).
+        limit_stats: the simulator's running limit statistics (:mod:`pdpso.limits`), each
+            (B, n): ``peak_v``, ``excursion``, ``peak_tau`` and ``saturated`` (a fraction of
+            time; NaN where not measured); empty when the arm has no limits to track.
     """
 
     t: Array
@@ -99,6 +103,7 @@ class SimResult:
     integrals: dict[str, Array] = field(default_factory=dict)
     info: dict = field(default_factory=dict)
     divergence_reason: list[str | None] | None = None
+    limit_stats: dict[str, Array] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         batch = int(np.shape(self.diverged)[0])
@@ -148,6 +153,23 @@ class SimResult:
                 getattr(m, name)[...] = np.where(self.diverged[:, None], np.inf, value)
         return m
 
+    def limits(self) -> LimitReport:
+        """How close each item came to the plant's limits, per joint (:mod:`pdpso.limits`):
+        peak |τ| / effort limit, the fraction of time saturated, peak |q̇| / velocity limit and
+        the worst position-limit excursion. From the time series when recorded (on the sample
+        grid; the saturated time exactly under sampled control), else from the simulator's
+        running statistics."""
+        info = self.info.get("limits") or {}
+        units = self.info.get("units") or ["rad"] * len(self.joint_names)
+        stats = self.limit_stats or None
+        if self.recorded:
+            return report(
+                self.joint_names, units, info, q=self.q, v=self.v, tau=self.tau, tracked=stats
+            )
+        if stats is None:
+            raise PdpsoError("limits() needs time series or the simulator's limit statistics")
+        return report(self.joint_names, units, info, tracked=stats)
+
     def take(self, items: slice | Sequence[int]) -> SimResult:
         """Batch items ``items`` (a slice or indices) as a result of their own (shared grid and
         info; the arrays are views or copies as numpy indexing gives them)."""
@@ -167,6 +189,7 @@ class SimResult:
             integrals={k: v[index] for k, v in self.integrals.items()},
             info=dict(self.info),
             divergence_reason=reasons,
+            limit_stats={k: v[index] for k, v in self.limit_stats.items()},
             **series,
         )
 
@@ -221,6 +244,8 @@ class SimResult:
                 arrays[name] = value
         for name, value in self.integrals.items():
             arrays[f"integral_{name}"] = value
+        for name, value in self.limit_stats.items():
+            arrays[f"limit_{name}"] = value
         meta = {"dt": self.dt, "joint_names": self.joint_names, "info": jsonable(self.info)}
 
         def write(fh: IO) -> None:
@@ -259,6 +284,7 @@ class SimResult:
                 meta = json.loads(str(data["meta"]))
                 series = {name: data[name] for name in _SERIES if name in data.files}
                 integrals = {k[9:]: data[k] for k in data.files if k.startswith("integral_")}
+                stats = {k[6:]: data[k] for k in data.files if k.startswith("limit_")}
                 reasons = (
                     data["divergence_reason"].tolist()
                     if "divergence_reason" in data.files
@@ -277,7 +303,13 @@ class SimResult:
                 raise _damaged(path, e) from e
         _check_consistent(path, fields, series, reasons)
         try:
-            return cls(**fields, integrals=integrals, divergence_reason=reasons, **series)
+            return cls(
+                **fields,
+                integrals=integrals,
+                divergence_reason=reasons,
+                limit_stats=stats,
+                **series,
+            )
         except ConfigError as e:
             raise ConfigError(str(path), _EXPECTED_FILE, f"{e.name}: {e.expected}") from e
 

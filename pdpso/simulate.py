@@ -23,6 +23,7 @@ from pdpso.control import BoundController, Controller
 from pdpso.costs import EarlyStop, RunningCost
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
 from pdpso.experiment import Experiment
+from pdpso.limits import LimitTracker, limits_info
 from pdpso.metrics import INTEGRALS
 from pdpso.model import Arm
 from pdpso.result import SimResult
@@ -80,16 +81,41 @@ class ClosedLoop:
         # "position" leaves out the velocities only: a continuous PID's error integral drives the
         # torque as directly as q does (measured: leaving it out erred by 0.02 rad on a
         # saturated PID step where "state" erred by 8e-6)
-        position_only = exp.error_control == "position" and self.z_block is None
+        position_only = exp.tolerance[1] == "position" and self.z_block is None
         self.n_error_blocks = 1 if position_only else first
+        # saturation under continuous control puts kinks in the right-hand side, which the
+        # adaptive integrator locates (its ``switching`` protocol); sampled control clips only
+        # at the sampling instants, which steps already end on
+        self.switching = not sampled and ctrl.limit is not None
         self.record = record
-        self.n_observed_blocks = first if record else 1
+        plant = exp.true_plant
+        lower, upper = plant.position_limits
+        vmax = plant.velocity_limits
+        limit = ctrl.limit
+        self.limits = limits_info(lower, upper, vmax, limit)
+        # the running limit statistics need velocities on the grid; the run itself does not
+        self.tracker = None
+        if not record and (
+            np.isfinite(np.r_[lower, upper, vmax]).any() or (sampled and limit is not None)
+        ):
+            self.tracker = LimitTracker(batch, lower, upper, vmax, limit)
+        self.n_observed_blocks = first if record else (2 if self.tracker else 1)
         grid_ref = self.ref(exp.times)[0]  # q_d(t_k)
         hold_from = getattr(self.ref, "hold_from", None)  # q_d is constant after this time [s]
         self.cost = RunningCost(grid_ref, hold_from, batch, exp.t_final, early_stop)
         if sampled:
             self.held = np.zeros((batch, n))
             self.z_discrete = np.zeros((batch, n))
+            self.samples = np.zeros(batch, np.int64)  # sampling instants each item has passed
+            self.delay = exp.delay_samples
+            if self.delay:  # the torques computed, not yet applied (slot k % (delay + 1))
+                self.pending = np.zeros((self.delay + 1, batch, n))
+            self.resolution = exp.encoder_resolution
+            if self.resolution is not None:
+                self.alpha = float(np.exp(-2 * np.pi * exp.cutoff * period))
+                self.q_measured = np.zeros((batch, n))
+                self.v_measured = np.zeros((batch, n))
+            self.saturation = sampled and limit is not None
         if record:
             self.series = np.zeros((first, batch, n_samples + 1, n))
             if sampled:  # the held torque of every sampling instant, for the recorded series
@@ -122,22 +148,54 @@ class ClosedLoop:
                     dy[blk] = tau * tau
         return dy
 
+    @property
+    def margin(self) -> Array:
+        """Saturation's switching functions |τ| − limit of the last rhs call, (b, n)."""
+        return self.ctrl.margin
+
     def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
-        """Zero-order hold: sample the controller (discrete integral by forward Euler)."""
+        """Zero-order hold: sample the controller (discrete integral by forward Euler).
+
+        With an encoder, the controller sees quantised positions and a low-pass filtered finite
+        difference of them (the filter starts at the true initial velocity); with a delay of d
+        samples, the torque computed now is applied d periods later (the torque computed at
+        t = 0 is applied until then, as if the controller had been running before).
+        """
         q, v = y[0], y[1]
+        k = self.samples[rows]
+        if self.resolution is not None:
+            q_m = np.round(q / self.resolution) * self.resolution
+            first = k == 0
+            previous = np.where(first[:, None], q_m, self.q_measured[rows])
+            rate = (q_m - previous) / self.period
+            v_m = np.where(first[:, None], v, self.alpha * self.v_measured[rows])
+            v_m += np.where(first[:, None], 0.0, (1 - self.alpha) * rate)
+            self.q_measured[rows], self.v_measured[rows] = q_m, v_m
+            q, v = q_m, v_m
         qd, vd, ad = self.ref(t)
         z = self.z_discrete[rows] if self.pid else None
         tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
+        if self.delay:
+            slots = self.delay + 1
+            if (k == 0).any():  # fill the pipeline with the first torque
+                start = rows[k == 0]
+                self.pending[:, start] = tau[k == 0]
+            self.pending[k % slots, rows] = tau
+            tau = self.pending[(k + 1) % slots, rows]
         self.held[rows] = tau
+        self.samples[rows] = k + 1
         if self.pid:
             self.z_discrete[rows] += self.period * dz
+        if self.tracker is not None:
+            asked = self.ctrl.margin + self.ctrl.limit if self.saturation else tau
+            self.tracker.add_sample(rows, tau, asked)
         if self.record:
             j = np.minimum(np.rint(t / self.period).astype(np.int64), self.tau_samples.shape[1] - 1)
             self.tau_samples[rows, j] = tau
 
     def observe_dense(self, pieces: integrators.DensePieces) -> None:
         hold_from = self.cost.hold_from
-        if not self.record and hold_from is not None:
+        if not self.record and hold_from is not None and self.tracker is None:
             held = pieces.t0 >= hold_from
             if held.all():
                 self.cost.add_held(pieces)
@@ -150,6 +208,8 @@ class ClosedLoop:
 
     def observe(self, rows, counts, starts, k, t, y) -> None:
         self.cost.add_points(rows, starts, k, y[0])
+        if self.tracker is not None:
+            self.tracker.add_points(rows, starts, y[0], y[1])
         if self.record:
             self.series[:, np.repeat(rows, counts), k] = y
 
@@ -259,7 +319,7 @@ def simulate(
             exp.dt,
             exp.n_samples,
             tableau=integrators.tableau(exp.integrator),
-            rtol=exp.rtol,
+            rtol=exp.tolerance[0],
             atol=exp.atol,
             max_step=np.inf if exp.max_step is None else exp.max_step,
             control_period=exp.control_period,
@@ -274,6 +334,7 @@ def simulate(
         stopped=out.stopped,
         divergence_reason=out.reason,
         sq_error=system.cost.sq_sum,
+        limit_stats=_limit_stats(system),
         joint_names=exp.arm.joint_names,
         integrals={name: out.y[blk] for name, blk in system.integral_block.items()},
         info={
@@ -281,6 +342,8 @@ def simulate(
             "plant": None if exp.plant is None else exp.plant.describe(),
             "experiment": exp.to_dict(),
             "solver": exp.solver(),
+            "limits": system.limits,
+            "units": [u.position for u in exp.true_plant.joint_units],
             "controller": controller.to_dict() if bound_ctrl.kp.shape[0] <= 64 else None,
             "batch_size": B,
             "n_rhs": int(out.n_rhs),
@@ -486,6 +549,23 @@ def _refuse_settings(
                 settings[key],
             )
         raise UnknownOptionError(function, key, options)
+
+
+def _limit_stats(system: ClosedLoop) -> dict[str, Array]:
+    """The tracker's statistics as :attr:`SimResult.limit_stats` (empty without a tracker)."""
+    tr = system.tracker
+    if tr is None:
+        return {}
+    sampled = system.sampled and system.saturation
+    with np.errstate(invalid="ignore", divide="ignore"):
+        saturated = tr.saturated_periods / tr.periods[:, None] if sampled else None
+    nan = np.full_like(tr.peak_v, np.nan)
+    return {
+        "peak_v": tr.peak_v,
+        "excursion": tr.excursion,
+        "peak_tau": tr.peak_tau if system.sampled else nan,
+        "saturated": np.nan_to_num(saturated, nan=0.0) if sampled else nan,
+    }
 
 
 def _fill_series(res: SimResult, system: ClosedLoop, t: Array, ratio, ends: Array) -> None:

@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike
 
 from pdpso.checks import integer, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
-from pdpso.references import Moves, Sine
+from pdpso.references import Moves, Sine, Step
 
 __all__ = [
     "STAND_IN_RANGE",
@@ -380,3 +380,29 @@ def _joints(name: str, value: Any, n: int) -> Array:
     if not np.all(np.isfinite(arr)):
         raise ConfigError(name, "finite numbers", value)
     return np.broadcast_to(arr, (n,)).copy()
+
+
+#: the settings of :func:`default_task`'s moves, for an arm with position limits
+DEFAULT_TASK: dict[str, Any] = {"targets": 2, "margin": 0.3, "speed": 0.8, "dwell": 0.25}
+
+
+@strict_keywords
+def default_task(arm: Any, *, seed: int | np.random.Generator | None = 0) -> Moves | Step:
+    """The task an experiment, ``pdpso simulate`` and ``pdpso tune`` use when none is given.
+
+    An arm without position limits on any joint (the paper's) gets the paper's convention, a
+    step to 1 rad on every joint from rest at 0. Any other arm gets :func:`point_to_point` with
+    :data:`DEFAULT_TASK`: from home to two targets drawn (from ``seed``) in the middle 40 % of
+    each joint's range and back home, every joint at most at 80 % of its velocity limit, a
+    0.25 s dwell at each pose. Its ``t_end`` (a few seconds, from the velocity limits) is the
+    experiment's default length.
+
+    Args:
+        arm: the arm (:class:`~pdpso.Arm`).
+        seed: where the targets come from (an int, a ``numpy.random.Generator`` or None).
+    """
+    lower, upper = _raw_limits(arm)
+    bounded = (np.abs(lower) < UNBOUNDED) | (np.abs(upper) < UNBOUNDED)
+    if not bounded.any():
+        return Step(final=np.ones(len(lower)))
+    return point_to_point(arm, seed=seed, **DEFAULT_TASK)

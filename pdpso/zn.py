@@ -359,7 +359,7 @@ def ziegler_nichols(
     refinements = integer("refinements", refinements, 0)
     tuned = _joint_list(joints, names)
 
-    setting = _Setting(loop, exp.control_rate, step, exp.t_final, exp.dt, n_gains, (kp_lo, kp_hi))
+    setting = _Setting(loop, exp.rate, step, exp.t_final, exp.dt, n_gains, (kp_lo, kp_hi))
     ku, tu, sweeps = [], [], []
     for name in tuned:
         j = names.index(name)
@@ -372,7 +372,7 @@ def ziegler_nichols(
             friction=_friction_of(exp.friction, j, n),
             t_final=exp.t_final,
             dt=exp.dt,
-            control_rate=exp.control_rate,
+            control_rate=exp.rate,
             integrator="rk4",
             bound=np.inf,
         )
@@ -381,7 +381,7 @@ def ziegler_nichols(
         tu.append(t_u)
         sweeps.append(sweep)
     result = ZieglerNicholsResult.from_ultimate(
-        ku, tu, rule=rule, loop=loop, joints=tuned, control_rate=exp.control_rate
+        ku, tu, rule=rule, loop=loop, joints=tuned, control_rate=exp.rate
     )
     return dataclasses.replace(result, sweeps=tuple(sweeps))
 

@@ -140,8 +140,11 @@ def test_bad_torque_limit(arm, bad):
 
 
 def test_urdf_torque_limit(arm):
-    bound = ComputedTorque(1.0, 1.0, torque_limit="urdf").bind(arm)
-    np.testing.assert_array_equal(bound.limit, arm.effort_limits)
+    # the paper's arm has no effort limits: nothing to clip
+    assert ComputedTorque(1.0, 1.0, torque_limit="urdf").bind(arm).limit is None
+    ur5 = pdpso.Arm.from_robot_data("ur5")
+    bound = ComputedTorque(1.0, 1.0, torque_limit="urdf").bind(ur5)
+    np.testing.assert_array_equal(bound.limit, [150, 150, 150, 28, 28, 28])
 
 
 def test_saturation_clips_and_stops_integration_on_saturated_joints(arm):

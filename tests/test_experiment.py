@@ -36,11 +36,14 @@ def test_defaults(arm):
     np.testing.assert_array_equal(exp.initial_q, [0.0, 0.0])
     np.testing.assert_array_equal(exp.initial_v, [0.0, 0.0])
     assert (exp.t_final, exp.dt, exp.n_samples) == (5.0, 1e-3, 5000)
-    assert exp.integrator == "adaptive" and exp.error_control == "position"
-    assert (exp.rtol, exp.atol, exp.bound, exp.substeps) == (3e-5, 1e-8, 1e4, 1)
+    assert exp.integrator == "adaptive" and exp.tolerance == (3e-5, "position")
+    assert (exp.rtol, exp.atol, exp.bound, exp.substeps) == (None, 1e-8, 1e4, 1)
+    assert exp.torque_limit == "urdf" and exp.actuator_limit().tolist() == [np.inf, np.inf]
+    assert not exp.kinks and exp.replace(torque_limit=150.0).tolerance == (3e-6, "state")
+    assert exp.replace(torque_limit=150.0, control_rate=500.0).tolerance == (3e-5, "position")
     assert exp.plant is None and exp.true_plant is arm
-    assert exp.torque_limit is None and exp.actuator_limit() is None
-    assert exp.control_rate is None and exp.control_period is None
+    assert exp.replace(torque_limit=None).actuator_limit() is None
+    assert exp.rate is None and exp.control_period is None
 
 
 def test_older_call_form_uses_the_same_defaults(arm):
@@ -102,7 +105,7 @@ def test_replace_validates_and_keeps_the_rest(arm):
     fast = exp.replace(control_rate=500.0)
     assert fast.control_rate == 500.0 and fast.t_final == 2.0 and fast.reference is exp.reference
     np.testing.assert_array_equal(fast.q0, [0.5, 0.0])
-    assert exp.control_rate is None
+    assert exp.control_rate == "arm" and exp.rate is None  # the paper's arm: continuous
     with pytest.raises(ConfigError) as info:
         exp.replace(dt=-1.0)
     assert info.value.name == "dt"
@@ -248,8 +251,11 @@ def test_round_trip_of_plant_variants_and_files(tmp_path):
 def test_robot_data_arm_round_trip():
     exp = Experiment(arm=pdpso.Arm.from_robot_data("ur5"), t_final=0.1)
     d = exp.to_dict()
-    assert d["arm"]["robot"] == "ur5" and d["arm"]["urdf"] is None
-    assert Experiment.from_dict(d).arm.joint_names == exp.arm.joint_names
+    assert d["arm"]["robot"] == "ur5" and Path(d["arm"]["urdf"]).is_absolute()
+    assert d["simulation"]["control_rate"] == "arm" and exp.rate == 500.0
+    back = Experiment.from_dict(d)
+    assert back.arm.joint_names == exp.arm.joint_names and back.rate == 500.0
+    assert back.fingerprint() == exp.fingerprint()
 
 
 def test_fingerprint_follows_every_setting(arm):

@@ -64,7 +64,10 @@ def _robot_run(name: str, t_final: float = 10.0):
     arm = pdpso.Arm.from_robot_data(name)
     ref = pdpso.Sine(amplitude=0.3, omega=1.0, n=arm.nq)
     q0 = np.full(arm.nq, 0.2)
-    res = pdpso.simulate(arm, pdpso.ComputedTorque(100, 20), ref, t_final=t_final, q0=q0, dt=0.01)
+    res = pdpso.simulate(
+        arm, pdpso.ComputedTorque(100, 20), ref, t_final=t_final, q0=q0, dt=0.01,
+        control_rate=None, check_limits="off",
+    )  # fmt: skip
     return arm, res
 
 
@@ -322,7 +325,10 @@ def _set_objects(html: Path) -> dict[str, dict]:
 
 def _short_run(arm: pdpso.Arm) -> pdpso.SimResult:
     ref = pdpso.Sine(amplitude=0.5, omega=1.0, n=arm.nq)
-    return pdpso.simulate(arm, pdpso.ComputedTorque(100, 20), ref, t_final=1.0, dt=0.01)
+    return pdpso.simulate(
+        arm, pdpso.ComputedTorque(100, 20), ref, t_final=1.0, dt=0.01,
+        control_rate=None, check_limits="off",
+    )  # fmt: skip
 
 
 def test_panda_keeps_the_materials_of_its_collada_meshes(panda, tmp_path):
@@ -373,7 +379,7 @@ def test_a_moved_results_folder_still_animates(tmp_path, capsys):
     urdf, pkgs = _mixed_arm(tmp_path)
     status, _, err = _cli(
         capsys, "simulate", "--urdf", urdf, "--package-dir", pkgs, "--t-final", 0.5,
-        "--dt", 0.01, "--no-figures", "--out", tmp_path / "A",
+        "--dt", 0.001, "--no-figures", "--out", tmp_path / "A",
     )  # fmt: skip
     assert status == 0, err
     moved = tmp_path / "B"

@@ -1,0 +1,192 @@
+"""How close a run came to the arm's limits: effort, saturation time, velocity, position.
+
+The simulator keeps running per-item, per-joint statistics (:class:`LimitTracker`), so tuning
+can treat the limits as constraints without storing trajectories; :meth:`SimResult.limits`
+turns them (or, for a recorded run, the time series) into a :class:`LimitReport`.
+
+What is measured, per item and joint:
+
+- ``effort``: peak |τ| / effort limit (the torque the actuators applied; 1 when saturated).
+- ``saturated``: the fraction of the run's time the actuator saturated. Under sampled control
+  this is exact (the torque is held over each period; a period counts when the controller
+  asked for more than the limit). Under continuous control it is counted on the sample grid of a
+  recorded run, and unknown (NaN) for an unrecorded one.
+- ``velocity``: peak |q̇| / velocity limit, on the sample grid.
+- ``excursion``: the worst distance beyond the position limits [rad or m] on the grid (0 when
+  the run stayed inside).
+
+A joint without a limit gives 0 for its ratio (nothing to approach).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pdpso.checks import strict_keywords
+
+Array = np.ndarray
+
+#: |τ| at or above this fraction of the limit counts as saturated (float round-off of a clip)
+SATURATED = 1.0 - 1e-9
+MEASURES = ("effort", "saturated", "velocity", "excursion")
+
+
+def limits_info(lower: Array, upper: Array, velocity: Array, effort: Array | None) -> dict:
+    """The limits a run was held to, JSON-ready (``"inf"`` for none), for ``SimResult.info``."""
+
+    def clean(a: Array | None) -> list | None:
+        if a is None:
+            return None
+        return [("inf" if x > 0 else "-inf") if np.isinf(x) else float(x) for x in np.asarray(a)]
+
+    return {
+        "lower": clean(lower),
+        "upper": clean(upper),
+        "velocity": clean(velocity),
+        "effort": clean(effort),
+    }
+
+
+def _array(values: list | None, n: int) -> Array:
+    if values is None:
+        return np.full(n, np.inf)
+    return np.array([float(x) for x in values])
+
+
+class LimitTracker:
+    """Running limit statistics of a batched simulation, (B, n) each.
+
+    Args:
+        batch: B.
+        lower, upper: position limits (n,) (±inf: none).
+        velocity: velocity limits (n,) (inf: none).
+        effort: actuator limits (n,) (inf: none), or None.
+    """
+
+    def __init__(self, batch: int, lower: Array, upper: Array, velocity: Array, effort) -> None:
+        n = lower.size
+        self.lower, self.upper, self.velocity = lower, upper, velocity
+        self.effort = np.full(n, np.inf) if effort is None else np.asarray(effort, dtype=float)
+        self.peak_v = np.zeros((batch, n))
+        self.excursion = np.zeros((batch, n))
+        self.peak_tau = np.zeros((batch, n))
+        self.saturated_periods = np.zeros((batch, n))
+        self.periods = np.zeros(batch)
+
+    def add_points(self, rows: Array, starts: Array, q: Array, v: Array) -> None:
+        """Grid points (K, n) of items ``rows``, grouped in runs beginning at ``starts``."""
+        beyond = np.maximum(self.lower - q, q - self.upper)
+        np.maximum(beyond, 0.0, out=beyond)
+        np.maximum.at(self.excursion, rows, np.maximum.reduceat(beyond, starts, axis=0))
+        speed = np.abs(v)
+        np.maximum.at(self.peak_v, rows, np.maximum.reduceat(speed, starts, axis=0))
+
+    def add_sample(self, rows: Array, applied: Array, asked: Array) -> None:
+        """One sampling period begins for items ``rows``: the torque applied over it and the
+        (unsaturated) torque the controller asked for, (b, n)."""
+        np.maximum.at(self.peak_tau, rows, np.abs(applied))
+        self.saturated_periods[rows] += np.abs(asked) > self.effort * SATURATED
+        self.periods[rows] += 1
+
+
+@strict_keywords
+@dataclass(frozen=True)
+class LimitReport:
+    """Per-item, per-joint use of the limits (see the module for what each measures).
+
+    Attributes:
+        joint_names: the joints, in order.
+        effort: peak |τ| / effort limit, (B, n).
+        saturated: fraction of time saturated, (B, n) (NaN: not measured).
+        velocity: peak |q̇| / velocity limit, (B, n).
+        excursion: worst distance beyond the position limits [rad or m], (B, n).
+        units: the position unit of each joint (``"rad"`` or ``"m"``).
+    """
+
+    joint_names: list[str]
+    effort: Array
+    saturated: Array
+    velocity: Array
+    excursion: Array
+    units: list[str]
+
+    def within(self, max_saturation: float = 0.01) -> Array:
+        """Items (B,) that stayed inside every position and velocity limit and saturated at
+        most ``max_saturation`` of the time on every joint (NaN saturation counts as within)."""
+        sat = np.nan_to_num(self.saturated, nan=0.0)
+        return (
+            (self.excursion <= 0).all(-1)
+            & (self.velocity <= 1.0 + 1e-9).all(-1)
+            & (sat <= max_saturation).all(-1)
+        )
+
+    def violation(self, max_saturation: float = 0.01, ranges: Array | None = None) -> Array:
+        """How far each item (B,) is from :meth:`within`: Σ_j excursion_j / range_j +
+        max(0, velocity_j − 1) + max(0, saturated_j − max_saturation) (0 when within;
+        ``ranges`` (n,): each joint's position range, default 1)."""
+        r = np.ones(self.excursion.shape[-1]) if ranges is None else ranges
+        sat = np.nan_to_num(self.saturated, nan=0.0)
+        return (
+            self.excursion / r
+            + np.maximum(self.velocity - 1.0, 0.0)
+            + np.maximum(sat - max_saturation, 0.0)
+        ).sum(-1)
+
+    def item(self, i: int = 0) -> dict[str, Any]:
+        """Item ``i`` as a JSON-ready dict: joint name → the four measures."""
+        out = {}
+        for j, name in enumerate(self.joint_names):
+            out[name] = {
+                m: (None if np.isnan(x) else float(x))
+                for m in MEASURES
+                for x in [getattr(self, m)[i, j]]
+            }
+        return out
+
+
+def ratio(peak: Array, limit: Array) -> Array:
+    """peak / limit, 0 where the limit is infinite."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(np.isfinite(limit), peak / limit, 0.0)
+
+
+def report(
+    joint_names: list[str],
+    units: list[str],
+    info: dict,
+    *,
+    q: Array | None = None,
+    v: Array | None = None,
+    tau: Array | None = None,
+    tracked: dict | None = None,
+) -> LimitReport:
+    """A :class:`LimitReport` from recorded series (B, T, n) or from tracked statistics."""
+    n = len(joint_names)
+    lower, upper = _array(info.get("lower"), n), _array(info.get("upper"), n)
+    lower = np.where(np.isinf(lower), -np.inf, lower)
+    vmax, effort = _array(info.get("velocity"), n), _array(info.get("effort"), n)
+    if q is not None:
+        beyond = np.maximum(np.maximum(lower - q, q - upper), 0.0).max(axis=1)
+        peak_v = np.nanmax(np.abs(v), axis=1)
+        peak_tau = np.nanmax(np.abs(tau), axis=1)
+        if tracked is not None and tracked.get("saturated") is not None:
+            saturated = np.asarray(tracked["saturated"], dtype=float)
+        else:
+            saturated = np.nanmean(np.abs(tau) >= effort * SATURATED, axis=1)
+    else:
+        tracked = tracked or {}
+        beyond = np.asarray(tracked["excursion"], dtype=float)
+        peak_v = np.asarray(tracked["peak_v"], dtype=float)
+        peak_tau = np.asarray(tracked.get("peak_tau"), dtype=float)
+        saturated = np.asarray(tracked.get("saturated"), dtype=float)
+    return LimitReport(
+        joint_names=list(joint_names),
+        effort=ratio(peak_tau, effort),
+        saturated=saturated,
+        velocity=ratio(peak_v, vmax),
+        excursion=beyond,
+        units=list(units),
+    )
