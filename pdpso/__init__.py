@@ -4,7 +4,7 @@ General names live here; the paper's own (Table 1, its cases, the reproduction) 
 through :mod:`pdpso.paper`.
 """
 
-from pdpso import paper
+from pdpso import paper, tasks
 from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID, PDGravity
 from pdpso.costs import EarlyStop
 from pdpso.disturbance import Friction, Loads, SineDisturbance
@@ -21,14 +21,15 @@ from pdpso.exceptions import (
     ZieglerNicholsError,
 )
 from pdpso.experiment import Experiment
+from pdpso.limits import LimitReport
 from pdpso.metrics import Metrics
-from pdpso.model import ROBOTS, Arm, paper_arm
+from pdpso.model import ROBOTS, Arm, JointUnits, paper_arm
 from pdpso.objective import Objective
 from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
-from pdpso.references import FunctionReference, Quintic, Sine, Step, Waypoints
+from pdpso.references import FunctionReference, Moves, Quintic, Sine, Step, Waypoints
 from pdpso.result import RunView, SimResult
 from pdpso.simulate import simulate
-from pdpso.tune import TuningResult, tune
+from pdpso.tune import TuningResult, default_bounds, tune
 from pdpso.urdfgen import planar_arm, write_planar_arm
 from pdpso.zn import ZieglerNicholsResult, ziegler_nichols
 
@@ -48,8 +49,11 @@ __all__ = [
     "GainSet",
     "IndependentPID",
     "IterationInfo",
+    "JointUnits",
+    "LimitReport",
     "Loads",
     "Metrics",
+    "Moves",
     "Objective",
     "PDGravity",
     "PSOConfig",
@@ -73,11 +77,13 @@ __all__ = [
     "ZieglerNicholsError",
     "ZieglerNicholsResult",
     "__version__",
+    "default_bounds",
     "minimize",
     "paper",
     "paper_arm",
     "planar_arm",
     "simulate",
+    "tasks",
     "tune",
     "write_planar_arm",
     "ziegler_nichols",

@@ -430,13 +430,14 @@ def cmd_tune(args: argparse.Namespace) -> int:
         _interrupted(out, e, exp.to_dict(), options, pso)
         return EXIT_INTERRUPTED
     result.simulation.save(out / "result.npz")
+    result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
     summary = {
         "command": "tune",
         "arm": exp.arm.describe(),
         "experiment": exp.to_dict(),
         "controller": result.controller().to_dict(),
         "tuning": result.to_dict(),
-        "files": {"result": "result.npz"},
+        "files": {"result": "result.npz", "gains": "gains.json"},
     }
     if not args.no_figures:
         from pdpso import plots
@@ -460,6 +461,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
         f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
         f"results in {out}/"
+    )
+    use = result.limits
+    print(
+        f"limits: peak |tau|/limit {np.array2string(use.effort[0], precision=2)}  "
+        f"saturated {np.array2string(use.saturated[0], precision=3)}  "
+        f"peak |v|/limit {np.array2string(use.velocity[0], precision=2)}"
+        + ("" if use.within()[0] else "  (outside the limits)")
     )
     return 0
 

@@ -282,17 +282,19 @@ class TuningOptions:
     """The [tuning] table, checked: keyword arguments of :func:`pdpso.tune` besides ``pso``.
 
     Attributes:
-        bounds: ``{"kp": (lo, hi), ...}`` (checked against the arm by :func:`pdpso.tune`).
+        bounds: ``{"kp": (lo, hi), ...}`` (checked against the arm by :func:`pdpso.tune`);
+            None: :func:`pdpso.tune.default_bounds` (from the control rate).
         objective: ``"rms"``, ``"iae"``, ``"ise"`` or ``"itae"``.
-        sharing: ``"shared"`` or ``"per_joint"``.
+        sharing: ``"shared"`` or ``"per_joint"``; None: shared for up to 2 joints, else per
+            joint.
         terms: ``"pd"`` or ``"pid"``.
         effort_weight: weight of the RMS torque, >= 0.
         early_stopping: whether to stop hopeless simulations early (exact).
     """
 
-    bounds: dict[str, Any]
+    bounds: dict[str, Any] | None
     objective: str = "rms"
-    sharing: str = "shared"
+    sharing: str | None = None
     terms: str = "pd"
     effort_weight: float = 0.0
     early_stopping: bool = True
@@ -302,7 +304,8 @@ class TuningOptions:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-#: the default search box of ``pdpso tune``
+#: the ranges ``--bounds-kp`` / ``--bounds-kd`` / ``--bounds-ki`` complete when only some are
+#: given (without any, ``pdpso tune`` uses :func:`pdpso.tune.default_bounds`)
 DEFAULT_BOUNDS = {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}
 
 
@@ -316,12 +319,18 @@ def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
     """
     body = cfg.get("tuning", {})
     at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
-    bounds = body.get("bounds", DEFAULT_BOUNDS)
-    if not isinstance(bounds, dict):
+    bounds = body.get("bounds")
+    if bounds is not None and not isinstance(bounds, dict):
         raise ConfigError(at("bounds"), "a table like {kp = [lo, hi], kd = [lo, hi]}", bounds)
-    bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
     terms = choice(at("terms"), body.get("terms", "pd"), ("pd", "pid"))
-    sharing = choice(at("sharing"), body.get("sharing", "shared"), ("shared", "per_joint"))
+    sharing = body.get("sharing")
+    if sharing is not None:
+        sharing = choice(at("sharing"), sharing, ("shared", "per_joint"))
+    elif n is not None:
+        sharing = "shared" if n <= 2 else "per_joint"
+    if bounds is None:
+        return _options(cfg, body, None, terms, sharing)
+    bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
     names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
     for key in bounds:
         if key not in names:
@@ -336,6 +345,11 @@ def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
         except ConfigError as e:  # its names are bounds or bounds['kp']
             field = re.sub(r"\['(\w+)'\]", r".\1", e.name)
             raise type(e)(f"{_where(cfg, 'tuning')}.{field}", e.expected, e.got) from e
+    return _options(cfg, body, bounds, terms, sharing)
+
+
+def _options(cfg: dict, body: dict, bounds, terms: str, sharing: str | None) -> TuningOptions:
+    at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
     weight = numbers(body.get("effort_weight", 0.0), at("effort_weight"))
     if isinstance(weight, list) or weight < 0:
         raise ConfigError(at("effort_weight"), "one number >= 0", weight)

@@ -84,6 +84,7 @@ RUN_FILES = (
     "summary.json",
     "interrupted.json",
     "result.npz",
+    "gains.json",
     "overview.png",
     "fitness.png",
     "report.md",

@@ -175,7 +175,8 @@ def report(
         if tracked is not None and tracked.get("saturated") is not None:
             saturated = np.asarray(tracked["saturated"], dtype=float)
         else:
-            saturated = np.nanmean(np.abs(tau) >= effort * SATURATED, axis=1)
+            # the grid's intervals [t_k, t_k+1), k < N: exact for a torque held over periods
+            saturated = np.nanmean(np.abs(tau[:, :-1]) >= effort * SATURATED, axis=1)
     else:
         tracked = tracked or {}
         beyond = np.asarray(tracked["excursion"], dtype=float)

@@ -155,6 +155,7 @@ HOME_STATES = ("default", "home", "ready", "neutral")
 GRIPPER_WORDS = ("finger", "gripper", "jaw", "claw")
 
 
+@strict_keywords
 @dataclass(frozen=True)
 class JointUnits:
     """The units of one joint's quantities, for labels in plots and the command line.

@@ -1,7 +1,23 @@
-"""The tuning cost: a tracking criterion summed over joints, plus an effort penalty.
+"""The tuning cost: a tracking criterion summed over joints, plus an effort penalty, with the
+arm's limits as constraints.
 
 The paper's RMS error (eqs. (17)–(18)) is taken on the sample grid t_k = k · dt, k = 1 … N;
 IAE, ISE and ITAE are exact integrals carried by the simulator as extra states.
+
+Constraints (``constraints="penalty"``, the default): a gain set whose run leaves a position
+limit, exceeds a velocity limit or saturates an actuator longer than ``max_saturation`` of the
+time (on any joint) is infeasible, and costs
+
+    :data:`PENALTY` · (1 + violation) + cost,
+
+where violation = Σ_j excursion_j / range_j + max(0, |q̇|max_j / limit_j − 1) +
+max(0, saturated_j − max_saturation) (:meth:`pdpso.limits.LimitReport.violation`; range_j is
+the joint's position range, 1 where unbounded). Every feasible cost is far below
+:data:`PENALTY` (a summed RMS error of 1 000 rad or more cannot happen inside position
+limits), so every feasible gain set ranks before every infeasible one, and infeasible ones
+rank by how far they are from feasible — the swarm is pulled towards the feasible region
+rather than stopped at its edge. The penalty only adds to the cost, so early stopping stays
+exact.
 """
 
 from __future__ import annotations
@@ -17,6 +33,9 @@ Array = np.ndarray
 
 #: the tracking criteria an :class:`Objective` can use
 OBJECTIVES = ("rms", "iae", "ise", "itae")
+CONSTRAINTS = ("penalty", "off")
+#: the cost offset of an infeasible gain set (see the module)
+PENALTY = 1e3
 
 
 @strict_keywords
@@ -33,10 +52,14 @@ class Objective:
         kind: ``"rms"`` (the paper's eqs. (17)–(18) on the grid), ``"iae"`` ∫|e| dt,
             ``"ise"`` ∫e² dt, ``"itae"`` ∫t|e| dt.
         effort_weight: weight of the RMS torque [rad/(N·m)] (0: pure tracking cost).
+        constraints: ``"penalty"`` (limits as constraints, see the module) or ``"off"``.
+        max_saturation: the largest feasible fraction of time an actuator saturates, in [0, 1].
     """
 
     kind: str = "rms"
     effort_weight: float = 0.0
+    constraints: str = "penalty"
+    max_saturation: float = 0.01
 
     def __post_init__(self) -> None:
         if self.kind not in OBJECTIVES:
@@ -46,6 +69,11 @@ class Objective:
             raise ConfigError("effort_weight", "a finite weight >= 0", w)
         if w < 0:
             raise ConfigError("effort_weight", "a finite weight >= 0", w)
+        if self.constraints not in CONSTRAINTS:
+            raise ConfigError("constraints", " or ".join(map(repr, CONSTRAINTS)), self.constraints)
+        m = self.max_saturation
+        if isinstance(m, bool | str) or not isinstance(m, int | float) or not 0 <= m <= 1:
+            raise ConfigError("max_saturation", "a fraction in [0, 1]", m)
 
     @property
     def integrals(self) -> tuple[str, ...]:
@@ -70,5 +98,18 @@ class Objective:
     def of(self, result) -> Array:
         """The cost (B,) of a finished :class:`~pdpso.result.SimResult` (inf where diverged)."""
         cost = self.partial(result.sq_error, result.integrals, result.n_samples, result.t[-1])
+        if self.constraints == "penalty" and (result.limit_stats or result.recorded):
+            violation = self.violation(result)
+            cost = np.where(violation > 0, PENALTY * (1.0 + violation) + cost, cost)
         cost[result.diverged] = np.inf
         return cost
+
+    def violation(self, result) -> Array:
+        """How far each item's run (B,) is from the limits (0: feasible; see the module)."""
+        info = result.info.get("limits") or {}
+        lower = np.array([float(x) for x in info.get("lower") or []] or [-np.inf])
+        upper = np.array([float(x) for x in info.get("upper") or []] or [np.inf])
+        span = upper - lower
+        ranges = np.where(np.isfinite(span) & (span > 0), span, 1.0)
+        report = result.limits()
+        return np.nan_to_num(report.violation(self.max_saturation, ranges), nan=0.0)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import inspect
+import json
 import platform
 import re
 import time
@@ -32,6 +33,8 @@ from pdpso.control import ComputedTorque
 from pdpso.costs import EarlyStop
 from pdpso.exceptions import ConfigError, ShapeError, TuningInterrupted, UnknownOptionError
 from pdpso.experiment import Experiment
+from pdpso.files import atomic_write, check_writable
+from pdpso.limits import LimitReport
 from pdpso.model import Arm
 from pdpso.objective import Objective
 from pdpso.pso import (
@@ -86,10 +89,72 @@ class TuningResult:
         """Whether no gain set in the search gave a finite cost."""
         return not np.isfinite(self.cost)
 
+    @property
+    def limits(self) -> LimitReport:
+        """How the best gains' run used the plant's limits (:meth:`SimResult.limits`)."""
+        return self.simulation.limits()
+
+    def joints(self) -> dict[str, dict[str, Any]]:
+        """Per joint (name → values, JSON-ready): the gains, RMS and peak tracking error
+        [rad or m], peak |τ| [N·m or N] and its ratio to the effort limit, the fraction of time
+        saturated, peak |q̇| over the velocity limit and the worst position-limit excursion."""
+        sim = self.simulation
+        rms = sim.rms()[0]
+        peak_e = np.nanmax(np.abs(sim.error[0]), axis=0)
+        peak_tau = np.nanmax(np.abs(sim.tau[0]), axis=0)
+        use = sim.limits().item(0)
+        out = {}
+        for j, name in enumerate(sim.joint_names):
+            out[name] = {
+                **{k: float(v[j]) for k, v in self.gains.items()},
+                "rms_error": _finite_or_none(rms[j]),
+                "peak_error": _finite_or_none(peak_e[j]),
+                "peak_torque": _finite_or_none(peak_tau[j]),
+                "torque_ratio": use[name]["effort"],
+                "saturated": use[name]["saturated"],
+                "velocity_ratio": use[name]["velocity"],
+                "position_excursion": use[name]["excursion"],
+            }
+        return out
+
+    @strict_keywords
+    def save_gains(self, path: str | Path, *, overwrite: bool = False) -> Path:
+        """Write the gains, keyed by joint name, to a small file for a robot's controller
+        configuration: YAML for a ``.yaml``/``.yml`` path, JSON otherwise; written atomically.
+
+        Args:
+            path: the file.
+            overwrite: replace an existing file (otherwise that is an error).
+
+        Raises:
+            ConfigError: the file exists (without ``overwrite``) or cannot be written.
+        """
+        path = Path(path)
+        if path.exists() and not overwrite:
+            raise ConfigError(str(path), "a new file (or overwrite=True)", "an existing file")
+        check_writable(path.parent, "path")
+        names = self.simulation.joint_names
+        table = {
+            name: {k: float(v[j]) for k, v in self.gains.items()} for j, name in enumerate(names)
+        }
+        if path.suffix in (".yaml", ".yml"):
+            lines = ["# computed-torque gains tuned by pdpso: kp [1/s²], kd [1/s], ki [1/s³]"]
+            for name, gains in table.items():
+                lines.append(f"{name}:")
+                lines += [f"  {k}: {v!r}" for k, v in gains.items()]
+            text = "\n".join(lines) + "\n"
+        else:
+            text = json.dumps(table, indent=2) + "\n"
+        try:
+            return atomic_write(path, text)
+        except OSError as e:
+            raise ConfigError(str(path), "a writable file path", e.strerror or str(e)) from e
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no time series)."""
         return {
             "gains": {k: v.tolist() for k, v in self.gains.items()},
+            "joints": self.joints() if self.simulation.recorded else None,
             "controller": self.controller().to_dict(),
             "cost": _finite_or_none(self.cost),
             "rms": [_finite_or_none(x) for x in self.simulation.rms()[0]],
@@ -211,12 +276,14 @@ LEGACY_NAMES = {"gains": "sharing", "controller": "terms"}
 )
 def tune(
     experiment: Experiment | Arm,
-    bounds: Mapping[str, Any] | Any,
+    bounds: Mapping[str, Any] | Any = None,
     *args: Any,
     objective: str = "rms",
     effort_weight: float = 0.0,
-    sharing: str = "shared",
+    sharing: str | None = None,
     terms: str = "pd",
+    constraints: str = "penalty",
+    max_saturation: float = 0.01,
     pso: PSOConfig | None = None,
     early_stopping: bool = True,
     progress: bool = False,
@@ -242,15 +309,20 @@ def tune(
     Args:
         experiment: the experiment to tune on (or, in the older form, the arm).
         bounds: search ranges, ``{"kp": (lo, hi), "kd": (lo, hi)}`` (+ ``"ki"`` for PID); with
-            ``sharing="per_joint"`` a range may also be n pairs, one per joint. (In the older
-            form: the reference.)
+            ``sharing="per_joint"`` a range may also be n pairs, one per joint; None:
+            :func:`default_bounds` (from the control rate). (In the older form: the reference.)
         *args: the older form's positional arguments after ``reference``.
         objective: ``"rms"`` (the paper's eqs. (17)–(18), summed over joints), ``"iae"``,
             ``"ise"`` or ``"itae"``.
         effort_weight: weight of Σ_j RMS(τ_j) in the cost [rad/(N·m)], >= 0.
         sharing: ``"shared"`` (the same gains on every joint: the paper's 2-D search) or
-            ``"per_joint"`` (2n dimensions, 3n for PID).
+            ``"per_joint"`` (2n dimensions, 3n for PID); None: shared for an arm of up to 2
+            joints, per joint for more.
         terms: ``"pd"`` or ``"pid"`` (which gains are searched; ki = 0 for PD).
+        constraints: ``"penalty"``: gain sets whose run leaves a position or velocity limit or
+            saturates longer than ``max_saturation`` are infeasible (see
+            :mod:`pdpso.objective` for the penalty); ``"off"``: the limits only saturate.
+        max_saturation: the fraction of time an actuator may saturate in a feasible run.
         pso: optimiser settings (default: the paper's 50 particles, 300 iterations, c1 = 1.5,
             c2 = 0.75, inertia 0.9 → 0.4).
         early_stopping: stop simulations whose partial cost reaches their particle's personal
@@ -288,18 +360,24 @@ def tune(
     terms = given.get("terms", terms)
     pso = given.get("pso", pso)
     choice("terms", terms, ("pd", "pid"))
+    if sharing is None:
+        sharing = "shared" if exp.n <= 2 else "per_joint"
     choice("sharing", sharing, ("shared", "per_joint"))
-    cost_fn = Objective(objective, effort_weight)
+    cost_fn = Objective(objective, effort_weight, constraints, max_saturation)
     early_stopping = flag("early_stopping", early_stopping)
     pso = PSOConfig() if pso is None else pso
     if not isinstance(pso, PSOConfig):
         raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
     names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
     layout = GainLayout(names, exp.n, per_joint=sharing == "per_joint")
+    if bounds is None:
+        bounds = default_bounds(exp, terms)
     box = layout.box(bounds)
     problem = tuning_problem(
         exp, box, layout, objective, effort_weight, sharing, terms, early_stopping, pso
     )
+    if constraints != "penalty" or max_saturation != 0.01:  # older checkpoints stay valid
+        problem["constraints"] = {"mode": constraints, "max_saturation": float(max_saturation)}
     counters = {"stopped": 0, "simulations": 0}
 
     def evaluate(x: Array, pbest: Array | None = None) -> Array:
@@ -353,6 +431,8 @@ def tune(
         "effort_weight": effort_weight,
         "sharing": sharing,
         "terms": terms,
+        "constraints": constraints,
+        "max_saturation": max_saturation,
         "pso": pso.to_dict(),
         "early_stopping": early_stopping,
         "solver": exp.solver(),
@@ -374,6 +454,36 @@ def tune(
         },
         early_stopped=counters["stopped"],
     )
+
+
+#: the natural frequency the default gain bounds allow, as a fraction of the control rate
+#: (2π · rate / 8: beyond where a zero-order-hold PD loop on a double integrator loses stability)
+BANDWIDTH_FRACTION = 1 / 8
+#: the default box under continuous control (no rate to scale from): the paper's ranges
+CONTINUOUS_BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0), "ki": (0.0, 1000.0)}
+
+
+@strict_keywords
+def default_bounds(experiment: Experiment, terms: str = "pd") -> dict[str, tuple[float, float]]:
+    """The search box :func:`tune` uses when none is given.
+
+    Under sampled control at rate f, the error dynamics ë + Kd ė + Kp e = 0 have natural
+    frequency ω = √Kp and damping ratio ζ = Kd / (2ω); the box allows ω up to
+    ω_max = 2π f · :data:`BANDWIDTH_FRACTION` and ζ up to 2: Kp in [1, ω_max²], Kd in
+    [1, 4 ω_max], Ki in [0, ω_max³ / 4]. Its upper corner is past the sampled loop's stability
+    limit, so a tuned optimum lies inside it, where the cost, not the box, stops the gains.
+    Under continuous control the paper's ranges are used (:data:`CONTINUOUS_BOUNDS`).
+
+    Args:
+        experiment: the experiment (its resolved control rate).
+        terms: ``"pd"`` or ``"pid"``.
+    """
+    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
+    if experiment.rate is None:
+        return {k: CONTINUOUS_BOUNDS[k] for k in names}
+    w = 2 * np.pi * experiment.rate * BANDWIDTH_FRACTION
+    box = {"kp": (1.0, float(w * w)), "kd": (1.0, float(4 * w)), "ki": (0.0, float(w**3 / 4))}
+    return {k: box[k] for k in names}
 
 
 def tuning_problem(

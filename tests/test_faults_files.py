@@ -290,7 +290,11 @@ def test_a_tune_run_replaces_a_simulate_run_only_with_overwrite(tmp_path, capsys
     one_error(capsys, ["tune", *TINY_TUNE, "--out", tmp_path], "--out", "overview.png")
     assert run_cli(capsys, "tune", *TINY_TUNE, "--out", tmp_path, "--overwrite")[0] == 0
     assert _summary(tmp_path)["command"] == "tune"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["result.npz", "summary.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "gains.json",
+        "result.npz",
+        "summary.json",
+    ]
 
 
 # --------------------------------------------------------------------------- --html, --checkpoint

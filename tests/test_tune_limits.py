@@ -1,0 +1,81 @@
+"""Tuning a real arm: default bounds from the control rate, limits as constraints, gains file."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import pdpso
+from pdpso.exceptions import ConfigError
+from pdpso.objective import PENALTY, Objective
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return pdpso.Arm.from_robot_data("ur5")
+
+
+def test_default_bounds_follow_the_control_rate(ur5):
+    paper = pdpso.Experiment(arm=pdpso.paper_arm())
+    assert pdpso.default_bounds(paper) == {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
+    exp = pdpso.Experiment(arm=ur5, t_final=0.1)
+    w = 2 * np.pi * 500.0 / 8
+    box = pdpso.default_bounds(exp, "pid")
+    np.testing.assert_allclose([box["kp"][1], box["kd"][1], box["ki"][1]], [w * w, 4 * w, w**3 / 4])
+    faster = pdpso.default_bounds(exp.replace(control_rate=1000.0))
+    assert faster["kp"][1] == pytest.approx(4 * box["kp"][1])
+
+
+def _offset_run(ur5, kp, kd, record):
+    """UR5 from 0.3 rad off its task: large gains ask for more than the wrist's 28 N·m."""
+    task = pdpso.tasks.default_task(ur5)
+    q0 = task(np.float64(0.0))[0] + 0.3
+    exp = pdpso.Experiment(arm=ur5, reference=task, q0=q0, t_final=0.4)
+    ctrl = pdpso.ComputedTorque(kp=np.array(kp)[:, None], kd=np.array(kd)[:, None])
+    return pdpso.simulate(exp, ctrl, record=record)
+
+
+def test_limits_are_constraints_that_rank_after_every_feasible_cost(ur5):
+    res = _offset_run(ur5, [20.0, 4000.0], [9.0, 126.0], record=False)
+    report = res.limits()
+    assert report.saturated[0].max() == 0 and report.saturated[1].max() > 0.05
+    assert report.within().tolist() == [True, False]
+    plain = Objective(constraints="off").of(res)
+    penalised = Objective().of(res)
+    assert penalised[0] == plain[0]  # feasible: unchanged
+    assert penalised[1] > PENALTY > plain.max()  # infeasible: after every feasible cost
+    # ... ranked by how far they are from feasible
+    tolerant = Objective(max_saturation=0.05).of(res)
+    assert plain[1] < tolerant[1] < penalised[1]
+    # the recorded run gives the same verdicts
+    recorded = _offset_run(ur5, [20.0, 4000.0], [9.0, 126.0], record=True)
+    np.testing.assert_allclose(recorded.limits().saturated, report.saturated)
+    np.testing.assert_allclose(Objective().of(recorded), penalised, rtol=1e-9)
+
+
+def test_objective_options_are_checked():
+    with pytest.raises(ConfigError, match="constraints"):
+        Objective(constraints="soft")
+    with pytest.raises(ConfigError, match="max_saturation"):
+        Objective(max_saturation=1.5)
+
+
+def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
+    exp = pdpso.Experiment(arm=ur5, t_final=0.2)
+    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=6, iterations=2, seed=1))
+    assert result.config["sharing"] == "per_joint" and len(result.pso.position) == 12
+    assert result.config["bounds"]["kp"][1] == pytest.approx((2 * np.pi * 500 / 8) ** 2)
+    joints = result.joints()
+    assert list(joints) == ur5.joint_names
+    first = joints[ur5.joint_names[0]]
+    assert first["kp"] == result.gains["kp"][0] and first["torque_ratio"] <= 1.0
+    assert result.to_dict()["joints"] == joints
+    path = result.save_gains(tmp_path / "gains.json")
+    data = json.loads(path.read_text())
+    assert data[ur5.joint_names[3]]["kd"] == pytest.approx(result.gains["kd"][3])
+    with pytest.raises(ConfigError, match="existing"):
+        result.save_gains(path)
+    text = result.save_gains(tmp_path / "gains.yaml").read_text()
+    assert f"{ur5.joint_names[5]}:\n  kp: " in text
