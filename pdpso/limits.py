@@ -84,11 +84,12 @@ class LimitTracker:
         speed = np.abs(v)
         np.maximum.at(self.peak_v, rows, np.maximum.reduceat(speed, starts, axis=0))
 
-    def add_sample(self, rows: Array, applied: Array, asked: Array) -> None:
-        """One sampling period begins for items ``rows``: the torque applied over it and the
-        (unsaturated) torque the controller asked for, (b, n)."""
+    def add_sample(self, rows: Array, applied: Array) -> None:
+        """One sampling period begins for items ``rows``: the (clipped) torque applied over it,
+        (b, n). The period counts as saturated where that torque is at the limit: with a delay
+        it is the torque computed ``delay_samples`` periods earlier, not the one computed now."""
         np.maximum.at(self.peak_tau, rows, np.abs(applied))
-        self.saturated_periods[rows] += np.abs(asked) > self.effort * SATURATED
+        self.saturated_periods[rows] += np.abs(applied) >= self.effort * SATURATED
         self.periods[rows] += 1
 
 
@@ -176,7 +177,9 @@ def report(
             saturated = np.asarray(tracked["saturated"], dtype=float)
         else:
             # the grid's intervals [t_k, t_k+1), k < N: exact for a torque held over periods
-            saturated = np.nanmean(np.abs(tau[:, :-1]) >= effort * SATURATED, axis=1)
+            # (NaN after an item's end: the fraction of the time it ran, as the tracker counts)
+            at_limit = np.where(np.isnan(tau), np.nan, np.abs(tau) >= effort * SATURATED)
+            saturated = np.nanmean(at_limit[:, :-1], axis=1)
     else:
         tracked = tracked or {}
         beyond = np.asarray(tracked["excursion"], dtype=float)

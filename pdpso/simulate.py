@@ -187,8 +187,7 @@ class ClosedLoop:
         if self.pid:
             self.z_discrete[rows] += self.period * dz
         if self.tracker is not None:
-            asked = self.ctrl.margin + self.ctrl.limit if self.saturation else tau
-            self.tracker.add_sample(rows, tau, asked)
+            self.tracker.add_sample(rows, tau)
         if self.record:
             j = np.minimum(np.rint(t / self.period).astype(np.int64), self.tau_samples.shape[1] - 1)
             self.tau_samples[rows, j] = tau
