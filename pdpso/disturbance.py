@@ -75,7 +75,8 @@ class Friction:
     Args:
         viscous: [N·m·s/rad], scalar or (n,).
         coulomb: [N·m], scalar or (n,).
-        smoothing: velocity scale of the tanh that replaces sign(q̇) [rad/s], > 0.
+        smoothing: velocity scale of the tanh that replaces sign(q̇) [rad/s], > 0, scalar or
+            (n,).
     """
 
     def __init__(self, viscous=0.0, coulomb=0.0, smoothing: float = 1e-2):
@@ -85,7 +86,8 @@ class Friction:
             raise ConfigError(
                 "friction", "viscous and coulomb coefficients >= 0", (viscous, coulomb)
             )
-        self.smoothing = float(_vector("smoothing", smoothing, allow_zero=False)[0])
+        scale = _vector("smoothing", smoothing, allow_zero=False)
+        self.smoothing = float(scale[0]) if np.ndim(smoothing) == 0 else scale
 
     def __call__(self, t: Array, q: Array, v: Array) -> Array:
         return self.viscous * v + self.coulomb * np.tanh(v / self.smoothing)
@@ -95,7 +97,9 @@ class Friction:
         return {
             "viscous": self.viscous.tolist(),
             "coulomb": self.coulomb.tolist(),
-            "smoothing": self.smoothing,
+            "smoothing": self.smoothing
+            if isinstance(self.smoothing, float)
+            else self.smoothing.tolist(),
         }
 
     def __repr__(self) -> str:
@@ -179,8 +183,6 @@ def disturbance_from_dict(d: dict, n: int | None = None, where: str = "disturban
 def friction_from_dict(d: dict, n: int | None = None, where: str = "friction") -> Friction:
     """A :class:`Friction` from ``{"viscous", "coulomb", "smoothing"}``."""
     f = _fields(d, where, ("viscous", "coulomb", "smoothing"))
-    if isinstance(f.get("smoothing"), list):
-        raise ConfigError(f"{where}.smoothing", "one velocity scale [rad/s]", f["smoothing"])
     try:
         out = Friction(f.get("viscous", 0.0), f.get("coulomb", 0.0), f.get("smoothing", 1e-2))
     except ConfigError as e:

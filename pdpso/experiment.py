@@ -82,6 +82,10 @@ Array = np.ndarray
 INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
 ERROR_CONTROLS = ("position", "state")
 LIMIT_CHECKS = ("error", "warn", "off")
+#: the tanh velocity scale [rad/s] of the URDF's Coulomb friction on the plant, and the
+#: stiffness c / (s · M_jj) [1/s] it is widened to stay below on light links
+FRICTION_SMOOTHING = 1e-2
+FRICTION_RATE = 3e4
 #: the length of a run [s] whose reference has no ``t_end``
 DEFAULT_T_FINAL = 5.0
 #: the default tolerance where continuous control meets a torque limit (kinks, located)
@@ -140,8 +144,9 @@ class Experiment:
             multiple of ``dt``); ``"arm"``: the arm's :attr:`~pdpso.Arm.control_rate`; None:
             continuous control.
         delay_samples: latency of the sampled controller [periods], an integer >= 0: the torque
-            computed at sampling instant k is applied from instant k + delay_samples (zero
-            torque before the first one arrives). Needs sampled control.
+            computed at sampling instant k is applied from instant k + delay_samples (the
+            torque computed at t = 0 is applied until then, as if the controller had been
+            running). Needs sampled control.
         encoder_resolution: position quantisation of the controller's measurements [rad or m];
             its velocity is then a first-order low-pass filtered finite difference of the
             quantised positions (cutoff ``velocity_cutoff``), as on hardware. None: the
@@ -150,7 +155,9 @@ class Experiment:
             :data:`VELOCITY_CUTOFF` or a fifth of the rate, whichever is lower.
         urdf_friction: add the plant's URDF ``<dynamics damping friction>`` (viscous and
             Coulomb; :attr:`~pdpso.Arm.damping`, :attr:`~pdpso.Arm.coulomb_friction`) to the
-            plant's friction; the controller does not know it.
+            plant's friction; the controller does not know it. Coulomb friction is smoothed as
+            c · tanh(q̇ / s) with s = :data:`FRICTION_SMOOTHING`, widened on a light link to
+            c / (:data:`FRICTION_RATE` · M_jj(home)) so that it stays integrable.
         check_limits: a reference whose q_d leaves a joint's position limits or whose q̇_d
             exceeds its velocity limit (on the sample grid) is an error (``"error"``, naming
             joint, time, value and limit), a warning (``"warn"``) or allowed (``"off"``).
@@ -371,7 +378,12 @@ class Experiment:
         viscous, coulomb = plant.damping, plant.coulomb_friction
         if not (np.any(viscous > 0) or np.any(coulomb > 0)):
             return None
-        return Friction(viscous=viscous, coulomb=coulomb)
+        # tanh(q̇/s) makes Coulomb friction a spring in velocity of stiffness c / (s · M_jj):
+        # on a light link (xArm7's wrist: 1 N·m on 1.4e-4 kg·m²) s = 0.01 rad/s is a mode of
+        # 7e5 /s that no explicit step survives; s is widened to keep it below FRICTION_RATE
+        inertia = np.diag(plant.mass_matrix(plant.home))
+        smoothing = np.maximum(FRICTION_SMOOTHING, coulomb / (FRICTION_RATE * inertia))
+        return Friction(viscous=viscous, coulomb=coulomb, smoothing=smoothing)
 
     @property
     def loads(self):

@@ -166,8 +166,10 @@ class SimResult:
             return report(
                 self.joint_names, units, info, q=self.q, v=self.v, tau=self.tau, tracked=stats
             )
-        if stats is None:
-            raise PdpsoError("limits() needs time series or the simulator's limit statistics")
+        if stats is None:  # nothing was tracked (no limit to approach): unknown, not zero
+            unknown = np.full(self.sq_error.shape, np.nan)
+            stats = {"excursion": np.zeros_like(unknown), "peak_v": unknown}
+            stats |= {"peak_tau": unknown, "saturated": unknown}
         return report(self.joint_names, units, info, tracked=stats)
 
     def take(self, items: slice | Sequence[int]) -> SimResult:

@@ -123,11 +123,12 @@ class ClosedLoop:
 
     def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
         q, v = y[0], y[1]
-        qd, vd, ad = self.ref(t)
         dy = np.empty(y.shape) if out is None else out
         if self.sampled:
             tau = self.held[rows] if rows.size != self.B else self.held
+            qd = self.ref(t)[0] if self.integral_names else None  # held control needs no q_d
         else:
+            qd, vd, ad = self.ref(t)
             z = y[self.z_block] if self.z_block is not None else None
             tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
             if self.z_block is not None:

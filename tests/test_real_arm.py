@@ -294,17 +294,16 @@ def test_urdf_damping_and_friction_coefficients_on_a_free_pendulum(tmp_path):
     np.testing.assert_allclose(got.v[0, :, 0], sol.y[1], rtol=0, atol=1e-8)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: xArm7's URDF Coulomb friction (1 N·m, smoothed "
-    "over 0.01 rad/s) on its 1.4e-4 kg·m² wrist is a 7e5 /s mode: the default "
-    "experiment stalls at 5e-6 s steps and is flagged diverged",
-)
 def test_xarm7_default_experiment_runs():
+    """xArm7's URDF Coulomb friction (1 N·m) on its 1.4e-4 kg·m² wrist, smoothed over
+    0.01 rad/s, is a 7e5 /s mode that stalled every run; the plant widens the smoothing there."""
     xarm = pdpso.Arm.from_robot_data("xarm7")
     exp = pdpso.Experiment(arm=xarm, t_final=0.2)
+    smoothing = exp.plant_friction.smoothing
+    assert smoothing.min() == 0.01 and smoothing.max() > 0.1
     res = pdpso.simulate(exp, pdpso.ComputedTorque(100.0, 20.0), record=False)
     assert not res.diverged.any(), res.divergence_reason
+    assert res.info["steps"][0] < 2000  # 200 periods of 1 ms, not a stalled step size
 
 
 # ---------------------------------------------------------------------------- 5. kink accuracy
