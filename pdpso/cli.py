@@ -66,14 +66,26 @@ def _floats(text: str) -> list[float]:
 
 
 def _limit(text: str) -> str | list[float]:
-    """'urdf', or N·m as for :func:`_floats`."""
-    if text == "urdf":
+    """'urdf', 'none', or N·m as for :func:`_floats`."""
+    if text in ("urdf", "none"):
         return text
     try:
         return _floats(text)
     except argparse.ArgumentTypeError as e:
         raise argparse.ArgumentTypeError(
-            f"expected 'urdf' or N·m (one, or per joint), got {text!r}"
+            f"expected 'urdf', 'none' or N·m (one, or per joint), got {text!r}"
+        ) from e
+
+
+def _rate(text: str) -> str | float:
+    """'arm', 'continuous', or a rate [Hz]."""
+    if text in ("arm", "continuous"):
+        return text
+    try:
+        return float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected 'arm', 'continuous' or a rate [Hz], got {text!r}"
         ) from e
 
 
@@ -149,11 +161,42 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         ("ki", "integral gain(s) (default 0)"),
     ):
         g.add_argument(f"--{name}", type=_floats, help=argparse.SUPPRESS if hidden else text)
-    p.add_argument_group("saturation").add_argument(
-        "--torque-limit", type=_limit, help="actuator saturation: 'urdf' or N·m (per joint or one)"
+    g = p.add_argument_group("the real arm: limits, sampling, sensing")
+    g.add_argument(
+        "--torque-limit",
+        type=_limit,
+        help="actuator saturation: 'urdf' (default: the URDF's effort limits), 'none', or N·m "
+        "(per joint or one)",
+    )
+    g.add_argument(
+        "--control-rate",
+        type=_rate,
+        help="zero-order-hold control rate [Hz], 'arm' (default: the robot's own, e.g. UR "
+        "500 Hz; the paper's arm is continuous) or 'continuous'",
+    )
+    g.add_argument("--delay-samples", type=int, help="controller latency [periods] (default 0)")
+    g.add_argument(
+        "--encoder-resolution",
+        type=float,
+        help="quantise measured positions to this [rad]; velocity from a filtered difference",
+    )
+    g.add_argument("--velocity-cutoff", type=float, help="that velocity filter's cutoff [Hz]")
+    g.add_argument(
+        "--no-urdf-friction",
+        dest="urdf_friction",
+        action="store_const",
+        const=False,
+        help="ignore the URDF's <dynamics damping friction> (default: the plant feels them)",
+    )
+    g.add_argument(
+        "--check-limits",
+        choices=["error", "warn", "off"],
+        help="a reference leaving position or velocity limits: error (default), warn, off",
     )
     g = p.add_argument_group("simulation")
-    g.add_argument("--t-final", type=float, help="simulated time [s] (default 5)")
+    g.add_argument(
+        "--t-final", type=float, help="simulated time [s] (default: the task's length, or 5)"
+    )
     g.add_argument("--dt", type=float, help="sample grid / RK4 step [s] (default 0.001)")
     g.add_argument("--q0", type=_floats, help="initial position [rad] (default q_d(0))")
     g.add_argument("--v0", type=_floats, help="initial velocity [rad/s] (default q̇_d(0))")
@@ -164,7 +207,6 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     )
     g.add_argument("--rtol", type=float, help="adaptive relative tolerance (default 3e-5)")
     g.add_argument("--atol", type=float, help="adaptive absolute tolerance (default 1e-8)")
-    g.add_argument("--control-rate", type=float, help="zero-order-hold control rate [Hz]")
     g.add_argument(
         "--error-control",
         choices=["position", "state"],
@@ -384,6 +426,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "divergence_reason": res.divergence_reason,
         "rms": res.rms().tolist(),
         "metrics": m.to_dict(),
+        "limits": res.limits().item(0),
         "info": res.info,
         "files": {"result": "result.npz"},
     }
@@ -395,13 +438,29 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         )
         summary["files"]["figures"] = ["overview.png"]
     _write_summary(out, summary)
-    rms = ", ".join(f"{x:.4g}" for x in res.rms()[0])
+    units = [u.position for u in arm.joint_units]
+    if len(set(units)) == 1:
+        rms = "[" + ", ".join(f"{x:.4g}" for x in res.rms()[0]) + f"] {units[0]}"
+    else:  # prismatic joints in m beside revolute ones in rad
+        pairs = zip(res.rms()[0], units, strict=True)
+        rms = "[" + ", ".join(f"{x:.4g} {u}" for x, u in pairs) + "]"
     print(
-        f"{arm.name}: RMS error per joint [{rms}] rad"
+        f"{arm.name}: RMS error per joint {rms}"
         + (f" (DIVERGED: {res.divergence_reason[0]})" if res.diverged[0] else "")
         + f"; results in {out}/"
     )
+    print(_limits_row(res.limits()))
     return 0
+
+
+def _limits_row(use) -> str:
+    """One line of a run's use of the limits (a :class:`~pdpso.limits.LimitReport`, item 0)."""
+    return (
+        f"limits: peak |tau|/limit {np.array2string(use.effort[0], precision=2)}  "
+        f"saturated {np.array2string(use.saturated[0], precision=3)}  "
+        f"peak |v|/limit {np.array2string(use.velocity[0], precision=2)}"
+        + ("" if use.within()[0] else "  (outside the limits)")
+    )
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
@@ -462,13 +521,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
         f"results in {out}/"
     )
-    use = result.limits
-    print(
-        f"limits: peak |tau|/limit {np.array2string(use.effort[0], precision=2)}  "
-        f"saturated {np.array2string(use.saturated[0], precision=3)}  "
-        f"peak |v|/limit {np.array2string(use.velocity[0], precision=2)}"
-        + ("" if use.within()[0] else "  (outside the limits)")
-    )
+    print(_limits_row(result.limits))
     return 0
 
 
@@ -545,7 +598,7 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
         # a file's bounds that are not a table stay as they are, for tuning_options to name
         tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
         options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
-    for key in ("objective", "sharing", "terms", "effort_weight"):
+    for key in ("objective", "sharing", "terms", "effort_weight", "constraints", "max_saturation"):
         if getattr(args, key) is not None:
             tuning[key] = getattr(args, key)
             options[f"tuning.{key}"] = "--" + key.replace("_", "-")
@@ -651,14 +704,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_model_options(p, controller=False)
     g = p.add_argument_group("search")
-    g.add_argument("--bounds-kp", type=_pair, metavar="LO,HI", help="Kp range (default 1,1000)")
-    g.add_argument("--bounds-kd", type=_pair, metavar="LO,HI", help="Kd range (default 1,100)")
+    g.add_argument(
+        "--bounds-kp",
+        type=_pair,
+        metavar="LO,HI",
+        help="Kp range (default: from the control rate; 1,1000 under continuous control)",
+    )
+    g.add_argument(
+        "--bounds-kd",
+        type=_pair,
+        metavar="LO,HI",
+        help="Kd range (default: from the control rate; 1,100 under continuous control)",
+    )
     g.add_argument("--bounds-ki", type=_pair, metavar="LO,HI", help="Ki range (PID only)")
     g.add_argument("--objective", choices=["rms", "iae", "ise", "itae"], help="default rms")
     g.add_argument(
         "--sharing",
         choices=["shared", "per_joint"],
-        help="the same gains on every joint, or one set per joint (default shared)",
+        help="the same gains on every joint, or one set per joint (default: shared for up to "
+        "2 joints, per joint for more)",
+    )
+    g.add_argument(
+        "--constraints",
+        choices=["penalty", "off"],
+        help="leaving a position/velocity limit or saturating too long is infeasible "
+        "(penalty, default) or only saturates (off)",
+    )
+    g.add_argument(
+        "--max-saturation", type=float, help="feasible saturated fraction of time (default 0.01)"
     )
     g.add_argument("--terms", choices=["pd", "pid"], help="gains searched (default pd)")
     g.add_argument("--effort-weight", type=float, help="weight of Σ RMS torque (default 0)")

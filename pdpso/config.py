@@ -7,22 +7,27 @@ command::
 
     [arm]          robot = "paper" | "ur5" | ...   or   urdf = "path.urdf" (relative to the file)
                    package_dirs = [...], locked_joints = [...], tool_frame = "...",
-                   inertia = "error" | "warn"
+                   inertia = "error" | "warn" | "balance", srdf = "path.srdf",
+                   control_rate (the arm's own rate [Hz])
     [plant]        the true arm when it differs: the same fields as [arm], and
                    variants = [{perturbed = {payload = 2.0, mass_scale = 1.1}}]
     [reference]    kind = "sine" (amplitude, omega, phase, offset) | "step" (final, initial)
                    | "quintic" (start, end, duration, t_start) | "waypoints" (times, positions,
-                   bc_type)
-    [simulation]   t_final, dt, q0, v0, torque_limit ("urdf", a number or a list), control_rate,
-                   integrator ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol, atol,
-                   error_control ("position" | "state"), max_step, substeps, bound
+                   bc_type) | "moves" (poses, durations, dwell, t_start); none: the arm's
+                   default task (pdpso.tasks.default_task)
+    [simulation]   t_final, dt, q0, v0, torque_limit ("urdf" | "none" | a number or a list),
+                   control_rate ("arm" | "continuous" | [Hz]), delay_samples,
+                   encoder_resolution, velocity_cutoff, urdf_friction, check_limits ("error" |
+                   "warn" | "off"), integrator ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol,
+                   atol, error_control ("position" | "state"), max_step, substeps, bound
     [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
     [friction]     viscous, coulomb, smoothing
     [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
                    torque_limit (the controller's own clamp, on top of the actuators')
     [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]}, objective,
                    sharing ("shared" | "per_joint"), terms ("pd" | "pid"), effort_weight,
-                   early_stopping (true | false)
+                   early_stopping (true | false), constraints ("penalty" | "off"),
+                   max_saturation
     [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
 
 Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
@@ -48,7 +53,7 @@ from pdpso.exceptions import ConfigError, PdpsoError, URDFError
 from pdpso.experiment import SECTIONS as EXPERIMENT_SECTIONS
 from pdpso.experiment import Experiment
 from pdpso.model import Arm
-from pdpso.objective import OBJECTIVES
+from pdpso.objective import CONSTRAINTS, OBJECTIVES
 from pdpso.pso import PSOConfig
 from pdpso.references import KINDS
 from pdpso.tune import GainLayout
@@ -56,7 +61,16 @@ from pdpso.tune import GainLayout
 #: the command's own tables and their fields (the experiment's tables are checked by Experiment)
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
     "controller": ("kind", "kp", "kd", "ki", "torque_limit"),
-    "tuning": ("bounds", "objective", "sharing", "terms", "effort_weight", "early_stopping"),
+    "tuning": (
+        "bounds",
+        "objective",
+        "sharing",
+        "terms",
+        "effort_weight",
+        "early_stopping",
+        "constraints",
+        "max_saturation",
+    ),
     "pso": tuple(f.name for f in fields(PSOConfig)),
 }
 #: every field a [reference] table may have, over all kinds
@@ -290,6 +304,8 @@ class TuningOptions:
         terms: ``"pd"`` or ``"pid"``.
         effort_weight: weight of the RMS torque, >= 0.
         early_stopping: whether to stop hopeless simulations early (exact).
+        constraints: ``"penalty"`` (limits as constraints) or ``"off"``.
+        max_saturation: the feasible fraction of time saturated, in [0, 1].
     """
 
     bounds: dict[str, Any] | None
@@ -298,6 +314,8 @@ class TuningOptions:
     terms: str = "pd"
     effort_weight: float = 0.0
     early_stopping: bool = True
+    constraints: str = "penalty"
+    max_saturation: float = 0.01
 
     def kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :func:`pdpso.tune`."""
@@ -360,7 +378,16 @@ def _options(cfg: dict, body: dict, bounds, terms: str, sharing: str | None) -> 
         terms=terms,
         effort_weight=weight,
         early_stopping=flag(at("early_stopping"), body.get("early_stopping", True)),
+        constraints=choice(at("constraints"), body.get("constraints", "penalty"), CONSTRAINTS),
+        max_saturation=_fraction(at("max_saturation"), body.get("max_saturation", 0.01)),
     )
+
+
+def _fraction(name: str, value: Any) -> float:
+    x = numbers(value, name)
+    if isinstance(x, list) or not 0 <= x <= 1:
+        raise ConfigError(name, "one fraction in [0, 1]", value)
+    return float(x)
 
 
 #: the [pso] fields that are real numbers, where π strings are read (the others are names,

@@ -138,11 +138,11 @@ class Experiment:
             :class:`~pdpso.SineDisturbance`), or a list of them; the controller does not know it.
         friction: friction on the plant only (:class:`~pdpso.Friction`).
         torque_limit: the actuators' saturation [N·m or N]: ``"urdf"`` (the plant's effort
-            limits; a joint whose URDF gives none is unlimited), None, a number or (n,) (inf:
-            unlimited).
+            limits; a joint whose URDF gives none is unlimited), None (no saturation;
+            ``"none"`` in a file or a dict), a number or (n,) (inf: unlimited).
         control_rate: zero-order-hold sampling rate of the controller [Hz] (its period a
             multiple of ``dt``); ``"arm"``: the arm's :attr:`~pdpso.Arm.control_rate`; None:
-            continuous control.
+            continuous control (``"continuous"`` in a file or a dict).
         delay_samples: latency of the sampled controller [periods], an integer >= 0: the torque
             computed at sampling instant k is applied from instant k + delay_samples (the
             torque computed at t = 0 is applied until then, as if the controller had been
@@ -440,7 +440,10 @@ class Experiment:
         """
         sim = {name: getattr(self, name) for name in SIMULATION_FIELDS}
         limit = sim["torque_limit"]
-        sim["torque_limit"] = _json_limit(limit)
+        # None is not the default of these two, and a file has no null: say it in words
+        sim["torque_limit"] = "none" if limit is None else _json_limit(limit)
+        if sim["control_rate"] is None:
+            sim["control_rate"] = "continuous"
         for key in ("q0", "v0"):
             sim[key] = None if sim[key] is None else sim[key].tolist()
         sim["bound"] = _json_float(sim["bound"])
@@ -505,6 +508,8 @@ class Experiment:
                 kwargs[key] = flag(label, value)
             elif (key, value) in (("torque_limit", "urdf"), ("control_rate", "arm")):
                 kwargs[key] = value
+            elif (key, value) in (("torque_limit", "none"), ("control_rate", "continuous")):
+                kwargs[key] = None
             else:
                 kwargs[key] = numbers(value, label)
         try:

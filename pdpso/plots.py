@@ -77,10 +77,11 @@ class _Quantity:
     actual: str  # RunView attribute plotted per run
     desired: str | None  # RunView attribute of the reference, if any
 
-    def ylabel(self, j: int) -> str:
+    def ylabel(self, j: int, unit: str | None = None) -> str:
+        unit = unit or self.unit
         if self.actual == "error":
-            return f"error $e_{j + 1} = q_{{{j + 1},d}} - q_{j + 1}$ [{self.unit}]"
-        return f"{self.word} ${self.symbol}_{j + 1}$ [{self.unit}]"
+            return f"error $e_{j + 1} = q_{{{j + 1},d}} - q_{j + 1}$ [{unit}]"
+        return f"{self.word} ${self.symbol}_{j + 1}$ [{unit}]"
 
 
 _QUANTITY = {
@@ -96,6 +97,22 @@ class _Run:
     label: str
     view: RunView
     joint_names: list[str]
+    units: tuple[str, ...] = ()  # each joint's position unit, "rad" or "m" (none known: rad)
+
+    def unit(self, j: int, quantity: str = "position") -> str:
+        """Joint j's unit of a quantity: a prismatic joint's are m, m/s and N."""
+        prismatic = j < len(self.units) and self.units[j] == "m"
+        return {
+            "position": ("rad", "m"),
+            "error": ("rad", "m"),
+            "velocity": ("rad/s", "m/s"),
+            "torque": ("N·m", "N"),
+        }[quantity][prismatic]
+
+    def units_of(self, quantity: str) -> str:
+        """The unit of every joint's quantity, or "rad or m" (etc.) when they differ."""
+        found = dict.fromkeys(self.unit(j, quantity) for j in range(len(self.joint_names)))
+        return " or ".join(found)
 
 
 # --- public figures ------------------------------------------------------------------------
@@ -153,7 +170,7 @@ def _tracking(
     fig, axes = _figure(2 if zoom is not None else 1, sharex=False)
     for ax in axes:
         _draw_joint(ax, items, j, spec)
-        ax.set_ylabel(spec.ylabel(j), fontsize=_LABEL_SIZE)
+        ax.set_ylabel(spec.ylabel(j, items[0].unit(j, quantity)), fontsize=_LABEL_SIZE)
     if zoom is not None:
         _zoom(axes[1], zoom, t_end)
         axes[1].set_title(f"zoom: t > {zoom:g} s", fontsize=_LABEL_SIZE)
@@ -189,7 +206,7 @@ def step_response(
     fig, axes = _figure(n)
     for j, ax in enumerate(axes):
         _draw_joint(ax, items, j, _QUANTITY["position"])
-        ax.set_ylabel(f"link {j + 1}: $q_{j + 1}$ [rad]", fontsize=_LABEL_SIZE)
+        ax.set_ylabel(f"link {j + 1}: $q_{j + 1}$ [{items[0].unit(j)}]", fontsize=_LABEL_SIZE)
     axes[0].legend(fontsize=_LEGEND_SIZE, loc="best")
     axes[-1].set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
     fig.suptitle(title, fontsize=_TITLE_SIZE)
@@ -298,9 +315,9 @@ def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None
         axes[1].plot(view.t, view.error[:, j], color=color, label=link)
         axes[2].plot(view.t, view.tau[:, j], color=color, label=link)
     axes[0].plot([], [], color="black", linestyle="--", alpha=0.7, label="desired")
-    axes[0].set_ylabel("position $q$ [rad]", fontsize=_LABEL_SIZE)
-    axes[1].set_ylabel("error $e = q_d - q$ [rad]", fontsize=_LABEL_SIZE)
-    axes[2].set_ylabel(r"torque $\tau$ [N·m]", fontsize=_LABEL_SIZE)
+    axes[0].set_ylabel(f"position $q$ [{run.units_of('position')}]", fontsize=_LABEL_SIZE)
+    axes[1].set_ylabel(f"error $e = q_d - q$ [{run.units_of('error')}]", fontsize=_LABEL_SIZE)
+    axes[2].set_ylabel(rf"torque $\tau$ [{run.units_of('torque')}]", fontsize=_LABEL_SIZE)
     axes[2].set_xlabel("time t [s]", fontsize=_LABEL_SIZE)
     axes[0].legend(fontsize=_LEGEND_SIZE, loc="best")
     default = "Closed-loop run" + (" (diverged)" if view.diverged else "")
@@ -491,7 +508,8 @@ def _as_runs(runs: Runs, labels: Sequence[str] | None = None) -> list[_Run]:
             if len(labels) != len(out):
                 raise ConfigError("labels", f"{len(out)} labels, one per run", labels)
             out = [
-                _Run(str(lab), r.view, r.joint_names) for lab, r in zip(labels, out, strict=True)
+                _Run(str(lab), r.view, r.joint_names, r.units)
+                for lab, r in zip(labels, out, strict=True)
             ]
         return out
     if labels is not None:
@@ -522,14 +540,16 @@ def _expand(label: str | None, value: RunLike) -> list[_Run]:
         return [_Run(label or "run", value, names)]
     if isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], SimResult):
         result, item = value
-        return [_Run(label or f"item {item}", result.item(item), list(result.joint_names))]
+        units = tuple(result.info.get("units") or ())
+        return [_Run(label or f"item {item}", result.item(item), list(result.joint_names), units)]
     if isinstance(value, SimResult):
         b = value.batch_size
         if b == 1:
             names = [label or "run"]
         else:
             names = [f"item {i}" if label is None else f"{label} [{i}]" for i in range(b)]
-        return [_Run(names[i], value.item(i), list(value.joint_names)) for i in range(b)]
+        units = tuple(value.info.get("units") or ())
+        return [_Run(names[i], value.item(i), list(value.joint_names), units) for i in range(b)]
     raise ConfigError(f"runs[{label!r}]", "a SimResult, a RunView or (SimResult, item)", value)
 
 

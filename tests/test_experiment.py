@@ -365,3 +365,16 @@ def test_callables_are_checked_once_before_simulating(arm, changes, error, name)
     with pytest.raises(error) as info:
         Experiment(arm=arm, **changes)
     assert info.value.name == name
+
+
+def test_no_limit_and_continuous_control_round_trip_for_a_robot():
+    """None is not the default of torque_limit or control_rate: the dict says it in words."""
+    ur5 = pdpso.Arm.from_robot_data("ur5")
+    exp = Experiment(arm=ur5, control_rate=None, torque_limit=None, t_final=0.1)
+    sim = exp.to_dict()["simulation"]
+    assert (sim["control_rate"], sim["torque_limit"]) == ("continuous", "none")
+    back = Experiment.from_dict(json.loads(json.dumps(exp.to_dict())))
+    assert back.rate is None and back.actuator_limit() is None
+    assert back.fingerprint() == exp.fingerprint()
+    default = Experiment.from_dict({"arm": {"robot": "ur5"}, "simulation": {"t_final": 0.1}})
+    assert default.rate == 500.0 and default.actuator_limit()[0] == 150.0

@@ -363,3 +363,18 @@ def test_no_global_matplotlib_state_is_touched(tmp_path, case2, pso):
     assert dict(matplotlib.rcParams) == before
     assert matplotlib.get_backend() == backend
     assert ("matplotlib.pyplot" in sys.modules) == had_pyplot
+
+
+def test_prismatic_joints_are_labelled_in_metres_and_newtons(case1):
+    assert case1.info["units"] == ["rad", "rad"]
+    mixed = case1.take([0])
+    mixed.info = {**case1.info, "units": ["rad", "m"]}  # joint 2 as a prismatic joint
+    fig = plots.tracking(mixed, joint=1, quantity="torque", zoom_after=None)
+    assert fig.axes[0].get_ylabel().endswith("[N]")
+    fig = plots.tracking(mixed, joint=0, quantity="velocity")
+    assert fig.axes[0].get_ylabel().endswith("[rad/s]")
+    fig = plots.plot_result(mixed)
+    assert "[rad or m]" in fig.axes[0].get_ylabel() and "[N·m or N]" in fig.axes[2].get_ylabel()
+    fig = plots.step_response(mixed)
+    assert fig.axes[1].get_ylabel().endswith("[m]")
+    matplotlib.pyplot.close("all")

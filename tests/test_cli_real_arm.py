@@ -1,0 +1,58 @@
+"""The command line on a real arm: the real-arm options, the limits row, the gains file."""
+
+from __future__ import annotations
+
+import json
+
+from clirun import one_error, run_cli
+
+
+def test_simulate_options_of_the_real_arm_reach_the_experiment(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["simulate", "--robot", "ur5", "--t-final", "0.2", "--delay-samples", "1"]
+    argv += ["--encoder-resolution", "1e-4", "--no-urdf-friction", "--check-limits", "warn"]
+    status, _, text = run_cli(capsys, *argv, "--out", out, "--no-figures")
+    assert status == 0
+    assert text.splitlines()[1].startswith("limits: peak |tau|/limit [")
+    summary = json.loads((out / "summary.json").read_text())
+    sim = summary["experiment"]["simulation"]
+    assert (sim["delay_samples"], sim["encoder_resolution"]) == (1, 1e-4)
+    assert (sim["urdf_friction"], sim["check_limits"], sim["control_rate"]) == (
+        False,
+        "warn",
+        "arm",
+    )
+    assert summary["info"]["solver"]["error_control"] == "position"
+    shoulder = summary["limits"]["shoulder_pan_joint"]
+    assert 0 < shoulder["effort"] < 1 and shoulder["saturated"] == 0
+
+
+def test_continuous_control_and_no_limit_from_the_command_line(tmp_path, capsys):
+    argv = ["simulate", "--robot", "ur5", "--t-final", "0.1", "--control-rate", "continuous"]
+    status, _, _ = run_cli(capsys, *argv, "--torque-limit", "none", "--out", tmp_path / "a")
+    assert status == 0
+    sim = json.loads((tmp_path / "a" / "summary.json").read_text())["experiment"]["simulation"]
+    assert (sim["control_rate"], sim["torque_limit"]) == ("continuous", "none")
+    one_error(
+        capsys,
+        [*argv, "--delay-samples", "2", "--out", tmp_path / "b"],
+        "--delay-samples",
+        "sampled control",
+    )
+    one_error(capsys, ["simulate", "--control-rate", "fast"], "--control-rate", "'arm'")
+
+
+def test_tune_a_real_arm_writes_its_gains_by_joint(tmp_path, capsys):
+    out = tmp_path / "tune"
+    argv = ["tune", "--robot", "ur5", "--t-final", "0.2", "--particles", "4"]
+    argv += ["--iterations", "1", "--no-progress", "--max-saturation", "0.05"]
+    status, _, text = run_cli(capsys, *argv, "--out", out, "--no-figures")
+    assert status == 0 and "limits:" in text
+    gains = json.loads((out / "gains.json").read_text())
+    assert next(iter(gains)) == "shoulder_pan_joint"
+    assert set(gains["wrist_3_joint"]) == {"kp", "kd", "ki"}
+    tuning = json.loads((out / "summary.json").read_text())["tuning"]
+    assert tuning["config"]["sharing"] == "per_joint"
+    assert tuning["config"]["max_saturation"] == 0.05
+    assert set(tuning["joints"]) == set(gains)
+    one_error(capsys, [*argv[:-2], "--max-saturation", "2", "--out", tmp_path / "x"], "max_sat")
