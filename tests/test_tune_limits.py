@@ -79,3 +79,27 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
         result.save_gains(path)
     text = result.save_gains(tmp_path / "gains.yaml").read_text()
     assert f"{ur5.joint_names[5]}:\n  kp: " in text
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda"])
+def test_the_real_thing_defaults_only(robot):
+    """`tune` on a robot with nothing but a small budget: its default task, sampled at its rate,
+    under its URDF limits, per-joint gains inside the box that beat the paper's shared gains.
+
+    (With an exact model, no latency and no encoder noise, what stops the gains is the sampled
+    loop's stability: the gains found are far above what a real arm would run; a latency
+    (``delay_samples``) or an encoder (``encoder_resolution``) is what brings them down.)
+    """
+    arm = pdpso.Arm.from_robot_data(robot)
+    exp = pdpso.Experiment(arm=arm)
+    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=10, iterations=5, seed=0))
+    box = pdpso.default_bounds(exp)
+    for name in ("kp", "kd"):
+        gains = result.gains[name]
+        assert len(set(gains.round(6))) == arm.nq  # per joint, and they differ
+        lo, hi = box[name]
+        assert np.all((gains > lo * (1 + 1e-6)) & (gains < hi * (1 - 1e-6)))  # not on a bound
+    assert result.limits.within(0.01)[0]  # every effort, velocity, position limit; <= 1 % sat.
+    paper = pdpso.simulate(exp, pdpso.ComputedTorque(645.477, 43.905), record=False)
+    assert paper.limits().within(0.01)[0]  # feasible there too: compare the costs
+    assert result.simulation.rms().sum() * 2 <= paper.rms().sum()
