@@ -272,11 +272,12 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.robot is not None or args.urdf is not None:
         cfg["arm"] = {k: v for k, v in (cfg.get("arm") or {}).items() if k not in ("robot", "urdf")}
-        cfg["arm"].pop("package_dirs", None)
-        cfg["arm"].pop("nq", None)
+        for key in ("package_dirs", "nq", "srdf", "control_rate"):  # the other arm's
+            cfg["arm"].pop(key, None)
     put("arm", "robot", args.robot, "--robot")
     put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()), "--urdf")
-    put("arm", "package_dirs", args.package_dirs, "--package-dir")
+    dirs = args.package_dirs and [str(Path(d).resolve()) for d in args.package_dirs]
+    put("arm", "package_dirs", dirs, "--package-dir")
     put("arm", "locked_joints", args.locked_joints, "--lock")
     if args.kind is not None:
         cfg["reference"] = {}

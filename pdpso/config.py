@@ -229,11 +229,20 @@ def unused(cfg: dict[str, Any], command: str) -> list[Unused]:
 
 
 def _resolve_paths(data: dict[str, Any], base: Path) -> None:
-    """URDF paths in [arm] and [plant] are relative to the file's folder."""
+    """URDF and SRDF paths and package folders in [arm] and [plant] are relative to the file's
+    folder."""
     for section in ("arm", "plant"):
-        urdf = data.get(section, {}).get("urdf")
-        if isinstance(urdf, str) and not Path(urdf).is_absolute():
-            data[section]["urdf"] = str((base / urdf).resolve())
+        table = data.get(section) or {}
+        for key in ("urdf", "srdf"):
+            path = table.get(key)
+            if isinstance(path, str) and not Path(path).is_absolute():
+                table[key] = str((base / path).resolve())
+        dirs = table.get("package_dirs")
+        if isinstance(dirs, list):
+            table["package_dirs"] = [
+                str((base / d).resolve()) if isinstance(d, str) and not Path(d).is_absolute() else d
+                for d in dirs
+            ]
 
 
 def _where(cfg: dict, section: str, key: str | None = None) -> str:

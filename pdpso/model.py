@@ -530,7 +530,7 @@ class Arm:
             "name": self.name,
             "robot": self.robot,
             "urdf": None if self.urdf_path is None else str(self.urdf_path.resolve()),
-            "package_dirs": list(self.package_dirs),
+            "package_dirs": [str(Path(p).resolve()) for p in self.package_dirs],
             "srdf": None if self.srdf_path is None else str(self.srdf_path.resolve()),
             "locked_joints": self._locked_at_load(),
             "tool_frame": self._source_tool_frame,

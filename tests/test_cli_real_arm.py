@@ -56,3 +56,24 @@ def test_tune_a_real_arm_writes_its_gains_by_joint(tmp_path, capsys):
     assert tuning["config"]["max_saturation"] == 0.05
     assert set(tuning["joints"]) == set(gains)
     one_error(capsys, [*argv[:-2], "--max-saturation", "2", "--out", tmp_path / "x"], "max_sat")
+
+
+def test_relative_paths_are_recorded_absolute(tmp_path, capsys, monkeypatch):
+    """A results folder names the arm's files absolutely, whatever the working folder was."""
+    import pdpso
+
+    work = tmp_path / "work"
+    (work / "robot").mkdir(parents=True)
+    pdpso.write_planar_arm(work / "robot" / "arm.urdf", [1.0, 1.0], [1.0, 1.0], name="two")
+    (work / "run.toml").write_text(
+        '[arm]\nurdf = "robot/arm.urdf"\npackage_dirs = ["robot"]\n[simulation]\nt_final = 0.05\n'
+    )
+    monkeypatch.chdir(work)
+    assert run_cli(capsys, "simulate", "--config", "run.toml", "--out", "a")[0] == 0
+    arm = json.loads((work / "a" / "summary.json").read_text())["arm"]
+    assert arm["urdf"] == str((work / "robot" / "arm.urdf").resolve())
+    assert arm["package_dirs"] == [str((work / "robot").resolve())]
+    argv = ["simulate", "--urdf", "robot/arm.urdf", "--package-dir", "robot", "--t-final", "0.05"]
+    assert run_cli(capsys, *argv, "--out", "b")[0] == 0
+    arm = json.loads((work / "b" / "summary.json").read_text())["arm"]
+    assert arm["package_dirs"] == [str((work / "robot").resolve())]

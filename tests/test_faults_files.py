@@ -422,6 +422,9 @@ def test_ctrl_c_during_a_real_search(tmp_path):
         [sys.executable, "-m", "pdpso.cli", *argv, "--no-figures", "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        # as in a terminal: a test run started in the background (`cmd &` in a script) inherits
+        # an ignored SIGINT, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     seen = b""
     try:
