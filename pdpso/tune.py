@@ -310,7 +310,8 @@ def tune(
         experiment: the experiment to tune on (or, in the older form, the arm).
         bounds: search ranges, ``{"kp": (lo, hi), "kd": (lo, hi)}`` (+ ``"ki"`` for PID); with
             ``sharing="per_joint"`` a range may also be n pairs, one per joint; None:
-            :func:`default_bounds` (from the control rate). (In the older form: the reference.)
+            :func:`default_bounds` (from the control rate and latency). (In the older form: the
+            reference.)
         *args: the older form's positional arguments after ``reference``.
         objective: ``"rms"`` (the paper's eqs. (17)–(18), summed over joints), ``"iae"``,
             ``"ise"`` or ``"itae"``.
@@ -456,33 +457,71 @@ def tune(
     )
 
 
-#: the natural frequency the default gain bounds allow, as a fraction of the control rate
-#: (2π · rate / 8: beyond where a zero-order-hold PD loop on a double integrator loses stability)
-BANDWIDTH_FRACTION = 1 / 8
+#: the default box's top natural frequency, as a fraction of the sampled loop's stability limit
+BOX_MARGIN = 0.8
 #: the default box under continuous control (no rate to scale from): the paper's ranges
 CONTINUOUS_BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0), "ki": (0.0, 1000.0)}
+
+
+def stable_bandwidth(period: float, delay: int = 0, zeta: float = 1.0) -> float:
+    """The largest natural frequency ω [rad/s] at which a sampled PD loop stays stable.
+
+    Under computed torque with an exact model each joint's error is a double integrator driven
+    by the controller's acceleration command; sampled with a zero-order hold of ``period`` and
+    applied ``delay`` periods late, with Kp = ω², Kd = 2ζω, it is x_{k+1} = A x_k − B K x_{k−d}
+    (A = [[1, T], [0, 1]], B = [T²/2, T]). The answer is found by bisection on the spectral
+    radius of that recursion.
+
+    Args:
+        period: the sampling period T [s], > 0.
+        delay: the latency [periods], >= 0.
+        zeta: the damping ratio of the gains.
+    """
+    T = float(period)
+    A = np.array([[1.0, T], [0.0, 1.0]])
+    B = np.array([T * T / 2, T])
+    m = 2 * (delay + 1)
+
+    def stable(w: float) -> bool:
+        K = np.array([w * w, 2 * zeta * w])
+        big = np.zeros((m, m))  # the state and the delayed states x_k, x_{k-1}, ..., x_{k-d}
+        big[:2, :2] = A
+        big[:2, m - 2 :] -= np.outer(B, K)
+        big[2:, :-2] = np.eye(m - 2)
+        return bool(np.max(np.abs(np.linalg.eigvals(big))) < 1.0)
+
+    lo, hi = 0.0, 4.0 / T
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return lo
 
 
 @strict_keywords
 def default_bounds(experiment: Experiment, terms: str = "pd") -> dict[str, tuple[float, float]]:
     """The search box :func:`tune` uses when none is given.
 
-    Under sampled control at rate f, the error dynamics ë + Kd ė + Kp e = 0 have natural
-    frequency ω = √Kp and damping ratio ζ = Kd / (2ω); the box allows ω up to
-    ω_max = 2π f · :data:`BANDWIDTH_FRACTION` and ζ up to 2: Kp in [1, ω_max²], Kd in
-    [1, 4 ω_max], Ki in [0, ω_max³ / 4]. Its upper corner is past the sampled loop's stability
-    limit, so a tuned optimum lies inside it, where the cost, not the box, stops the gains.
-    Under continuous control the paper's ranges are used (:data:`CONTINUOUS_BOUNDS`).
+    Under sampled control (period T, latency d periods) the box stops short of the loop's
+    stability limit: with ω_s = :func:`stable_bandwidth` (T, d) and ω_max =
+    :data:`BOX_MARGIN` · ω_s, Kp in [1, ω_max²], Kd in [1, 2 ω_max] (damping ratio up to 1
+    at ω_max, Kd · T < 2 everywhere), Ki in [0, ω_max³ / 4] (for d = 0, ω_max = 0.8 / T,
+    about 2π f / 8). A box reaching past the limit leaves few stable gain sets to a per-joint
+    search (the stable fraction multiplies over joints: 10 × 5 and 20 × 10 swarms found none
+    on UR5 and Panda with a box at 1.25 ω_s and Kd up to 4 ω_max). With an exact model, no
+    latency and no encoder noise, the tracking error falls with the gains up to the stability
+    limit, so a long search ends near this box's Kp corner; a latency (``delay_samples``), an
+    encoder (``encoder_resolution``) or an effort weight is what gives such a loop an interior
+    optimum. Under continuous control the paper's ranges are used (:data:`CONTINUOUS_BOUNDS`).
 
     Args:
-        experiment: the experiment (its resolved control rate).
+        experiment: the experiment (its resolved control rate and latency).
         terms: ``"pd"`` or ``"pid"``.
     """
     names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
     if experiment.rate is None:
         return {k: CONTINUOUS_BOUNDS[k] for k in names}
-    w = 2 * np.pi * experiment.rate * BANDWIDTH_FRACTION
-    box = {"kp": (1.0, float(w * w)), "kd": (1.0, float(4 * w)), "ki": (0.0, float(w**3 / 4))}
+    w = BOX_MARGIN * stable_bandwidth(experiment.control_period, experiment.delay_samples)
+    box = {"kp": (1.0, float(w * w)), "kd": (1.0, float(2 * w)), "ki": (0.0, float(w**3 / 4))}
     return {k: box[k] for k in names}
 
 

@@ -21,11 +21,33 @@ def test_default_bounds_follow_the_control_rate(ur5):
     paper = pdpso.Experiment(arm=pdpso.paper_arm())
     assert pdpso.default_bounds(paper) == {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
     exp = pdpso.Experiment(arm=ur5, t_final=0.1)
-    w = 2 * np.pi * 500.0 / 8
+    w = 0.8 * 500.0  # 0.8 of the ZOH loop's limit 1/T at zeta = 1 (no latency)
     box = pdpso.default_bounds(exp, "pid")
-    np.testing.assert_allclose([box["kp"][1], box["kd"][1], box["ki"][1]], [w * w, 4 * w, w**3 / 4])
+    np.testing.assert_allclose(
+        [box["kp"][1], box["kd"][1], box["ki"][1]], [w * w, 2 * w, w**3 / 4], rtol=1e-9
+    )
     faster = pdpso.default_bounds(exp.replace(control_rate=1000.0))
     assert faster["kp"][1] == pytest.approx(4 * box["kp"][1])
+    late = pdpso.default_bounds(exp.replace(delay_samples=1))
+    assert late["kp"][1] < 0.2 * box["kp"][1]  # a period of latency: a much smaller box
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_stable_bandwidth_is_where_the_sampled_loop_loses_stability(ur5, delay):
+    """The bisection's edge against simulations of UR5 just inside and just outside it."""
+    from pdpso.tune import stable_bandwidth
+
+    w = stable_bandwidth(1 / 500, delay)
+    assert w * 2e-3 == pytest.approx({0: 1.0, 1: 0.426, 2: 0.258}[delay], abs=2e-3)
+    task = pdpso.tasks.default_task(ur5)
+    q0 = task(np.float64(0.0))[0] + 1e-3  # a small initial error that grows when unstable
+    exp = pdpso.Experiment(
+        arm=ur5, reference=task, q0=q0, t_final=1.0, delay_samples=delay, torque_limit=None
+    )
+    scale = np.array([0.9, 1.1])[:, None] * w
+    res = pdpso.simulate(exp, pdpso.ComputedTorque(kp=scale**2, kd=2 * scale), record=True)
+    late = np.abs(res.error[:, -100:]).max(axis=(1, 2))
+    assert late[0] < 1e-4 and (res.diverged[1] or late[1] > 1e-2)
 
 
 def _offset_run(ur5, kp, kd, record):
@@ -66,7 +88,7 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
     exp = pdpso.Experiment(arm=ur5, t_final=0.2)
     result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=6, iterations=2, seed=1))
     assert result.config["sharing"] == "per_joint" and len(result.pso.position) == 12
-    assert result.config["bounds"]["kp"][1] == pytest.approx((2 * np.pi * 500 / 8) ** 2)
+    assert result.config["bounds"]["kp"][1] == pytest.approx(400.0**2)
     joints = result.joints()
     assert list(joints) == ur5.joint_names
     first = joints[ur5.joint_names[0]]
@@ -84,11 +106,13 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_the_real_thing_defaults_only(robot):
     """`tune` on a robot with nothing but a small budget: its default task, sampled at its rate,
-    under its URDF limits, per-joint gains inside the box that beat the paper's shared gains.
+    under its URDF limits: per-joint gains within every limit that beat the paper's shared
+    gains, for three seeds' worth of robustness in one (the box keeps most gain sets stable).
 
-    (With an exact model, no latency and no encoder noise, what stops the gains is the sampled
-    loop's stability: the gains found are far above what a real arm would run; a latency
-    (``delay_samples``) or an encoder (``encoder_resolution``) is what brings them down.)
+    Not asserted: that the optimum is inside the box. With an exact model, no latency and no
+    encoder noise the error falls with the gains up to the sampled loop's stability limit, so a
+    long search ends at the box's Kp corner (see ``default_bounds``); a latency, an encoder or
+    an effort weight is what gives the loop an interior optimum.
     """
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
@@ -98,7 +122,7 @@ def test_the_real_thing_defaults_only(robot):
         gains = result.gains[name]
         assert len(set(gains.round(6))) == arm.nq  # per joint, and they differ
         lo, hi = box[name]
-        assert np.all((gains > lo * (1 + 1e-6)) & (gains < hi * (1 - 1e-6)))  # not on a bound
+        assert np.all((gains >= lo) & (gains <= hi))
     assert result.limits.within(0.01)[0]  # every effort, velocity, position limit; <= 1 % sat.
     paper = pdpso.simulate(exp, pdpso.ComputedTorque(645.477, 43.905), record=False)
     assert paper.limits().within(0.01)[0]  # feasible there too: compare the costs
