@@ -24,7 +24,8 @@ command::
     [friction]     viscous, coulomb, smoothing
     [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
                    torque_limit (the controller's own clamp, on top of the actuators')
-    [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]}, objective,
+    [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]} or, in natural
+                   coordinates, {omega = [lo, hi], zeta = [lo, hi], kappa = [lo, hi]}, objective,
                    sharing ("shared" | "per_joint"), terms ("pd" | "pid"), effort_weight,
                    early_stopping (true | false), constraints ("penalty" | "off"),
                    max_saturation
@@ -56,7 +57,7 @@ from pdpso.model import Arm
 from pdpso.objective import CONSTRAINTS, OBJECTIVES
 from pdpso.pso import PSOConfig
 from pdpso.references import KINDS
-from pdpso.tune import GainLayout
+from pdpso.tune import GainLayout, search_names
 
 #: the command's own tables and their fields (the experiment's tables are checked by Experiment)
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
@@ -358,7 +359,7 @@ def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
     if bounds is None:
         return _options(cfg, body, None, terms, sharing)
     bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
-    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
+    names = search_names(bounds, terms)  # (kp, kd[, ki]) or natural (omega, zeta[, kappa])
     for key in bounds:
         if key not in names:
             raise ConfigError(

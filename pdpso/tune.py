@@ -49,6 +49,8 @@ from pdpso.simulate import _refuse_settings, simulate
 
 Array = np.ndarray
 GAIN_NAMES = ("kp", "kd", "ki")
+#: the natural coordinates of a joint's gains: Kp = ω², Kd = 2ζω, Ki = κω³
+NATURAL_NAMES = ("omega", "zeta", "kappa")
 
 
 @strict_keywords
@@ -186,7 +188,9 @@ class GainLayout:
     """How a particle's coordinates map to gains.
 
     ``"shared"``: one kp, kd (, ki) for every joint — the paper's 2-dimensional search;
-    ``"per_joint"``: kp_1 … kp_n, kd_1 … kd_n (, ki_1 … ki_n).
+    ``"per_joint"``: kp_1 … kp_n, kd_1 … kd_n (, ki_1 … ki_n). With the natural names
+    (``omega``, ``zeta``, ``kappa``) the coordinates are each joint's error-loop natural
+    frequency ω [rad/s], damping ratio ζ and integral ratio κ: Kp = ω², Kd = 2ζω, Ki = κω³.
     """
 
     names: tuple[str, ...]
@@ -202,6 +206,11 @@ class GainLayout:
             return list(self.names)
         return [f"{g}[{j}]" for g in self.names for j in range(self.n)]
 
+    @property
+    def natural(self) -> bool:
+        """Whether the coordinates are (ω, ζ, κ) rather than (Kp, Kd, Ki)."""
+        return self.names[0] == "omega"
+
     def split(self, x: Array) -> dict[str, Array]:
         """Particles (P, D) -> gains (P, n) per name (ki = 0 when not searched)."""
         x = np.atleast_2d(x)
@@ -210,6 +219,12 @@ class GainLayout:
         for i, name in enumerate(self.names):
             block = x[:, i * width : (i + 1) * width]
             out[name] = np.ascontiguousarray(np.broadcast_to(block, (x.shape[0], self.n)))
+        if self.natural:
+            w, zeta = out.pop("omega"), out.pop("zeta")
+            kappa = out.pop("kappa", None)
+            out = {"kp": w * w, "kd": 2 * zeta * w}
+            if kappa is not None:
+                out["ki"] = kappa * w**3
         out.setdefault("ki", np.zeros((x.shape[0], self.n)))
         return out
 
@@ -217,7 +232,7 @@ class GainLayout:
         """Bounds dict -> list of (lo, hi) per coordinate, validated."""
         if not isinstance(bounds, Mapping):
             raise ConfigError("bounds", "a mapping like {'kp': (lo, hi), 'kd': (lo, hi)}", bounds)
-        unknown = sorted(set(bounds) - set(GAIN_NAMES))
+        unknown = sorted(set(bounds) - set(GAIN_NAMES) - set(NATURAL_NAMES))
         if unknown:
             raise ConfigError("bounds", f"keys among {', '.join(self.names)}", unknown)
         missing = [name for name in self.names if name not in bounds]
@@ -308,10 +323,12 @@ def tune(
 
     Args:
         experiment: the experiment to tune on (or, in the older form, the arm).
-        bounds: search ranges, ``{"kp": (lo, hi), "kd": (lo, hi)}`` (+ ``"ki"`` for PID); with
+        bounds: search ranges, ``{"kp": (lo, hi), "kd": (lo, hi)}`` (+ ``"ki"`` for PID), or
+            in natural coordinates ``{"omega": (lo, hi), "zeta": (lo, hi)}`` (+ ``"kappa"``;
+            Kp = ω², Kd = 2ζω, Ki = κω³, see :class:`GainLayout`); with
             ``sharing="per_joint"`` a range may also be n pairs, one per joint; None:
-            :func:`default_bounds` (from the control rate and latency). (In the older form: the
-            reference.)
+            :func:`default_bounds` (natural coordinates from the control rate and latency under
+            sampled control). (In the older form: the reference.)
         *args: the older form's positional arguments after ``reference``.
         objective: ``"rms"`` (the paper's eqs. (17)–(18), summed over joints), ``"iae"``,
             ``"ise"`` or ``"itae"``.
@@ -369,10 +386,9 @@ def tune(
     pso = PSOConfig() if pso is None else pso
     if not isinstance(pso, PSOConfig):
         raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
-    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
-    layout = GainLayout(names, exp.n, per_joint=sharing == "per_joint")
     if bounds is None:
         bounds = default_bounds(exp, terms)
+    layout = GainLayout(search_names(bounds, terms), exp.n, per_joint=sharing == "per_joint")
     box = layout.box(bounds)
     problem = tuning_problem(
         exp, box, layout, objective, effort_weight, sharing, terms, early_stopping, pso
@@ -457,8 +473,11 @@ def tune(
     )
 
 
-#: the default box's top natural frequency, as a fraction of the sampled loop's stability limit
-BOX_MARGIN = 0.8
+#: the default box's top natural frequency, as a multiple of the sampled loop's stability limit
+BOX_MARGIN = 1.25
+#: the default range of each joint's damping ratio, and of its integral ratio κ = Ki / ω³
+ZETA_RANGE = (0.3, 2.0)
+KAPPA_RANGE = (0.0, 0.5)
 #: the default box under continuous control (no rate to scale from): the paper's ranges
 CONTINUOUS_BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0), "ki": (0.0, 1000.0)}
 
@@ -501,28 +520,39 @@ def stable_bandwidth(period: float, delay: int = 0, zeta: float = 1.0) -> float:
 def default_bounds(experiment: Experiment, terms: str = "pd") -> dict[str, tuple[float, float]]:
     """The search box :func:`tune` uses when none is given.
 
-    Under sampled control (period T, latency d periods) the box stops short of the loop's
-    stability limit: with ω_s = :func:`stable_bandwidth` (T, d) and ω_max =
-    :data:`BOX_MARGIN` · ω_s, Kp in [1, ω_max²], Kd in [1, 2 ω_max] (damping ratio up to 1
-    at ω_max, Kd · T < 2 everywhere), Ki in [0, ω_max³ / 4] (for d = 0, ω_max = 0.8 / T,
-    about 2π f / 8). A box reaching past the limit leaves few stable gain sets to a per-joint
-    search (the stable fraction multiplies over joints: 10 × 5 and 20 × 10 swarms found none
-    on UR5 and Panda with a box at 1.25 ω_s and Kd up to 4 ω_max). With an exact model, no
-    latency and no encoder noise, the tracking error falls with the gains up to the stability
-    limit, so a long search ends near this box's Kp corner; a latency (``delay_samples``), an
-    encoder (``encoder_resolution``) or an effort weight is what gives such a loop an interior
-    optimum. Under continuous control the paper's ranges are used (:data:`CONTINUOUS_BOUNDS`).
+    Under sampled control (period T, latency d periods) the search is in each joint's natural
+    coordinates (see :class:`GainLayout`): ω in [1, :data:`BOX_MARGIN` · ω_s] with ω_s =
+    :func:`stable_bandwidth` (T, d) the natural frequency at which the zero-order-hold,
+    delayed loop loses stability at ζ = 1 (1/T without latency, 0.43/T with one period),
+    ζ in :data:`ZETA_RANGE`, κ in :data:`KAPPA_RANGE` for PID. The box reaches past the
+    stability limit, so the optimum — with an exact model, just inside that limit, where the
+    error stops falling with the gains — is inside it; and in (ω, ζ) most of the box is
+    stable for every joint at once (in (Kp, Kd) the stable fraction multiplies over joints:
+    10 × 5 and 20 × 10 swarms over a (Kp, Kd) box past the limit found no feasible gain set on
+    UR5 or Panda). Under continuous control the paper's (Kp, Kd, Ki) ranges are used
+    (:data:`CONTINUOUS_BOUNDS`).
 
     Args:
         experiment: the experiment (its resolved control rate and latency).
         terms: ``"pd"`` or ``"pid"``.
     """
-    names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
     if experiment.rate is None:
+        names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
         return {k: CONTINUOUS_BOUNDS[k] for k in names}
     w = BOX_MARGIN * stable_bandwidth(experiment.control_period, experiment.delay_samples)
-    box = {"kp": (1.0, float(w * w)), "kd": (1.0, float(2 * w)), "ki": (0.0, float(w**3 / 4))}
-    return {k: box[k] for k in names}
+    box = {"omega": (1.0, float(w)), "zeta": ZETA_RANGE}
+    if terms == "pid":
+        box["kappa"] = KAPPA_RANGE
+    return box
+
+
+def search_names(bounds: Any, terms: str) -> tuple[str, ...]:
+    """The coordinates a bounds mapping asks for: natural (omega, zeta[, kappa]) when it names
+    them, else the gains (kp, kd[, ki])."""
+    natural = isinstance(bounds, Mapping) and any(k in NATURAL_NAMES for k in bounds)
+    if natural:
+        return NATURAL_NAMES if terms == "pid" else NATURAL_NAMES[:2]
+    return GAIN_NAMES if terms == "pid" else GAIN_NAMES[:2]
 
 
 def tuning_problem(

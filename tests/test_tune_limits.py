@@ -21,15 +21,24 @@ def test_default_bounds_follow_the_control_rate(ur5):
     paper = pdpso.Experiment(arm=pdpso.paper_arm())
     assert pdpso.default_bounds(paper) == {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
     exp = pdpso.Experiment(arm=ur5, t_final=0.1)
-    w = 0.8 * 500.0  # 0.8 of the ZOH loop's limit 1/T at zeta = 1 (no latency)
-    box = pdpso.default_bounds(exp, "pid")
-    np.testing.assert_allclose(
-        [box["kp"][1], box["kd"][1], box["ki"][1]], [w * w, 2 * w, w**3 / 4], rtol=1e-9
-    )
+    box = pdpso.default_bounds(exp, "pid")  # natural coordinates, 1.25 x the ZOH limit 1/T
+    assert box == {"omega": (1.0, pytest.approx(625.0)), "zeta": (0.3, 2.0), "kappa": (0.0, 0.5)}
     faster = pdpso.default_bounds(exp.replace(control_rate=1000.0))
-    assert faster["kp"][1] == pytest.approx(4 * box["kp"][1])
+    assert faster["omega"][1] == pytest.approx(2 * box["omega"][1])
     late = pdpso.default_bounds(exp.replace(delay_samples=1))
-    assert late["kp"][1] < 0.2 * box["kp"][1]  # a period of latency: a much smaller box
+    assert late["omega"][1] == pytest.approx(0.426 * box["omega"][1], rel=1e-2)
+
+
+def test_natural_coordinates_map_to_gains():
+    from pdpso.tune import GainLayout
+
+    layout = GainLayout(("omega", "zeta", "kappa"), 2, per_joint=True)
+    gains = layout.split(np.array([[10.0, 20.0, 0.5, 1.0, 0.1, 0.2]]))
+    np.testing.assert_allclose(gains["kp"], [[100.0, 400.0]])
+    np.testing.assert_allclose(gains["kd"], [[10.0, 40.0]])
+    np.testing.assert_allclose(gains["ki"], [[100.0, 1600.0]])
+    with pytest.raises(ConfigError, match="kp"):
+        layout.box({"omega": (1, 2), "zeta": (0.5, 1), "kappa": (0, 1), "kp": (1, 2)})
 
 
 @pytest.mark.parametrize("delay", [0, 1, 2])
@@ -88,7 +97,8 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
     exp = pdpso.Experiment(arm=ur5, t_final=0.2)
     result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=6, iterations=2, seed=1))
     assert result.config["sharing"] == "per_joint" and len(result.pso.position) == 12
-    assert result.config["bounds"]["kp"][1] == pytest.approx(400.0**2)
+    assert result.config["bounds"]["omega"][1] == pytest.approx(625.0)
+    assert result.config["search_space"][:2] == ["omega[0]", "omega[1]"]
     joints = result.joints()
     assert list(joints) == ur5.joint_names
     first = joints[ur5.joint_names[0]]
@@ -106,23 +116,24 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_the_real_thing_defaults_only(robot):
     """`tune` on a robot with nothing but a small budget: its default task, sampled at its rate,
-    under its URDF limits: per-joint gains within every limit that beat the paper's shared
-    gains, for three seeds' worth of robustness in one (the box keeps most gain sets stable).
+    under its URDF limits: per-joint gains that differ, strictly inside the box, within every
+    limit, and far better than the paper's shared gains on the same task.
 
-    Not asserted: that the optimum is inside the box. With an exact model, no latency and no
-    encoder noise the error falls with the gains up to the sampled loop's stability limit, so a
-    long search ends at the box's Kp corner (see ``default_bounds``); a latency, an encoder or
-    an effort weight is what gives the loop an interior optimum.
+    With an exact model, no latency and no encoder noise the error falls with the gains until
+    the sampled loop nears its stability limit; the natural-coordinate box reaches past that
+    limit, so the optimum is inside it (a 20 x 25 search on UR5 ends at ω = 392-515 rad/s
+    against the box's 625 and the limit's 500 at ζ = 1, ζ = 0.55-1.2).
     """
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
     result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=10, iterations=5, seed=0))
     box = pdpso.default_bounds(exp)
-    for name in ("kp", "kd"):
-        gains = result.gains[name]
-        assert len(set(gains.round(6))) == arm.nq  # per joint, and they differ
+    omega = np.sqrt(result.gains["kp"])
+    zeta = result.gains["kd"] / (2 * omega)
+    for name, values in (("omega", omega), ("zeta", zeta)):
+        assert len(set(values.round(6))) == arm.nq  # per joint, and they differ
         lo, hi = box[name]
-        assert np.all((gains >= lo) & (gains <= hi))
+        assert np.all((values > lo * (1 + 1e-6)) & (values < hi * (1 - 1e-6)))  # not on a bound
     assert result.limits.within(0.01)[0]  # every effort, velocity, position limit; <= 1 % sat.
     paper = pdpso.simulate(exp, pdpso.ComputedTorque(645.477, 43.905), record=False)
     assert paper.limits().within(0.01)[0]  # feasible there too: compare the costs
