@@ -524,12 +524,13 @@ def default_bounds(experiment: Experiment, terms: str = "pd") -> dict[str, tuple
     coordinates (see :class:`GainLayout`): ω in [1, :data:`BOX_MARGIN` · ω_s] with ω_s =
     :func:`stable_bandwidth` (T, d) the natural frequency at which the zero-order-hold,
     delayed loop loses stability at ζ = 1 (1/T without latency, 0.43/T with one period),
-    ζ in :data:`ZETA_RANGE`, κ in :data:`KAPPA_RANGE` for PID. The box reaches past the
-    stability limit, so the optimum — with an exact model, just inside that limit, where the
-    error stops falling with the gains — is inside it; and in (ω, ζ) most of the box is
+    ζ in :data:`ZETA_RANGE`, κ in :data:`KAPPA_RANGE` for PID. In (ω, ζ) most of the box is
     stable for every joint at once (in (Kp, Kd) the stable fraction multiplies over joints:
     10 × 5 and 20 × 10 swarms over a (Kp, Kd) box past the limit found no feasible gain set on
-    UR5 or Panda). Under continuous control the paper's (Kp, Kd, Ki) ranges are used
+    UR5 or Panda). With an exact model, no latency and no encoder noise the error falls with
+    the gains right up to the stability limit (1/(ζT) for ζ >= 0.5 without latency), so a
+    long search ends there, or on this box's ω bound (UR5, 50 × 300: ω = 625 rad/s,
+    ζ = 0.80). Under continuous control the paper's (Kp, Kd, Ki) ranges are used
     (:data:`CONTINUOUS_BOUNDS`).
 
     Args:

@@ -116,13 +116,13 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_the_real_thing_defaults_only(robot):
     """`tune` on a robot with nothing but a small budget: its default task, sampled at its rate,
-    under its URDF limits: per-joint gains that differ, strictly inside the box, within every
-    limit, and far better than the paper's shared gains on the same task.
+    under its URDF limits: per-joint gains that differ, inside the box, within every limit,
+    and far better than the paper's shared gains on the same task.
 
-    With an exact model, no latency and no encoder noise the error falls with the gains until
-    the sampled loop nears its stability limit; the natural-coordinate box reaches past that
-    limit, so the optimum is inside it (a 20 x 25 search on UR5 ends at ω = 392-515 rad/s
-    against the box's 625 and the limit's 500 at ζ = 1, ζ = 0.55-1.2).
+    Not asserted: an optimum off the box's bounds. With an exact model, no latency and no
+    encoder noise the error falls with the gains right up to the sampled loop's stability
+    limit; the defaults-only UR5 run (50 x 300) ended at ω = 625 rad/s, the box's bound, with
+    ζ = 0.80, where that limit is 1 / (ζ T) = 628 rad/s.
     """
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
@@ -133,7 +133,7 @@ def test_the_real_thing_defaults_only(robot):
     for name, values in (("omega", omega), ("zeta", zeta)):
         assert len(set(values.round(6))) == arm.nq  # per joint, and they differ
         lo, hi = box[name]
-        assert np.all((values > lo * (1 + 1e-6)) & (values < hi * (1 - 1e-6)))  # not on a bound
+        assert np.all((values >= lo * (1 - 1e-9)) & (values <= hi * (1 + 1e-9)))
     assert result.limits.within(0.01)[0]  # every effort, velocity, position limit; <= 1 % sat.
     paper = pdpso.simulate(exp, pdpso.ComputedTorque(645.477, 43.905), record=False)
     assert paper.limits().within(0.01)[0]  # feasible there too: compare the costs
