@@ -42,6 +42,7 @@ from pdpso.exceptions import ConfigError, PdpsoError, TuningInterrupted
 from pdpso.experiment import SIMULATION_FIELDS
 from pdpso.files import atomic_write, check_writable, clear_run, results_folder
 from pdpso.pso import PSOConfig
+from pdpso.tune import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -591,11 +592,15 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
     tuning = cfg.setdefault("tuning", {})
     given = {
         key: value
-        for key in ("kp", "kd", "ki")
+        for key in (*GAIN_NAMES, *NATURAL_NAMES)
         if (value := getattr(args, f"bounds_{key}")) is not None
     }
     if given:
-        bounds = tuning.get("bounds", config.DEFAULT_BOUNDS)
+        natural = any(key in NATURAL_NAMES for key in given)
+        base = {"zeta": list(ZETA_RANGE)} if natural else None
+        if natural and (args.terms or tuning.get("terms")) == "pid":
+            base["kappa"] = list(KAPPA_RANGE)
+        bounds = tuning.get("bounds", base or config.DEFAULT_BOUNDS)
         # a file's bounds that are not a table stay as they are, for tuning_options to name
         tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
         options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
@@ -718,6 +723,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="Kd range (default: from the control rate; 1,100 under continuous control)",
     )
     g.add_argument("--bounds-ki", type=_pair, metavar="LO,HI", help="Ki range (PID only)")
+    for name, text in (
+        ("omega", "natural frequency range [rad/s] of each joint's loop (Kp = omega^2)"),
+        ("zeta", "damping ratio range (Kd = 2 zeta omega; default 0.3,2 with --bounds-omega)"),
+        ("kappa", "integral ratio range (Ki = kappa omega^3; PID; default 0,0.5)"),
+    ):
+        g.add_argument(f"--bounds-{name}", type=_pair, metavar="LO,HI", help=text)
     g.add_argument("--objective", choices=["rms", "iae", "ise", "itae"], help="default rms")
     g.add_argument(
         "--sharing",

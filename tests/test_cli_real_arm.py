@@ -77,3 +77,15 @@ def test_relative_paths_are_recorded_absolute(tmp_path, capsys, monkeypatch):
     assert run_cli(capsys, *argv, "--out", "b")[0] == 0
     arm = json.loads((work / "b" / "summary.json").read_text())["arm"]
     assert arm["package_dirs"] == [str((work / "robot").resolve())]
+
+
+def test_natural_coordinate_bounds_from_the_command_line(tmp_path, capsys):
+    argv = ["tune", "--robot", "ur5", "--t-final", "0.1", "--particles", "4", "--iterations", "1"]
+    argv += ["--no-progress", "--no-figures", "--bounds-omega", "10,200"]
+    assert run_cli(capsys, *argv, "--out", tmp_path / "a")[0] == 0
+    config = json.loads((tmp_path / "a" / "summary.json").read_text())["tuning"]["config"]
+    assert config["bounds"] == {"omega": [10.0, 200.0], "zeta": [0.3, 2.0]}
+    gains = json.loads((tmp_path / "a" / "gains.json").read_text())
+    assert all(10.0**2 <= g["kp"] <= 200.0**2 for g in gains.values())
+    one_error(capsys, [*argv[:-2], "--bounds-zeta", "0.5,1", "--out", tmp_path / "b"], "omega")
+    one_error(capsys, [*argv, "--bounds-kp", "1,10", "--out", tmp_path / "c"], "bounds", "kp")
