@@ -11,7 +11,7 @@ from typing import Any, TypeVar, overload
 
 import numpy as np
 
-from pdpso.exceptions import ConfigError, UnknownOptionError
+from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -83,6 +83,19 @@ def number(value: Any, where: str) -> float:
                 if scale != 0:
                     return factor * math.pi / scale
     raise ConfigError(where, "a number (or a string like '5*pi')", value)
+
+
+def pose(name: str, value: Any, n: int) -> np.ndarray:
+    """A copy of ``value`` as n finite joint positions [rad or m], shape (n,)."""
+    try:
+        q = np.array(value, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, f"{n} finite joint positions [rad or m]", value) from e
+    if q.shape != (n,):
+        raise ShapeError(name, f"{n} joint positions, shape ({n},)", q.shape)
+    if not np.all(np.isfinite(q)):
+        raise ConfigError(name, f"{n} finite joint positions [rad or m]", value)
+    return q
 
 
 def numbers(value: Any, where: str) -> float | list:

@@ -588,14 +588,13 @@ def _check_reference_limits(exp: Experiment, mode: str) -> None:
     plant = exp.true_plant
     lower, upper = plant.position_limits
     vmax = plant.velocity_limits
-    if not (np.isfinite(lower).any() or np.isfinite(upper).any() or np.isfinite(vmax).any()):
+    bounds = np.r_[lower, upper]
+    if not (np.isfinite(bounds).any() or np.isfinite(vmax).any()):
         return
     t = exp.times
     q, v, _ = exp.reference(t)
     units = [u.position for u in plant.joint_units]
-    slack = 1e-9 * np.maximum(
-        1.0, np.abs(np.r_[lower, upper])[np.isfinite(np.r_[lower, upper])].max(initial=1.0)
-    )
+    slack = 1e-9 * np.abs(bounds[np.isfinite(bounds)]).max(initial=1.0)
     problems = []
     bad = (q < lower - slack) | (q > upper + slack)
     if bad.any():

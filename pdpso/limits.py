@@ -105,6 +105,8 @@ class LimitReport:
         velocity: peak |q̇| / velocity limit, (B, n).
         excursion: worst distance beyond the position limits [rad or m], (B, n).
         units: the position unit of each joint (``"rad"`` or ``"m"``).
+        ranges: each joint's position range [rad or m] (1 where unbounded), (n,), the scale of
+            its excursion in :meth:`violation`.
     """
 
     joint_names: list[str]
@@ -113,6 +115,7 @@ class LimitReport:
     velocity: Array
     excursion: Array
     units: list[str]
+    ranges: Array | None = None
 
     def within(self, max_saturation: float = 0.01) -> Array:
         """Items (B,) that stayed inside every position and velocity limit and saturated at
@@ -124,11 +127,10 @@ class LimitReport:
             & (sat <= max_saturation).all(-1)
         )
 
-    def violation(self, max_saturation: float = 0.01, ranges: Array | None = None) -> Array:
+    def violation(self, max_saturation: float = 0.01) -> Array:
         """How far each item (B,) is from :meth:`within`: Σ_j excursion_j / range_j +
-        max(0, velocity_j − 1) + max(0, saturated_j − max_saturation) (0 when within;
-        ``ranges`` (n,): each joint's position range, default 1)."""
-        r = np.ones(self.excursion.shape[-1]) if ranges is None else ranges
+        max(0, velocity_j − 1) + max(0, saturated_j − max_saturation) (0 when within)."""
+        r = np.ones(self.excursion.shape[-1]) if self.ranges is None else self.ranges
         sat = np.nan_to_num(self.saturated, nan=0.0)
         return (
             self.excursion / r
@@ -193,4 +195,5 @@ def report(
         velocity=ratio(peak_v, vmax),
         excursion=beyond,
         units=list(units),
+        ranges=np.where(np.isfinite(upper - lower) & (upper > lower), upper - lower, 1.0),
     )

@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from pdpso.checks import choice, number, real, strict_keywords
+from pdpso.checks import choice, number, pose, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
 from pdpso.urdfcheck import (
     INERTIA_MODES,
@@ -298,7 +298,7 @@ class Arm:
         if not model.existFrame(self.tool_frame):
             known = [f.name for f in model.frames]
             raise UnknownNameError("frame", self.tool_frame, known)
-        self._home = _home(model, srdf) if home is None else _pose("home", home, model.nq)
+        self._home = _home(model, srdf) if home is None else pose("home", home, model.nq)
         self.num_threads = num_threads
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
@@ -952,18 +952,6 @@ def _control_rate(rate: float | None) -> float | None:
     if value <= 0:
         raise ConfigError("control_rate", expected, rate)
     return value
-
-
-def _pose(name: str, value: Sequence[float] | Array, n: int) -> Array:
-    try:
-        q = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, f"({n},) finite positions [rad or m]", value) from e
-    if q.shape != (n,):
-        raise ShapeError(name, f"shape ({n},)", q.shape)
-    if not np.all(np.isfinite(q)):
-        raise ConfigError(name, f"({n},) finite positions [rad or m]", value)
-    return q
 
 
 def _position_limits(model: pin.Model) -> tuple[Array, Array]:

@@ -106,10 +106,4 @@ class Objective:
 
     def violation(self, result) -> Array:
         """How far each item's run (B,) is from the limits (0: feasible; see the module)."""
-        info = result.info.get("limits") or {}
-        lower = np.array([float(x) for x in info.get("lower") or []] or [-np.inf])
-        upper = np.array([float(x) for x in info.get("upper") or []] or [np.inf])
-        span = upper - lower
-        ranges = np.where(np.isfinite(span) & (span > 0), span, 1.0)
-        report = result.limits()
-        return np.nan_to_num(report.violation(self.max_saturation, ranges), nan=0.0)
+        return np.nan_to_num(result.limits().violation(self.max_saturation), nan=0.0)

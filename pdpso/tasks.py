@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pdpso.checks import integer, real, strict_keywords
+from pdpso.checks import integer, pose, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.references import Moves, Sine, Step
 
@@ -143,7 +143,7 @@ def task_box(
             outside the position limits.
     """
     fraction = _checked("margin", margin, "a fraction in [0, 0.5)", lambda x: 0 <= x < 0.5)
-    centre = home_pose(arm) if home is None else _pose("home", home, arm.nq)
+    centre = home_pose(arm) if home is None else pose("home", home, arm.nq)
     lower, upper = _raw_limits(arm)
     _inside("home", centre, lower, upper, "the position limits")
     half = np.where(_prismatic(arm), STAND_IN_RANGE[1], STAND_IN_RANGE[0])
@@ -169,18 +169,6 @@ def _generator(seed: Any) -> np.random.Generator:
     if seed is not None and seed < 0:
         raise ConfigError("seed", "an int >= 0, a numpy.random.Generator or None", seed)
     return np.random.default_rng(seed)
-
-
-def _pose(name: str, value: ArrayLike, n: int) -> Array:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, f"{n} joint positions", value) from e
-    if arr.shape != (n,):
-        raise ShapeError(name, f"{n} joint positions, shape ({n},)", arr.shape)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(name, "finite joint positions", value)
-    return arr
 
 
 def _inside(name: str, poses: Array, lower: Array, upper: Array, what: str) -> None:
@@ -268,8 +256,8 @@ def point_to_point(
     home = home_pose(arm)
     lower, upper = _raw_limits(arm)
     box = task_box(arm, margin=margin, home=home)
-    first = home if start is None else _pose("start", start, n)
-    last = home if end is None else _pose("end", end, n)
+    first = home if start is None else pose("start", start, n)
+    last = home if end is None else pose("end", end, n)
     _inside("start", first, lower, upper, "the position limits")
     _inside("end", last, lower, upper, "the position limits")
     if isinstance(targets, int | np.integer) and not isinstance(targets, bool):
@@ -347,7 +335,7 @@ def sines(
     if bounds[0] <= 0 or bounds[-1] < bounds[0]:
         raise ConfigError("period", "times with 0 < shortest <= longest [s]", period)
     peak = _speed(speed)
-    middle = home_pose(arm) if center is None else _pose("center", center, n)
+    middle = home_pose(arm) if center is None else pose("center", center, n)
     lower, upper = _raw_limits(arm)
     _inside("center", middle, lower, upper, "the position limits")
     box_lower, box_upper = task_box(arm, margin=margin, home=middle)
