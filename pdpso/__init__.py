@@ -25,6 +25,7 @@ from pdpso.limits import LimitReport
 from pdpso.metrics import Metrics
 from pdpso.model import ROBOTS, Arm, JointUnits, paper_arm
 from pdpso.objective import Objective
+from pdpso.optimizers import CMAESConfig, DEConfig, SearchHistory, SearchResult
 from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
 from pdpso.references import FunctionReference, Moves, Quintic, Sine, Step, Waypoints
 from pdpso.result import RunView, SimResult
@@ -42,10 +43,12 @@ __all__ = [
     "ROBOTS",
     "Aggregate",
     "Arm",
+    "CMAESConfig",
     "CheckpointError",
     "ComputedTorque",
     "ConfigError",
     "Controller",
+    "DEConfig",
     "EarlyStop",
     "Experiment",
     "Friction",
@@ -68,7 +71,9 @@ __all__ = [
     "RobustReport",
     "RunView",
     "Scenarios",
+    "SearchHistory",
     "SearchInterrupted",
+    "SearchResult",
     "ShapeError",
     "SimResult",
     "Sine",

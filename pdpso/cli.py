@@ -489,6 +489,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
         exp = config.build_experiment(cfg)
         options = config.tuning_options(cfg, exp.n)
         pso = config.pso_config(cfg)
+    search = _search_options(args, cfg)
     robust = _robust_options(args, exp)
     out, old = _results_folder(args, "tune")
     _check_checkpoint(args)
@@ -508,7 +509,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
                 exp,
                 **options.kwargs(),
                 **robust,
-                pso=pso,
+                **search,
+                pso=pso if "optimizer" not in search else None,
                 progress=not args.no_progress,
                 checkpoint=args.checkpoint,
                 resume=args.resume,
@@ -557,6 +559,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
             "best leaves a limit, saturates too long or lacks the stability margins); try a "
             "larger swarm (--particles, --iterations)"
         )
+    if result.polish is not None:
+        print(_polish_row(result.polish))
     if result.robust is not None:
         print(_robust_row(result.robust))
     return 0
@@ -610,6 +614,49 @@ def _robust_row(report) -> str:
         f"over {len(report.scenarios)} scenarios: robust-tuned mean {show(stats['robust']['mean'])}"
         f", worst {show(stats['robust']['worst'])}; nominal-tuned mean "
         f"{show(stats['nominal']['mean'])}, worst {show(stats['nominal']['worst'])}"
+    )
+
+
+def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, Any]:
+    """``tune``'s optimizer= and polish= from --optimizer, --evaluations, --restarts and
+    --polish; a swarm option beside another optimiser is refused, naming it."""
+    import pdpso
+
+    out: dict[str, Any] = {"polish": bool(args.polish)}
+    method = args.optimizer or "pso"
+    if method == "pso":
+        for flag_name, value in (
+            ("--evaluations", args.evaluations),
+            ("--restarts", args.restarts),
+        ):
+            if value is not None:
+                raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
+        return out
+    swarm = sorted(cfg.get("pso", {}))
+    if swarm:
+        shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
+        raise ConfigError(shown, "only with --optimizer pso", f"--optimizer {method}")
+    settings: dict[str, Any] = {}
+    if args.seed is not None:
+        settings["seed"] = args.seed
+    if args.evaluations is not None:
+        settings["max_evaluations"] = args.evaluations
+    if method == "cmaes":
+        settings["restarts"] = 9 if args.restarts is None else args.restarts
+        out["optimizer"] = pdpso.CMAESConfig(**settings)
+    else:
+        if args.restarts is not None:
+            raise ConfigError("--restarts", "--optimizer cmaes", f"--optimizer {method}")
+        out["optimizer"] = pdpso.DEConfig(**settings)
+    return out
+
+
+def _polish_row(report: Any) -> str:
+    """One line: the polish's costs before and after and the simulations each took."""
+    kept = "kept" if report.accepted else "not better: the search's gains kept"
+    return (
+        f"polish ({report.method}): cost {report.cost_before:.6g} -> {report.cost_after:.6g} "
+        f"({kept}; {report.simulations} simulations, the search {report.search_simulations})"
     )
 
 
@@ -854,6 +901,23 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--c2", type=float, help="social coefficient (default 0.75)")
     g.add_argument("--inertia", type=_floats, help="w, or START,END (default 0.9,0.4)")
     g.add_argument("--seed", type=int, help="random seed")
+    g.add_argument(
+        "--optimizer",
+        choices=["pso", "cmaes", "de"],
+        help="the global search: pso (default; the options above), cmaes (CMA-ES with IPOP "
+        "restarts) or de (differential evolution)",
+    )
+    g.add_argument(
+        "--evaluations",
+        type=int,
+        help="simulations the cmaes or de search may spend (default 15000, the paper's 50 x 300)",
+    )
+    g.add_argument("--restarts", type=int, help="cmaes's IPOP restarts (default 9)")
+    g.add_argument(
+        "--polish",
+        action="store_true",
+        help="refine the best gains with exact gradients (forward sensitivities) after the search",
+    )
     g.add_argument(
         "--checkpoint",
         type=Path,

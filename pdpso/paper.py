@@ -313,7 +313,7 @@ def reproduce(
     arm = paper_arm()
     default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
     n_iter = default if iterations is None else iterations
-    cfg = PSOConfig(**{**PSO_SETTINGS, "iterations": n_iter}, seed=seed)
+    cfg = PSOConfig.paper(**{**PSO_SETTINGS, "iterations": n_iter}, seed=seed)
 
     log(
         f"[1/4] PSO tuning on the step response: {cfg.n_particles} particles x {n_iter} "
@@ -461,7 +461,7 @@ def _robustness(
     exp = tuning_experiment(arm)
     training = Scenarios(exp, **ROBUST_SCENARIOS, **ROBUST_TRAINING)
     iterations = ROBUST_QUICK_ITERATIONS if quick else ROBUST_PSO["iterations"]
-    cfg = PSOConfig(**{**PSO_SETTINGS, **ROBUST_PSO, "iterations": iterations}, seed=seed)
+    cfg = PSOConfig.paper(**{**PSO_SETTINGS, **ROBUST_PSO, "iterations": iterations}, seed=seed)
     found = tune(
         exp,
         TUNING_BOUNDS,

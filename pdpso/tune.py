@@ -39,13 +39,9 @@ from pdpso.limits import LimitReport
 from pdpso.margins import GAIN_MARGIN, PHASE_MARGIN, margin_violation, stable_bandwidth
 from pdpso.model import Arm
 from pdpso.objective import PENALTY, Objective
-from pdpso.pso import (
-    PSOConfig,
-    PSOResult,
-    SearchInterrupted,
-    minimize,
-    problem_fingerprint,
-)
+from pdpso.optimizers import METHODS, Optimizer, PSOConfig, SearchResult, minimize, resolve
+from pdpso.polish import PolishReport, refine
+from pdpso.pso import SearchInterrupted, problem_fingerprint
 from pdpso.result import SimResult
 from pdpso.robust import Aggregate, Batch, RobustReport
 from pdpso.scenarios import Scenarios
@@ -65,7 +61,9 @@ class TuningResult:
     Attributes:
         gains: the best gains, ``{"kp", "kd", "ki"}`` arrays of shape (n,).
         cost: their objective value (as evaluated inside the search).
-        pso: the optimiser's :class:`~pdpso.pso.PSOResult` (history, evaluations, stop reason).
+        pso: the optimiser's :class:`~pdpso.optimizers.base.SearchResult` (history,
+            evaluations, stop reason, ``method``), whichever optimiser ran (also
+            :attr:`search`).
         simulation: the best gains' closed loop, recorded, on the same experiment.
         experiment: the experiment tuned on; ``simulate(result.experiment,
             result.controller())`` re-runs the best gains.
@@ -75,11 +73,14 @@ class TuningResult:
         early_stopped: how many simulations stopped early because they could not win.
         robust: with ``scenarios``: the best and the nominal-tuned gains' costs on every
             scenario (:class:`pdpso.robust.RobustReport`); None otherwise.
+        polish: with ``polish=True``: the exact-gradient refinement's
+            :class:`~pdpso.polish.PolishReport` (the cost before and after, the simulations
+            each took); None otherwise.
     """
 
     gains: dict[str, Array]
     cost: float
-    pso: PSOResult
+    pso: SearchResult
     simulation: SimResult
     experiment: Experiment
     config: dict[str, Any]
@@ -87,6 +88,12 @@ class TuningResult:
     timings: dict[str, float] = field(default_factory=dict)
     early_stopped: int = 0
     robust: RobustReport | None = None
+    polish: PolishReport | None = None
+
+    @property
+    def search(self) -> SearchResult:
+        """The optimiser's result (the same object as :attr:`pso`)."""
+        return self.pso
 
     def controller(self) -> ComputedTorque:
         """A :class:`ComputedTorque` with the tuned gains (the experiment's torque limit applies
@@ -170,6 +177,7 @@ class TuningResult:
             "pso": self.pso.to_dict(),
             "early_stopped_simulations": self.early_stopped,
             "robust": None if self.robust is None else self.robust.to_dict(),
+            "polish": None if self.polish is None else self.polish.to_dict(),
             "config": self.config,
             "versions": self.versions,
             "timings": self.timings,
@@ -361,7 +369,9 @@ def tune(
     nominal_gains: Mapping[str, Any] | None = None,
     executor: Any = "local",
     workers: int | None = None,
+    optimizer: str | Optimizer = "pso",
     pso: PSOConfig | None = None,
+    polish: bool = False,
     early_stopping: bool = True,
     progress: bool = False,
     checkpoint=None,
@@ -435,22 +445,38 @@ def tune(
             ``dask.distributed.Client`` or a scheduler address (``"tcp://host:8786"``), or a
             :class:`pdpso.executors.Executor`. The results do not depend on it.
         workers: the number of worker processes for ``"processes"`` (None: one per core).
-        pso: optimiser settings (default: the paper's 50 particles, 300 iterations, c1 = 1.5,
-            c2 = 0.75, inertia 0.9 → 0.4).
+        optimizer: the global search: ``"pso"`` (pdpso's particle swarm, settings ``pso``),
+            ``"cmaes"`` (CMA-ES with IPOP restarts, ``CMAESConfig(restarts=9)``), ``"de"``
+            (differential evolution, :class:`~pdpso.DEConfig`'s defaults), or the settings
+            object of any of them (or of a user's optimiser,
+            :class:`~pdpso.optimizers.base.Optimizer`). Every one proposes a population per
+            iteration, simulated in one batch, with the same early stopping (exact for
+            each), checkpoints, progress bar and result; see the guide's optimiser table for
+            how they compare.
+        pso: the particle swarm's settings when ``optimizer="pso"`` (default
+            ``PSOConfig()``: 50 particles, 300 iterations, c1 = 1.5, c2 = 0.75,
+            inertia 0.9 → 0.4; :meth:`~pdpso.PSOConfig.paper` for the paper's search).
+        polish: after the global search, refine its best gains by a bounded quasi-Newton
+            method whose gradient is exact (the closed loop's forward sensitivities with
+            Pinocchio's analytical derivatives, :mod:`pdpso.polish`): the last digits of an
+            interior optimum for a few dozen simulations. The polished gains are simulated as
+            the search simulates and kept only if their cost is lower;
+            :attr:`TuningResult.polish` records both costs and the simulations each took. Not
+            with ``scenarios``.
         early_stopping: stop simulations whose partial cost reaches their particle's personal
             best (exact: the search is unchanged).
-        progress: show a progress bar over PSO iterations.
-        checkpoint: file to write the swarm state to every ``checkpoint_every`` iterations
+        progress: show a progress bar over the optimiser's iterations.
+        checkpoint: file to write the optimiser's state to every ``checkpoint_every`` iterations
             (see :func:`pdpso.minimize`); it records the whole problem (see
             :func:`tuning_problem`).
         checkpoint_every: iterations between checkpoints, >= 1.
         resume: a checkpoint file to continue from. It must have been written for the same
             problem: the same experiment (``Experiment.to_dict()``), bounds, objective, effort
-            weight, sharing, terms, early stopping and PSO settings, except the PSO's stopping
+            weight, sharing, terms, early stopping and optimiser settings, except its stopping
             fields (``iterations``, ``stall_iterations``, ``ftol``, ``max_evaluations``,
             ``time_limit``), which may change. A checkpoint that does not record its problem
             (written before checkpoints did) is refused.
-        callback: called after every PSO iteration with its :class:`~pdpso.pso.IterationInfo`.
+        callback: called after every iteration with its :class:`~pdpso.pso.IterationInfo`.
         **settings: the older form's keyword settings; not allowed beside an Experiment.
 
     Returns:
@@ -488,15 +514,18 @@ def tune(
     margin = stability_margin if checked else None
     phase = phase_margin if checked else None
     early_stopping = flag("early_stopping", early_stopping)
-    pso = PSOConfig() if pso is None else pso
-    if not isinstance(pso, PSOConfig):
-        raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
+    polish = flag("polish", polish)
+    if polish and scenarios is not None:
+        raise ConfigError("polish", "False with scenarios (the polish is for one experiment)", True)
+    if polish:
+        check_differentiable(exp, objective)
+    search_cfg = _search_settings(optimizer, pso)
     if bounds is None:
         bounds = default_bounds(exp, terms, margin)
     layout = GainLayout(search_names(bounds, terms), exp.n, per_joint=sharing == "per_joint")
     box = layout.box(bounds)
     problem = tuning_problem(
-        exp, box, layout, objective, effort_weight, sharing, terms, early_stopping, pso
+        exp, box, layout, objective, effort_weight, sharing, terms, early_stopping, search_cfg
     )
     if constraints != "penalty" or max_saturation != 0.01:  # older checkpoints stay valid
         problem["constraints"] = {"mode": constraints, "max_saturation": float(max_saturation)}
@@ -553,7 +582,7 @@ def tune(
             found = minimize(
                 evaluate,
                 box,
-                pso,
+                search_cfg,
                 callback=callback,
                 checkpoint=checkpoint,
                 checkpoint_every=checkpoint_every,
@@ -565,7 +594,29 @@ def tune(
         except SearchInterrupted as e:
             raise _interrupted(layout, e.result, e.checkpoint) from e
         search_time = time.perf_counter() - started
-        best = _gains(layout, found.position)
+        position, cost, polished = found.position, float(found.cost), None
+        if polish:
+            position, cost, polished = refine(
+                lambda g: cost_gradient(
+                    exp,
+                    g["kp"],
+                    g["kd"],
+                    g["ki"],
+                    objective=objective,
+                    effort_weight=effort_weight,
+                ),
+                evaluate,
+                layout,
+                box,
+                found.position,
+                float(found.cost),
+                period=exp.control_period if exp.rate is not None else None,
+                delay=exp.delay_samples,
+                margin=margin,
+                phase=phase,
+                search_simulations=found.n_evaluations,
+            )
+        best = _gains(layout, position)
         started = time.perf_counter()
         try:
             final = simulate(
@@ -593,7 +644,7 @@ def tune(
                         max_saturation=max_saturation,
                         stability_margin=stability_margin,
                         phase_margin=phase_margin,
-                        pso=pso,
+                        optimizer=search_cfg,
                         early_stopping=early_stopping,
                         progress=progress,
                     ),
@@ -615,8 +666,10 @@ def tune(
         "max_saturation": max_saturation,
         "stability_margin": margin,
         "phase_margin": phase,
-        "pso": pso.to_dict(),
+        "optimizer": search_cfg.method,
+        search_cfg.method if search_cfg.method == "pso" else "search": search_cfg.to_dict(),
         "early_stopping": early_stopping,
+        "polish": polish,
         "scenarios": None if scenarios is None else scenarios.to_dict(),
         "aggregate": combine.to_dict(),
         "executor": executor if isinstance(executor, str) else type(executor).__name__,
@@ -626,7 +679,7 @@ def tune(
     }
     return TuningResult(
         gains=best,
-        cost=float(found.cost),
+        cost=cost,
         pso=found,
         simulation=final,
         experiment=exp,
@@ -639,6 +692,7 @@ def tune(
         },
         early_stopped=counters["stopped"],
         robust=report,
+        polish=polished,
     )
 
 
@@ -709,7 +763,7 @@ def tuning_problem(
     sharing: str,
     terms: str,
     early_stopping: bool,
-    pso: PSOConfig,
+    search: Optimizer,
 ) -> dict[str, Any]:
     """The description of a tuning problem that its checkpoints record (JSON-ready).
 
@@ -727,11 +781,13 @@ def tuning_problem(
         sharing: ``"shared"`` or ``"per_joint"``.
         terms: ``"pd"`` or ``"pid"``.
         early_stopping: whether simulations that cannot win are stopped early.
-        pso: the optimiser's settings.
+        search: the optimiser's settings.
 
     Returns:
         ``{"experiment", "objective", "effort_weight", "sharing", "terms", "search_space",
-        "bounds", "early_stopping", "pso"}``, with ``bounds`` keyed by coordinate label.
+        "bounds", "early_stopping", "pso"}``, with ``bounds`` keyed by coordinate label; for
+        another optimiser than PSO, ``"optimizer": {"method", "settings"}`` instead of
+        ``"pso"`` (so PSO checkpoints written before there were others stay valid).
     """
     labels = layout.labels()
     return jsonable(
@@ -744,9 +800,53 @@ def tuning_problem(
             "search_space": labels,
             "bounds": {label: [lo, hi] for label, (lo, hi) in zip(labels, box, strict=True)},
             "early_stopping": early_stopping,
-            "pso": pso.to_dict(stopping=False),
+            **_search_problem(search),
         }
     )
+
+
+def check_differentiable(exp: Experiment, objective: str) -> None:
+    """Refuse, before the search, a polish the sensitivities cannot differentiate."""
+    from pdpso import sensitivity
+
+    sensitivity.check_supported(exp, objective)
+
+
+def cost_gradient(exp: Experiment, kp: Array, kd: Array, ki: Array, **options: Any) -> Any:
+    """The tuning cost and its exact gradient at one gain set (:mod:`pdpso.sensitivity`)."""
+    from pdpso import sensitivity
+
+    return sensitivity.cost_gradient(exp, kp, kd, ki, **options)
+
+
+def _search_problem(search: Optimizer) -> dict[str, Any]:
+    settings = search.to_dict(stopping=False)
+    if search.method == "pso":
+        return {"pso": settings}
+    return {"optimizer": {"method": search.method, "settings": settings}}
+
+
+def _search_settings(optimizer: Any, pso: PSOConfig | None) -> Optimizer:
+    """The optimiser settings ``tune(optimizer=, pso=)`` ask for."""
+    if pso is not None and not isinstance(pso, PSOConfig):
+        raise ConfigError("pso", "a pdpso.PSOConfig", type(pso).__name__)
+    if isinstance(optimizer, str):
+        if optimizer not in METHODS:
+            raise ConfigError(
+                "optimizer", "one of " + ", ".join(map(repr, METHODS)) + " or settings", optimizer
+            )
+        if optimizer == "pso":
+            return PSOConfig() if pso is None else pso
+        config = None
+    else:
+        config = optimizer
+    if pso is not None:
+        raise ConfigError(
+            "pso",
+            "None unless optimizer='pso' (give another optimiser's settings as optimizer=)",
+            "a PSOConfig",
+        )
+    return resolve(None if config is not None else optimizer, config, name="optimizer")
 
 
 _ADDRESS = re.compile(r" at 0x[0-9a-fA-F]+")
@@ -769,7 +869,7 @@ def _gains(layout: GainLayout, position: Array) -> dict[str, Array]:
 
 
 def _interrupted(
-    layout: GainLayout, found: PSOResult | None, checkpoint: Path | None
+    layout: GainLayout, found: SearchResult | None, checkpoint: Path | None
 ) -> TuningInterrupted:
     if found is None:
         return TuningInterrupted(None, float("inf"), 0, checkpoint)

@@ -188,9 +188,8 @@ def test_velocity_clamp_limits_steps() -> None:
     assert unrecorded.positions is None and unrecorded.costs is None
 
 
-def test_reflect_flips_velocity() -> None:
-    # Free flight (no attraction, w = 1): after a bounce a particle crosses the box before the
-    # next one. Without the flip it would bounce every step, so direction would alternate.
+def free_flight(boundary: str) -> PSOResult:
+    """Ten particles without attraction (w = 1) in the unit square for 80 iterations."""
     cfg = PSOConfig(
         n_particles=10,
         iterations=80,
@@ -199,12 +198,34 @@ def test_reflect_flips_velocity() -> None:
         inertia=1.0,
         velocity_clamp=0.1,
         seed=0,
+        boundary=boundary,
         record_positions=True,
     )
-    result = minimize(lambda x: np.zeros(len(x)), box(2, 0.0, 1.0), cfg)
+    return minimize(lambda x: np.zeros(len(x)), box(2, 0.0, 1.0), cfg)
+
+
+def test_reflect_flips_velocity() -> None:
+    # Free flight (no attraction, w = 1): after a bounce a particle crosses the box before the
+    # next one. Without the flip it would bounce every step, so direction would alternate.
+    result = free_flight("reflect")
     turns = np.diff(np.sign(np.diff(result.positions, axis=0)), axis=0) != 0
     assert turns.sum() > 10
     assert not np.any(turns[1:] & turns[:-1])
+
+
+def test_mirror_keeps_velocity() -> None:
+    # The same free flight with the default wall rule: a particle that left the box is mirrored
+    # back but keeps flying outwards, so once at a wall it bounces on every step.
+    assert PSOConfig().boundary == "mirror"
+    result = free_flight("mirror")
+    turns = np.diff(np.sign(np.diff(result.positions, axis=0)), axis=0) != 0
+    assert np.any(turns[1:] & turns[:-1])
+    assert np.all((result.positions >= 0) & (result.positions <= 1))
+    # Its speed never changes: every step is as long as the first (a mirrored step is folded).
+    first = np.abs(result.positions[1] - result.positions[0])
+    inside = (result.positions[1:] > 0.1) & (result.positions[1:] < 0.9)
+    steps = np.abs(np.diff(result.positions, axis=0))
+    assert np.allclose(np.where(inside, steps, first), first)
 
 
 def test_clip_stops_particles_on_the_wall() -> None:
@@ -491,15 +512,16 @@ def test_ring_topology_converges_and_differs_from_global() -> None:
 
 @pytest.mark.parametrize("k", [1, 2, 3])
 def test_ring_neighbourhood_matches_loop(k: int) -> None:
-    from pdpso.pso import _Swarm
+    from pdpso.optimizers.pso import Swarm
 
     costs = np.random.default_rng(k).permutation(11).astype(float)
     cfg = PSOConfig(n_particles=11, topology="ring", neighbors=k)
-    swarm = _Swarm(sphere, np.zeros(2), np.ones(2), cfg, np.random.default_rng(0), False)
+    swarm = Swarm(cfg, np.zeros(2), np.ones(2), np.random.default_rng(0))
+    swarm.pbest_costs = costs
     expected = [
         min(((i + s) % 11 for s in range(-k, k + 1)), key=lambda j: costs[j]) for i in range(11)
     ]
-    assert np.array_equal(swarm._neighbourhood_best(costs), expected)
+    assert np.array_equal(swarm._neighbourhood_best(), expected)
 
 
 def test_lhs_puts_one_particle_per_stratum() -> None:

@@ -1,0 +1,503 @@
+"""``minimize``: one loop that runs any optimiser over a box, with the same early stopping,
+checkpoints, progress bar, callback, seeds and result for every method.
+
+Non-finite costs (nan, ±inf) are treated as +inf: worse than every finite cost, so they never
+become a best.
+
+A run can be checkpointed and resumed bit for bit; a checkpoint may carry a JSON description of
+the problem it was written for (``minimize(problem=...)``), and a resume under another problem,
+method or settings, a damaged file or one of an unknown format is refused with a
+:class:`CheckpointError` naming the file. Ctrl-C raises :class:`SearchInterrupted`, which
+carries the best found so far.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from tqdm import tqdm
+
+from pdpso import checkpoint as checkpoint_file
+from pdpso.checkpoint import (
+    canonical_problem,
+    check_problem,
+    damaged,
+    from_json,
+    is_int,
+    is_number,
+    problem_fingerprint,
+    refuse_difference,
+    to_json,
+)
+from pdpso.checks import strict_keywords
+from pdpso.exceptions import ConfigError, SearchInterrupted, ShapeError
+from pdpso.optimizers.base import (
+    STOPPING_FIELDS,
+    IterationInfo,
+    Optimizer,
+    Population,
+    SearchHistory,
+    SearchResult,
+    StopReason,
+    check_array,
+    integer,
+)
+from pdpso.optimizers.cmaes import CMAESConfig
+from pdpso.optimizers.de import DEConfig
+from pdpso.optimizers.pso import PSOConfig
+
+#: the methods known by name, and their settings classes
+METHODS: dict[str, type] = {"pso": PSOConfig, "cmaes": CMAESConfig, "de": DEConfig}
+#: what :func:`minimize` uses when given neither ``method`` nor ``config`` (see the guide's
+#: optimiser table: IPOP-CMA-ES found the optimum of the test functions most often)
+DEFAULT_METHOD = "cmaes"
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+
+CostFunction = Callable[..., ArrayLike]
+Callback = Callable[[IterationInfo], bool | None]
+
+
+def default_config(method: str) -> Optimizer:
+    """The default settings of a method named in :data:`METHODS` (CMA-ES with IPOP restarts
+    for ``minimize``'s default)."""
+    if method == "cmaes":
+        return CMAESConfig(restarts=9)
+    return METHODS[method]()
+
+
+def resolve(method: str | None, config: Any, *, name: str = "config") -> Optimizer:
+    """The settings a ``(method, config)`` pair asks for; both may be None.
+
+    Raises:
+        ConfigError: an unknown method, a config that is no optimiser's settings, or a method
+            name that disagrees with the config's.
+    """
+    if method is not None and (not isinstance(method, str) or method not in METHODS):
+        raise ConfigError("method", "one of " + ", ".join(map(repr, METHODS)), method)
+    if config is None:
+        return default_config(DEFAULT_METHOD if method is None else method)
+    if not isinstance(config, Optimizer):
+        raise ConfigError(
+            name,
+            "optimiser settings (PSOConfig, CMAESConfig, DEConfig or an object with start, "
+            "restore, to_dict, method and the stopping fields)",
+            type(config).__name__,
+        )
+    if method is not None and config.method != method:
+        raise ConfigError(
+            "method", f"{config.method!r} (the method of {type(config).__name__})", method
+        )
+    return config
+
+
+@strict_keywords
+def minimize(
+    f: CostFunction,
+    bounds: Sequence[tuple[float, float]] | ArrayLike,
+    config: Optimizer | None = None,
+    *,
+    method: str | None = None,
+    rng: np.random.Generator | None = None,
+    callback: Callback | None = None,
+    checkpoint: str | os.PathLike[str] | None = None,
+    checkpoint_every: int = 10,
+    resume: str | os.PathLike[str] | None = None,
+    progress: bool = False,
+    thresholds: bool = False,
+    problem: Mapping[str, Any] | None = None,
+) -> SearchResult:
+    """Minimise ``f`` over the box ``bounds`` with a population-based optimiser.
+
+    Args:
+        f: objective. Called ``f(X)`` with a population's positions ``X``, a read-only float
+            array of shape (P, D); returns the costs, shape (P,). With ``thresholds=True`` it
+            is called ``f(X, limits)``, see below.
+        bounds: the box, a sequence of D ``(lo, hi)`` pairs or an array of shape (D, 2), finite,
+            ``lo < hi``. Positions never leave it.
+        config: the optimiser's settings: :class:`~pdpso.PSOConfig`,
+            :class:`~pdpso.CMAESConfig`, :class:`~pdpso.DEConfig` or an object that follows
+            :class:`~pdpso.optimizers.base.Optimizer`. Default: ``method``'s defaults.
+        method: ``"pso"``, ``"cmaes"`` or ``"de"``; with ``config`` it must name the config's
+            method. Neither given: :data:`DEFAULT_METHOD`, CMA-ES with IPOP restarts
+            (``CMAESConfig(restarts=9)``), chosen from the guide's optimiser table.
+        rng: random generator to use instead of ``np.random.default_rng(config.seed)``; it is
+            advanced by the run. Ignored when resuming (the checkpoint's state is restored).
+        callback: called after every iteration (the first included) with an
+            :class:`IterationInfo`; returning True stops the run with reason ``"callback"``.
+        checkpoint: file to write the optimiser's full state to (NPZ, no pickle) every
+            ``checkpoint_every`` iterations, at the end, and when a KeyboardInterrupt stops the
+            run (the state of the last completed iteration; a :class:`SearchInterrupted` is
+            then raised). Written atomically: a temporary file in the same folder, then
+            ``os.replace``. Not a folder.
+        checkpoint_every: iterations between checkpoint writes, >= 1.
+        resume: checkpoint file to continue from. The result is bit-for-bit that of an
+            uninterrupted run. ``problem``, the method, ``config`` and ``bounds`` must match
+            the checkpoint's, except for the stopping fields of ``config`` (``iterations``,
+            ``stall_iterations``, ``ftol``, ``max_evaluations``, ``time_limit``), so a larger
+            budget continues a finished run (PSO's linear inertia schedule is then recomputed
+            over the new ``iterations``). The saved state is checked (shapes, finite values,
+            positions inside ``bounds``) before the run goes on. May be the same path as
+            ``checkpoint``.
+        progress: show a tqdm bar over iterations (over evaluations when the settings give
+            only a ``max_evaluations`` budget) with the best cost.
+        thresholds: early-stopping contract. ``f`` is called ``f(X, limits)`` where ``limits``
+            (P,) are the candidates' thresholds: the cost each must beat to change the run
+            (PSO: the particle's personal best; DE: just above its target's cost; CMA-ES: +inf,
+            it ranks every candidate). For a candidate whose true cost is not below its
+            threshold, ``f`` may stop early and return any value >= the threshold (a partial
+            running cost, inf); the run is then exactly the same as with the full costs. Only
+            ``SearchResult.costs`` shows the values returned.
+        problem: what ``f`` computes, as a JSON-ready mapping (nested dicts, lists, strings,
+            numbers, booleans, None), for example the settings of a simulation ``f`` runs. The
+            optimiser does not read it: it is stored in the checkpoint's metadata with its
+            :func:`~pdpso.checkpoint.problem_fingerprint`, and a resume compares it with the
+            checkpoint's, so that a run is never continued under another problem. A resume
+            with a problem refuses a checkpoint that records none (written without
+            ``problem``, or by an older pdpso) and the other way round. None: nothing beyond
+            the settings and ``bounds`` is checked.
+
+    Returns:
+        The best position and cost, the history and the reason for stopping.
+
+    Raises:
+        ConfigError: bad ``bounds`` (named ``bounds`` or ``bounds[i]``), bad arguments, ``f``
+            returning something that is not P finite-or-not floats (named
+            ``return value of f``).
+        CheckpointError: a ``resume`` file that is missing, a folder, damaged (unreadable,
+            missing entries, NaN, positions outside the bounds), of an unknown format, or
+            written for another ``problem``, method, ``config`` or ``bounds``; the message
+            names the file and, for a mismatch, the first field that differs with both values.
+        SearchInterrupted: a KeyboardInterrupt (Ctrl-C) stopped the run; it carries the
+            result up to the last completed iteration.
+    """
+    cfg = resolve(method, config)
+    if not callable(f):
+        raise ConfigError("f", "a callable f(X) -> costs", f)
+    if callback is not None and not callable(callback):
+        raise ConfigError("callback", "a callable or None", callback)
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise ConfigError("rng", "a numpy.random.Generator or None", rng)
+    checkpoint_every = integer("checkpoint_every", checkpoint_every, 1)
+    lo, hi = _check_bounds(bounds)
+    described = None if problem is None else canonical_problem(problem)
+    checkpoint_path = None if checkpoint is None else Path(checkpoint)
+    if checkpoint_path is not None and not checkpoint_path.parent.is_dir():
+        raise ConfigError("checkpoint", "a file path in an existing folder", str(checkpoint))
+    if checkpoint_path is not None and checkpoint_path.is_dir():
+        raise ConfigError("checkpoint", "a file path, not a folder", f"{checkpoint} (a folder)")
+
+    began = time.perf_counter()
+    run = _Run(f, lo, hi, cfg, thresholds)
+    if resume is not None:
+        run.load(Path(resume), described)
+    else:
+        run.begin(rng if rng is not None else np.random.default_rng(cfg.seed))
+
+    def elapsed() -> float:
+        return run.elapsed_before + (time.perf_counter() - began)
+
+    def save() -> None:
+        if checkpoint_path is not None:
+            run.save(checkpoint_path, elapsed(), described)
+
+    by_evaluations = cfg.iterations is None
+    bar = tqdm(
+        total=cfg.max_evaluations if by_evaluations else cfg.iterations,
+        initial=run.n_evaluations if by_evaluations else run.n_iterations,
+        disable=not progress,
+        desc=cfg.method,
+        unit="eval" if by_evaluations else "it",
+    )
+
+    def after_iteration(size: int) -> StopReason | None:
+        x, best = run.population.best()
+        if progress:
+            bar.update(size if by_evaluations else 1)
+            bar.set_postfix(best=f"{best:.6g}")
+        if run.n_iterations % checkpoint_every == 0:
+            save()
+        if callback is not None:
+            position = x.copy()
+            position.flags.writeable = False
+            info = IterationInfo(
+                iteration=run.n_iterations - 1,
+                best_cost=float(best),
+                best_position=position,
+                n_evaluations=run.n_evaluations,
+                elapsed=elapsed(),
+            )
+            if callback(info) is True:
+                return "callback"
+        return run.stop_reason(elapsed())
+
+    reason: StopReason | None = None if run.n_iterations == 0 else run.stop_reason(elapsed())
+    try:
+        while reason is None:
+            size = run.step()
+            reason = after_iteration(size)
+    except KeyboardInterrupt as e:
+        # The run's state only ever advances by completed iterations: a consistent snapshot.
+        if run.n_iterations == 0:
+            raise SearchInterrupted(None) from e
+        written = None
+        try:
+            save()
+            written = checkpoint_path
+        except KeyboardInterrupt:
+            pass  # a second Ctrl-C during the write: the best so far still reaches the caller
+        raise SearchInterrupted(run.result("interrupted", elapsed()), written) from e
+    finally:
+        bar.close()
+    save()
+    return run.result(reason, elapsed())
+
+
+class _Run:
+    """The driver's state: the method's population, counters, history and the generator."""
+
+    def __init__(
+        self,
+        f: CostFunction,
+        lo: NDArray[np.float64],
+        hi: NDArray[np.float64],
+        cfg: Optimizer,
+        thresholds: bool,
+    ) -> None:
+        self.f, self.lo, self.hi, self.span, self.cfg = f, lo, hi, hi - lo, cfg
+        self.thresholds = thresholds
+        self.n_iterations = 0
+        self.n_evaluations = 0
+        self.stall_reference = math.inf  # best cost at the last significant improvement
+        self.stall_count = 0  # iterations since then
+        self.elapsed_before = 0.0
+        self.series: dict[str, list[float]] = {k: [] for k in _HISTORY}
+        self.positions: list[NDArray[np.float64]] = []
+        self.costs: list[NDArray[np.float64]] = []
+        self.population: Population
+
+    def begin(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.population = self.cfg.start(self.lo, self.hi, rng)
+
+    def _snapshot(self) -> None:
+        """Copy the state of the iteration just completed: an interrupt inside the next one
+        (after its draws) must save this one."""
+        arrays, state = self.population.state()
+        self.saved = (
+            {k: np.array(v) for k, v in arrays.items()},
+            json.loads(json.dumps(state)),
+            to_json(self.rng.bit_generator.state),
+        )
+
+    def step(self) -> int:
+        """Ask, evaluate and tell one population; returns its size."""
+        x, limits = self.population.ask()
+        costs = self._evaluate(x, limits)
+        self.population.tell(x, costs)
+        self.n_iterations += 1
+        self.n_evaluations += len(x)
+        best = self.population.best()[1]
+        if math.isinf(self.stall_reference):
+            significant = best < self.stall_reference
+        else:
+            significant = self.stall_reference - best > self.cfg.ftol * (
+                1.0 + abs(self.stall_reference)
+            )
+        if significant:
+            self.stall_reference, self.stall_count = float(best), 0
+        else:
+            self.stall_count += 1
+        kept = self.population.kept_costs()
+        deviation = (x - x.mean(axis=0)) / self.span
+        self.series["diversity"].append(float(np.sqrt((deviation**2).mean(axis=1)).mean()))
+        self.series["best"].append(float(best))
+        self.series["mean"].append(float(kept.mean()))
+        self.series["median"].append(float(np.median(kept)))
+        if self.cfg.record_positions:
+            self.positions.append(np.array(x))
+            self.costs.append(costs)
+        self._snapshot()
+        return len(x)
+
+    def stop_reason(self, elapsed: float) -> StopReason | None:
+        cfg = self.cfg
+        if cfg.iterations is not None and self.n_iterations >= cfg.iterations:
+            return "iterations"
+        if cfg.stall_iterations is not None and self.stall_count >= cfg.stall_iterations:
+            return "stall"
+        if self.population.converged():
+            return "converged"
+        if (
+            cfg.max_evaluations is not None
+            and self.n_evaluations + self.population.size() > cfg.max_evaluations
+        ):
+            return "max_evaluations"
+        if cfg.time_limit is not None and elapsed >= cfg.time_limit:
+            return "time_limit"
+        return None
+
+    def _evaluate(self, x: NDArray[np.float64], limits: NDArray[np.float64]) -> NDArray[np.float64]:
+        p = len(x)
+        view = x.view()
+        view.flags.writeable = False
+        if self.thresholds:
+            limits = limits.copy()
+            limits.flags.writeable = False
+            returned = self.f(view, limits)
+        else:
+            returned = self.f(view)
+        name, expected = "return value of f", f"{p} costs as an array of shape ({p},)"
+        try:
+            costs = np.asarray(returned, dtype=float)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(name, expected, returned) from e
+        if costs.shape != (p,):
+            raise ShapeError(name, expected, f"shape {costs.shape}")
+        return np.where(np.isfinite(costs), costs, np.inf)
+
+    def history(self) -> SearchHistory:
+        n = self.n_iterations
+        return SearchHistory(**{k: np.array(v[:n], dtype=float) for k, v in self.series.items()})
+
+    def result(self, reason: StopReason, wall_time: float) -> SearchResult:
+        x, cost = self.population.best()
+        recorded = self.cfg.record_positions
+        return SearchResult(
+            position=np.array(x, dtype=float),
+            cost=float(cost),
+            history=self.history(),
+            n_evaluations=self.n_evaluations,
+            n_iterations=self.n_iterations,
+            stop_reason=reason,
+            wall_time=wall_time,
+            positions=np.array(self.positions) if recorded else None,
+            costs=np.array(self.costs) if recorded else None,
+            method=self.cfg.method,
+        )
+
+    # --- checkpoints -------------------------------------------------------------------
+
+    def save(self, path: Path, elapsed: float, problem: dict[str, Any] | None) -> None:
+        arrays, state, rng_state = self.saved
+        history = self.history()
+        arrays = {
+            **arrays,
+            "stall_reference": np.array(self.stall_reference),
+            "bounds": np.stack([self.lo, self.hi], axis=1),
+            **{f"history_{k}": getattr(history, k) for k in _HISTORY},
+        }
+        if self.cfg.record_positions:
+            arrays["record_positions"] = np.array(self.positions)
+            arrays["record_costs"] = np.array(self.costs)
+        meta = {
+            "problem": problem,
+            "problem_fingerprint": None if problem is None else problem_fingerprint(problem),
+            "method": self.cfg.method,
+            "config": self.cfg.to_dict(),
+            "n_iterations": self.n_iterations,
+            "n_evaluations": self.n_evaluations,
+            "stall_count": self.stall_count,
+            "elapsed": elapsed,
+            "rng_state": rng_state,
+            "state": state,
+        }
+        checkpoint_file.write(path, arrays, meta)
+
+    def load(self, path: Path, problem: dict[str, Any] | None) -> None:
+        """Read, check and restore a checkpoint; every way it can fail is a CheckpointError."""
+        arrays, meta = checkpoint_file.read(path)
+        check_problem(path, meta, problem)
+        cfg = self.cfg
+        saved_method = meta.get("method", "pso")  # files from before there were other methods
+        refuse_difference(path, "another method", {"method": saved_method}, {"method": cfg.method})
+        config = meta.get("config")
+        if not isinstance(config, dict):
+            raise damaged(path, f"it records no {cfg.method} settings ('config')")
+        kept = {k: v for k, v in config.items() if k not in STOPPING_FIELDS}
+        refuse_difference(
+            path,
+            f"other {cfg.method} settings",
+            {"config": kept},
+            {"config": cfg.to_dict(stopping=False)},
+        )
+        if "bounds" not in arrays:
+            raise damaged(path, "it has no 'bounds' array")
+        here = np.stack([self.lo, self.hi], axis=1).tolist()
+        refuse_difference(
+            path, "other bounds", {"bounds": arrays["bounds"].tolist()}, {"bounds": here}
+        )
+        n, stall_count, elapsed = (meta.get(k) for k in ("n_iterations", "stall_count", "elapsed"))
+        if not is_int(n) or n < 1:
+            raise damaged(path, f"n_iterations is {n!r}, expected an integer >= 1")
+        if not is_int(stall_count) or not 0 <= stall_count < n:
+            raise damaged(path, f"stall_count is {stall_count!r}, expected 0 … {n - 1}")
+        if not is_number(elapsed) or not (math.isfinite(elapsed) and elapsed >= 0):
+            raise damaged(path, f"elapsed is {elapsed!r}, expected a time >= 0 [s]")
+        evaluations = meta.get("n_evaluations")
+        if not is_int(evaluations) or evaluations < n:
+            raise damaged(path, f"n_evaluations is {evaluations!r}, expected an integer >= {n}")
+        try:
+            rng_state = from_json(meta["rng_state"])
+            name = rng_state["bit_generator"]
+            if name not in _BIT_GENERATORS:
+                raise ValueError(name)
+            generator = np.random.Generator(getattr(np.random, name)())
+            generator.bit_generator.state = rng_state
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise damaged(path, "its random generator state is not valid") from e
+        state = meta.get("state", {})
+        if not isinstance(state, dict):
+            raise damaged(path, "its 'state' is not a JSON object")
+        # the driver's count goes with the method's own state (PSO's inertia schedule reads it)
+        state = {**state, "n_iterations": n}
+        self.population = cfg.restore(self.lo, self.hi, generator, arrays, state, path)
+        check_array(path, arrays, "stall_reference", (), costs=True)
+        series = {
+            k: check_array(path, arrays, f"history_{k}", (n,), costs=k != "diversity")
+            for k in _HISTORY
+        }
+        if not np.isfinite(series["diversity"]).all():
+            raise damaged(path, "history_diversity holds NaN or inf")
+        if series["best"][-1] != self.population.best()[1]:
+            raise damaged(path, "its history does not end at the best of its personal bests")
+        if cfg.record_positions:
+            p, d = self.population.size(), len(self.lo)
+            recorded = check_array(
+                path, arrays, "record_positions", (n, p, d), finite=True, box=(self.lo, self.hi)
+            )
+            self.positions = list(recorded)
+            self.costs = list(check_array(path, arrays, "record_costs", (n, p), costs=True))
+        self.rng = generator
+        self._snapshot()
+        self.n_iterations, self.n_evaluations = n, evaluations
+        self.stall_reference = float(arrays["stall_reference"])
+        self.stall_count = stall_count
+        self.elapsed_before = float(elapsed)
+        self.series = {k: [float(v) for v in a] for k, a in series.items()}
+
+
+_HISTORY = ("best", "mean", "median", "diversity")
+
+
+def _check_bounds(bounds: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    expected = "a non-empty sequence of (lo, hi) pairs or an array of shape (D, 2)"
+    try:
+        box = np.array(bounds, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError("bounds", expected, bounds) from e
+    if box.ndim != 2 or box.shape[1] != 2 or box.shape[0] == 0:
+        raise ShapeError("bounds", expected, bounds)
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = box[:, 1] - box[:, 0]
+    for i, (lo, hi) in enumerate(box):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and np.isfinite(span[i])):
+            raise ConfigError(f"bounds[{i}]", "finite (lo, hi) with lo < hi", (lo, hi))
+    return box[:, 0].copy(), box[:, 1].copy()
