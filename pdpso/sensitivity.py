@@ -14,18 +14,32 @@ each period (computed from the measurement at the period's start, possibly noisy
 delayed) and integrates by forward Euler.
 
 Discretisation: the state and its sensitivities are integrated together by classic fixed-step
-RK4, h = dt / m (m the fewest steps per grid interval with h <= ``max_step``; default
-``dt / experiment.substeps``, i.e. dt itself for the default experiment), so every step ends on
-the output grid and, under sampled control (a period is a multiple of dt), on every sampling
-instant. RK4 applied to the variational equation is the derivative of the RK4 map itself, so
-the gradient is that of the discrete cost that is returned, to rounding — what a quasi-Newton
-line search needs — and not an approximation of the continuous cost's. The discrete cost is the
-experiment's cost with ``integrator="rk4"`` and m substeps (the simulator's RK4 gives the same
-number to about 1e-13). With the default step it agrees with the cost :func:`pdpso.tune`
-evaluates (the experiment's own integrator, adaptive by default) to 6e-9 relative on the
-paper's arm and step task at its Table 1 gains, 1e-8 on UR5's default task at Kp = 400 /s²,
-Kd = 40 /s (continuous) and 1.1e-9 at 500 Hz — the adaptive integrator's own error at its
-default tolerances is the larger part.
+RK4, h = dt / m, m the fewest steps per grid interval with h <= ``max_step``, so every step
+ends on the output grid and, under sampled control (a period is a multiple of dt), on every
+sampling instant. RK4 applied to the variational equation is the derivative of the RK4 map
+itself, so the gradient is that of the discrete cost that is returned, to rounding — what a
+quasi-Newton line search needs — and not an approximation of the continuous cost's. The discrete
+cost is the experiment's cost with ``integrator="rk4"`` and m substeps: the simulator's own RK4
+gives it to about 1e-13.
+
+The default step (``max_step=None``) is dt / ``experiment.substeps`` — dt itself, 1 ms, for a
+default experiment — and, for ``"ise"`` under sampled control, at most a quarter of the period
+(:data:`ISE_STEPS_PER_PERIOD`). Its cost against the one :func:`pdpso.tune` evaluates (the
+experiment's own integrator, adaptive by default), relative, as measured:
+
+- the paper's arm and step task at Table 1's gains: 5.7e-8 (``"rms"``), 1.1e-8 (``"ise"``),
+  5.5e-8 (``"rms"``, effort weight 1e-3); against an rtol 1e-10 run 3e-9, 2e-9, 1.8e-8 (most
+  of the difference is the adaptive integrator's);
+- UR5's default task from 0.02 rad off it, Kp = 400 /s², Kd = 40 /s: 7.5e-9 (``"rms"``),
+  1.3e-8 (``"ise"``, effort weight 1e-3) continuous; 2e-12 at 500 Hz (with Ki = 50 /s³);
+- UR5's default task at 500 Hz: 3.5e-9 (``"rms"``), 1.2e-6 (``"ise"``; 1.9e-5 at 2 steps a
+  period, 7.5e-8 at 8).
+
+Where a fixed step resolves the loop less well the discrete cost errs more (its gradient is
+still exact; a smaller ``max_step`` narrows the error, about linearly): saturation under
+continuous control (kinks inside steps; the paper's arm at torque_limit 150: 4.5e-6 PD, 1.6e-5
+PID, against an rtol 1e-11 run) and Coulomb friction (a tanh over 0.01 rad/s; 2.7e-6 on the
+paper's arm with 1 N·m).
 
 Cost: the :class:`~pdpso.objective.Objective`'s definitions, by its own code: ``"rms"`` (the
 paper's RMS error on the grid t_k = k · dt, k = 1 … N, summed over joints) or ``"ise"`` (∫e² dt,
@@ -43,10 +57,13 @@ scheme's, not the loop's).
 What the gradient means where the cost is only piecewise smooth:
 
 - Saturation: a clipped torque component has zero derivative in the gains, and a clipped joint
-  of a continuous PID does not integrate. The gradient is that of the smooth piece the gains lie
-  on (the set of stages, or sampling instants, at which each component is clipped is held
-  fixed); at a kink, where a component sits exactly on its limit, it is one of the one-sided
-  derivatives. :attr:`CostGradient.saturated` says whether any component was clipped.
+  of a PID does not integrate. The gradient is that of the smooth piece the gains lie on (the
+  stages, or sampling instants, at which each component is clipped held fixed); at a kink,
+  where a component sits exactly on its limit, it is one of the one-sided derivatives. The
+  pieces are narrow: a kink wherever one stage's torque crosses its limit (on the paper's arm
+  at torque_limit 150, a relative change of 1e-5 in a gain crosses kinks, 1e-7 does not), each
+  a small change of slope. :attr:`CostGradient.saturated` says whether any component was
+  clipped.
 - Sampled control: the sampling instants are fixed (they do not depend on the gains), so
   zero-order hold, latency, the velocity filter and additive encoder noise make a discrete map
   that is smooth in the gains: sampling itself puts no kinks in the cost.
@@ -63,7 +80,9 @@ are not used (the step is this function's ``max_step``); its ``substeps`` gives 
 
 Pinocchio's derivative algorithms are serial (Pinocchio 4.1 has no thread setting for them, and
 only its ``*InParallel`` functions, which this module does not call, open OpenMP regions). One
-5 s run of the paper's arm at 1 ms takes about 0.4 s, 12 s of UR5's default task about 1.2 s.
+call takes about 40 µs per RK4 stage: the paper's 5 s step at 1 ms about 0.8 s, UR5's 7.76 s
+default task about 1.5 s continuous and 0.6 s at 500 Hz (the held torque needs no RNEA per
+stage).
 """
 
 from __future__ import annotations
@@ -92,15 +111,14 @@ GAIN_NAMES = ("kp", "kd", "ki")
 #: the objectives whose gradient :func:`cost_gradient` computes
 OBJECTIVES = ("rms", "ise")
 #: the default's fewest RK4 steps per sampling period for ``"ise"`` under sampled control: the
-#: held torque's ripple makes e² a quartic within each period, which RK4's quadrature (Simpson's
-#: rule) does not integrate exactly (UR5 at 500 Hz: 1.9e-5 relative at 2 steps per period,
-#: 1.2e-6 at 4, 7.5e-8 at 8)
+#: held torque's ripple makes e² about a quartic within each period, which RK4's quadrature
+#: (Simpson's rule) does not integrate exactly (see the module for the errors measured)
 ISE_STEPS_PER_PERIOD = 4
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CostGradient:
-    """The cost of one gain set's discrete run and its gradient in the gains.
+    """The cost of one gain set's discrete run and its gradient in the gains (arrays read-only).
 
     Attributes:
         cost: the objective's value for the run (unpenalised; inf if it diverged).

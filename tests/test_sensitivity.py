@@ -150,15 +150,17 @@ def test_gradient_matches_finite_differences(case, ur5):
     assert_close_to(result.vector(("kp", "kd", "ki")), central, 1e-5)
 
 
-def test_saturated_gradient_is_the_smooth_piece_derivative():
+@pytest.mark.parametrize("ki", [0.0, 300.0])
+def test_saturated_gradient_is_the_smooth_piece_derivative(ki):
     """Clipping makes the discrete cost piecewise smooth, with a kink wherever a stage's torque
     crosses the limit as the gains vary: finite differences agree with the gradient over an
     interval that lies on one piece (forward and backward differences agree), here a relative
-    step of 1e-7; at 1e-5 they straddle kinks (by up to 3e-3 of the norm on this case)."""
+    step of 1e-7; at 1e-5 they straddle kinks (by up to 3e-3 of the norm for the PD). The PID
+    integrates conditionally (a clipped joint's integral stands still)."""
     exp = paper_step(1.0, torque_limit=150.0)
-    result = cost_gradient(exp, KP, KD)
+    result = cost_gradient(exp, KP, KD, ki)
     assert result.saturated
-    central, forward, backward = finite_differences(exp, KP, KD, 0.0, rel=1e-7)
+    central, forward, backward = finite_differences(exp, KP, KD, ki, rel=1e-7)
     gradient = result.vector(("kp", "kd", "ki"))
     for reference in (central, forward, backward):
         assert_close_to(gradient, reference, 1e-5)
@@ -183,8 +185,8 @@ def tune_cost(exp: Experiment, kp, kd, ki=0.0, objective="rms", effort_weight=0.
     ],
 )
 def test_cost_agrees_with_tunes_cost(case, options, ur5):
-    """To 1e-6 relative at the default step (measured 6e-9 to 1.2e-6, the adaptive
-    integrator's own error included)."""
+    """To 1e-6 relative at the default step (measured 2e-12 to 5.7e-8 on these cases, the
+    adaptive integrator's own error included)."""
     exp = {
         "paper": lambda: tuning_experiment(),
         "UR5 continuous": lambda: ur5_experiment(ur5),
@@ -193,7 +195,7 @@ def test_cost_agrees_with_tunes_cost(case, options, ur5):
     }[case]()
     kp, kd = (KP, KD) if case == "paper" else UR5_GAINS
     result = cost_gradient(exp, kp, kd, **options)
-    assert result.cost == pytest.approx(tune_cost(exp, kp, kd, **options), rel=2e-6)
+    assert result.cost == pytest.approx(tune_cost(exp, kp, kd, **options), rel=1e-6)
     steps_per_interval = 2 if (options.get("objective") == "ise" and exp.rate) else 1
     assert result.n_steps == steps_per_interval * exp.n_samples
 
