@@ -632,7 +632,7 @@ def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, 
             if value is not None:
                 raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
         return out
-    swarm = sorted(cfg.get("pso", {}))
+    swarm = sorted(k for k in cfg.get("pso", {}) if k != "seed")  # --seed seeds any method
     if swarm:
         shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
         raise ConfigError(shown, "only with --optimizer pso", f"--optimizer {method}")

@@ -127,6 +127,9 @@ class CMAESConfig:
             state = ("MT19937", arrays["cma.rng_key"], *random)
             cma = CMA.__new__(CMA)
             cma.__setstate__(attrs)
+            # cmaes pickles the covariance's upper triangle only; the full matrix (symmetric
+            # only to rounding after an eigendecomposition) is what makes a resume bit-exact
+            cma._C = np.array(arrays["cma.covariance"])
             cma._rng.set_state(state)
             strategy.restarts_done = int(meta["restarts_done"])
             strategy.last_costs = check_array(
@@ -225,6 +228,7 @@ class Strategy:
                 scalars[key] = value
         _, key, pos, has_gauss, cached = self.cma._rng.get_state()
         arrays["cma.rng_key"] = key
+        arrays["cma.covariance"] = np.array(self.cma._C)
         arrays["best_position"] = np.asarray(self.best_x, dtype=float)
         arrays["best_cost"] = np.array(self.best_cost)
         arrays["last_costs"] = self.last_costs

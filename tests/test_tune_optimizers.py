@@ -1,0 +1,117 @@
+"""`tune(optimizer=...)`: every optimiser on the batched closed-loop objective, with exact early
+stopping, checkpoints and resumes, and the command line's --optimizer."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from clirun import one_error, run_cli
+
+import pdpso
+from pdpso import paper
+from pdpso.exceptions import CheckpointError, ConfigError, TuningInterrupted
+
+
+@pytest.fixture(scope="module")
+def step() -> pdpso.Experiment:
+    return paper.tuning_experiment().replace(t_final=1.0)
+
+
+OPTIMIZERS = {
+    "pso": pdpso.PSOConfig(n_particles=8, iterations=8, seed=0),
+    "cmaes": pdpso.CMAESConfig(population_size=8, restarts=2, max_evaluations=64, seed=0),
+    "de": pdpso.DEConfig(population_size=8, max_evaluations=64, seed=0),
+}
+
+
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_every_optimizer_tunes_with_exact_early_stopping(step, name):
+    cfg = OPTIMIZERS[name]
+    fast = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg)
+    full = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg, early_stopping=False)
+    assert fast.pso.method == name and fast.search is fast.pso
+    assert fast.cost == full.cost and np.array_equal(fast.gains["kp"], full.gains["kp"])
+    assert np.array_equal(fast.pso.history.best, full.pso.history.best)
+    if name == "cmaes":
+        assert fast.early_stopped == 0  # it ranks every candidate: nothing may stop early
+    else:
+        assert fast.early_stopped > 0
+    assert fast.config["optimizer"] == name
+    assert fast.pso.n_evaluations <= 64
+    # the search's best is the experiment's cost of those gains
+    rerun = pdpso.simulate(fast.experiment, fast.controller(), record=False)
+    assert rerun.rms().sum() == fast.cost
+
+
+@pytest.mark.parametrize("name", ["cmaes", "de"])
+def test_tuning_checkpoints_resume_for_every_optimizer(step, name, tmp_path):
+    cfg = OPTIMIZERS[name]
+    plain = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg)
+    path = tmp_path / "run.npz"
+
+    def stop(info):
+        if info.iteration == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(TuningInterrupted) as e:
+        pdpso.tune(
+            step, paper.TUNING_BOUNDS, optimizer=cfg, checkpoint=path, checkpoint_every=2,
+            callback=stop,
+        )  # fmt: skip
+    assert e.value.checkpoint == path
+    resumed = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg, resume=path)
+    assert resumed.cost == plain.cost and np.array_equal(resumed.gains["kd"], plain.gains["kd"])
+    assert resumed.pso.n_evaluations == plain.pso.n_evaluations
+    other = "de" if name == "cmaes" else "cmaes"
+    with pytest.raises(CheckpointError, match="another problem"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=OPTIMIZERS[other], resume=path)
+
+
+def test_optimizer_arguments_are_checked(step):
+    with pytest.raises(ConfigError, match="optimizer"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer="nelder-mead")
+    with pytest.raises(ConfigError, match="pso"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer="de", pso=pdpso.PSOConfig())
+    with pytest.raises(ConfigError, match="optimizer"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=42)
+    with pytest.raises(ConfigError, match="polish"):
+        scenarios = pdpso.Scenarios(step, n=2)
+        pdpso.tune(step, paper.TUNING_BOUNDS, scenarios=scenarios, polish=True)
+
+
+SMALL = ["--t-final", "1", "--no-figures", "--seed", "0", "--no-progress"]
+
+
+def test_cli_optimizer(tmp_path, capsys):
+    out = tmp_path / "de"
+    status, err, text = run_cli(
+        capsys, "tune", "--optimizer", "de", "--evaluations", "60", "--out", out, *SMALL
+    )
+    assert status == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    tuning = summary["tuning"]
+    assert tuning["pso"]["method"] == "de" and tuning["config"]["optimizer"] == "de"
+    assert tuning["pso"]["n_evaluations"] <= 60
+    assert tuning["config"]["search"]["max_evaluations"] == 60
+    assert "best kp" in text
+
+
+def test_cli_swarm_options_need_pso(tmp_path, capsys):
+    one_error(
+        capsys,
+        ["tune", "--optimizer", "cmaes", "--particles", "5", "--out", tmp_path / "x", *SMALL],
+        "--particles",
+        "--optimizer pso",
+    )
+    one_error(
+        capsys,
+        ["tune", "--evaluations", "50", "--out", tmp_path / "y", *SMALL],
+        "--evaluations",
+    )
+    one_error(
+        capsys,
+        ["tune", "--optimizer", "de", "--restarts", "2", "--out", tmp_path / "z", *SMALL],
+        "--restarts",
+    )
