@@ -75,8 +75,10 @@ Refused (a :class:`~pdpso.ConfigError` naming the feature): encoder quantisation
 (``encoder_resolution``: a rounded position is piecewise constant in the gains, so the cost
 jumps); a load that is not a :class:`~pdpso.SineDisturbance` or a :class:`~pdpso.Friction`
 (of those exact classes: a callable's derivative in q and q̇ is unknown); a batch of initial
-states. The experiment's ``integrator``, ``rtol``, ``atol``, ``error_control`` and ``max_step``
-are not used (the step is this function's ``max_step``); its ``substeps`` gives the default.
+states. :func:`check_supported` refuses the same without running anything (a caller can check
+before a search). The experiment's ``integrator``, ``rtol``, ``atol``, ``error_control`` and
+``max_step`` are not used (the step is :func:`cost_gradient`'s ``max_step``); its ``substeps``
+gives the default.
 
 Pinocchio's derivative algorithms are serial (Pinocchio 4.1 has no thread setting for them, and
 only its ``*InParallel`` functions, which this module does not call, open OpenMP regions). One
@@ -102,7 +104,7 @@ from pdpso.experiment import Experiment
 from pdpso.objective import Objective
 from pdpso.simulate import rk4_instability
 
-__all__ = ["CostGradient", "cost_gradient"]
+__all__ = ["CostGradient", "check_supported", "cost_gradient"]
 
 Array = np.ndarray
 
@@ -197,19 +199,12 @@ def cost_gradient(
             known (see the module), naming it.
         ShapeError: a gain that is neither a scalar nor (n,), or a batch of initial states.
     """
-    if not isinstance(experiment, Experiment):
-        raise ConfigError("experiment", "a pdpso.Experiment", type(experiment).__name__)
+    check_supported(experiment, objective)
     exp = experiment
     n = exp.n
     given = (kp, kd, ki)
     gains = {name: _gain(name, value, n) for name, value in zip(GAIN_NAMES, given, strict=True)}
     cost_fn = Objective(objective, effort_weight, constraints="off")
-    if objective not in OBJECTIVES:
-        raise ConfigError(
-            "objective",
-            "'rms' or 'ise' (|e| in 'iae' and 'itae' has a kink wherever the error crosses zero)",
-            objective,
-        )
     if max_step is None:
         substeps = exp.substeps
         if objective == "ise" and exp.control_period is not None:
@@ -218,7 +213,6 @@ def cost_gradient(
     else:
         h_max = positive("max_step", max_step)
         substeps = max(1, int(np.ceil(exp.dt / h_max * (1 - 1e-12))))
-    _check_supported(exp)
     loop = _Loop(exp, gains, substeps, cost_fn)
     if loop.period is None and _rk4_unstable(exp, gains, substeps):
         return _diverged(n, 0)
@@ -238,7 +232,29 @@ def _gain(name: str, value: Any, n: int) -> Array:
     return np.broadcast_to(arr, (n,)).copy()
 
 
-def _check_supported(exp: Experiment) -> None:
+@strict_keywords
+def check_supported(experiment: Experiment, objective: str = "rms") -> None:
+    """Refuse, without running it, what :func:`cost_gradient` cannot differentiate.
+
+    Args:
+        experiment: the run (see the module for the features refused).
+        objective: the tuning objective, ``"rms"`` or ``"ise"``.
+
+    Raises:
+        ConfigError: not an Experiment, an objective other than ``"rms"`` and ``"ise"``,
+            encoder quantisation, or a load other than a SineDisturbance or a Friction, naming
+            the argument or the experiment's field.
+        ShapeError: a batch of initial states, naming ``q0`` or ``v0``.
+    """
+    if not isinstance(experiment, Experiment):
+        raise ConfigError("experiment", "a pdpso.Experiment", type(experiment).__name__)
+    if not isinstance(objective, str) or objective not in OBJECTIVES:
+        raise ConfigError(
+            "objective",
+            "'rms' or 'ise' (|e| in 'iae' and 'itae' has a kink wherever the error crosses zero)",
+            objective,
+        )
+    exp = experiment
     if exp.encoder_resolution is not None:
         raise ConfigError(
             "encoder_resolution",
@@ -250,6 +266,14 @@ def _check_supported(exp: Experiment) -> None:
         value = getattr(exp, name)
         if value is not None and value.ndim == 2:
             raise ShapeError(name, f"one initial state, ({exp.n},)", value.shape)
+    for label, load in _loads(exp):
+        if type(load) not in (SineDisturbance, Friction):
+            raise ConfigError(
+                label,
+                "pdpso.SineDisturbance or pdpso.Friction loads for a gradient (the derivative "
+                "of another load in q and q̇ is unknown)",
+                load,
+            )
 
 
 def _rk4_unstable(exp: Experiment, gains: dict[str, Array], substeps: int) -> bool:
@@ -297,21 +321,14 @@ class _PlantLoad:
         self.table = np.zeros((times.size, n))
         self.viscous = np.zeros(n)
         coulomb, smoothing = [], []
-        for label, load in _loads(exp):
+        for _, load in _loads(exp):
             if type(load) is SineDisturbance:
                 zero = np.zeros((times.size, n))
                 self.table += load(times, zero, zero)
-            elif type(load) is Friction:
+            else:  # a Friction (check_supported refused anything else)
                 self.viscous = self.viscous + load.viscous
                 coulomb.append(np.broadcast_to(load.coulomb, (n,)))
                 smoothing.append(np.broadcast_to(load.smoothing, (n,)))
-            else:
-                raise ConfigError(
-                    label,
-                    "pdpso.SineDisturbance or pdpso.Friction loads for a gradient (the "
-                    "derivative of another load in q and q̇ is unknown)",
-                    load,
-                )
         self.coulomb = np.array(coulomb).reshape(-1, n)
         self.smoothing = np.array(smoothing).reshape(-1, n)
 

@@ -27,7 +27,7 @@ from pdpso import (
 )
 from pdpso.objective import Objective
 from pdpso.paper import PAPER_PSO, tuning_experiment
-from pdpso.sensitivity import CostGradient, cost_gradient
+from pdpso.sensitivity import CostGradient, check_supported, cost_gradient
 
 KP, KD = PAPER_PSO.kp, PAPER_PSO.kd  # Table 1: 645.477 /s², 43.905 /s
 #: Kp = ω², Kd = 2ζω at ω = 20 rad/s, ζ = 1: inside UR5's 500 Hz loop's margins
@@ -362,6 +362,19 @@ def test_not_an_experiment_and_unknown_keyword():
 )
 def test_features_without_a_derivative_are_refused(changes, name):
     exp = Experiment(arm=pdpso.paper_arm(), reference=Step([1, 1]), t_final=0.1, **changes)
-    with pytest.raises(ConfigError) as info:
-        cost_gradient(exp, KP, KD)
-    assert info.value.name == name
+    for refuse in (lambda: cost_gradient(exp, KP, KD), lambda: check_supported(exp, "rms")):
+        with pytest.raises(ConfigError) as info:
+            refuse()
+        assert info.value.name == name
+
+
+def test_check_supported_accepts_what_cost_gradient_runs(ur5):
+    exp = ur5_experiment(
+        ur5, control_rate=500.0, delay_samples=1, encoder_noise=1e-4, friction=Friction(0.1)
+    )
+    for objective in ("rms", "ise"):
+        assert check_supported(exp, objective) is None
+    for objective in ("iae", "itae", None):
+        with pytest.raises(ConfigError) as info:
+            check_supported(exp, objective)
+        assert info.value.name == "objective"
