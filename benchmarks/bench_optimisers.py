@@ -57,6 +57,8 @@ FUNCTIONS = {  # name: (half-width of the box, centred on 0)
     "ackley": 32.768,
 }
 METHODS = ("pso-paper", "pso", "pso-constriction", "pyswarms", "cmaes", "ipop-cmaes", "de")
+#: the tuning problems' methods (the constricted swarm only on the test functions, for time)
+TUNING_METHODS = ("pso-paper", "pso", "pyswarms", "cmaes", "ipop-cmaes", "de")
 TUNING = ("paper", "paper-per-joint-limited", "ur5-per-joint")
 TUNING_BUDGET = {"paper": BUDGET, "paper-per-joint-limited": BUDGET, "ur5-per-joint": 1_500}
 TORQUE_LIMIT = 100.0  # N·m, the limited paper-arm problem
@@ -275,27 +277,41 @@ def run_tuning(job: tuple[str, int, str, int, bool, bool]) -> dict[str, Any]:
     trace = Trace()
     started = time.perf_counter()
     result = pdpso.tune(
-        exp, bounds, optimizer=optimiser(method, budget, seed, d), callback=trace, **options
+        exp,
+        bounds,
+        optimizer=optimiser(method, budget, seed, d),
+        callback=trace,
+        polish=polish,
+        **options,
     )
-    out["wall"] = time.perf_counter() - started
+    out["wall"] = result.timings["search"]
     out["best"] = {str(q): trace.at(q * budget) for q in FRACTIONS}
     out["evaluations"] = result.pso.n_evaluations
     if polish:
-        for q in (0.1, 1.0):
-            short = max(int(q * budget), 50)
-            started = time.perf_counter()
-            polished = pdpso.tune(
-                exp, bounds, optimizer=optimiser(method, short, seed, d), polish=True, **options
-            )
-            report = polished.polish
-            out[f"polish_{q}"] = {
-                "before": report.cost_before,
-                "after": report.cost_after,
-                "simulations": report.simulations,
-                "search_simulations": polished.pso.n_evaluations,
-                "wall": time.perf_counter() - started,
-            }
+        out["polish_1.0"] = _polished(result)
+        short = pdpso.tune(
+            exp,
+            bounds,
+            optimizer=optimiser(method, max(budget // 10, 50), seed, d),
+            polish=True,
+            **options,
+        )
+        out["polish_0.1"] = _polished(short)
+    out["total_wall"] = time.perf_counter() - started
     return out
+
+
+def _polished(result) -> dict[str, Any]:
+    report = result.polish
+    return {
+        "before": report.cost_before,
+        "after": report.cost_after,
+        "accepted": report.accepted,
+        "simulations": report.simulations,
+        "search_simulations": result.pso.n_evaluations,
+        "method": report.method,
+        "wall": report.wall_time,
+    }
 
 
 # --- tables ---------------------------------------------------------------------------------
@@ -371,7 +387,7 @@ def main() -> None:
         sys.exit(f"{args.out} exists; give another --out or remove it")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 20)
-    tuning_seeds = args.tuning_seeds if args.tuning_seeds is not None else (1 if args.quick else 5)
+    tuning_seeds = args.tuning_seeds if args.tuning_seeds is not None else (1 if args.quick else 3)
     budget = 1_500 if args.quick else BUDGET
     rows: list[dict[str, Any]] = []
     pool = ProcessPoolExecutor(args.workers, mp_context=get_context("spawn"))
@@ -394,12 +410,14 @@ def main() -> None:
             for name in TUNING:
                 b = TUNING_BUDGET[name] // (10 if args.quick else 1)
                 for seed in range(tuning_seeds):
-                    for method in METHODS:
+                    for method in TUNING_METHODS:
                         jobs.append((name, seed, method, b, args.quick, not args.no_polish))
             started = time.perf_counter()
+            # the longest jobs first, so that the two workers finish together
+            jobs.sort(key=lambda job: TUNING.index(job[0]) != 1)
             rows += list(pool.map(run_tuning, jobs))
             print(f"tuning problems: {len(jobs)} runs in {time.perf_counter() - started:.0f} s")
-            print(tuning_tables([r for r in rows if r["kind"] == "tuning"], METHODS))
+            print(tuning_tables([r for r in rows if r["kind"] == "tuning"], TUNING_METHODS))
     text = json.dumps({"budget": budget, "rows": rows}, indent=1, default=float)
     tmp = args.out.with_suffix(".tmp")
     tmp.write_text(text)

@@ -26,6 +26,7 @@ from pdpso.metrics import Metrics
 from pdpso.model import ROBOTS, Arm, JointUnits, paper_arm
 from pdpso.objective import Objective
 from pdpso.optimizers import CMAESConfig, DEConfig, SearchHistory, SearchResult
+from pdpso.polish import PolishReport
 from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
 from pdpso.references import FunctionReference, Moves, Quintic, Sine, Step, Waypoints
 from pdpso.result import RunView, SimResult
@@ -67,6 +68,7 @@ __all__ = [
     "PSOHistory",
     "PSOResult",
     "PdpsoError",
+    "PolishReport",
     "Quintic",
     "RobustReport",
     "RunView",

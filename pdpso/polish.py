@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -71,8 +71,9 @@ class PolishReport:
         search_simulations: the global search's objective evaluations, for comparison.
         iterations: quasi-Newton iterations.
         message: scipy's reason for stopping.
-        gradient_norm: the largest |∂cost/∂u| over the free coordinates at the end (u: the unit
-            box's coordinates), relative to the starting cost.
+        gradient_norm: the largest |∂cost/∂u| over the coordinates not held by a bound at the
+            end (u: the unit box's coordinates), relative to the starting cost; near 0 at an
+            interior minimum, not on a margin (SLSQP), where the constraint holds the gains.
         saturated: whether a torque limit clipped somewhere in the last gradient run (the
             gradient there is one-sided, see :mod:`pdpso.sensitivity`).
         wall_time: seconds the polish took.
@@ -93,7 +94,6 @@ class PolishReport:
     gradient_norm: float
     saturated: bool
     wall_time: float = 0.0
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def improvement(self) -> float:

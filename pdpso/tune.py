@@ -45,6 +45,7 @@ from pdpso.pso import SearchInterrupted, problem_fingerprint
 from pdpso.result import SimResult
 from pdpso.robust import Aggregate, Batch, RobustReport
 from pdpso.scenarios import Scenarios
+from pdpso.sensitivity import check_supported, cost_gradient
 from pdpso.simulate import _refuse_settings, simulate
 
 Array = np.ndarray
@@ -518,7 +519,7 @@ def tune(
     if polish and scenarios is not None:
         raise ConfigError("polish", "False with scenarios (the polish is for one experiment)", True)
     if polish:
-        check_differentiable(exp, objective)
+        check_supported(exp, objective)  # before the search, not after it
     search_cfg = _search_settings(optimizer, pso)
     if bounds is None:
         bounds = default_bounds(exp, terms, margin)
@@ -803,20 +804,6 @@ def tuning_problem(
             **_search_problem(search),
         }
     )
-
-
-def check_differentiable(exp: Experiment, objective: str) -> None:
-    """Refuse, before the search, a polish the sensitivities cannot differentiate."""
-    from pdpso import sensitivity
-
-    sensitivity.check_supported(exp, objective)
-
-
-def cost_gradient(exp: Experiment, kp: Array, kd: Array, ki: Array, **options: Any) -> Any:
-    """The tuning cost and its exact gradient at one gain set (:mod:`pdpso.sensitivity`)."""
-    from pdpso import sensitivity
-
-    return sensitivity.cost_gradient(exp, kp, kd, ki, **options)
 
 
 def _search_problem(search: Optimizer) -> dict[str, Any]:

@@ -1,0 +1,120 @@
+"""The exact-gradient polish after the swarm: it lowers an interior optimum's cost below the
+swarm's best and ends at a local minimum, keeps the sampled loop's margins, maps gradients to
+the search's coordinates exactly, and is refused before the search where it cannot work."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from clirun import run_cli
+
+import pdpso
+from pdpso import paper
+from pdpso.exceptions import ConfigError
+from pdpso.margins import margin_violation
+from pdpso.polish import chain
+from pdpso.sensitivity import cost_gradient
+from pdpso.tune import GainLayout
+
+
+@pytest.fixture(scope="module")
+def priced() -> pdpso.TuningResult:
+    """The paper's arm with a price on torque: an interior optimum (continuous control)."""
+    step = paper.tuning_experiment().replace(t_final=2.0)
+    return pdpso.tune(
+        step,
+        paper.TUNING_BOUNDS,
+        effort_weight=1e-3,
+        pso=pdpso.PSOConfig(n_particles=12, iterations=10, seed=0),
+        polish=True,
+    )
+
+
+def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
+    report = priced.polish
+    assert report.method == "L-BFGS-B" and report.accepted
+    assert report.cost_after < report.cost_before == priced.pso.cost
+    assert priced.cost == report.cost_after
+    assert 0 < report.gradient_simulations < 60 < report.search_simulations
+    assert report.simulations == report.gradient_simulations + 1  # one verification run
+    # an interior point of the box ...
+    lo, hi = np.array(paper.TUNING_BOUNDS["kp"]), np.array(paper.TUNING_BOUNDS["kd"])
+    kp, kd = priced.gains["kp"][0], priced.gains["kd"][0]
+    assert lo[0] < kp < lo[1] and hi[0] < kd < hi[1]
+    # ... where the search's own cost is a local minimum: every nearby gain set costs more
+    exp, objective = priced.experiment, pdpso.Objective("rms", effort_weight=1e-3)
+    for dkp, dkd in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1)]:
+        near = pdpso.ComputedTorque(kp * (1 + 1e-3 * dkp), kd * (1 + 1e-3 * dkd))
+        run = pdpso.simulate(exp, near, integrals=objective.integrals, record=False)
+        assert objective.of(run)[0] > priced.cost
+    assert report.gradient_norm < 1e-4
+    summary = json.loads(json.dumps(priced.to_dict()))
+    assert summary["polish"]["cost_after"] == priced.cost
+    assert summary["config"]["polish"] is True
+
+
+def test_sampled_polish_keeps_the_margins():
+    exp = pdpso.Experiment(arm=pdpso.Arm.from_robot_data("ur5")).replace(t_final=0.5)
+    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=16, iterations=12, seed=0), polish=True)
+    report = result.polish
+    assert report.method == "SLSQP"
+    assert report.cost_after <= report.cost_before
+    g = {k: v[None] for k, v in result.gains.items()}
+    assert margin_violation(exp.control_period, exp.delay_samples, **g, margin=2.0, phase=45.0) == 0
+    assert result.limits.within()
+    # with an exact model the error falls with the gains up to a margin: polished gains sit on one
+    if report.accepted:
+        assert report.cost_after < 0.9 * report.cost_before
+
+
+def test_chain_rule_to_natural_coordinates():
+    # ∂cost/∂(ω, ζ) from the sensitivities equals central differences of the sensitivity cost
+    exp = paper.tuning_experiment().replace(t_final=0.5)
+    layout = GainLayout(("omega", "zeta"), exp.n, per_joint=True)
+    x = np.array([20.0, 25.0, 0.7, 0.9])
+
+    def cost(y: np.ndarray) -> tuple[float, np.ndarray]:
+        g = {k: v[0] for k, v in layout.split(y[None]).items()}
+        r = cost_gradient(exp, g["kp"], g["kd"], g["ki"])
+        return r.cost, chain(layout, y, r.kp, r.kd, r.ki)
+
+    value, grad = cost(x)
+    for i in range(len(x)):
+        h = 1e-5 * x[i]
+        up, down = x.copy(), x.copy()
+        up[i] += h
+        down[i] -= h
+        fd = (cost(up)[0] - cost(down)[0]) / (2 * h)
+        assert grad[i] == pytest.approx(fd, rel=1e-5, abs=1e-9 * abs(value))
+    shared = GainLayout(("kp", "kd"), exp.n, per_joint=False)
+    r = cost_gradient(exp, 400.0, 30.0)
+    assert np.allclose(chain(shared, np.array([400.0, 30.0]), r.kp, r.kd, r.ki),
+                       [r.kp.sum(), r.kd.sum()])  # fmt: skip
+
+
+def test_polish_is_refused_before_the_search():
+    step = paper.tuning_experiment()
+    calls = []
+    with pytest.raises(ConfigError, match="objective"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, objective="iae", polish=True,
+                   callback=calls.append)  # fmt: skip
+    assert calls == []  # refused before the first iteration
+    with pytest.raises(ConfigError, match="polish"):
+        pdpso.tune(step, paper.TUNING_BOUNDS, polish="yes")
+
+
+def test_cli_polish(tmp_path, capsys):
+    out = tmp_path / "polished"
+    status, err, text = run_cli(
+        capsys, "tune", "--particles", "6", "--iterations", "4", "--t-final", "0.5",
+        "--effort-weight", "0.001", "--polish", "--no-figures", "--no-progress", "--seed", "0",
+        "--out", out,
+    )  # fmt: skip
+    assert status == 0, err
+    assert "polish (L-BFGS-B): cost " in text
+    summary = json.loads((out / "summary.json").read_text())
+    report = summary["tuning"]["polish"]
+    assert report["cost_after"] <= report["cost_before"]
+    assert summary["tuning"]["cost"] == report["cost_after"]
