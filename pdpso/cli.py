@@ -503,6 +503,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
                 "alpha": "--alpha",
                 "executor": "--executor/--scheduler",
                 "workers": "--workers",
+                "polish": "--polish",
+                "objective": cfg["_options"].get("tuning.objective", "[tuning] objective"),
             }
         ):
             result = pdpso.tune(
@@ -618,11 +620,11 @@ def _robust_row(report) -> str:
 
 
 def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, Any]:
-    """``tune``'s optimizer= and polish= from --optimizer, --evaluations, --restarts and
-    --polish; a swarm option beside another optimiser is refused, naming it."""
+    """``tune``'s optimizer= from --optimizer, --evaluations and --restarts; a swarm option
+    beside another optimiser is refused, naming it."""
     import pdpso
 
-    out: dict[str, Any] = {"polish": bool(args.polish)}
+    out: dict[str, Any] = {}
     method = args.optimizer or "pso"
     if method == "pso":
         for flag_name, value in (
@@ -742,6 +744,9 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
         if getattr(args, key) is not None:
             tuning[key] = getattr(args, key)
             options[f"tuning.{key}"] = "--" + key.replace("_", "-")
+    if args.polish:
+        tuning["polish"] = True
+        options["tuning.polish"] = "--polish"
     return cfg
 
 

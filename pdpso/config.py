@@ -76,6 +76,7 @@ COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
         "max_saturation",
         "stability_margin",
         "phase_margin",
+        "polish",
     ),
     "pso": tuple(f.name for f in fields(PSOConfig)),
 }
@@ -324,6 +325,7 @@ class TuningOptions:
         stability_margin: the gain margin a feasible gain set keeps under sampled control
             (None: none; ``"none"`` in a file).
         phase_margin: the phase margin [deg] it keeps (None: none; ``"none"`` in a file).
+        polish: refine the search's best gains with exact gradients (``tune(polish=True)``).
     """
 
     bounds: dict[str, Any] | None
@@ -336,6 +338,7 @@ class TuningOptions:
     max_saturation: float = 0.01
     stability_margin: float | None = GAIN_MARGIN
     phase_margin: float | None = PHASE_MARGIN
+    polish: bool = False
 
     def kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :func:`pdpso.tune`."""
@@ -402,6 +405,7 @@ def _options(cfg: dict, body: dict, bounds, terms: str, sharing: str | None) -> 
         max_saturation=_fraction(at("max_saturation"), body.get("max_saturation", 0.01)),
         stability_margin=_margin(at("stability_margin"), body.get("stability_margin", GAIN_MARGIN)),
         phase_margin=_angle(at("phase_margin"), body.get("phase_margin", PHASE_MARGIN)),
+        polish=flag(at("polish"), body.get("polish", False)),
     )
 
 
