@@ -533,7 +533,10 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if not args.no_figures:
         from pdpso import plots
 
-        plots.save_figure(plots.fitness_curve(result.pso, title="PSO fitness"), out / "fitness.png")
+        plots.save_figure(
+            plots.fitness_curve(result.pso, title=f"{result.pso.method} fitness"),
+            out / "fitness.png",
+        )
         plots.save_figure(
             plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
         )
@@ -671,7 +674,7 @@ def _interrupted(
 ) -> None:
     """Ctrl-C stopped the search: one line with the best gains so far, which (without a
     checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
-    done = f"pdpso: interrupted after {e.n_iterations} PSO iterations"
+    done = f"pdpso: interrupted after {e.n_iterations} iterations"
     if e.gains is None:
         print(f"{done}, before any gains were found", file=sys.stderr)
         return

@@ -1,12 +1,14 @@
-"""Gain tuning: a particle swarm over batched closed-loop simulations (the paper's method).
+"""Gain tuning: a particle swarm (the paper's method), CMA-ES or differential evolution over
+batched closed-loop simulations, and optionally an exact-gradient polish (:mod:`pdpso.polish`).
 
 ``tune(experiment, bounds)`` searches the gains of a :class:`~pdpso.ComputedTorque` controller
-for one :class:`~pdpso.experiment.Experiment`. Each PSO iteration is one batched
-:func:`pdpso.simulate` of that experiment over all particles, keeping running costs only (no
-trajectories). The objective is the sum over joints of the paper's RMS error
+for one :class:`~pdpso.experiment.Experiment`. Each iteration of the optimiser is one batched
+:func:`pdpso.simulate` of that experiment over its whole population, keeping running costs only
+(no trajectories). The objective is the sum over joints of the paper's RMS error
 (eqs. (17)–(18)) or of IAE / ISE / ITAE, plus ``effort_weight`` · Σ_j RMS(τ_j). Diverged runs cost
-inf. Because every objective only grows as the simulation advances, a particle whose partial cost
-already reaches its personal best is stopped early without changing the search.
+inf. Because every objective only grows as the simulation advances, a candidate whose partial cost
+already reaches its threshold (a particle's personal best, a DE target's cost) is stopped early
+without changing the search.
 
 A checkpoint of a tuning run records the whole problem (:func:`tuning_problem`), so resuming it
 under another arm, reference, objective, bounds or search space is refused; Ctrl-C raises
@@ -381,7 +383,7 @@ def tune(
     callback=None,
     **settings: Any,
 ) -> TuningResult:
-    """Tune computed-torque gains by PSO over closed-loop simulations of an experiment.
+    """Tune computed-torque gains by PSO (or another optimiser) over closed-loop simulations.
 
     Every particle is one gain set; each iteration simulates all of them in one batch of
     ``experiment`` (its arm is the controller's model, its plant, loads, torque limit and

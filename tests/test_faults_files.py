@@ -397,7 +397,7 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--out", out)
     saved = out / "interrupted.json"
     assert status == 130
-    assert len(err) == 1 and err[0].startswith("pdpso: interrupted after 3 PSO iterations")
+    assert len(err) == 1 and err[0].startswith("pdpso: interrupted after 3 iterations")
     assert "kp = [600. 600.]" in err[0] and "cost 0.125" in err[0]
     assert err[0].endswith(f"written to {saved}")
     data = json.loads(saved.read_text(encoding="utf-8"))

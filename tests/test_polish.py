@@ -57,7 +57,9 @@ def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
 
 def test_sampled_polish_keeps_the_margins():
     exp = pdpso.Experiment(arm=pdpso.Arm.from_robot_data("ur5")).replace(t_final=0.5)
-    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=16, iterations=12, seed=0), polish=True)
+    result = pdpso.tune(
+        exp, pso=pdpso.PSOConfig(n_particles=16, iterations=12, seed=0), polish=True
+    )
     report = result.polish
     assert report.method == "SLSQP"
     assert report.cost_after <= report.cost_before

@@ -19,6 +19,7 @@ Counting: one *iteration* is one evaluation of a whole population; iteration 0 i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
@@ -228,8 +229,6 @@ class SearchResult:
 def settings_dict(config: Any, *, stopping: bool = True) -> dict[str, Any]:
     """A settings dataclass as JSON types (tuples become lists), optionally without the
     stopping fields."""
-    import dataclasses
-
     settings = json.loads(json.dumps(dataclasses.asdict(config)))
     return {k: v for k, v in settings.items() if stopping or k not in STOPPING_FIELDS}
 
