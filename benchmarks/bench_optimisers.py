@@ -24,10 +24,12 @@ each seed with its own shift, the optimum at 60–90 % of the way from the box's
 on every axis (near the walls, where wall rules matter); success = best cost <= 1e-4 (every
 minimum is 0). Tuning problems (``pdpso.tune``): the paper's (shared Kp, Kd, continuous
 control); the paper's arm per joint with a 100 N·m torque limit; UR5 per joint on its default
-task (500 Hz sampled control, its limits, the default margins) with a tenth of the budget.
-For each: the median and 10th/90th percentile of the best cost at 10 %, 30 % and 100 % of the
-budget, and the cost after the exact-gradient polish (``tune(polish=True)``) of the 10 % and
-100 % runs with the simulations it took.
+task (500 Hz sampled control, its limits, the default margins) with a tenth of the budget; 3
+seeds each, every method but the constricted swarm. For each: the median and 10th/90th
+percentile of the best cost at 10 %, 30 % and 100 % of the budget, the cost after the
+exact-gradient polish (``tune(polish=True)``) of the 100 % run and of a separate 10 % run, with
+the simulations the polish took, and the search's wall time. pyswarms writes its ``report.log``
+into the working folder.
 """
 
 from __future__ import annotations
