@@ -120,3 +120,58 @@ def test_cli_polish(tmp_path, capsys):
     report = summary["tuning"]["polish"]
     assert report["cost_after"] <= report["cost_before"]
     assert summary["tuning"]["cost"] == report["cost_after"]
+
+
+class _Quadratic:
+    """A smooth stand-in for the sensitivity run: cost (kp − 600)² + (kd − 40)², exact gradient."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, g):
+        from types import SimpleNamespace
+
+        self.calls += 1
+        kp, kd = g["kp"][0], g["kd"][0]
+        zero = np.zeros(2)
+        return SimpleNamespace(
+            cost=(kp - 600.0) ** 2 + (kd - 40.0) ** 2,
+            kp=np.array([2 * (kp - 600.0), 0.0]),  # on joint 0 only: the chain sums them
+            kd=np.array([2 * (kd - 40.0), 0.0]),
+            ki=zero,
+            saturated=False,
+        )
+
+
+def _verified(penalised_above: float):
+    """The search's own objective: the quadratic, plus a penalty where kp > penalised_above."""
+
+    def evaluate(x: np.ndarray) -> np.ndarray:
+        kp, kd = x[:, 0], x[:, 1]
+        return (kp - 600.0) ** 2 + (kd - 40.0) ** 2 + np.where(kp > penalised_above, 1e6, 0.0)
+
+    return evaluate
+
+
+def test_the_verification_keeps_or_backtracks():
+    from pdpso.polish import refine
+
+    layout = GainLayout(("kp", "kd"), 2, per_joint=False)
+    box = [(1.0, 1000.0), (1.0, 100.0)]
+    x0 = np.array([200.0, 10.0])
+    cost0 = float(_verified(np.inf)(x0[None])[0])
+    options = dict(period=None, delay=0, margin=None, phase=None, search_simulations=100)
+    gradient = _Quadratic()
+    x, cost, report = refine(gradient, _verified(np.inf), layout, box, x0, cost0, **options)
+    assert np.allclose(x, [600.0, 40.0], atol=1e-4) and report.accepted
+    assert (
+        report.gradient_simulations == gradient.calls and report.simulations == gradient.calls + 1
+    )
+    # the polished point is infeasible for the search: halfway back (kp = 400) is kept instead
+    x, cost, report = refine(_Quadratic(), _verified(450.0), layout, box, x0, cost0, **options)
+    assert report.accepted and x[0] == pytest.approx(400.0, abs=1e-3)
+    assert report.simulations == report.gradient_simulations + 2
+    # nothing on the way back is better: the search's point stays
+    x, cost, report = refine(_Quadratic(), _verified(150.0), layout, box, x0, cost0, **options)
+    assert not report.accepted and np.array_equal(x, x0) and cost == cost0
+    assert report.cost_after == report.cost_before == cost0
