@@ -64,6 +64,7 @@ TUNING_METHODS = ("pso-paper", "pso", "pyswarms", "cmaes", "ipop-cmaes", "de")
 TUNING = ("paper", "paper-per-joint-limited", "ur5-per-joint")
 TUNING_BUDGET = {"paper": BUDGET, "paper-per-joint-limited": BUDGET, "ur5-per-joint": 1_500}
 TORQUE_LIMIT = 100.0  # N·m, the limited paper-arm problem
+PENALTY = 1e3  # pdpso.objective.PENALTY: every feasible cost is below it
 
 
 # --- the test functions ---------------------------------------------------------------------
@@ -352,26 +353,45 @@ def function_tables(rows: list[dict[str, Any]], methods: tuple[str, ...]) -> str
     return "\n".join(lines)
 
 
+def excess(values: list[float], best: float) -> str:
+    """Median (10th–90th percentile) of (cost − best) / best; ≥ 1000 (the penalty) is infeasible."""
+    a = np.array(values, dtype=float)
+    a = np.where(a >= PENALTY, np.inf, (a - best) / best)
+    p10, p50, p90 = np.percentile(a, [10, 50, 90], method="nearest")
+
+    def show(x: float) -> str:
+        return "infeasible" if not np.isfinite(x) else "0" if x == 0 else f"{x:.1e}"
+
+    return f"{show(p50)} ({show(p10)} – {show(p90)})"
+
+
 def tuning_tables(rows: list[dict[str, Any]], methods: tuple[str, ...]) -> str:
     lines = [
-        "| problem | method | 10 % | 30 % | 100 % | 10 % + polish | 100 % + polish | wall [s] |",
+        "| problem (best cost found) | method | 10 % | 30 % | 100 % | 10 % + polish "
+        "| 100 % + polish | search [s] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for p in TUNING:
+        mine_all = [r for r in rows if r["problem"] == p]
+        if not mine_all:
+            continue
+        seen = [r["best"][str(q)] for r in mine_all for q in FRACTIONS]
+        seen += [r[k]["after"] for r in mine_all for k in ("polish_0.1", "polish_1.0") if k in r]
+        best = min(seen)
         for m in methods:
-            mine = [r for r in rows if r["problem"] == p and r["method"] == m]
+            mine = [r for r in mine_all if r["method"] == m]
             if not mine:
                 continue
-            cells = [spread([r["best"][str(q)] for r in mine]) for q in FRACTIONS]
+            cells = [excess([r["best"][str(q)] for r in mine], best) for q in FRACTIONS]
             for q in ("0.1", "1.0"):
                 key = f"polish_{q}"
                 if all(key in r for r in mine):
                     sims = int(np.median([r[key]["simulations"] for r in mine]))
-                    cells.append(f"{spread([r[key]['after'] for r in mine])} [+{sims} sims]")
+                    cells.append(f"{excess([r[key]['after'] for r in mine], best)} +{sims}")
                 else:
                     cells.append("–")
             wall = np.median([r["wall"] for r in mine])
-            lines.append(f"| {p} | {m} | " + " | ".join(cells) + f" | {wall:.1f} |")
+            lines.append(f"| {p} ({best:.8g}) | {m} | " + " | ".join(cells) + f" | {wall:.1f} |")
     return "\n".join(lines)
 
 
@@ -384,7 +404,17 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--no-polish", action="store_true", help="skip the polish runs")
     parser.add_argument("--out", type=Path, default=Path("bench_optimisers.json"))
+    parser.add_argument("--tables", type=Path, help="print the tables of a saved --out file")
     args = parser.parse_args()
+    if args.tables is not None:
+        rows = json.loads(args.tables.read_text())["rows"]
+        functions = [r for r in rows if r["kind"] == "function"]
+        tuning = [r for r in rows if r["kind"] == "tuning"]
+        if functions:
+            print(function_tables(functions, METHODS))
+        if tuning:
+            print(tuning_tables(tuning, TUNING_METHODS))
+        return
     if args.out.exists():
         sys.exit(f"{args.out} exists; give another --out or remove it")
     os.environ.setdefault("OMP_NUM_THREADS", "1")

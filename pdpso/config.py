@@ -440,7 +440,8 @@ PSO_REALS = ("c1", "c2", "inertia", "velocity_clamp", "ftol", "time_limit")
 
 
 def pso_config(cfg: dict) -> PSOConfig:
-    """The [pso] table as a :class:`PSOConfig`."""
+    """The [pso] table as a :class:`PSOConfig`: its fields over :meth:`PSOConfig.paper`'s,
+    ``tune``'s default search."""
     body = dict(cfg.get("pso", {}))
     for key, value in body.items():
         if isinstance(value, list):
@@ -448,6 +449,6 @@ def pso_config(cfg: dict) -> PSOConfig:
         elif isinstance(value, str) and key in PSO_REALS:
             body[key] = numbers(value, _where(cfg, "pso", key))
     try:
-        return PSOConfig(**body)
+        return PSOConfig.paper(**body)
     except ConfigError as e:
         raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e

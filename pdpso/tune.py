@@ -456,9 +456,11 @@ def tune(
             iteration, simulated in one batch, with the same early stopping (exact for
             each), checkpoints, progress bar and result; see the guide's optimiser table for
             how they compare.
-        pso: the particle swarm's settings when ``optimizer="pso"`` (default
-            ``PSOConfig()``: 50 particles, 300 iterations, c1 = 1.5, c2 = 0.75,
-            inertia 0.9 → 0.4; :meth:`~pdpso.PSOConfig.paper` for the paper's search).
+        pso: the particle swarm's settings when ``optimizer="pso"``; None:
+            :meth:`PSOConfig.paper() <pdpso.PSOConfig.paper>` (50 particles, 300 iterations,
+            c1 = 1.5, c2 = 0.75, inertia 0.9 → 0.4, velocities flipped at a wall), which did as
+            well as or better than ``PSOConfig()`` on the guide's tuning problems (whose
+            optimum may lie on a bound of the box).
         polish: after the global search, refine its best gains by a bounded quasi-Newton
             method whose gradient is exact (the closed loop's forward sensitivities with
             Pinocchio's analytical derivatives, :mod:`pdpso.polish`): the last digits of an
@@ -825,7 +827,7 @@ def _search_settings(optimizer: Any, pso: PSOConfig | None) -> Optimizer:
                 "optimizer", "one of " + ", ".join(map(repr, METHODS)) + " or settings", optimizer
             )
         if optimizer == "pso":
-            return PSOConfig() if pso is None else pso
+            return PSOConfig.paper() if pso is None else pso
         config = None
     else:
         config = optimizer
