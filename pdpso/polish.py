@@ -198,14 +198,11 @@ def refine(
     last: dict[str, Any] = {"saturated": False, "grad": None}
     memo: dict[bytes, tuple[float, Array]] = {}
 
-    def gains_at(x: Array) -> dict[str, Array]:
-        return {k: v[0] for k, v in layout.split(x[None, :]).items()}
-
     def fun(u: Array) -> tuple[float, Array]:
         key = u.tobytes()
         if key not in memo:
             x = lo + np.clip(u, 0.0, 1.0) * span
-            result = gradient(gains_at(x))
+            result = gradient(layout.gains(x))
             counts["gradient"] += 1
             last["saturated"] = bool(result.saturated)
             if not math.isfinite(result.cost):
@@ -255,7 +252,7 @@ def refine(
         cost_before=float(cost0),
         cost_after=float(best_cost),
         accepted=best_cost < cost0,
-        gains_before=gains_at(np.asarray(x0, dtype=float)),
+        gains_before=layout.gains(np.asarray(x0, dtype=float)),
         position_before=np.asarray(x0, dtype=float).copy(),
         position_after=np.asarray(best_x, dtype=float).copy(),
         simulations=counts["gradient"] + counts["verify"],
@@ -283,7 +280,7 @@ def _margin_constraint(
 
     def values(u: Array) -> Array:
         x = lo + np.clip(u, 0.0, 1.0) * span
-        g = {k: v[0] for k, v in layout.split(x[None, :]).items()}
+        g = layout.gains(x)
         ki = g["ki"] if np.any(g["ki"] != 0) else None
         out = []
         if margin is not None:

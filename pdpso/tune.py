@@ -293,6 +293,10 @@ class GainLayout:
         out.setdefault("ki", np.zeros((x.shape[0], self.n)))
         return out
 
+    def gains(self, position: Array) -> dict[str, Array]:
+        """One position (D,) -> gains (n,) per name (``kp``, ``kd``, ``ki``)."""
+        return {k: v[0] for k, v in self.split(np.asarray(position)[None, :]).items()}
+
     def box(self, bounds: Mapping[str, Any]) -> list[tuple[float, float]]:
         """Bounds dict -> list of (lo, hi) per coordinate, validated."""
         if not isinstance(bounds, Mapping):
@@ -621,7 +625,7 @@ def tune(
                 phase=phase,
                 search_simulations=found.n_evaluations,
             )
-        best = _gains(layout, position)
+        best = layout.gains(position)
         started = time.perf_counter()
         try:
             final = simulate(
@@ -854,17 +858,12 @@ def _without_addresses(d: Any) -> Any:
     return d
 
 
-def _gains(layout: GainLayout, position: Array) -> dict[str, Array]:
-    """One particle's position -> gains (n,) per name."""
-    return {k: v[0] for k, v in layout.split(position[None, :]).items()}
-
-
 def _interrupted(
     layout: GainLayout, found: SearchResult | None, checkpoint: Path | None
 ) -> TuningInterrupted:
     if found is None:
         return TuningInterrupted(None, float("inf"), 0, checkpoint)
-    gains = {k: v.tolist() for k, v in _gains(layout, found.position).items()}
+    gains = {k: v.tolist() for k, v in layout.gains(found.position).items()}
     return TuningInterrupted(gains, float(found.cost), found.n_iterations, checkpoint)
 
 

@@ -78,7 +78,7 @@ def test_chain_rule_to_natural_coordinates():
     x = np.array([20.0, 25.0, 0.7, 0.9])
 
     def cost(y: np.ndarray) -> tuple[float, np.ndarray]:
-        g = {k: v[0] for k, v in layout.split(y[None]).items()}
+        g = layout.gains(y)
         r = cost_gradient(exp, g["kp"], g["kd"], g["ki"])
         return r.cost, chain(layout, y, r.kp, r.kd, r.ki)
 

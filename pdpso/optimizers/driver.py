@@ -195,7 +195,7 @@ def minimize(
         raise ConfigError("checkpoint", "a file path, not a folder", f"{checkpoint} (a folder)")
 
     began = time.perf_counter()
-    run = _Run(f, lo, hi, cfg, thresholds)
+    run = _Run(f, lo, hi, cfg, thresholds, checkpointing=checkpoint_path is not None)
     if resume is not None:
         run.load(Path(resume), described)
     else:
@@ -270,9 +270,12 @@ class _Run:
         hi: NDArray[np.float64],
         cfg: Optimizer,
         thresholds: bool,
+        *,
+        checkpointing: bool,
     ) -> None:
         self.f, self.lo, self.hi, self.span, self.cfg = f, lo, hi, hi - lo, cfg
         self.thresholds = thresholds
+        self.checkpointing = checkpointing  # whether completed iterations are kept to save
         self.n_iterations = 0
         self.n_evaluations = 0
         self.stall_reference = math.inf  # best cost at the last significant improvement
@@ -289,7 +292,9 @@ class _Run:
 
     def _snapshot(self) -> None:
         """Copy the state of the iteration just completed: an interrupt inside the next one
-        (after its draws) must save this one."""
+        (after its draws) must save this one. Only when a checkpoint will be written."""
+        if not self.checkpointing:
+            return
         arrays, state = self.population.state()
         self.saved = (
             {k: np.array(v) for k, v in arrays.items()},
