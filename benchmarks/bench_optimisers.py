@@ -64,7 +64,7 @@ TUNING_METHODS = ("pso-paper", "pso", "pyswarms", "cmaes", "ipop-cmaes", "de")
 TUNING = ("paper", "paper-per-joint-limited", "ur5-per-joint")
 TUNING_BUDGET = {"paper": BUDGET, "paper-per-joint-limited": BUDGET, "ur5-per-joint": 1_500}
 TORQUE_LIMIT = 100.0  # N·m, the limited paper-arm problem
-PENALTY = 1e3  # pdpso.objective.PENALTY: every feasible cost is below it
+PENALTY = 1e3  # pdpso.tuning.cost.PENALTY: every feasible cost is below it
 
 
 # --- the test functions ---------------------------------------------------------------------

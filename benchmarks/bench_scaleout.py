@@ -26,9 +26,9 @@ import numpy as np
 from bench_robots import replay
 
 import pdpso
-from pdpso import robust
-from pdpso.executors import get_executor
-from pdpso.model import Arm
+from pdpso.model.arm import Arm
+from pdpso.tuning import batch as robust
+from pdpso.tuning.executors import get_executor
 
 FULL = dict(particles=50, scenarios=20, iterations=3)
 QUICK = dict(particles=10, scenarios=4, iterations=2)
@@ -108,7 +108,7 @@ def main() -> None:
     print(f"{'local (1 process)':>22} {base:>11.2f} {1.0:>9.2f} {'-':>9}")
     from dask.distributed import Client, LocalCluster
 
-    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.Objective())
+    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.tuning.Objective())
     overheads = {}
 
     def measure(label: str, spec) -> None:

@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 import pdpso
 
-STEP = pdpso.Step([1.0, 1.0])
+STEP = pdpso.sim.Step([1.0, 1.0])
 T_FINAL = 5.0
 DT = 1e-3
 BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}

@@ -18,7 +18,9 @@ out.mkdir(parents=True, exist_ok=True)
 arm = pdpso.Arm.from_robot_data("ur5")
 plant = arm.perturbed(payload=2.0)  # 2 kg at the tool that the controller's model lacks
 home = np.array([0.0, -1.57, 1.57, 0.0, 0.0, 0.0])
-move = pdpso.Quintic(start=home, end=home + np.array([0.8, -0.4, 0.5, 0.3, 0.3, 0.3]), duration=2.0)
+move = pdpso.sim.Quintic(
+    start=home, end=home + np.array([0.8, -0.4, 0.5, 0.3, 0.3, 0.3]), duration=2.0
+)
 
 # the controller's model is the nominal UR5; the plant carries the payload; the actuators
 # saturate at the URDF's effort limits

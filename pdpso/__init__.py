@@ -1,103 +1,98 @@
 """pdpso: computed-torque PD/PID control of URDF arms, tuned by particle swarm optimisation.
 
-General names live here; the paper's own (Table 1, its cases, the reproduction) are reached
-through :mod:`pdpso.paper`.
+The names here are the ones a run needs; the rest are reached through the subpackage of their
+stage (:mod:`pdpso.model`, :mod:`pdpso.sim`, :mod:`pdpso.tuning`, :mod:`pdpso.optimizers`,
+:mod:`pdpso.paper`, :mod:`pdpso.viz`, :mod:`pdpso.plots`). Every name and subpackage is imported
+on first use, so ``import pdpso`` loads none of Pinocchio, numba, matplotlib or meshcat.
 """
 
-from pdpso import paper, tasks
-from pdpso.control import ComputedTorque, Controller, GainSet, IndependentPID, PDGravity
-from pdpso.costs import EarlyStop
-from pdpso.disturbance import Friction, Loads, SineDisturbance
-from pdpso.exceptions import (
-    CheckpointError,
-    ConfigError,
-    PdpsoError,
-    SearchInterrupted,
-    ShapeError,
-    TuningInterrupted,
-    UnknownNameError,
-    UnknownOptionError,
-    URDFError,
-    ZieglerNicholsError,
-)
-from pdpso.experiment import Experiment
-from pdpso.limits import LimitReport
-from pdpso.metrics import Metrics
-from pdpso.model import ROBOTS, Arm, JointUnits, paper_arm
-from pdpso.objective import Objective
-from pdpso.optimizers import CMAESConfig, DEConfig, SearchHistory, SearchResult
-from pdpso.polish import PolishReport
-from pdpso.pso import IterationInfo, PSOConfig, PSOHistory, PSOResult, minimize
-from pdpso.references import FunctionReference, Moves, Quintic, Sine, Step, Waypoints
-from pdpso.result import RunView, SimResult
-from pdpso.robust import Aggregate, RobustReport
-from pdpso.scenarios import RATED_PAYLOAD, Scenarios
-from pdpso.simulate import simulate
-from pdpso.tune import TuningResult, default_bounds, tune
-from pdpso.urdfgen import planar_arm, write_planar_arm
-from pdpso.zn import ZieglerNicholsResult, ziegler_nichols
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pdpso.exceptions import ConfigError, PdpsoError
+    from pdpso.model import Arm, paper_arm
+    from pdpso.optimizers import CMAESConfig, DEConfig, PSOConfig, minimize
+    from pdpso.sim import (
+        ComputedTorque,
+        Experiment,
+        IndependentPID,
+        PDGravity,
+        SimResult,
+        simulate,
+    )
+    from pdpso.tuning import Scenarios, TuningResult, tune, ziegler_nichols
 
 __version__ = "0.1.0"
 
+#: where each public name is defined, by subpackage
+_HOMES = {
+    "Arm": "model",
+    "paper_arm": "model",
+    "Experiment": "sim",
+    "ComputedTorque": "sim",
+    "IndependentPID": "sim",
+    "PDGravity": "sim",
+    "SimResult": "sim",
+    "simulate": "sim",
+    "tune": "tuning",
+    "TuningResult": "tuning",
+    "Scenarios": "tuning",
+    "ziegler_nichols": "tuning",
+    "minimize": "optimizers",
+    "PSOConfig": "optimizers",
+    "CMAESConfig": "optimizers",
+    "DEConfig": "optimizers",
+    "PdpsoError": "exceptions",
+    "ConfigError": "exceptions",
+}
+_SUBPACKAGES = (
+    "cli",
+    "exceptions",
+    "model",
+    "optimizers",
+    "paper",
+    "plots",
+    "sim",
+    "tuning",
+    "viz",
+)
+
 __all__ = [
-    "RATED_PAYLOAD",
-    "ROBOTS",
-    "Aggregate",
     "Arm",
     "CMAESConfig",
-    "CheckpointError",
     "ComputedTorque",
     "ConfigError",
-    "Controller",
     "DEConfig",
-    "EarlyStop",
     "Experiment",
-    "Friction",
-    "FunctionReference",
-    "GainSet",
     "IndependentPID",
-    "IterationInfo",
-    "JointUnits",
-    "LimitReport",
-    "Loads",
-    "Metrics",
-    "Moves",
-    "Objective",
     "PDGravity",
     "PSOConfig",
-    "PSOHistory",
-    "PSOResult",
     "PdpsoError",
-    "PolishReport",
-    "Quintic",
-    "RobustReport",
-    "RunView",
     "Scenarios",
-    "SearchHistory",
-    "SearchInterrupted",
-    "SearchResult",
-    "ShapeError",
     "SimResult",
-    "Sine",
-    "SineDisturbance",
-    "Step",
-    "TuningInterrupted",
     "TuningResult",
-    "URDFError",
-    "UnknownNameError",
-    "UnknownOptionError",
-    "Waypoints",
-    "ZieglerNicholsError",
-    "ZieglerNicholsResult",
     "__version__",
-    "default_bounds",
     "minimize",
-    "paper",
     "paper_arm",
-    "planar_arm",
     "simulate",
-    "tasks",
     "tune",
-    "write_planar_arm",
     "ziegler_nichols",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOMES:
+        value = getattr(importlib.import_module(f"pdpso.{_HOMES[name]}"), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"pdpso.{name}")
+    else:
+        raise AttributeError(f"module 'pdpso' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *__all__, *_SUBPACKAGES})

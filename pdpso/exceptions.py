@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from pdpso.pso import PSOResult
+    from pdpso.optimizers import SearchResult
 
 
 #: how many known names an unknown-name message lists (tune() has 46 options and settings)
@@ -113,7 +113,7 @@ class SearchInterrupted(KeyboardInterrupt):
             configured, nothing completed, or a second Ctrl-C stopped the write).
     """
 
-    def __init__(self, result: PSOResult | None, checkpoint: Path | None = None) -> None:
+    def __init__(self, result: SearchResult | None, checkpoint: Path | None = None) -> None:
         self.result, self.checkpoint = result, checkpoint
         if result is None:
             text = "interrupted before the first iteration completed"

@@ -7,7 +7,7 @@ when the caller drops it. :func:`save_figure` writes one to disk.
 Several runs can be overlaid. Wherever a function takes ``runs`` it accepts:
 
 - a :class:`~pdpso.SimResult`: each batch item is a run (labels from ``labels`` or ``item i``);
-- a :class:`~pdpso.RunView` (one run);
+- a :class:`~pdpso.sim.RunView` (one run);
 - a mapping ``label -> SimResult | RunView | (SimResult, item)``; a SimResult with B > 1 items
   becomes the runs ``label [0]``, ``label [1]``, …;
 - a sequence of ``(label, SimResult)``, ``(label, SimResult, item)`` or ``(label, RunView)``.
@@ -33,8 +33,8 @@ from matplotlib.figure import Figure
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.files import atomic_write
-from pdpso.pso import PSOHistory, PSOResult
-from pdpso.result import RunView, SimResult
+from pdpso.optimizers import SearchHistory, SearchResult
+from pdpso.sim.result import RunView, SimResult
 
 __all__ = [
     "QUANTITIES",
@@ -215,7 +215,7 @@ def step_response(
 
 @strict_keywords
 def fitness_curve(
-    pso_result: PSOResult | PSOHistory,
+    pso_result: SearchResult | SearchHistory,
     log: bool = True,
     *,
     title: str = "PSO fitness",
@@ -225,8 +225,9 @@ def fitness_curve(
     """Best cost per iteration (the paper's Fig. 5), with the mean of the personal bests.
 
     Args:
-        pso_result: a :class:`~pdpso.PSOResult`, its :class:`~pdpso.PSOHistory`, or any object
-            whose ``pso`` attribute is a PSOResult (a :class:`pdpso.tune.TuningResult`).
+        pso_result: a :class:`~pdpso.optimizers.SearchResult`, its
+            :class:`~pdpso.optimizers.SearchHistory`, or any object
+            whose ``pso`` attribute is a SearchResult (a :class:`pdpso.tuning.tuner.TuningResult`).
         log: logarithmic cost axis; ignored (linear axis) when a plotted cost is <= 0.
         title: figure title.
         ylabel: cost axis label; give the cost's unit, e.g. ``"Σ RMS error [rad]"``.
@@ -378,7 +379,7 @@ _WORDS = {
 @strict_keywords
 def paper_figures(
     results: Mapping[str, Runs],
-    pso_result: PSOResult | PSOHistory | None,
+    pso_result: SearchResult | SearchHistory | None,
     out_dir: str | Path,
     step_results: Runs | None = None,
     *,
@@ -570,15 +571,15 @@ def _joint(runs: list[_Run], joint: int | str) -> tuple[int, str]:
     return j, names[j]
 
 
-def _history(value: PSOResult | PSOHistory) -> PSOHistory:
-    if isinstance(value, PSOHistory):
+def _history(value: SearchResult | SearchHistory) -> SearchHistory:
+    if isinstance(value, SearchHistory):
         return value
-    if isinstance(value, PSOResult):
+    if isinstance(value, SearchResult):
         return value.history
     inner = getattr(value, "pso", None)
-    if isinstance(inner, PSOResult):
+    if isinstance(inner, SearchResult):
         return inner.history
-    raise ConfigError("pso_result", "a PSOResult, a PSOHistory or a TuningResult", value)
+    raise ConfigError("pso_result", "a SearchResult, a SearchHistory or a TuningResult", value)
 
 
 def _gaps(values: Array) -> Array:

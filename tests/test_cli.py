@@ -125,9 +125,9 @@ def test_case_examples_load_and_run(tmp_path, name, capsys):
     assert np.allclose(summary["rms"], res.rms())
     # the file's settings reached the simulation: same numbers as the API call
     ref = (
-        pdpso.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
+        pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
         if name == "case1"
-        else pdpso.Sine(amplitude=[1, 1], omega=[1, 1])
+        else pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1])
     )
     direct = pdpso.simulate(
         pdpso.paper_arm(),
@@ -139,7 +139,7 @@ def test_case_examples_load_and_run(tmp_path, name, capsys):
         integrator="adaptive",
         rtol=1e-8,
         atol=1e-10,
-        disturbance=pdpso.SineDisturbance([0.4, 0.6], 5 * np.pi) if name == "case2" else None,
+        disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], 5 * np.pi) if name == "case2" else None,
     )
     np.testing.assert_allclose(res.rms(), direct.rms(), rtol=1e-12)
     assert (res.tau_load is not None) == (name == "case2")

@@ -64,7 +64,7 @@ def test_relative_paths_are_recorded_absolute(tmp_path, capsys, monkeypatch):
 
     work = tmp_path / "work"
     (work / "robot").mkdir(parents=True)
-    pdpso.write_planar_arm(work / "robot" / "arm.urdf", [1.0, 1.0], [1.0, 1.0], name="two")
+    pdpso.model.write_planar_arm(work / "robot" / "arm.urdf", [1.0, 1.0], [1.0, 1.0], name="two")
     (work / "run.toml").write_text(
         '[arm]\nurdf = "robot/arm.urdf"\npackage_dirs = ["robot"]\n[simulation]\nt_final = 0.05\n'
     )

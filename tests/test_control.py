@@ -1,4 +1,5 @@
-"""Tests of ``pdpso.control``: the control laws, gain validation, saturation and anti-windup."""
+"""Tests of ``pdpso.sim.controllers``: the control laws, gain validation, saturation and
+anti-windup."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import numpy as np
 import pytest
 
 import pdpso
-from pdpso import ComputedTorque, ConfigError, IndependentPID, PDGravity, PdpsoError, ShapeError
+from pdpso import ComputedTorque, ConfigError, IndependentPID, PDGravity, PdpsoError
+from pdpso.exceptions import ShapeError
 
 
 def _states(rng, b=6):
@@ -124,7 +126,7 @@ def test_with_gains_keeps_options(arm):
 
 
 def test_gain_set_controller():
-    gs = pdpso.GainSet("pso", 645.477, 43.905)
+    gs = pdpso.sim.GainSet("pso", 645.477, 43.905)
     ctrl = gs.controller(torque_limit=100.0)
     assert isinstance(ctrl, ComputedTorque)
     assert float(ctrl.kp) == 645.477 and float(ctrl.kd) == 43.905 and ctrl.torque_limit == 100.0

@@ -1,4 +1,4 @@
-"""Executors change where chunks run, never the numbers (pdpso.executors), and arms travel to
+"""Executors change where chunks run, never the numbers (pdpso.tuning.executors), and arms travel to
 workers as URDF text (Arm pickling).
 
 The process and Dask tests start real workers: a pool of 2 spawned processes and a 2-worker
@@ -26,8 +26,9 @@ import pinocchio as pin
 import pytest
 
 import pdpso
-from pdpso import executors
-from pdpso.executors import (
+from pdpso.model.arm import ROBOTS, robot_data_share
+from pdpso.tuning import executors
+from pdpso.tuning.executors import (
     ExecutorError,
     MissingDependencyError,
     ProcessExecutor,
@@ -36,7 +37,6 @@ from pdpso.executors import (
     _simulate_chunk,
     get_executor,
 )
-from pdpso.model import ROBOTS, robot_data_share
 
 
 def _load(name: str, **kwargs) -> pdpso.Arm:
@@ -56,7 +56,7 @@ def experiment(ur5) -> pdpso.Experiment:
     return pdpso.Experiment(
         ur5,
         plant=ur5.perturbed(payload=2.0, mass_scale=0.9),
-        disturbance=pdpso.SineDisturbance(0.5, omega=3.0),
+        disturbance=pdpso.sim.SineDisturbance(0.5, omega=3.0),
         t_final=0.2,
     )
 
@@ -171,7 +171,7 @@ def test_an_arm_unpickles_without_its_files(tmp_path):
 
 
 def test_an_arm_built_from_a_model_refuses_to_pickle():
-    arm = pdpso.Arm(pin.buildModelFromUrdf(str(pdpso.model.PAPER_URDF)), name="bare")
+    arm = pdpso.Arm(pin.buildModelFromUrdf(str(pdpso.model.arm.PAPER_URDF)), name="bare")
     with pytest.raises(pdpso.ConfigError, match="worker processes") as err:
         pickle.dumps(arm)
     text = str(err.value)

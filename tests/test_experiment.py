@@ -1,4 +1,5 @@
-"""Tests of ``pdpso.experiment``: one validated object for a run's settings, and its round trip."""
+"""Tests of ``pdpso.sim.experiment``: one validated object for a run's settings, and its round
+trip."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ import numpy as np
 import pytest
 
 import pdpso
-from pdpso import ComputedTorque, ConfigError, Experiment, ShapeError, Sine, Step
-from pdpso.exceptions import UnknownOptionError
+from pdpso import ComputedTorque, ConfigError, Experiment
+from pdpso.exceptions import ShapeError, UnknownOptionError
+from pdpso.sim import Sine, Step
 
 CASE1 = Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
 
@@ -116,7 +118,7 @@ def test_replace_validates_and_keeps_the_rest(arm):
 
 def _plant_with_other_joints(tmp_path: Path) -> pdpso.Arm:
     return pdpso.Arm.from_urdf(
-        pdpso.write_planar_arm(tmp_path / "a.urdf", [1.0, 1.0], [1.0, 1.0], name="x")
+        pdpso.model.write_planar_arm(tmp_path / "a.urdf", [1.0, 1.0], [1.0, 1.0], name="x")
     )
 
 
@@ -132,11 +134,11 @@ def _plant_with_other_joints(tmp_path: Path) -> pdpso.Arm:
         ({"reference": Sine(n=3)}, ShapeError, "reference"),
         ({"reference": 3.0}, ConfigError, "reference"),
         (
-            {"disturbance": pdpso.SineDisturbance([1, 2, 3], omega=1.0)},
+            {"disturbance": pdpso.sim.SineDisturbance([1, 2, 3], omega=1.0)},
             ShapeError,
             "disturbance.amplitude",
         ),
-        ({"friction": pdpso.Friction(viscous=[1, 2, 3])}, ShapeError, "friction.viscous"),
+        ({"friction": pdpso.sim.Friction(viscous=[1, 2, 3])}, ShapeError, "friction.viscous"),
         ({"friction": "sticky"}, ConfigError, "friction"),
         ({"disturbance": 5}, ConfigError, "disturbance"),
         ({"torque_limit": [1.0, 2.0, 3.0]}, ShapeError, "torque_limit"),
@@ -207,18 +209,18 @@ def _round_trip(exp: Experiment) -> Experiment:
         {"reference": CASE1, "q0": [0.5, 0.0], "v0": [0.1, 0.1], "t_final": 1.0},
         {
             "reference": Sine([1, 1], [1, 1]),
-            "disturbance": pdpso.SineDisturbance([0.4, 0.6], omega=5 * np.pi),
-            "friction": pdpso.Friction(viscous=[0.5, 0.2], coulomb=0.1),
+            "disturbance": pdpso.sim.SineDisturbance([0.4, 0.6], omega=5 * np.pi),
+            "friction": pdpso.sim.Friction(viscous=[0.5, 0.2], coulomb=0.1),
             "t_final": 1.0,
         },
         {"torque_limit": [150.0, np.inf], "control_rate": 500.0, "t_final": 0.5},
         {
-            "reference": pdpso.Quintic([0, 0], [1, -1], duration=0.5),
+            "reference": pdpso.sim.Quintic([0, 0], [1, -1], duration=0.5),
             "integrator": "rk4",
             "substeps": 2,
         },
         {
-            "reference": pdpso.Waypoints([0, 0.3, 0.6], [[0, 0], [1, 0.5], [0.2, 0.1]]),
+            "reference": pdpso.sim.Waypoints([0, 0.3, 0.6], [[0, 0], [1, 0.5], [0.2, 0.1]]),
             "t_final": 1.0,
         },
         {"q0": np.zeros((3, 2)), "t_final": 0.5, "error_control": "state", "max_step": 0.01},
@@ -234,7 +236,7 @@ def test_round_trip_reruns_the_same_numbers(arm, changes):
 
 
 def test_round_trip_of_plant_variants_and_files(tmp_path):
-    path = pdpso.write_planar_arm(tmp_path / "arm3.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
+    path = pdpso.model.write_planar_arm(tmp_path / "arm3.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
     arm = pdpso.Arm.from_urdf(path).with_locked({"joint3": 0.3})
     plant = arm.perturbed(payload=0.5, mass_scale=[1.1, 0.9])
     exp = Experiment(arm=arm, plant=plant, t_final=0.5)
@@ -332,17 +334,19 @@ def _imports(module) -> set[str]:
 
 
 def test_simulator_does_not_import_the_tuner():
-    for name in ("pdpso.simulate", "pdpso.costs", "pdpso.experiment"):
+    for name in ("pdpso.sim.simulator", "pdpso.sim.costs", "pdpso.sim.experiment"):
         module = importlib.import_module(name)
         imported = _imports(module)
-        assert not {"pdpso.objective", "pdpso.tune", "pdpso.pso"} & imported, name
+        assert not {"pdpso.tuning.cost", "pdpso.tuning.tuner", "pdpso.pso"} & imported, name
 
 
 def test_zn_takes_an_experiment(arm):
-    exp = Experiment(arm=arm, friction=pdpso.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+    exp = Experiment(
+        arm=arm, friction=pdpso.sim.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
+    )
     new = pdpso.ziegler_nichols(exp)
     old = pdpso.ziegler_nichols(
-        arm, friction=pdpso.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
+        arm, friction=pdpso.sim.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
     )
     np.testing.assert_array_equal(new.ku, old.ku)
     np.testing.assert_array_equal(new.tu, old.tu)

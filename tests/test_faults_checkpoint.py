@@ -20,14 +20,15 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import CheckpointError, ConfigError, SearchInterrupted, TuningInterrupted
-from pdpso.pso import PSOConfig, minimize, problem_fingerprint
-from pdpso.tune import GainLayout
+from pdpso.optimizers import PSOConfig, minimize
+from pdpso.optimizers.checkpoint import problem_fingerprint
+from pdpso.tuning.tuner import GainLayout
 
-tune_module = importlib.import_module("pdpso.tune")  # `pdpso.tune` is the function
-robust_module = importlib.import_module("pdpso.robust")
-pso_module = importlib.import_module("pdpso.pso")
+tune_module = importlib.import_module("pdpso.tuning.tuner")  # `pdpso.tune` is the function
+robust_module = importlib.import_module("pdpso.tuning.batch")
+pso_module = importlib.import_module("pdpso.optimizers.driver")
 
-STEP = pdpso.Step([1.0, 1.0])
+STEP = pdpso.sim.Step([1.0, 1.0])
 BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
 # A constant inertia: a resumed run with more iterations then equals a straight run.
 PSO = PSOConfig(n_particles=4, iterations=3, inertia=0.7, seed=0)
@@ -83,9 +84,9 @@ def assert_one_line_naming(err: pytest.ExceptionInfo[ConfigError], path: Path, *
 
 
 def three_link(exp: pdpso.Experiment, tmp_path: Path) -> tuple[pdpso.Experiment, dict]:
-    urdf = pdpso.write_planar_arm(tmp_path / "three.urdf", [1, 1, 1], [1, 1, 1])
+    urdf = pdpso.model.write_planar_arm(tmp_path / "three.urdf", [1, 1, 1], [1, 1, 1])
     arm = pdpso.Arm.from_urdf(urdf)
-    return pdpso.Experiment(arm=arm, reference=pdpso.Step([1.0] * 3), t_final=0.2), {}
+    return pdpso.Experiment(arm=arm, reference=pdpso.sim.Step([1.0] * 3), t_final=0.2), {}
 
 
 # id -> (what changes: (experiment, tmp_path) -> (experiment, tune keywords), the field, or the
@@ -105,7 +106,7 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
         "experiment.simulation.integrator is 'adaptive' there, 'rk4' here",
     ),
     "reference": (
-        lambda e, _: (e.replace(reference=pdpso.Step([1.0, 0.5])), {}),
+        lambda e, _: (e.replace(reference=pdpso.sim.Step([1.0, 0.5])), {}),
         "experiment.reference.final[1] is 1.0 there, 0.5 here",
     ),
     "objective": (lambda e, _: (e, {"objective": "iae"}), "objective is 'rms' there, 'iae' here"),
@@ -176,7 +177,9 @@ def test_same_problem_resumes_bit_identically(exp, tmp_path: Path) -> None:
         )
     assert err.value.checkpoint == path and err.value.n_iterations == 3
     # The same problem rebuilt from scratch (a fresh arm, equal bounds as a list) is accepted.
-    same = pdpso.Experiment(arm=pdpso.paper_arm(), reference=pdpso.Step([1.0, 1.0]), t_final=0.2)
+    same = pdpso.Experiment(
+        arm=pdpso.paper_arm(), reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.2
+    )
     bounds = {"kd": [1.0, 100.0], "kp": [1.0, 1000.0]}
     resumed = pdpso.tune(same, bounds, pso=replace(PSO, iterations=6), resume=path)
     assert resumed.pso.n_iterations == 6
@@ -423,8 +426,8 @@ def test_random_damage_is_refused_or_harmless(tmp_path: Path) -> None:
 # --- Ctrl-C -------------------------------------------------------------------------------
 
 
-def stop_at(iteration: int) -> Callable[[pdpso.IterationInfo], None]:
-    def callback(info: pdpso.IterationInfo) -> None:
+def stop_at(iteration: int) -> Callable[[pdpso.optimizers.IterationInfo], None]:
+    def callback(info: pdpso.optimizers.IterationInfo) -> None:
         if info.iteration == iteration:
             raise KeyboardInterrupt
 
@@ -435,7 +438,7 @@ def test_ctrl_c_carries_the_best_gains_so_far(exp) -> None:
     cfg = replace(PSO, iterations=6)
     seen: dict[int, tuple[np.ndarray, float]] = {}
 
-    def record(info: pdpso.IterationInfo) -> None:
+    def record(info: pdpso.optimizers.IterationInfo) -> None:
         seen[info.iteration] = (info.best_position.copy(), info.best_cost)
 
     pdpso.tune(exp, BOUNDS, pso=cfg, callback=record)
@@ -511,7 +514,7 @@ def test_second_ctrl_c_during_the_exit_write_still_hands_over(tmp_path, monkeypa
         raise KeyboardInterrupt
 
     monkeypatch.setattr(
-        importlib.import_module("pdpso.checkpoint"), "atomic_write", interrupted_write
+        importlib.import_module("pdpso.optimizers.checkpoint"), "atomic_write", interrupted_write
     )
     with pytest.raises(SearchInterrupted) as err:
         minimize(sphere, BOX, CFG, checkpoint=tmp_path / "run.npz", checkpoint_every=1)

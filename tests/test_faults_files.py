@@ -69,7 +69,7 @@ if kind == "html":
 
 def write(version):
     if kind == "json":
-        from pdpso.cli import _write_summary
+        from pdpso.cli.commands import _write_summary
 
         _write_summary(folder, {"version": version, "payload": [version] * 1_000_000})
     elif kind == "png":

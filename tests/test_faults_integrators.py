@@ -20,8 +20,9 @@ import pinocchio as pin
 import pytest
 
 import pdpso
-from pdpso import ComputedTorque, ConfigError, Experiment, SimResult, integrators, simulate
-from pdpso.simulate import rk4_instability
+from pdpso import ComputedTorque, ConfigError, Experiment, SimResult, simulate
+from pdpso.sim import integrators
+from pdpso.sim.simulator import rk4_instability
 
 # ---------------------------------------------------------------------- non-finite dynamics
 
@@ -82,7 +83,9 @@ def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, mon
     bit for bit (the flagged item changes nothing for them)."""
     arm = pdpso.paper_arm()
     monkeypatch.setattr(arm, "aba_into", NaNBeyond(arm, q_nan=0.5))
-    exp = Experiment(arm=arm, reference=pdpso.Step([1.0, 1.0]), t_final=0.3, integrator=integrator)
+    exp = Experiment(
+        arm=arm, reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.3, integrator=integrator
+    )
     kp, kd = np.array([[4.0], [2500.0], [9.0]]), np.array([[4.0], [100.0], [6.0]])
     simulate(exp.replace(t_final=0.002), ComputedTorque(kp, kd))  # warm up the kernels
     start = time.perf_counter()
@@ -105,7 +108,7 @@ def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, mon
 
 
 class Chatter:
-    """A toy :class:`~pdpso.integrators.System` whose right-hand side flips between ±1e20 at
+    """A toy :class:`~pdpso.sim.integrators.System` whose right-hand side flips between ±1e20 at
     every evaluation: finite, but no step is ever small enough for its error estimate."""
 
     n_blocks = n_error_blocks = n_observed_blocks = n_state_blocks = 2
@@ -390,7 +393,7 @@ CHILD = textwrap.dedent(
     import sys
     import numpy as np
     import pdpso
-    from pdpso.result import SimResult
+    from pdpso.sim.result import SimResult
 
     path, mode = sys.argv[1], sys.argv[2]
     rng = np.random.default_rng(0)

@@ -1,5 +1,5 @@
 """Faults in URDF files: every bad value is an error naming the file, the link or joint and the
-value (``pdpso.urdfcheck``), never a different robot that loads; the shipped arms keep loading.
+value (``pdpso.model.urdf``), never a different robot that loads; the shipped arms keep loading.
 
 The property test at the end mutates valid URDFs (drops, duplicates, bad numbers, re-linked
 joints, truncation) and checks that each outcome is either an arm with sound physics or a
@@ -20,9 +20,10 @@ from hypothesis import strategies as st
 from lxml import etree
 
 import pdpso
-from pdpso import Arm, ConfigError, PdpsoError, URDFError
-from pdpso.model import PAPER_URDF, robot_data_share
-from pdpso.urdfcheck import balanced_inertia, inertia_problem
+from pdpso import Arm, ConfigError, PdpsoError
+from pdpso.exceptions import URDFError
+from pdpso.model.arm import PAPER_URDF, robot_data_share
+from pdpso.model.urdf import balanced_inertia, inertia_problem
 
 # One moving link with a real (solid) inertia; the fields are the values under test.
 _ARM = """<?xml version="1.0"?>
@@ -463,7 +464,9 @@ def test_singular_combination_of_joints_is_rejected(tmp_path):
 def test_absurd_magnitude_is_rejected_before_it_gives_nan(tmp_path):
     """A centre of mass 3.7e24 m along a joint axis: M stays well conditioned, but the world-frame
     ABA the simulator runs loses every digit (hypothesis found it)."""
-    root = etree.fromstring(pdpso.planar_arm([1.0, 0.5, 2.0], [0.8, 1.2, 0.5]).write_xml_string())
+    root = etree.fromstring(
+        pdpso.model.planar_arm([1.0, 0.5, 2.0], [0.8, 1.2, 0.5]).write_xml_string()
+    )
     root.find("link[@name='link2']/inertial/origin").set("xyz", "1.2 0 3.7e24")
     path = _write(tmp_path, etree.tostring(root, encoding="unicode"))
     _rejected(path, "forward dynamics at the neutral pose are numerically unsound")
@@ -541,7 +544,7 @@ def test_locking_every_joint_is_a_config_error(arm):
 
 
 # ---------------------------------------------------------------------- shipped arms
-@pytest.mark.parametrize("name", ["paper", *pdpso.ROBOTS])
+@pytest.mark.parametrize("name", ["paper", *pdpso.model.ROBOTS])
 def test_shipped_robot_loads_without_warning(name):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -572,7 +575,9 @@ def test_inertia_mode_round_trips_through_the_description(tmp_path):
 def _bases() -> dict[str, bytes]:
     """Valid URDFs to mutate: the paper's arm, a generated 3-link arm, and a shipped robot with
     solid inertias (whose numbers can break the triangle inequality)."""
-    three = pdpso.planar_arm([1.0, 0.5, 2.0], [0.8, 1.2, 0.5], name="three").write_xml_string()
+    three = pdpso.model.planar_arm(
+        [1.0, 0.5, 2.0], [0.8, 1.2, 0.5], name="three"
+    ).write_xml_string()
     pendulum = "example-robot-data/robots/double_pendulum_description/urdf/double_pendulum.urdf"
     return {
         "paper": PAPER_URDF.read_bytes(),

@@ -9,9 +9,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pdpso
-from pdpso import ComputedTorque, Quintic, Step, integrators, simulate
-from pdpso.integrators import DensePieces, _hermite
-from pdpso.tableaus import DOPRI5, TABLEAUS, VERN7, tableau
+from pdpso import ComputedTorque, simulate
+from pdpso.sim import Quintic, Step, integrators
+from pdpso.sim.integrators import DensePieces, _hermite
+from pdpso.sim.tableaus import DOPRI5, TABLEAUS, VERN7, tableau
 
 
 def pendulum(_t, y):
@@ -61,7 +62,7 @@ def test_pair_has_its_order_on_a_nonlinear_problem(tab):
 def test_integrator_names_are_the_pairs():
     assert set(TABLEAUS) == {"vern7", "dopri5"}
     assert integrators.TABLEAUS is TABLEAUS and integrators.tableau is tableau  # re-exported
-    from pdpso.experiment import INTEGRATORS
+    from pdpso.sim.experiment import INTEGRATORS
 
     assert set(INTEGRATORS) == {"rk4", "adaptive", *TABLEAUS}
     assert tableau("adaptive") is VERN7 and tableau("dopri5") is DOPRI5
@@ -144,7 +145,7 @@ def test_closed_form_sums_equal_the_pointwise_sums(reference, integrator):
 
 def test_kernels_match_numpy():
     """The compiled stage and step-control arithmetic against the same formulas in numpy."""
-    from pdpso import _kernels
+    from pdpso.sim import kernels as _kernels
 
     rng = np.random.default_rng(7)
     k = rng.standard_normal((11, 3, 5, 2))
@@ -178,7 +179,7 @@ def test_step_control_edge_cases():
     """Zero error grows the step by the maximum; a non-finite stage (in the error estimate, or
     only in the last stage's acceleration, which the estimate does not see) fails the item and
     shrinks its step by the minimum; a rejected step below the floor is an underflow."""
-    from pdpso import _kernels
+    from pdpso.sim import kernels as _kernels
 
     k = np.zeros((3, 2, 4, 1))
     k[0, 0, 1, 0] = np.nan  # item 1's attempt went non-finite
@@ -199,7 +200,7 @@ def test_step_control_edge_cases():
 
 def test_bound_check_kernel():
     """Beyond means non-finite or |y| > bound in the checked blocks; the bound itself is inside."""
-    from pdpso import _kernels
+    from pdpso.sim import kernels as _kernels
 
     y = np.zeros((3, 6, 2))
     y[0, 1, 1] = 2.0  # beyond
@@ -221,7 +222,7 @@ def test_bound_check_kernel():
 
 
 class Bumps:
-    """A toy :class:`~pdpso.integrators.System` whose path is known in closed form.
+    """A toy :class:`~pdpso.sim.integrators.System` whose path is known in closed form.
 
     Item i follows q(t) = A_i exp(−((t − c_i)/w)²) (one joint): ẏ = (q̇, q̈(t)) does not depend
     on the state, so each item's exact position at any time is at hand. Only q is held to the

@@ -16,7 +16,7 @@ from typing import Any
 import pytest
 
 import pdpso
-from pdpso import paper, plots, viz
+from pdpso import model, optimizers, paper, plots, sim, tuning, viz
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import PdpsoError, UnknownOptionError
 from pdpso.viz import scene
@@ -31,7 +31,7 @@ METHODS = (
     (pdpso.Arm, "from_description"),
     (pdpso.Arm, "perturbed"),
     (pdpso.Arm, "with_locked"),
-    (pdpso.ZieglerNicholsResult, "from_ultimate"),
+    (pdpso.tuning.ZieglerNicholsResult, "from_ultimate"),
     (pdpso.Experiment, "replace"),
 )
 # known failures, each to be fixed in its own file; strict: a fixed one must leave this list
@@ -40,9 +40,9 @@ XFAIL: set[str] = set()
 
 
 def _is_api(obj: Any) -> bool:
-    """A function or a class, but not an exception class."""
+    """A function or a class, but not an exception class or a protocol (which is not called)."""
     if isinstance(obj, type):
-        return not issubclass(obj, BaseException)
+        return not issubclass(obj, BaseException) and not getattr(obj, "_is_protocol", False)
     return inspect.isfunction(obj)
 
 
@@ -51,13 +51,18 @@ def public_callables() -> dict[str, tuple[Any, str | None]]:
     found: dict[str, tuple[Any, str | None]] = {}
     for module, prefix, names in (
         (pdpso, "pdpso", pdpso.__all__),
+        (model, "pdpso.model", model.__all__),
+        (sim, "pdpso.sim", sim.__all__),
+        (tuning, "pdpso.tuning", tuning.__all__),
+        (optimizers, "pdpso.optimizers", optimizers.__all__),
         (paper, "pdpso.paper", paper.__all__),
         (viz, "pdpso.viz", VIZ_FUNCTIONS),
         (plots, "pdpso.plots", plots.__all__),
     ):
         for name in names:
             obj = getattr(module, name)
-            if _is_api(obj):
+            # a top-level name is tested once, under the name users call it by
+            if _is_api(obj) and all(obj is not seen for seen, _ in found.values()):
                 found[f"{prefix}.{name}"] = (obj, None)
     for cls, method in METHODS:
         found[f"pdpso.{cls.__name__}.{method}"] = (cls, method)
@@ -106,7 +111,7 @@ def test_the_list_is_not_empty():
     assert len(CALLABLES) > 50
     for name in ("pdpso.ComputedTorque", "pdpso.viz.show", "pdpso.plots.tracking"):
         assert name in CALLABLES
-    assert "pdpso.ConfigError" not in CALLABLES and "pdpso.ROBOTS" not in CALLABLES
+    assert "pdpso.ConfigError" not in CALLABLES and "pdpso.model.ROBOTS" not in CALLABLES
 
 
 @pytest.mark.parametrize("name", cases())
@@ -194,7 +199,7 @@ def test_decorator_with_options():
 
 
 def test_decorated_class_keeps_its_signature_and_docstring():
-    sig = inspect.signature(pdpso.Step)
+    sig = inspect.signature(pdpso.sim.Step)
     assert list(sig.parameters) == ["final", "initial"]
     assert inspect.signature(pdpso.Arm.from_urdf).parameters["path"].name == "path"
     assert "Load an arm from a URDF file" in (pdpso.Arm.from_urdf.__doc__ or "")
@@ -206,15 +211,15 @@ def test_decorated_class_keeps_its_signature_and_docstring():
     [
         pdpso.Arm.rnea_into,
         pdpso.Arm.aba_into,
-        pdpso.Step.__call__,
-        pdpso.Sine.__call__,
-        pdpso.Quintic.__call__,
-        pdpso.Waypoints.__call__,
-        pdpso.FunctionReference.__call__,
-        pdpso.SineDisturbance.__call__,
-        pdpso.Friction.__call__,
-        pdpso.Loads.__call__,
-        pdpso.Objective.partial,
+        pdpso.sim.Step.__call__,
+        pdpso.sim.Sine.__call__,
+        pdpso.sim.Quintic.__call__,
+        pdpso.sim.Waypoints.__call__,
+        pdpso.sim.FunctionReference.__call__,
+        pdpso.sim.SineDisturbance.__call__,
+        pdpso.sim.Friction.__call__,
+        pdpso.sim.Loads.__call__,
+        pdpso.tuning.Objective.partial,
     ],
     ids=lambda fn: fn.__qualname__,
 )

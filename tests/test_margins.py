@@ -1,4 +1,4 @@
-"""The sampled loop's stability and gain margin (pdpso.margins), against simulations of UR5:
+"""The sampled loop's stability and gain margin (pdpso.tuning.margins), against simulations of UR5:
 a plant of half the modelled inertia doubles the loop gain, so gains that keep a margin of 2
 survive it and gains just short of it do not."""
 
@@ -9,8 +9,8 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import ConfigError
-from pdpso.margins import margin_violation, phase_margin, spectral_radius, stable_bandwidth
-from pdpso.objective import PENALTY
+from pdpso.tuning.cost import PENALTY
+from pdpso.tuning.margins import margin_violation, phase_margin, spectral_radius, stable_bandwidth
 
 T = 1 / 500
 
@@ -58,7 +58,7 @@ def test_margin_violation_is_zero_exactly_when_double_gains_are_stable():
 @pytest.mark.parametrize("delay", [0, 1])
 def test_a_half_inertia_plant_needs_the_margin(ur5, delay):
     """The edge of a margin of 2 is the edge of stability on a plant of half the mass."""
-    task = pdpso.tasks.default_task(ur5)
+    task = pdpso.sim.tasks.default_task(ur5)
     q0 = task(np.float64(0.0))[0] + 1e-3
     light = ur5.perturbed(mass_scale=0.5)
     exp = pdpso.Experiment(
@@ -121,7 +121,7 @@ def test_gain_sets_short_of_the_margin_cost_the_penalty_unsimulated():
     cfg = pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True)
     result = pdpso.tune(exp, pso=cfg)
     assert result.config["stability_margin"] == 2.0
-    assert pdpso.default_bounds(exp)["omega"][1] == pytest.approx(1.25 * 1.4 / T, rel=1e-6)
+    assert pdpso.tuning.default_bounds(exp)["omega"][1] == pytest.approx(1.25 * 1.4 / T, rel=1e-6)
     w, zeta = result.pso.positions.reshape(-1, 2).T  # (omega, zeta) per evaluated particle
     both = np.ones((1, 2))  # the shared gains on both joints: the shortfall is summed over them
     kp, kd = w[:, None] ** 2 * both, 2 * (zeta * w)[:, None] * both

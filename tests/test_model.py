@@ -1,4 +1,4 @@
-"""Tests of ``pdpso.model``: Pinocchio's dynamics against the paper's closed forms (3)–(5).
+"""Tests of ``pdpso.model.arm``: Pinocchio's dynamics against the paper's closed forms (3)–(5).
 
 The paper's arm has point masses m1, m2 at the tips of links of length a1, a2, joint angles
 measured from the horizontal and gravity g = 9.81 m/s² in the arm's plane:
@@ -19,7 +19,8 @@ import pinocchio as pin
 import pytest
 
 import pdpso
-from pdpso import Arm, ConfigError, PdpsoError, ShapeError, UnknownNameError, URDFError
+from pdpso import Arm, ConfigError, PdpsoError
+from pdpso.exceptions import ShapeError, UnknownNameError, URDFError
 
 G0 = 9.81
 TOL = 1e-9
@@ -59,7 +60,7 @@ def random_states(rng, count=25):
 def other_arm(tmp_path_factory) -> Arm:
     m1, m2, a1, a2 = OTHER
     path = tmp_path_factory.mktemp("urdf") / "other.urdf"
-    pdpso.write_planar_arm(path, [m1, m2], [a1, a2], name="other")
+    pdpso.model.write_planar_arm(path, [m1, m2], [a1, a2], name="other")
     return Arm.from_urdf(path)
 
 
@@ -372,7 +373,7 @@ def test_paper_by_name_keeps_its_options():
 
 
 def test_description_rebuilds_the_arm_with_its_variants(tmp_path):
-    path = pdpso.write_planar_arm(tmp_path / "three.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
+    path = pdpso.model.write_planar_arm(tmp_path / "three.urdf", [1.0, 0.5, 0.2], [0.6, 0.4, 0.3])
     arm = Arm.from_urdf(path).perturbed(payload=0.3).with_locked({"joint3": -0.2})
     d = arm.describe()
     assert d["urdf"] == str(path.resolve())

@@ -14,8 +14,9 @@ import pytest
 from lxml import etree
 
 import pdpso
-from pdpso import Arm, ConfigError, URDFError
-from pdpso.model import PAPER_URDF, ROBOTS, robot_data_share
+from pdpso import Arm, ConfigError
+from pdpso.exceptions import URDFError
+from pdpso.model.arm import PAPER_URDF, ROBOTS, robot_data_share
 
 try:
     importlib.metadata.distribution("example-robot-data")
@@ -102,10 +103,10 @@ def test_damping_and_coulomb_friction_come_from_dynamics(tmp_path):
 
 def test_paper_arm_regenerated_without_limits_keeps_its_dynamics(tmp_path, arm):
     """The builder's defaults are the committed file; explicit limits are still written."""
-    path = pdpso.write_planar_arm(tmp_path / "p.urdf", [1, 1], [1, 1], name="two_link_arm")
+    path = pdpso.model.write_planar_arm(tmp_path / "p.urdf", [1, 1], [1, 1], name="two_link_arm")
     assert path.read_bytes() == PAPER_URDF.read_bytes()
     limited = Arm.from_urdf(
-        pdpso.write_planar_arm(
+        pdpso.model.write_planar_arm(
             tmp_path / "l.urdf", [1, 1], [1, 1], effort_limit=40.0, position_limit=3.0
         )
     )

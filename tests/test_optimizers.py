@@ -302,7 +302,7 @@ def test_settings_are_validated_and_named() -> None:
         DEConfig(recombination=1.5)
     with pytest.raises(ConfigError, match="iterations"):
         DEConfig(max_evaluations=None)
-    with pytest.raises(pdpso.UnknownOptionError):
+    with pytest.raises(pdpso.exceptions.UnknownOptionError):
         CMAESConfig(popsize=10)
 
 

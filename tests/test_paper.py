@@ -12,7 +12,7 @@ from PIL import Image
 import pdpso
 from pdpso.cli import main
 from pdpso.paper import CASES
-from pdpso.report import FIGURE_TITLES
+from pdpso.paper.report import FIGURE_TITLES
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 

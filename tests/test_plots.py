@@ -15,8 +15,8 @@ from pdpso import plots
 
 KP, KD = 645.477, 43.905  # the paper's Table 1 PSO gains
 LABELS = ["paper PSO gains", "softer PD"]
-CASE1_REF = pdpso.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
-CASE2_REF = pdpso.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, 0])
+CASE1_REF = pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
+CASE2_REF = pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, 0])
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DPI = 50  # small files keep the test fast; layout does not depend on it
 
@@ -55,7 +55,7 @@ def case1(arm) -> pdpso.SimResult:
 
 @pytest.fixture(scope="module")
 def case2(arm) -> pdpso.SimResult:
-    load = pdpso.SineDisturbance([0.4, 0.6], omega=5 * np.pi)
+    load = pdpso.sim.SineDisturbance([0.4, 0.6], omega=5 * np.pi)
     return pdpso.simulate(
         arm, _controller(), CASE2_REF, t_final=2.0, q0=[0.5, 0], v0=[0, 0], disturbance=load
     )
@@ -63,11 +63,11 @@ def case2(arm) -> pdpso.SimResult:
 
 @pytest.fixture(scope="module")
 def step(arm) -> pdpso.SimResult:
-    return pdpso.simulate(arm, _controller(), pdpso.Step(final=[1, 1]), t_final=1.0)
+    return pdpso.simulate(arm, _controller(), pdpso.sim.Step(final=[1, 1]), t_final=1.0)
 
 
 @pytest.fixture(scope="module")
-def pso() -> pdpso.PSOResult:
+def pso() -> pdpso.optimizers.SearchResult:
     config = pdpso.PSOConfig(n_particles=8, iterations=15, seed=3)
     return pdpso.minimize(lambda x: (x**2).sum(axis=1) + 1e-3, [(-2, 2), (-2, 2)], config)
 
@@ -130,7 +130,7 @@ def test_paper_figures_rejects_bad_results_before_writing(tmp_path, case1):
         plots.paper_figures({"case1": _runs(case1), "case2": _runs(case1)}, None, tmp_path)
     view = case1.item(0)
     first = [a[:, :1] for a in (view.q, view.v, view.tau, view.q_des, view.v_des)]
-    one_joint = pdpso.RunView(view.t, *first, None, False)
+    one_joint = pdpso.sim.RunView(view.t, *first, None, False)
     with pytest.raises(pdpso.ConfigError, match="2-joint"):
         plots.paper_figures({"case1": [("one joint", one_joint)]}, None, tmp_path)
     assert list(tmp_path.iterdir()) == []
@@ -220,7 +220,9 @@ def test_tracking_rejects_bad_arguments(case1):
         plots.tracking(_runs(case1), 0, "acceleration")
     with pytest.raises(pdpso.ConfigError, match="joint"):
         plots.tracking(_runs(case1), 2)
-    with pytest.raises(pdpso.UnknownNameError, match="joint1"):  # the message lists the names
+    with pytest.raises(
+        pdpso.exceptions.UnknownNameError, match="joint1"
+    ):  # the message lists the names
         plots.tracking(_runs(case1), "elbow")
     with pytest.raises(pdpso.ConfigError, match="zoom_after"):
         plots.tracking(_runs(case1), 0, "error", zoom_after="soon")
@@ -268,7 +270,7 @@ def test_a_diverged_run_is_labelled_and_its_nans_are_gaps(case1):
     view = case1.item(0)
     q = view.q.copy()
     q[1500:] = np.nan
-    broken = pdpso.RunView(view.t, q, view.v, view.tau, view.q_des, view.v_des, None, True)
+    broken = pdpso.sim.RunView(view.t, q, view.v, view.tau, view.q_des, view.v_des, None, True)
     fig = plots.tracking([("blown up", broken)], 0)
     ax = fig.axes[0]
     assert _legend(ax) == ["desired", "blown up (diverged)"]
@@ -304,7 +306,7 @@ def test_fitness_curve_plots_best_and_mean_of_personal_bests(pso):
 
 
 def test_fitness_curve_draws_infinite_costs_as_gaps_and_falls_back_to_linear():
-    history = pdpso.PSOHistory(
+    history = pdpso.optimizers.SearchHistory(
         best=np.array([1.0, 0.0, -1.0]),
         mean=np.array([np.inf, 2.0, 1.0]),
         median=np.zeros(3),

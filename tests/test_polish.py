@@ -13,10 +13,10 @@ from clirun import run_cli
 import pdpso
 from pdpso import paper
 from pdpso.exceptions import ConfigError
-from pdpso.margins import margin_violation
-from pdpso.polish import chain
-from pdpso.sensitivity import cost_gradient
-from pdpso.tune import GainLayout
+from pdpso.tuning.margins import margin_violation
+from pdpso.tuning.polish import chain
+from pdpso.tuning.sensitivity import cost_gradient
+from pdpso.tuning.tuner import GainLayout
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
     kp, kd = priced.gains["kp"][0], priced.gains["kd"][0]
     assert lo[0] < kp < lo[1] and hi[0] < kd < hi[1]
     # ... where the search's own cost is a local minimum: every nearby gain set costs more
-    exp, objective = priced.experiment, pdpso.Objective("rms", effort_weight=1e-3)
+    exp, objective = priced.experiment, pdpso.tuning.Objective("rms", effort_weight=1e-3)
     for dkp, dkd in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1)]:
         near = pdpso.ComputedTorque(kp * (1 + 1e-3 * dkp), kd * (1 + 1e-3 * dkd))
         run = pdpso.simulate(exp, near, integrals=objective.integrals, record=False)
@@ -154,7 +154,7 @@ def _verified(penalised_above: float):
 
 
 def test_the_verification_keeps_or_backtracks():
-    from pdpso.polish import refine
+    from pdpso.tuning.polish import refine
 
     layout = GainLayout(("kp", "kd"), 2, per_joint=False)
     box = [(1.0, 1000.0), (1.0, 100.0)]

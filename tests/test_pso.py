@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from pdpso.exceptions import ConfigError
-from pdpso.pso import IterationInfo, PSOConfig, PSOResult, minimize
+from pdpso.optimizers import IterationInfo, PSOConfig, SearchResult, minimize
 
 SHIFT = np.array([1.3, -2.1, 0.7, 2.2, -0.6, 3.1, -3.4, 0.4, -1.7, 2.6])
 
@@ -44,7 +44,7 @@ def box(d: int, lo: float = -5.0, hi: float = 5.0) -> list[tuple[float, float]]:
     return [(lo, hi)] * d
 
 
-def assert_same_run(a: PSOResult, b: PSOResult) -> None:
+def assert_same_run(a: SearchResult, b: SearchResult) -> None:
     assert np.array_equal(a.position, b.position)
     assert a.cost == b.cost
     assert a.n_iterations == b.n_iterations
@@ -188,7 +188,7 @@ def test_velocity_clamp_limits_steps() -> None:
     assert unrecorded.positions is None and unrecorded.costs is None
 
 
-def free_flight(boundary: str) -> PSOResult:
+def free_flight(boundary: str) -> SearchResult:
     """Ten particles without attraction (w = 1) in the unit square for 80 iterations."""
     cfg = PSOConfig(
         n_particles=10,

@@ -22,7 +22,7 @@ from pdpso.exceptions import ConfigError
 def pendulum(tmp_path_factory) -> pdpso.Arm:
     """A 1-DOF pendulum (1 kg at 1 m, gravity acting: q = 0 is horizontal), no limits."""
     path = tmp_path_factory.mktemp("pendulum") / "one.urdf"
-    pdpso.write_planar_arm(path, masses=[1.0], lengths=[1.0])
+    pdpso.model.write_planar_arm(path, masses=[1.0], lengths=[1.0])
     return pdpso.Arm.from_urdf(path)
 
 
@@ -74,7 +74,7 @@ def sampled_loop(
 
 # ---------------------------------------------------------------------------- 1. sampled loop
 CASES = [(0, None), (2, None), (1, 1e-3)]
-PENDULUM_REF = pdpso.Sine(amplitude=0.5, omega=3.0, offset=0.2, n=1)
+PENDULUM_REF = pdpso.sim.Sine(amplitude=0.5, omega=3.0, offset=0.2, n=1)
 PENDULUM_RUN = (400.0, 30.0, [0.0], [0.5])  # kp, kd, q0, v0
 
 
@@ -141,7 +141,7 @@ def test_sampled_delayed_loop_matches_a_period_by_period_computation(pendulum, d
 
 def test_sampled_delayed_loop_on_two_joints_matches(arm):
     """The paper's arm: M(q) and h(q, q̇) couple the joints (the 1-DOF case cannot mix them)."""
-    ref = pdpso.Sine(amplitude=[0.4, 0.6], omega=[2.0, 3.0], offset=[0.1, -0.3])
+    ref = pdpso.sim.Sine(amplitude=[0.4, 0.6], omega=[2.0, 3.0], offset=[0.1, -0.3])
     kp, kd = np.array([300.0, 500.0]), np.array([25.0, 35.0])
     q0, v0 = [0.2, -0.1], [0.0, 1.0]
     exp = pdpso.Experiment(
@@ -153,10 +153,10 @@ def test_sampled_delayed_loop_on_two_joints_matches(arm):
 
 
 # ---------------------------------------------------------------------------- 2. check_limits
-def ur5_quintic(joint: int, end: float, duration: float = 2.0) -> pdpso.Quintic:
+def ur5_quintic(joint: int, end: float, duration: float = 2.0) -> pdpso.sim.Quintic:
     target = np.zeros(6)
     target[joint] = end
-    return pdpso.Quintic(np.zeros(6), target, duration)
+    return pdpso.sim.Quintic(np.zeros(6), target, duration)
 
 
 # elbow_joint spans [−π, π]: 0 → 4 rad over 3 s crosses π (its peak speed 1.875 · 4 / 3 = 2.5
@@ -206,8 +206,8 @@ def test_asymmetric_limits_panda():
     at_zero = home.copy()
     at_zero[3] = 0.0
     with pytest.raises(ConfigError, match=r"'panda_joint4': q_d = 0 rad at t = 0 s"):
-        pdpso.Experiment(arm=panda, reference=pdpso.Step(at_zero, at_zero), t_final=0.1)
-    pdpso.Experiment(arm=panda, reference=pdpso.Step(home, home), t_final=0.1)
+        pdpso.Experiment(arm=panda, reference=pdpso.sim.Step(at_zero, at_zero), t_final=0.1)
+    pdpso.Experiment(arm=panda, reference=pdpso.sim.Step(home, home), t_final=0.1)
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda"])
@@ -276,7 +276,7 @@ def test_delayed_saturation_counts_the_torque_applied(ur5):
 # ---------------------------------------------------------------------------- 4. URDF friction
 def planar_with_friction(path, n: int, damping: float, friction: float) -> pdpso.Arm:
     """The planar arm of n 1 kg / 1 m links with ``<dynamics damping friction>`` on each joint."""
-    pdpso.write_planar_arm(path, masses=[1.0] * n, lengths=[1.0] * n)
+    pdpso.model.write_planar_arm(path, masses=[1.0] * n, lengths=[1.0] * n)
     text = path.read_text()
     for joint in re.findall(r"<joint name=\"joint\d\"[^>]*>", text):
         text = text.replace(joint, f'{joint}<dynamics damping="{damping}" friction="{friction}"/>')
@@ -288,13 +288,13 @@ def test_urdf_friction_enters_the_plant_as_an_explicit_friction_would(tmp_path):
     two = planar_with_friction(tmp_path / "two.urdf", 2, damping=2.0, friction=0.5)
     np.testing.assert_array_equal(two.damping, [2.0, 2.0])
     np.testing.assert_array_equal(two.coulomb_friction, [0.5, 0.5])
-    ref = pdpso.Sine(amplitude=[0.5, 0.8], omega=[2.0, 3.0])
+    ref = pdpso.sim.Sine(amplitude=[0.5, 0.8], omega=[2.0, 3.0])
     exp = pdpso.Experiment(arm=two, reference=ref, t_final=1.0)
     assert exp.urdf_friction and exp.rate == 1000.0
     ctrl = pdpso.ComputedTorque(100.0, 20.0)
     with_urdf = pdpso.simulate(exp, ctrl)
     without = pdpso.simulate(exp.replace(urdf_friction=False), ctrl)
-    explicit = pdpso.Friction(viscous=[2.0, 2.0], coulomb=[0.5, 0.5])
+    explicit = pdpso.sim.Friction(viscous=[2.0, 2.0], coulomb=[0.5, 0.5])
     spelled = pdpso.simulate(exp.replace(urdf_friction=False, friction=explicit), ctrl)
     assert not (with_urdf.diverged | without.diverged | spelled.diverged).any()
     # the controller does not know the friction: it tracks worse with it
@@ -309,7 +309,7 @@ def test_urdf_damping_and_friction_coefficients_on_a_free_pendulum(tmp_path):
     arm = planar_with_friction(tmp_path / "one.urdf", 1, damping=2.0, friction=0.5)
     exp = pdpso.Experiment(
         arm=arm,
-        reference=pdpso.Step([0.0]),
+        reference=pdpso.sim.Step([0.0]),
         t_final=1.0,
         q0=[0.0],
         v0=[3.0],

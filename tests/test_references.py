@@ -1,12 +1,15 @@
-"""Tests of ``pdpso.references``: derivatives, vectorised shapes, boundary values, validation."""
+"""Tests of ``pdpso.sim.references``: derivatives, vectorised shapes, boundary values,
+validation."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from pdpso import ConfigError, FunctionReference, Quintic, ShapeError, Sine, Step, Waypoints
-from pdpso.references import Moves, as_reference, initial_state
+from pdpso import ConfigError
+from pdpso.exceptions import ShapeError
+from pdpso.sim import FunctionReference, Quintic, Sine, Step, Waypoints
+from pdpso.sim.references import Moves, as_reference, initial_state
 
 H = 1e-5  # central-difference step [s]
 
@@ -256,7 +259,7 @@ def test_any_class_meeting_the_protocol_keeps_its_members():
 
 
 def test_reference_round_trip_through_dicts():
-    from pdpso.references import reference_from_dict
+    from pdpso.sim.references import reference_from_dict
 
     for ref in (
         _sine(),
@@ -346,7 +349,7 @@ def test_moves_copy_their_inputs():
 def test_moves_round_trip_through_dicts_and_json():
     import json
 
-    from pdpso.references import KINDS, reference_from_dict
+    from pdpso.sim.references import KINDS, reference_from_dict
 
     ref = _moves()
     d = json.loads(json.dumps(ref.to_dict()))
@@ -373,7 +376,7 @@ def test_moves_round_trip_through_dicts_and_json():
     ],
 )
 def test_moves_from_dict_errors_name_the_field(d, name):
-    from pdpso.references import reference_from_dict
+    from pdpso.sim.references import reference_from_dict
 
     with pytest.raises(ConfigError) as info:
         reference_from_dict(d, 2)

@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from pdpso.report import FIGURE_TITLES, render_report
-from pdpso.report.findings import bound_side, initial_error_share, relation, zn_loop_result
+from pdpso.paper.report import FIGURE_TITLES, render_report
+from pdpso.paper.report.findings import bound_side, initial_error_share, relation, zn_loop_result
 
 ZN_REASON = (
     "no ultimate gain for joint 'joint1' (computed_torque loop, continuous control). Observed "
@@ -551,7 +551,7 @@ def _robustness_rows(robust_worst: float, robust_mean: float) -> dict[str, Any]:
 
 
 def test_robustness_finding_follows_the_held_out_costs(summary):
-    from pdpso.report.findings import robustness_finding
+    from pdpso.paper.report.findings import robustness_finding
 
     better = robustness_finding(_robustness_rows(0.19, 0.176))
     assert "worst cost (0.19) is below" in better and "(0.176) is above" in better

@@ -1,4 +1,4 @@
-"""Tests of ``pdpso.result.SimResult``: RMS formula, metrics, item views, save/load."""
+"""Tests of ``pdpso.sim.result.SimResult``: RMS formula, metrics, item views, save/load."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from scipy.linalg import expm, solve_continuous_lyapunov
 from scipy.optimize import brentq
 
 import pdpso
-from pdpso import ComputedTorque, ConfigError, PdpsoError, SimResult, Step
+from pdpso import ComputedTorque, ConfigError, PdpsoError, SimResult
+from pdpso.sim import Step
 
 # Step responses with an exact model: e(0) = 1, ė(0) = 0 and ë + Kd ė + Kp e = 0 per joint.
 # Item 0: ζ = 0.25 on both joints (ωn = 10, 20); item 1: ζ = 2 on both joints (ωn = 5, 10).
@@ -125,7 +126,7 @@ def test_integral_metrics(step_result):
 def test_item_view(step_result):
     res = step_result
     view = res.item(1)
-    assert isinstance(view, pdpso.RunView)
+    assert isinstance(view, pdpso.sim.RunView)
     for name in ("q", "v", "tau", "q_des", "v_des", "error"):
         assert getattr(view, name).shape == (res.t.size, 2), name
     np.testing.assert_array_equal(view.q, res.q[1])
@@ -158,7 +159,7 @@ def test_save_load_round_trip(step_result, tmp_path):
 
 def test_save_load_with_load_and_divergence(tmp_path):
     arm = pdpso.paper_arm()
-    ref = pdpso.Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])
+    ref = pdpso.sim.Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])
     kp = np.array([[20.0, 20.0], [1000.0, 1000.0]])
     kd = np.array([[8.0, 8.0], [60.0, 60.0]])
     res = pdpso.simulate(
@@ -170,7 +171,7 @@ def test_save_load_with_load_and_divergence(tmp_path):
         q0=[0.5, 0.0],
         control_rate=10.0,
         bound=1e3,
-        disturbance=pdpso.SineDisturbance([0.4, 0.6], omega=5.0),
+        disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], omega=5.0),
     )
     np.testing.assert_array_equal(res.diverged, [False, True])
     back = SimResult.load(res.save(tmp_path / "div.npz"))

@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 
 import pdpso
-from pdpso import robust
 from pdpso.exceptions import CheckpointError, ConfigError
-from pdpso.executors import LocalExecutor, get_executor
-from pdpso.paper import ROBUST_SCENARIOS, TUNING_BOUNDS, tuning_experiment
-from pdpso.scenarios import Scenarios
+from pdpso.paper import TUNING_BOUNDS, tuning_experiment
+from pdpso.paper.reproduce import ROBUST_SCENARIOS
+from pdpso.tuning import batch as robust
+from pdpso.tuning.executors import LocalExecutor, get_executor
+from pdpso.tuning.scenarios import Scenarios
 
 SMALL = pdpso.PSOConfig(n_particles=6, iterations=4, seed=3)
 
@@ -146,7 +147,7 @@ def test_robust_gains_beat_nominal_ones_on_held_out_scenarios():
     found = pdpso.tune(exp, TUNING_BOUNDS, scenarios=training, aggregate="cvar", pso=cfg)
     held_out = Scenarios(exp, n=100, **ROBUST_SCENARIOS, seed=2)
     both = {k: np.stack([found.gains[k], found.robust.nominal_gains[k]]) for k in found.gains}
-    batch = robust.Batch(tuple(held_out.experiments()), pdpso.Objective())
+    batch = robust.Batch(tuple(held_out.experiments()), pdpso.tuning.Objective())
     costs, _ = robust.evaluate(get_executor("local"), batch, both)
     assert np.all(np.isfinite(costs))
     assert costs[0].max() < costs[1].max()
@@ -165,7 +166,7 @@ class _Cut(LocalExecutor):
 
 def test_costs_do_not_depend_on_the_chunking(exp, scenarios):
     """Chunks that cut scenarios into particle slices give the very same costs and stops."""
-    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.Objective())
+    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.tuning.Objective())
     rng = np.random.default_rng(4)
     gains = {"kp": rng.uniform(1, 1000, (7, 2)), "kd": rng.uniform(1, 100, (7, 2))}
     gains["ki"] = np.zeros((7, 2))

@@ -14,7 +14,7 @@ from scipy.stats import qmc
 
 import pdpso
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
-from pdpso.scenarios import PARAMETERS, RATED_PAYLOAD, SAMPLERS, Scenarios
+from pdpso.tuning.scenarios import PARAMETERS, RATED_PAYLOAD, SAMPLERS, Scenarios
 
 GAINS = pdpso.ComputedTorque(kp=400.0, kd=40.0)
 #: every parameter sampled, for the range and stratification tests
@@ -35,7 +35,7 @@ EVERYTHING = {
 @pytest.fixture(scope="module")
 def continuous(arm) -> pdpso.Experiment:
     """The paper's arm tracking [sin t, cos t] for 0.3 s under continuous control."""
-    ref = pdpso.Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])
+    ref = pdpso.sim.Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])
     return pdpso.Experiment(arm=arm, reference=ref, t_final=0.3, q0=[0.5, 0.0], v0=[0.1, 0.1])
 
 
@@ -138,7 +138,7 @@ def test_integer_delays_cover_their_range(sampled):
 
 def test_one_joint_arm_keeps_per_joint_lists():
     arm = pdpso.paper_arm(locked_joints=["joint2"])
-    exp = pdpso.Experiment(arm=arm, reference=pdpso.Step(final=[0.5]), t_final=0.1)
+    exp = pdpso.Experiment(arm=arm, reference=pdpso.sim.Step(final=[0.5]), t_final=0.1)
     ranges = {"disturbance_amplitude": (0.0, 1.0), "disturbance_frequency": (1.0, 2.0)}
     s = Scenarios(exp, n=3, q0_offset=0.1, **ranges)
     for sample, built in zip(s.samples, s.experiments(), strict=True):
@@ -221,7 +221,7 @@ def test_rated_payload_of_an_unknown_arm_is_none(continuous):
 
 
 def test_disturbance_reaches_the_plant_only(sampled):
-    own = pdpso.SineDisturbance([0.1, 0.2], omega=3.0)
+    own = pdpso.sim.SineDisturbance([0.1, 0.2], omega=3.0)
     base = sampled.replace(disturbance=own)
     point = {"disturbance": {"amplitude": 0.5, "frequency": 2.0, "phase": [0.0, 1.0]}}
     (exp,) = Scenarios(base, points=[point]).experiments()
@@ -235,7 +235,7 @@ def test_disturbance_reaches_the_plant_only(sampled):
 
 
 def test_friction_adds_to_the_experiments_own(continuous):
-    base = continuous.replace(friction=pdpso.Friction(viscous=[0.1, 0.2], coulomb=0.0))
+    base = continuous.replace(friction=pdpso.sim.Friction(viscous=[0.1, 0.2], coulomb=0.0))
     (exp,) = Scenarios(base, points=[{"viscous": 0.5, "coulomb": 0.25}]).experiments()
     assert exp.friction.viscous.tolist() == [0.6, 0.7]
     assert exp.friction.coulomb.tolist() == [0.25, 0.25]

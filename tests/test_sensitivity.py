@@ -1,4 +1,4 @@
-"""Tests of ``pdpso.sensitivity``: the cost's gradient by forward sensitivities.
+"""Tests of ``pdpso.tuning.sensitivity``: the cost's gradient by forward sensitivities.
 
 Reference answers used here:
 - central finite differences of the returned cost (the gradient is that of the discrete cost);
@@ -14,20 +14,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pdpso
-from pdpso import (
-    ComputedTorque,
-    ConfigError,
-    Experiment,
-    Friction,
-    ShapeError,
-    SineDisturbance,
-    Step,
-    UnknownOptionError,
-    simulate,
-)
-from pdpso.objective import Objective
+from pdpso import ComputedTorque, ConfigError, Experiment, simulate
+from pdpso.exceptions import ShapeError, UnknownOptionError
 from pdpso.paper import PAPER_PSO, tuning_experiment
-from pdpso.sensitivity import CostGradient, check_supported, cost_gradient
+from pdpso.sim import Friction, SineDisturbance, Step
+from pdpso.tuning.cost import Objective
+from pdpso.tuning.sensitivity import CostGradient, check_supported, cost_gradient
 
 KP, KD = PAPER_PSO.kp, PAPER_PSO.kd  # Table 1: 645.477 /s², 43.905 /s
 #: Kp = ω², Kd = 2ζω at ω = 20 rad/s, ζ = 1: inside UR5's 500 Hz loop's margins

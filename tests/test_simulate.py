@@ -14,18 +14,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import pdpso
-from pdpso import (
-    ComputedTorque,
-    ConfigError,
-    IndependentPID,
-    PDGravity,
-    PdpsoError,
-    ShapeError,
-    Sine,
-    SineDisturbance,
-    Step,
-    simulate,
-)
+from pdpso import ComputedTorque, ConfigError, IndependentPID, PDGravity, PdpsoError, simulate
+from pdpso.exceptions import ShapeError
+from pdpso.sim import Sine, SineDisturbance, Step
 
 G0 = 9.81
 CASE1 = Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])  # [sin t, cos t]
@@ -259,7 +250,7 @@ def test_friction_dissipates_energy(arm):
         q0=[0.3, 0.2],
         v0=[0.0, 0.0],
         dt=1e-3,
-        friction=pdpso.Friction(viscous=0.5),
+        friction=pdpso.sim.Friction(viscous=0.5),
     )
     energy = _energy(res.q[0], res.v[0])
     assert energy[-1] < energy[0] - 0.1
@@ -575,12 +566,12 @@ def test_sampled_control_with_diverging_items(integrator):
     kp = np.geomspace(1e2, 1e5, 8)[:, None]
     run = dict(t_final=1.0, control_rate=200, integrator=integrator, bound=1e3)
     batch = pdpso.simulate(
-        arm, pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)), pdpso.Step([0.05]), **run
+        arm, pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)), pdpso.sim.Step([0.05]), **run
     )
     assert batch.diverged.any() and not batch.diverged.all()
     for i in np.flatnonzero(~batch.diverged):
         one = pdpso.simulate(
-            arm, pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])), pdpso.Step([0.05]), **run
+            arm, pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])), pdpso.sim.Step([0.05]), **run
         )
         np.testing.assert_allclose(batch.q[i], one.q[0], rtol=0, atol=1e-12)
 
@@ -592,7 +583,7 @@ def test_large_batch_marks_samples_after_divergence_as_nan():
     res = pdpso.simulate(
         arm,
         pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)),
-        pdpso.Step([0.05]),
+        pdpso.sim.Step([0.05]),
         t_final=1.0,
         control_rate=200,
         bound=1e3,

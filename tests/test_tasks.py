@@ -1,4 +1,5 @@
-"""Tests of ``pdpso.tasks``: built references stay inside the limits, are seeded, and validate."""
+"""Tests of ``pdpso.sim.tasks``: built references stay inside the limits, are seeded, and
+validate."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ import pytest
 from test_docstrings import documented
 
 import pdpso
-from pdpso import ConfigError, ShapeError
-from pdpso.exceptions import UnknownOptionError
-from pdpso.references import Moves, Sine, reference_from_dict
-from pdpso.tasks import (
+from pdpso import ConfigError
+from pdpso.exceptions import ShapeError, UnknownOptionError
+from pdpso.sim.references import Moves, Sine, reference_from_dict
+from pdpso.sim.tasks import (
     STAND_IN_RANGE,
     STAND_IN_VELOCITY,
     home_pose,
@@ -161,7 +162,7 @@ def test_sines_amplitude_period_and_phase():
     np.testing.assert_allclose(ref.amplitude, 0.5 * box_upper)
     # 20 rad/s allows the 4 s period: ω = 2π/4
     np.testing.assert_allclose(ref.omega, np.pi / 2)
-    q, v = pdpso.references.initial_state(ref)
+    q, v = pdpso.sim.references.initial_state(ref)
     np.testing.assert_allclose(v, 0.0, atol=1e-12)  # phase π/2 starts at rest, at the top
     np.testing.assert_allclose(q, ref.amplitude)
     # a slow limit lengthens the period so that a·ω = speed × limit
@@ -215,7 +216,7 @@ def test_unbounded_joints_use_the_stand_ins():
 
 
 def test_joint_kinds_fall_back_to_the_pinocchio_models(arms):
-    from pdpso.tasks import _prismatic
+    from pdpso.sim.tasks import _prismatic
 
     assert not _prismatic(arms["panda"]).any()
     assert _prismatic(_fake_arm()).tolist() == [False, False, True]
@@ -308,7 +309,7 @@ def test_public_callables_refuse_unknown_keywords_and_document_their_parameters(
 
 
 def test_the_module_lists_its_public_names():
-    from pdpso import tasks
+    from pdpso.sim import tasks
 
     assert sorted(tasks.__all__) == tasks.__all__
     for name in tasks.__all__:

@@ -10,9 +10,9 @@ from scipy.linalg import expm
 from scipy.optimize import minimize_scalar
 
 import pdpso
-from pdpso.tune import GainLayout
+from pdpso.tuning.tuner import GainLayout
 
-STEP = pdpso.Step([1.0, 1.0])
+STEP = pdpso.sim.Step([1.0, 1.0])
 BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
 
 

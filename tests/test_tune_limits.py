@@ -9,8 +9,8 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import ConfigError
-from pdpso.margins import margin_violation
-from pdpso.objective import PENALTY, Objective
+from pdpso.tuning.cost import PENALTY, Objective
+from pdpso.tuning.margins import margin_violation
 
 
 @pytest.fixture(scope="module")
@@ -20,27 +20,27 @@ def ur5():
 
 def test_default_bounds_follow_the_control_rate(ur5):
     paper = pdpso.Experiment(arm=pdpso.paper_arm())
-    assert pdpso.default_bounds(paper) == {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
+    assert pdpso.tuning.default_bounds(paper) == {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
     exp = pdpso.Experiment(arm=ur5, t_final=0.1)
     # natural coordinates, ω up to 1.25 x the largest ω that keeps a gain margin of 2 for some
     # ζ of the range: min(1/(2ζ), 4ζ)/T, 1.4/T at ζ = 0.35 on the range's grid
-    box = pdpso.default_bounds(exp, "pid")
+    box = pdpso.tuning.default_bounds(exp, "pid")
     assert box == {
         "omega": (1.0, pytest.approx(1.25 * 1.4 * 500)),
         "zeta": (0.3, 2.0),
         "kappa": (0.0, 0.5),
     }
-    faster = pdpso.default_bounds(exp.replace(control_rate=1000.0))
+    faster = pdpso.tuning.default_bounds(exp.replace(control_rate=1000.0))
     assert faster["omega"][1] == pytest.approx(2 * box["omega"][1])
-    late = pdpso.default_bounds(exp.replace(delay_samples=1))
+    late = pdpso.tuning.default_bounds(exp.replace(delay_samples=1))
     assert late["omega"][1] == pytest.approx(0.3535 / 1.4 * box["omega"][1], rel=1e-3)
     # without a margin, the stability limit itself: min(1/ζ, 4ζ)/T, 2/T at ζ = 0.5
-    bare = pdpso.default_bounds(exp, stability_margin=None)
+    bare = pdpso.tuning.default_bounds(exp, stability_margin=None)
     assert bare["omega"][1] == pytest.approx(1.25 * 2 * 500)
 
 
 def test_natural_coordinates_map_to_gains():
-    from pdpso.tune import GainLayout
+    from pdpso.tuning.tuner import GainLayout
 
     layout = GainLayout(("omega", "zeta", "kappa"), 2, per_joint=True)
     gains = layout.split(np.array([[10.0, 20.0, 0.5, 1.0, 0.1, 0.2]]))
@@ -54,11 +54,11 @@ def test_natural_coordinates_map_to_gains():
 @pytest.mark.parametrize("delay", [0, 1, 2])
 def test_stable_bandwidth_is_where_the_sampled_loop_loses_stability(ur5, delay):
     """The bisection's edge against simulations of UR5 just inside and just outside it."""
-    from pdpso.tune import stable_bandwidth
+    from pdpso.tuning.tuner import stable_bandwidth
 
     w = stable_bandwidth(1 / 500, delay)
     assert w * 2e-3 == pytest.approx({0: 1.0, 1: 0.426, 2: 0.258}[delay], abs=2e-3)
-    task = pdpso.tasks.default_task(ur5)
+    task = pdpso.sim.tasks.default_task(ur5)
     q0 = task(np.float64(0.0))[0] + 1e-3  # a small initial error that grows when unstable
     exp = pdpso.Experiment(
         arm=ur5, reference=task, q0=q0, t_final=1.0, delay_samples=delay, torque_limit=None
@@ -71,7 +71,7 @@ def test_stable_bandwidth_is_where_the_sampled_loop_loses_stability(ur5, delay):
 
 def _offset_run(ur5, kp, kd, record):
     """UR5 from 0.3 rad off its task: large gains ask for more than the wrist's 28 N·m."""
-    task = pdpso.tasks.default_task(ur5)
+    task = pdpso.sim.tasks.default_task(ur5)
     q0 = task(np.float64(0.0))[0] + 0.3
     exp = pdpso.Experiment(arm=ur5, reference=task, q0=q0, t_final=0.4)
     ctrl = pdpso.ComputedTorque(kp=np.array(kp)[:, None], kd=np.array(kd)[:, None])
@@ -133,7 +133,7 @@ def test_the_real_thing_defaults_only(robot):
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
     result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=20, iterations=25, seed=0))
-    box = pdpso.default_bounds(exp)
+    box = pdpso.tuning.default_bounds(exp)
     omega = np.sqrt(result.gains["kp"])
     zeta = result.gains["kd"] / (2 * omega)
     for name, values in (("omega", omega), ("zeta", zeta)):

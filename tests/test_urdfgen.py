@@ -1,4 +1,5 @@
-"""Tests of ``pdpso.urdfgen``: the builder regenerates the committed paper arm and generalises."""
+"""Tests of ``pdpso.model.planar``: the builder regenerates the committed paper arm and
+generalises."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ def _model(path) -> pin.Model:
 @pytest.fixture(scope="module")
 def regenerated(tmp_path_factory):
     path = tmp_path_factory.mktemp("regen") / "two_link_arm.urdf"
-    pdpso.planar_arm([1, 1], [1, 1], name="two_link_arm").write_xml_file(str(path))
+    pdpso.model.planar_arm([1, 1], [1, 1], name="two_link_arm").write_xml_file(str(path))
     return path
 
 
@@ -71,7 +72,7 @@ def test_paper_masses_and_lengths_in_committed_model(repo_root):
 
 
 def test_builder_options_reach_the_model(tmp_path):
-    path = pdpso.write_planar_arm(
+    path = pdpso.model.write_planar_arm(
         tmp_path / "opts.urdf",
         [1.0, 2.0],
         [0.5, 0.25],
@@ -119,7 +120,7 @@ def _chain_mass_matrix(q, m, a):
 
 def test_three_link_arm_matches_point_mass_chain(tmp_path, rng):
     m, a = np.array([1.5, 0.8, 0.3]), np.array([0.9, 0.6, 0.4])
-    arm = Arm.from_urdf(pdpso.write_planar_arm(tmp_path / "three.urdf", m, a))
+    arm = Arm.from_urdf(pdpso.model.write_planar_arm(tmp_path / "three.urdf", m, a))
     assert arm.nq == 3
     assert arm.joint_names == ["joint1", "joint2", "joint3"]
     for q in rng.uniform(-np.pi, np.pi, (10, 3)):
@@ -141,7 +142,7 @@ def test_three_link_arm_matches_point_mass_chain(tmp_path, rng):
 )
 def test_builder_rejects_bad_inputs(masses, lengths, kwargs, name):
     with pytest.raises(ConfigError) as info:
-        pdpso.planar_arm(masses, lengths, **kwargs)
+        pdpso.model.planar_arm(masses, lengths, **kwargs)
     assert isinstance(info.value, ValueError)
     assert info.value.name == name
     assert str(info.value).startswith(name)

@@ -28,13 +28,13 @@ import pdpso
 from pdpso import viz
 from pdpso.cli import main as cli_main
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
-from pdpso.model import PAPER_URDF, robot_data_share
+from pdpso.model.arm import PAPER_URDF, robot_data_share
 from pdpso.viz import scene
 
 PROCFS = pytest.mark.skipif(
     not Path("/proc/self/stat").is_file(), reason="process checks read Linux's /proc"
 )
-CASE1 = pdpso.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])  # q_d = [sin t, cos t]
+CASE1 = pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])  # q_d = [sin t, cos t]
 BROWSER_TIMEOUT = 90  # [s] per Chromium launch
 CHROMIUM_FLAGS = [
     "--headless",
@@ -62,7 +62,7 @@ def paper():
 
 def _robot_run(name: str, t_final: float = 10.0):
     arm = pdpso.Arm.from_robot_data(name)
-    ref = pdpso.Sine(amplitude=0.3, omega=1.0, n=arm.nq)
+    ref = pdpso.sim.Sine(amplitude=0.3, omega=1.0, n=arm.nq)
     q0 = np.full(arm.nq, 0.2)
     res = pdpso.simulate(
         arm, pdpso.ComputedTorque(100, 20), ref, t_final=t_final, q0=q0, dt=0.01,
@@ -324,7 +324,7 @@ def _set_objects(html: Path) -> dict[str, dict]:
 
 
 def _short_run(arm: pdpso.Arm) -> pdpso.SimResult:
-    ref = pdpso.Sine(amplitude=0.5, omega=1.0, n=arm.nq)
+    ref = pdpso.sim.Sine(amplitude=0.5, omega=1.0, n=arm.nq)
     return pdpso.simulate(
         arm, pdpso.ComputedTorque(100, 20), ref, t_final=1.0, dt=0.01,
         control_rate=None, check_limits="off",

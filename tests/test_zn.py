@@ -1,4 +1,4 @@
-"""Tests of ``pdpso.zn`` (the simulated Ziegler–Nichols experiment) and the paper's Table 1.
+"""Tests of ``pdpso.tuning.zn`` (the simulated Ziegler–Nichols experiment) and the paper's Table 1.
 
 The ultimate gain is checked against the exact zero-order-hold discretisation of a damped inertia
 J θ̈ + b θ̇ = τ under P control (scipy's ``cont2discrete``): Ku is the gain at which the closed
@@ -19,7 +19,7 @@ from scipy.signal import cont2discrete
 import pdpso
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
 from pdpso.paper import GAIN_SETS, PAPER_PSO, PAPER_ZN, gain_set
-from pdpso.zn import ZieglerNicholsResult, ziegler_nichols
+from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
 
 RATE = 200.0  # Hz; with dt = 1 / RATE one RK4 step per hold, exact for the held torque
 
@@ -43,14 +43,14 @@ def zoh_ultimate(inertia: float, damping: float, period: float) -> tuple[float, 
 def one_link(tmp_path_factory) -> pdpso.Arm:
     """A 1-link arm, 1 kg at 1 m: J = 1 kg·m² about the joint."""
     path = tmp_path_factory.mktemp("urdf") / "one_link.urdf"
-    return pdpso.Arm.from_urdf(pdpso.write_planar_arm(path, [1.0], [1.0]))
+    return pdpso.Arm.from_urdf(pdpso.model.write_planar_arm(path, [1.0], [1.0]))
 
 
 @pytest.fixture(scope="module")
 def heavy_link(tmp_path_factory) -> pdpso.Arm:
     """A 1-link arm, 2 kg at 1 m: J = 2 kg·m²."""
     path = tmp_path_factory.mktemp("urdf") / "heavy_link.urdf"
-    return pdpso.Arm.from_urdf(pdpso.write_planar_arm(path, [2.0], [1.0]))
+    return pdpso.Arm.from_urdf(pdpso.model.write_planar_arm(path, [2.0], [1.0]))
 
 
 # ---------------------------------------------------------------------------------- Table 1
@@ -147,7 +147,7 @@ def test_ultimate_gain_matches_the_zoh_discretisation(loop, arm_name, request):
     arm = request.getfixturevalue(arm_name)
     inertia = float(arm.mass_matrix(np.zeros(1))[0, 0])
     zn = ziegler_nichols(
-        arm, loop=loop, friction=pdpso.Friction(viscous=1.0), control_rate=RATE, dt=1 / RATE
+        arm, loop=loop, friction=pdpso.sim.Friction(viscous=1.0), control_rate=RATE, dt=1 / RATE
     )
     ku, tu = zoh_ultimate(inertia, 1.0, 1 / RATE)
     # computed torque multiplies the outer-loop gain by the (exact) inertia: Ku_ct = Ku / J
@@ -169,7 +169,7 @@ def test_friction_is_taken_per_joint(arm):
     """Viscous [1, 2] N·m·s/rad: joint2 (J = 1 with joint1 locked at 0) sees b = 2."""
     zn = ziegler_nichols(
         arm,
-        friction=pdpso.Friction(viscous=[1.0, 2.0]),
+        friction=pdpso.sim.Friction(viscous=[1.0, 2.0]),
         control_rate=RATE,
         dt=1 / RATE,
         joints=["joint2"],
@@ -190,10 +190,10 @@ FAST = {"kp_range": (1.0, 1e3), "t_final": 3.0, "joints": ["joint2"]}
         ({"loop": "computed_torque"}, ["ë + Kp e = 0", "every Kp", "sustained"]),
         ({"loop": "independent"}, ["conservative", "sustained"]),
         ({"control_rate": RATE, "dt": 1 / RATE}, ["unstable for every Kp", "double integrator"]),
-        ({"friction": pdpso.Friction(viscous=1.0)}, ["stable for every Kp", "control_rate"]),
+        ({"friction": pdpso.sim.Friction(viscous=1.0)}, ["stable for every Kp", "control_rate"]),
         (
             {
-                "friction": pdpso.Friction(viscous=1.0),
+                "friction": pdpso.sim.Friction(viscous=1.0),
                 "control_rate": RATE,
                 "dt": 1 / RATE,
                 "kp_range": (1.0, 100.0),

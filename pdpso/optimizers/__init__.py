@@ -16,14 +16,16 @@ from pdpso.optimizers.base import (
 )
 from pdpso.optimizers.cmaes import CMAESConfig
 from pdpso.optimizers.de import DEConfig
-from pdpso.optimizers.driver import DEFAULT_METHOD, METHODS, default_config, minimize, resolve
-from pdpso.optimizers.pso import PSOConfig
+from pdpso.optimizers.driver import DEFAULT_METHOD, METHODS, minimize
+from pdpso.optimizers.pso import Boundary, Init, PSOConfig, Topology
 
 __all__ = [
     "DEFAULT_METHOD",
     "METHODS",
+    "Boundary",
     "CMAESConfig",
     "DEConfig",
+    "Init",
     "IterationInfo",
     "Optimizer",
     "PSOConfig",
@@ -31,7 +33,6 @@ __all__ = [
     "SearchHistory",
     "SearchResult",
     "StopReason",
-    "default_config",
+    "Topology",
     "minimize",
-    "resolve",
 ]

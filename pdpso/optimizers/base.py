@@ -316,7 +316,7 @@ def check_array(
     box: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> NDArray[np.float64]:
     """One float64 array of a checkpoint, checked; every failure names the file."""
-    from pdpso.checkpoint import damaged
+    from pdpso.optimizers.checkpoint import damaged
 
     if name not in arrays:
         raise damaged(path, f"it has no {name!r} array")

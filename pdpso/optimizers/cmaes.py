@@ -116,7 +116,7 @@ class CMAESConfig:
         path: Path,
     ) -> Strategy:
         """The run a checkpoint saved (see :meth:`Strategy.state`)."""
-        from pdpso.checkpoint import damaged
+        from pdpso.optimizers.checkpoint import damaged
 
         strategy = Strategy(self, lo, hi, rng)
         try:

@@ -137,7 +137,7 @@ class DEConfig:
         path: Path,
     ) -> Evolution:
         """The population a checkpoint saved (see :meth:`Evolution.state`)."""
-        from pdpso.checkpoint import damaged
+        from pdpso.optimizers.checkpoint import damaged
 
         run = Evolution(self, lo, hi, rng)
         p, d = run.p, len(lo)

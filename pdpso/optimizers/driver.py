@@ -25,20 +25,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from tqdm import tqdm
 
-from pdpso import checkpoint as checkpoint_file
-from pdpso.checkpoint import (
-    canonical_problem,
-    check_problem,
-    damaged,
-    from_json,
-    is_int,
-    is_number,
-    problem_fingerprint,
-    refuse_difference,
-    to_json,
-)
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, SearchInterrupted, ShapeError
+from pdpso.optimizers import checkpoint as checkpoint_file
 from pdpso.optimizers.base import (
     STOPPING_FIELDS,
     IterationInfo,
@@ -49,6 +38,17 @@ from pdpso.optimizers.base import (
     StopReason,
     check_array,
     integer,
+)
+from pdpso.optimizers.checkpoint import (
+    canonical_problem,
+    check_problem,
+    damaged,
+    from_json,
+    is_int,
+    is_number,
+    problem_fingerprint,
+    refuse_difference,
+    to_json,
 )
 from pdpso.optimizers.cmaes import CMAESConfig
 from pdpso.optimizers.de import DEConfig
@@ -158,7 +158,8 @@ def minimize(
         problem: what ``f`` computes, as a JSON-ready mapping (nested dicts, lists, strings,
             numbers, booleans, None), for example the settings of a simulation ``f`` runs. The
             optimiser does not read it: it is stored in the checkpoint's metadata with its
-            :func:`~pdpso.checkpoint.problem_fingerprint`, and a resume compares it with the
+            :func:`~pdpso.optimizers.checkpoint.problem_fingerprint`, and a resume compares it with
+            the
             checkpoint's, so that a run is never continued under another problem. A resume
             with a problem refuses a checkpoint that records none (written without
             ``problem``, or by an older pdpso) and the other way round. None: nothing beyond

@@ -32,8 +32,8 @@ import numpy as np
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
 from pdpso.files import check_writable
-from pdpso.model import Arm, paper_arm
-from pdpso.result import SimResult
+from pdpso.model.arm import Arm, paper_arm
+from pdpso.sim.result import SimResult
 from pdpso.viz.scene import CAMERAS, ROOT, SCENE_OPTIONS, _draw, _frames, _Options, export_html
 from pdpso.viz.server import MeshcatServer
 
@@ -117,7 +117,8 @@ def arm_for_result(
     """The arm a saved result belongs to.
 
     The arm is described by ``spec`` or else ``result.info["arm"]``: a mapping with ``"robot"``
-    (a :data:`pdpso.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from ``base``),
+    (a :data:`pdpso.model.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from
+    ``base``),
     and the other fields of :meth:`pdpso.Arm.describe` (rebuilt by
     :meth:`pdpso.Arm.from_description`, variants included). With no description, a 2-joint
     result is taken to be the paper's arm. :meth:`~pdpso.Arm.describe` records absolute paths,

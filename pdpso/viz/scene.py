@@ -15,8 +15,8 @@ import pinocchio as pin
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, UnknownNameError, URDFError
 from pdpso.files import atomic_write
-from pdpso.model import Arm
-from pdpso.result import SimResult
+from pdpso.model.arm import Arm
+from pdpso.sim.result import SimResult
 from pdpso.viz.meshes import MeshFile, mesh_file
 
 try:

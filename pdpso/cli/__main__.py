@@ -1,0 +1,5 @@
+import sys
+
+from pdpso.cli.main import main
+
+sys.exit(main())

@@ -1,0 +1,569 @@
+"""The commands of ``pdpso``: each takes the parsed options and returns the exit status."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdpso.checks import integer, jsonable
+from pdpso.cli import config
+from pdpso.exceptions import ConfigError, TuningInterrupted
+from pdpso.files import atomic_write, check_writable, clear_run, results_folder
+from pdpso.optimizers import PSOConfig
+from pdpso.sim.experiment import SIMULATION_FIELDS
+from pdpso.tuning.cost import PENALTY
+from pdpso.tuning.tuner import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+def _config(args: argparse.Namespace) -> dict[str, Any]:
+    """The experiment file or saved summary (if any) with the command-line options on top.
+
+    ``cfg["_options"]`` maps each field an option set (``"simulation.dt"``) to that option
+    (``"--dt"``), for :func:`_named_by_options`.
+    """
+    cfg: dict[str, Any] = config.load(args.config) if args.config else {}
+    source = getattr(args, "from_summary", None)
+    if source is not None:
+        if args.config:
+            raise ConfigError("--from", "either --from or --config, not both", str(source))
+        cfg = _from_summary(source)
+    options: dict[str, str] = {}
+
+    def put(section: str, key: str, value: Any, option: str) -> None:
+        if value is not None:
+            cfg.setdefault(section, {})[key] = value
+            options[f"{section}.{key}"] = option
+
+    def option_of(name: str) -> str:
+        return "--" + name.replace("_", "-")
+
+    if args.robot is not None or args.urdf is not None:
+        cfg["arm"] = {k: v for k, v in (cfg.get("arm") or {}).items() if k not in ("robot", "urdf")}
+        for key in ("package_dirs", "nq", "srdf", "control_rate"):  # the other arm's
+            cfg["arm"].pop(key, None)
+    put("arm", "robot", args.robot, "--robot")
+    put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()), "--urdf")
+    dirs = args.package_dirs and [str(Path(d).resolve()) for d in args.package_dirs]
+    put("arm", "package_dirs", dirs, "--package-dir")
+    put("arm", "locked_joints", args.locked_joints, "--lock")
+    if args.kind is not None:
+        cfg["reference"] = {}
+        put("reference", "kind", args.kind, "--reference")
+    for key in config.REFERENCE_FIELDS:  # the file-only fields stay None
+        put("reference", key, getattr(args, key, None), option_of(key))
+    for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
+        put("controller", key, getattr(args, attr, None), option_of(attr.removesuffix("_kind")))
+    for key in SIMULATION_FIELDS:
+        put("simulation", key, getattr(args, key, None), option_of(key))
+    put("disturbance", "amplitude", args.disturbance, "--disturbance")
+    if args.disturbance is not None or args.disturbance_omega is not None:
+        cfg.setdefault("disturbance", {}).setdefault("omega", "5*pi")
+    put("disturbance", "omega", args.disturbance_omega, "--disturbance-omega")
+    put("friction", "viscous", args.viscous, "--viscous")
+    put("friction", "coulomb", args.coulomb, "--coulomb")
+    cfg["_options"] = options
+    return cfg
+
+
+@contextmanager
+def _named_by_options(options: dict[str, str]) -> Iterator[None]:
+    """Re-raise a :class:`ConfigError` about a field an option set under the option's name.
+
+    Args:
+        options: field (``"simulation.dt"``, or a bare ``"iterations"``) -> option (``"--dt"``).
+    """
+    try:
+        yield
+    except ConfigError as e:
+        field = e.name.rpartition(": ")[2]  # the name is "source: table.field[...]"
+        for key, option in options.items():
+            if field == key or field.startswith((f"{key}[", f"{key}.")):
+                bare = option.removeprefix("--").replace("-", "_")
+                name = option if field == bare else f"{option} ({field})"
+                raise _renamed(e, name) from e
+        raise
+
+
+def _renamed(e: ConfigError, name: str) -> ConfigError:
+    """``e`` under another name: of the same class (whose constructor may take other arguments,
+    like :class:`~pdpso.exceptions.CheckpointError`'s), with the same data and message."""
+    new = type(e).__new__(type(e))
+    new.__dict__.update(e.__dict__)
+    new.name = name
+    message = str(e)
+    rest = message[len(e.name) :] if message.startswith(e.name) else f": {message}"
+    new.args = (f"{name}{rest}",)
+    return new
+
+
+def _from_summary(path: Path) -> dict[str, Any]:
+    """The experiment and controller tables of a summary.json written by ``pdpso simulate`` or
+    ``pdpso tune``."""
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:  # missing, a folder, not readable
+        raise ConfigError("--from", "a readable summary.json", f"{path} ({e.strerror})") from e
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ConfigError("--from", "a summary.json (JSON)", f"{path}: {e}") from e
+    if not isinstance(summary, dict) or not isinstance(summary.get("experiment"), dict):
+        raise ConfigError(
+            "--from",
+            "a summary.json with an 'experiment' entry (pdpso simulate or tune)",
+            str(path),
+        )
+    cfg = {k: v for k, v in summary["experiment"].items() if v is not None}
+    ctrl = summary.get("controller")
+    if isinstance(ctrl, dict):
+        cfg["controller"] = {k: v for k, v in ctrl.items() if v is not None}
+    elif ctrl is not None:
+        cfg["controller"] = ctrl  # for check_tables to refuse, naming it
+    config.check_tables(cfg, str(path))
+    cfg["_source"] = {"path": str(path)}
+    return cfg
+
+
+def _write_json(path: Path, content: dict[str, Any]) -> None:
+    atomic_write(path, json.dumps(jsonable(content), indent=2))
+
+
+def _write_summary(out: Path, summary: dict[str, Any]) -> None:
+    _write_json(out / "summary.json", summary)
+
+
+def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
+    """Warn about (and drop) what ``command`` does not use in ``cfg``; refuse it if ``strict``."""
+    for item in config.unused(cfg, command):
+        if strict:
+            raise item.error()
+        print(f"pdpso: warning: {item.warning()}", file=sys.stderr)
+        item.drop(cfg)
+
+
+def _results_folder(args: argparse.Namespace, command: str) -> tuple[Path, list[Path]]:
+    """The results folder (``--out``, default ``results/<command>``), made and checked writable,
+    and the files of another run in it (see :func:`pdpso.files.results_folder`)."""
+    out = Path("results") / command if args.out is None else args.out
+    return results_folder(out, overwrite=args.overwrite, what="--out")
+
+
+def _check_checkpoint(args: argparse.Namespace) -> None:
+    """``--resume`` names an existing file; ``--checkpoint`` a file path in a writable folder,
+    new unless it is the file resumed from or ``--overwrite`` is given."""
+    resume, checkpoint = args.resume, args.checkpoint
+    if resume is not None:
+        if resume.is_dir():
+            raise ConfigError("--resume", "a checkpoint file, not a folder", str(resume))
+        if not resume.is_file():
+            expected = "an existing checkpoint file (written by --checkpoint)"
+            raise ConfigError("--resume", expected, f"{resume} (no such file)")
+    if checkpoint is None:
+        return
+    if checkpoint.is_dir():
+        raise ConfigError("--checkpoint", "a file path, not a folder", str(checkpoint))
+    check_writable(checkpoint.parent, "--checkpoint")
+    resumed = resume is not None and checkpoint.exists() and os.path.samefile(checkpoint, resume)
+    if checkpoint.exists() and not resumed and not args.overwrite:
+        raise ConfigError(
+            "--checkpoint",
+            "a new file, the file given to --resume, or --overwrite to replace it",
+            f"{checkpoint} (exists)",
+        )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import pdpso
+
+    cfg = _config(args)
+    _drop_unused(cfg, "simulate", args.strict)
+    with _named_by_options(cfg["_options"]):
+        exp = config.build_experiment(cfg)
+        ctrl = config.build_controller(cfg, exp.arm)
+    out, old = _results_folder(args, "simulate")
+    clear_run(out, old)
+    res = pdpso.simulate(exp, ctrl)
+    res.save(out / "result.npz")
+    m = res.metrics()
+    arm = exp.arm
+    summary = {
+        "command": "simulate",
+        "arm": arm.describe(),
+        "experiment": exp.to_dict(),
+        "controller": ctrl.to_dict(),
+        "solver": exp.solver(),
+        "diverged": res.diverged.tolist(),
+        "divergence_reason": res.divergence_reason,
+        "rms": res.rms().tolist(),
+        "metrics": m.to_dict(),
+        "limits": res.limits().item(0),
+        "info": res.info,
+        "files": {"result": "result.npz"},
+    }
+    if not args.no_figures:
+        from pdpso import plots
+
+        plots.save_figure(
+            plots.plot_result(res, title=f"{arm.name}: {exp.reference!r}"), out / "overview.png"
+        )
+        summary["files"]["figures"] = ["overview.png"]
+    _write_summary(out, summary)
+    units = [u.position for u in arm.joint_units]
+    if len(set(units)) == 1:
+        rms = "[" + ", ".join(f"{x:.4g}" for x in res.rms()[0]) + f"] {units[0]}"
+    else:  # prismatic joints in m beside revolute ones in rad
+        pairs = zip(res.rms()[0], units, strict=True)
+        rms = "[" + ", ".join(f"{x:.4g} {u}" for x, u in pairs) + "]"
+    print(
+        f"{arm.name}: RMS error per joint {rms}"
+        + (f" (DIVERGED: {res.divergence_reason[0]})" if res.diverged[0] else "")
+        + f"; results in {out}/"
+    )
+    print(_limits_row(res.limits()))
+    return 0
+
+
+def _limits_row(use) -> str:
+    """One line of a run's use of the limits (a :class:`~pdpso.sim.limits.LimitReport`, item 0)."""
+    return (
+        f"limits: peak |tau|/limit {np.array2string(use.effort[0], precision=2)}  "
+        f"saturated {np.array2string(use.saturated[0], precision=3)}  "
+        f"peak |v|/limit {np.array2string(use.velocity[0], precision=2)}"
+        + ("" if use.within()[0] else "  (outside the limits)")
+    )
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    import pdpso
+
+    cfg = _tune_config(args)
+    _drop_unused(cfg, "tune", args.strict)
+    with _named_by_options(cfg["_options"]):
+        exp = config.build_experiment(cfg)
+        options = config.tuning_options(cfg, exp.n)
+        pso = config.pso_config(cfg)
+    search = _search_options(args, cfg)
+    robust = _robust_options(args, exp)
+    out, old = _results_folder(args, "tune")
+    _check_checkpoint(args)
+    clear_run(out, old)
+    try:
+        with _named_by_options(
+            {
+                "resume": "--resume",
+                "checkpoint": "--checkpoint",
+                "aggregate": "--aggregate",
+                "alpha": "--alpha",
+                "executor": "--executor/--scheduler",
+                "workers": "--workers",
+                "polish": "--polish",
+                "objective": cfg["_options"].get("tuning.objective", "[tuning] objective"),
+            }
+        ):
+            result = pdpso.tune(
+                exp,
+                **options.kwargs(),
+                **robust,
+                **search,
+                pso=pso if "optimizer" not in search else None,
+                progress=not args.no_progress,
+                checkpoint=args.checkpoint,
+                resume=args.resume,
+            )
+    except TuningInterrupted as e:
+        _interrupted(out, e, exp.to_dict(), options, pso)
+        return EXIT_INTERRUPTED
+    result.simulation.save(out / "result.npz")
+    result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
+    summary = {
+        "command": "tune",
+        "arm": exp.arm.describe(),
+        "experiment": exp.to_dict(),
+        "controller": result.controller().to_dict(),
+        "tuning": result.to_dict(),
+        "files": {"result": "result.npz", "gains": "gains.json"},
+    }
+    if not args.no_figures:
+        from pdpso import plots
+
+        plots.save_figure(
+            plots.fitness_curve(result.pso, title=f"{result.pso.method} fitness"),
+            out / "fitness.png",
+        )
+        plots.save_figure(
+            plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
+        )
+        summary["files"]["figures"] = ["fitness.png", "overview.png"]
+    _write_summary(out, summary)
+    if result.diverged:
+        print(
+            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations; "
+            f"e.g. {result.simulation.divergence_reason[0]}); no gains found; "
+            f"details in {out}/",
+            file=sys.stderr,
+        )
+        return 1
+    gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
+    print(
+        f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
+        f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
+        f"results in {out}/"
+    )
+    print(_limits_row(result.limits))
+    if result.cost >= PENALTY:
+        # a finding about the run, beside the limits row (not a warning about the options)
+        print(
+            f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
+            "best leaves a limit, saturates too long or lacks the stability margins); try a "
+            "larger swarm (--particles, --iterations)"
+        )
+    if result.polish is not None:
+        print(_polish_row(result.polish))
+    if result.robust is not None:
+        print(_robust_row(result.robust))
+    return 0
+
+
+def _robust_options(args: argparse.Namespace, exp) -> dict[str, Any]:
+    """tune()'s scenario and executor keywords from --robust, --scenarios, --aggregate, ..."""
+    from pdpso.tuning.scenarios import Scenarios
+
+    out: dict[str, Any] = {}
+    if args.scheduler is not None and args.executor is not None:
+        raise ConfigError("--scheduler", "no --executor beside it", f"--executor {args.executor}")
+    if args.scheduler is not None:
+        out["executor"] = args.scheduler
+    elif args.executor is not None:
+        out["executor"] = args.executor
+    if args.workers is not None:
+        if out.get("executor") != "processes":
+            raise ConfigError("--workers", "--executor processes beside it", "no worker processes")
+        out["workers"] = args.workers
+    robust_only = {
+        "--scenarios": args.scenarios,
+        "--aggregate": args.aggregate,
+        "--alpha": args.alpha,
+    }
+    if not args.robust:
+        given = [name for name, value in robust_only.items() if value is not None]
+        if given:
+            raise ConfigError(given[0], "--robust beside it", "no --robust")
+        return out
+    with _named_by_options({"n": "--scenarios", "seed": "--seed"}):
+        seed = 0 if args.seed is None else args.seed
+        scenarios = Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
+    out["scenarios"] = scenarios
+    if args.aggregate is not None:
+        out["aggregate"] = args.aggregate
+    if args.alpha is not None:
+        out["alpha"] = args.alpha
+    return out
+
+
+def _robust_row(report) -> str:
+    """One line: the robust and the nominal-tuned gains' mean and worst cost over the
+    scenarios."""
+    stats = report.summary()
+
+    def show(x):
+        return "inf" if x is None else f"{x:.4g}"
+
+    return (
+        f"over {len(report.scenarios)} scenarios: robust-tuned mean {show(stats['robust']['mean'])}"
+        f", worst {show(stats['robust']['worst'])}; nominal-tuned mean "
+        f"{show(stats['nominal']['mean'])}, worst {show(stats['nominal']['worst'])}"
+    )
+
+
+def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, Any]:
+    """``tune``'s optimizer= from --optimizer, --evaluations and --restarts; a swarm option
+    beside another optimiser is refused, naming it."""
+    import pdpso
+
+    out: dict[str, Any] = {}
+    method = args.optimizer or "pso"
+    if method == "pso":
+        for flag_name, value in (
+            ("--evaluations", args.evaluations),
+            ("--restarts", args.restarts),
+        ):
+            if value is not None:
+                raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
+        return out
+    swarm = sorted(k for k in cfg.get("pso", {}) if k != "seed")  # --seed seeds any method
+    if swarm:
+        shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
+        raise ConfigError(shown, "only with --optimizer pso", f"--optimizer {method}")
+    settings: dict[str, Any] = {}
+    if args.seed is not None:
+        settings["seed"] = args.seed
+    if args.evaluations is not None:
+        settings["max_evaluations"] = args.evaluations
+    if method == "cmaes":
+        settings["restarts"] = 9 if args.restarts is None else args.restarts
+        out["optimizer"] = pdpso.CMAESConfig(**settings)
+    else:
+        if args.restarts is not None:
+            raise ConfigError("--restarts", "--optimizer cmaes", f"--optimizer {method}")
+        out["optimizer"] = pdpso.DEConfig(**settings)
+    return out
+
+
+def _polish_row(report: Any) -> str:
+    """One line: the polish's costs before and after and the simulations each took."""
+    kept = "kept" if report.accepted else "not better: the search's gains kept"
+    return (
+        f"polish ({report.method}): cost {report.cost_before:.6g} -> {report.cost_after:.6g} "
+        f"({kept}; {report.simulations} simulations, the search {report.search_simulations})"
+    )
+
+
+def _interrupted(
+    out: Path,
+    e: TuningInterrupted,
+    experiment: dict[str, Any],
+    options: config.TuningOptions,
+    pso: PSOConfig,
+) -> None:
+    """Ctrl-C stopped the search: one line with the best gains so far, which (without a
+    checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
+    done = f"pdpso: interrupted after {e.n_iterations} iterations"
+    if e.gains is None:
+        print(f"{done}, before any gains were found", file=sys.stderr)
+        return
+    from pdpso.sim.controllers import ComputedTorque
+
+    shown = "  ".join(
+        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
+    )
+    best = f"{done}; best {shown}  cost {e.cost:.6g}"
+    if e.checkpoint is not None:
+        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
+        return
+    path = out / "interrupted.json"
+    _write_json(
+        path,
+        {
+            "command": "tune",
+            "interrupted": True,
+            "experiment": experiment,
+            "controller": ComputedTorque(**e.gains).to_dict(),  # so that --from re-runs them
+            "tuning": {
+                "gains": e.gains,
+                "cost": e.cost if np.isfinite(e.cost) else None,
+                "n_iterations": e.n_iterations,
+                "options": options.kwargs(),
+                "pso": dataclasses.asdict(pso),
+            },
+        },
+    )
+    print(f"{best}; written to {path}", file=sys.stderr)
+
+
+def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
+    """:func:`_config` with the search options on top: [pso] and [tuning]."""
+    cfg = _config(args)
+    options = cfg["_options"]
+    inertia = args.inertia
+    for key, value, option in (
+        ("n_particles", args.particles, "--particles"),
+        ("iterations", args.iterations, "--iterations"),
+        ("c1", args.c1, "--c1"),
+        ("c2", args.c2, "--c2"),
+        ("seed", args.seed, "--seed"),
+        (
+            "inertia",
+            None if inertia is None else inertia[0] if len(inertia) == 1 else inertia,
+            "--inertia",
+        ),
+    ):
+        if value is not None:
+            cfg.setdefault("pso", {})[key] = value
+            options[f"pso.{key}"] = option
+    tuning = cfg.setdefault("tuning", {})
+    given = {
+        key: value
+        for key in (*GAIN_NAMES, *NATURAL_NAMES)
+        if (value := getattr(args, f"bounds_{key}")) is not None
+    }
+    if given:
+        natural = any(key in NATURAL_NAMES for key in given)
+        base = {"zeta": list(ZETA_RANGE)} if natural else None
+        if natural and (args.terms or tuning.get("terms")) == "pid":
+            base["kappa"] = list(KAPPA_RANGE)
+        bounds = tuning.get("bounds", base or config.DEFAULT_BOUNDS)
+        # a file's bounds that are not a table stay as they are, for tuning_options to name
+        tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
+        options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
+    keys = ("objective", "sharing", "terms", "effort_weight", "constraints", "max_saturation")
+    for key in (*keys, "stability_margin", "phase_margin"):
+        if getattr(args, key) is not None:
+            tuning[key] = getattr(args, key)
+            options[f"tuning.{key}"] = "--" + key.replace("_", "-")
+    if args.polish:
+        tuning["polish"] = True
+        options["tuning.polish"] = "--polish"
+    return cfg
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from pdpso import paper
+
+    names = {"iterations": "--iterations", "seed": "--seed", "out_dir": "--out"}
+    with _named_by_options({**names, "overwrite": "--overwrite"}):
+        # before the long run starts
+        if args.iterations is not None:
+            integer("iterations", args.iterations, 1)
+        integer("seed", args.seed, 0)
+        out, _ = _results_folder(args, "paper")  # refused here, before anything is imported
+        paper.reproduce(
+            out,
+            overwrite=args.overwrite,
+            quick=args.quick,
+            seed=args.seed,
+            iterations=args.iterations,
+            progress=not args.no_progress,
+            animate=not args.no_animation,
+        )
+    return 0
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    from pdpso import viz
+
+    names = {"html": "--html", "item": "--item", "urdf": "--urdf", "package_dirs": "--package-dir"}
+    with _named_by_options(names):
+        path = viz.animate_cli(
+            args.result,
+            html=args.html,
+            open_browser=args.open,
+            live=args.live,
+            overwrite=args.overwrite,
+            urdf=args.urdf,
+            package_dirs=args.package_dirs,
+            item=args.item,
+        )
+    if path is not None:
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    from pdpso.model.arm import PAPER_ROBOT, ROBOTS
+
+    rows = [(PAPER_ROBOT, "the paper's 2-link planar arm (m = 1 kg, a = 1 m), shipped with pdpso")]
+    rows += [(name, spec.description) for name, spec in sorted(ROBOTS.items())]
+    width = max(len(r[0]) for r in rows)
+    for name, text in rows:
+        print(f"{name:<{width}}  {text}")
+    return 0

@@ -1,0 +1,454 @@
+"""Experiment files: a TOML description of an experiment, a controller, and a tuning run.
+
+Used by the command line (``pdpso simulate --config FILE``, ``pdpso tune --config FILE``). The
+tables of the experiment are exactly those of :meth:`pdpso.Experiment.to_dict` (so the
+``"experiment"`` entry of any ``summary.json`` is a valid file too); the rest belong to the
+command::
+
+    [arm]          robot = "paper" | "ur5" | ...   or   urdf = "path.urdf" (relative to the file)
+                   package_dirs = [...], locked_joints = [...], tool_frame = "...",
+                   inertia = "error" | "warn" | "balance", srdf = "path.srdf",
+                   control_rate (the arm's own rate [Hz])
+    [plant]        the true arm when it differs: the same fields as [arm], and
+                   variants = [{perturbed = {payload = 2.0, mass_scale = 1.1}}]
+    [reference]    kind = "sine" (amplitude, omega, phase, offset) | "step" (final, initial)
+                   | "quintic" (start, end, duration, t_start) | "waypoints" (times, positions,
+                   bc_type) | "moves" (poses, durations, dwell, t_start); none: the arm's
+                   default task (pdpso.sim.tasks.default_task)
+    [simulation]   t_final, dt, q0, v0, torque_limit ("urdf" | "none" | a number or a list),
+                   control_rate ("arm" | "continuous" | [Hz]), delay_samples,
+                   encoder_resolution, encoder_noise, noise_seed, velocity_cutoff,
+                   urdf_friction, check_limits ("error" | "warn" | "off"), integrator
+                   ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol, atol, error_control
+                   ("position" | "state"), max_step, substeps, bound
+    [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
+    [friction]     viscous, coulomb, smoothing
+    [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
+                   torque_limit (the controller's own clamp, on top of the actuators')
+    [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]} or, in natural
+                   coordinates, {omega = [lo, hi], zeta = [lo, hi], kappa = [lo, hi]}, objective,
+                   sharing ("shared" | "per_joint"), terms ("pd" | "pid"), effort_weight,
+                   early_stopping (true | false), constraints ("penalty" | "off"),
+                   max_saturation, stability_margin (a factor >= 1, or "none"),
+                   phase_margin ([deg] in (0, 180), or "none")
+    [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
+
+Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
+Every default is :class:`pdpso.Experiment`'s.
+
+A table or field that no command knows is an error. One that belongs to another command or to
+another kind of reference (``[pso]`` in a ``simulate`` file, ``[controller]`` in a ``tune`` file,
+``amplitude`` on a step) is found by :func:`unused`: the command line warns and drops it, or
+refuses it under ``--strict``.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from pdpso.checks import choice, flag, numbers
+from pdpso.exceptions import ConfigError, PdpsoError, URDFError
+from pdpso.model.arm import Arm
+from pdpso.optimizers import PSOConfig
+from pdpso.sim.controllers import ComputedTorque, Controller, IndependentPID, PDGravity
+from pdpso.sim.experiment import SECTIONS as EXPERIMENT_SECTIONS
+from pdpso.sim.experiment import Experiment
+from pdpso.sim.references import KINDS
+from pdpso.tuning.cost import CONSTRAINTS, OBJECTIVES
+from pdpso.tuning.margins import GAIN_MARGIN, PHASE_MARGIN
+from pdpso.tuning.tuner import GainLayout, search_names
+
+#: the command's own tables and their fields (the experiment's tables are checked by Experiment)
+COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
+    "controller": ("kind", "kp", "kd", "ki", "torque_limit"),
+    "tuning": (
+        "bounds",
+        "objective",
+        "sharing",
+        "terms",
+        "effort_weight",
+        "early_stopping",
+        "constraints",
+        "max_saturation",
+        "stability_margin",
+        "phase_margin",
+        "polish",
+    ),
+    "pso": tuple(f.name for f in fields(PSOConfig)),
+}
+#: every field a [reference] table may have, over all kinds
+REFERENCE_FIELDS = tuple(sorted({key for keys in KINDS.values() for key in keys}))
+CONTROLLERS: dict[str, type[Controller]] = {
+    "computed_torque": ComputedTorque,
+    "pd_gravity": PDGravity,
+    "independent_pid": IndependentPID,
+}
+#: the default gains of ``pdpso simulate``: the paper's Table 1 PSO gains
+DEFAULT_GAINS = {"kp": 645.477, "kd": 43.905, "ki": 0.0}
+
+
+def load(path: str | Path) -> dict[str, Any]:
+    """Read an experiment file: its tables as a dict (checked by :func:`check_tables`).
+
+    Raises:
+        ConfigError: the file cannot be read, is not UTF-8 or not TOML, or has an unknown table
+            or field; the message names the file.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:  # missing, a folder, not readable
+        raise ConfigError("--config", "a readable TOML file", f"{path} ({e.strerror})") from e
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        where = f"byte {raw[e.start]:#04x} at line {line} (offset {e.start})"
+        raise ConfigError(str(path), "a UTF-8 text file", f"{where}, not UTF-8") from e
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise PdpsoError(f"{path}: not valid TOML: {e}") from e
+    check_tables(data, str(path))
+    _resolve_paths(data, path.parent)
+    data["_source"] = {"path": str(path)}
+    return data
+
+
+def check_tables(data: dict[str, Any], where: str) -> None:
+    """Check the tables of an experiment file (or of a saved summary): every table is known and
+    is a table, and the command's own tables hold only their fields (the experiment's fields
+    are checked by :meth:`pdpso.Experiment.from_dict`).
+
+    Args:
+        data: the tables, ``{"simulation": {...}, ...}``.
+        where: the file, for the messages.
+
+    Raises:
+        ConfigError: an unknown table or field, or a value where a table goes; the message names
+            ``where: table.field``.
+    """
+    known = (*EXPERIMENT_SECTIONS, *COMMAND_SECTIONS)
+    for section, body in data.items():
+        if section not in known:
+            raise ConfigError(f"{where}: [{section}]", f"a table among {list(known)}", section)
+        if not isinstance(body, dict):
+            raise ConfigError(f"{where}: {section}", "a [section] table", body)
+    for section, allowed in COMMAND_SECTIONS.items():
+        for key in data.get(section, {}):
+            if key not in allowed:
+                raise ConfigError(
+                    f"{where}: {section}.{key}", f"a field among {list(allowed)}", key
+                )
+
+
+#: the tables each command does not use, and why
+NOT_USED: dict[str, dict[str, str]] = {
+    "simulate": {"pso": "is not used by simulate", "tuning": "is not used by simulate"},
+    "tune": {"controller": "is not used by tune (it searches the gains)"},
+}
+
+
+@dataclass(frozen=True)
+class Unused:
+    """A table, field or option that a command does not use (see :func:`unused`).
+
+    Attributes:
+        name: where it is: ``"file: [pso]"``, ``"file: reference.amplitude"`` or an option,
+            ``"--kp"``.
+        reason: why it is not used, completing the name: ``"is not used by simulate"``.
+        expected: what ``--strict`` expects there, for its error.
+        section: the table it is in (or is).
+        key: the field; None for the whole table.
+    """
+
+    name: str
+    reason: str
+    expected: str
+    section: str
+    key: str | None = None
+
+    def warning(self) -> str:
+        """The warning: ``"file: [pso] is not used by simulate; ignored"``."""
+        return f"{self.name} {self.reason}; ignored"
+
+    def error(self) -> ConfigError:
+        """The error ``--strict`` raises instead."""
+        return ConfigError(self.name, f"{self.expected} (--strict)", self.name.rpartition(": ")[2])
+
+    def drop(self, cfg: dict[str, Any]) -> None:
+        """Remove it from the configuration ``cfg``."""
+        if self.key is None:
+            cfg.pop(self.section, None)
+        elif isinstance(cfg.get(self.section), dict):
+            cfg[self.section].pop(self.key, None)
+
+
+def unused(cfg: dict[str, Any], command: str) -> list[Unused]:
+    """What ``command`` would silently ignore in a configuration: the tables of another command
+    (:data:`NOT_USED`) and the [reference] fields of another kind of reference.
+
+    A field set by an option (``cfg["_options"]``, see the command line) is named by the option;
+    the rest by ``file: [table]`` or ``file: table.field``. Fields no command knows are not
+    listed: they stay errors.
+
+    Args:
+        cfg: the configuration (:func:`load`, with the command line's options on top).
+        command: ``"simulate"`` or ``"tune"``.
+    """
+    options: dict[str, str] = cfg.get("_options", {})
+    src = cfg.get("_source", {}).get("path") or "experiment"
+    found: list[Unused] = []
+    for section, reason in NOT_USED.get(command, {}).items():
+        body = cfg.get(section)
+        if body is None:
+            continue
+        expected = f"a table that {command} uses"
+        keys = list(body) if isinstance(body, dict) else []
+        by_option = [k for k in keys if f"{section}.{k}" in options]
+        for key in by_option:
+            option = options[f"{section}.{key}"]
+            found.append(Unused(option, reason, f"an option that {command} uses", section, key))
+        if not by_option or len(by_option) < len(keys):
+            found.append(Unused(f"{src}: [{section}]", reason, expected, section))
+    ref = cfg.get("reference")
+    if isinstance(ref, dict):
+        kind = ref.get("kind", "step")
+        if isinstance(kind, str) and kind in KINDS:
+            for key in ref:
+                if key == "kind" or key in KINDS[kind] or key not in REFERENCE_FIELDS:
+                    continue
+                takes = ", ".join(KINDS[kind])
+                found.append(
+                    Unused(
+                        options.get(f"reference.{key}") or f"{src}: reference.{key}",
+                        f"is not a field of a {kind} reference ({takes})",
+                        f"a field of a {kind} reference ({takes})",
+                        "reference",
+                        key,
+                    )
+                )
+    return found
+
+
+def _resolve_paths(data: dict[str, Any], base: Path) -> None:
+    """URDF and SRDF paths and package folders in [arm] and [plant] are relative to the file's
+    folder."""
+    for section in ("arm", "plant"):
+        table = data.get(section) or {}
+        for key in ("urdf", "srdf"):
+            path = table.get(key)
+            if isinstance(path, str) and not Path(path).is_absolute():
+                table[key] = str((base / path).resolve())
+        dirs = table.get("package_dirs")
+        if isinstance(dirs, list):
+            table["package_dirs"] = [
+                str((base / d).resolve()) if isinstance(d, str) and not Path(d).is_absolute() else d
+                for d in dirs
+            ]
+
+
+def _where(cfg: dict, section: str, key: str | None = None) -> str:
+    src = cfg.get("_source", {}).get("path") or "experiment"
+    return f"{src}: {section}" + ("" if key is None else f".{key}")
+
+
+def build_experiment(cfg: dict) -> Experiment:
+    """The experiment of a configuration (default: the paper's arm and a step to 1 rad).
+
+    Raises:
+        ConfigError: a bad table or field, a missing URDF file or an unknown robot, joint or
+            frame; the message names ``file: table.field``.
+    """
+    tables = {k: v for k, v in cfg.items() if k in EXPERIMENT_SECTIONS}
+    where = cfg.get("_source", {}).get("path") or "experiment"
+    try:
+        return Experiment.from_dict(tables, where)
+    except URDFError as e:  # it names the file; name the field that gave it, too
+        for table in ("arm", "plant"):
+            body = tables.get(table)
+            if isinstance(body, dict) and body.get("urdf") is not None:
+                if Path(str(body["urdf"])) == Path(str(e.path)):
+                    expected = "a URDF file of a fixed-base arm"
+                    raise ConfigError(f"{where}: {table}.urdf", expected, str(e)) from e
+        robot = next((t for t in ("arm", "plant") if (tables.get(t) or {}).get("robot")), None)
+        if robot is None:
+            raise
+        raise ConfigError(f"{where}: {robot}.robot", "a loadable robot", str(e)) from e
+
+
+def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:
+    """The controller of [controller] (default: computed torque with :data:`DEFAULT_GAINS`).
+
+    Args:
+        cfg: the configuration.
+        arm: when given, the gains and the torque limit are also checked against this arm (as
+            a simulation will), so that a wrong width names the field.
+    """
+    body = cfg.get("controller", {})
+    kind = body.get("kind", "computed_torque")
+    choice(_where(cfg, "controller", "kind"), kind, tuple(CONTROLLERS))
+    gains = {
+        k: numbers(body.get(k, v), _where(cfg, "controller", k)) for k, v in DEFAULT_GAINS.items()
+    }
+    limit = body.get("torque_limit")
+    if limit is not None and limit != "urdf":
+        limit = numbers(limit, _where(cfg, "controller", "torque_limit"))
+    try:
+        ctrl = CONTROLLERS[kind](**gains, torque_limit=limit)
+        if arm is not None:
+            ctrl.bind(arm)
+    except ConfigError as e:
+        raise type(e)(_where(cfg, "controller", e.name), e.expected, e.got) from e
+    return ctrl
+
+
+@dataclass(frozen=True)
+class TuningOptions:
+    """The [tuning] table, checked: keyword arguments of :func:`pdpso.tune` besides ``pso``.
+
+    Attributes:
+        bounds: ``{"kp": (lo, hi), ...}`` (checked against the arm by :func:`pdpso.tune`);
+            None: :func:`pdpso.tuning.tuner.default_bounds` (from the control rate).
+        objective: ``"rms"``, ``"iae"``, ``"ise"`` or ``"itae"``.
+        sharing: ``"shared"`` or ``"per_joint"``; None: shared for up to 2 joints, else per
+            joint.
+        terms: ``"pd"`` or ``"pid"``.
+        effort_weight: weight of the RMS torque, >= 0.
+        early_stopping: whether to stop hopeless simulations early (exact).
+        constraints: ``"penalty"`` (limits as constraints) or ``"off"``.
+        max_saturation: the feasible fraction of time saturated, in [0, 1].
+        stability_margin: the gain margin a feasible gain set keeps under sampled control
+            (None: none; ``"none"`` in a file).
+        phase_margin: the phase margin [deg] it keeps (None: none; ``"none"`` in a file).
+        polish: refine the search's best gains with exact gradients (``tune(polish=True)``).
+    """
+
+    bounds: dict[str, Any] | None
+    objective: str = "rms"
+    sharing: str | None = None
+    terms: str = "pd"
+    effort_weight: float = 0.0
+    early_stopping: bool = True
+    constraints: str = "penalty"
+    max_saturation: float = 0.01
+    stability_margin: float | None = GAIN_MARGIN
+    phase_margin: float | None = PHASE_MARGIN
+    polish: bool = False
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for :func:`pdpso.tune`."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: the ranges ``--bounds-kp`` / ``--bounds-kd`` / ``--bounds-ki`` complete when only some are
+#: given (without any, ``pdpso tune`` uses :func:`pdpso.tuning.tuner.default_bounds`)
+DEFAULT_BOUNDS = {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}
+
+
+def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
+    """The [tuning] table as :class:`TuningOptions` (every field checked, named on error).
+
+    Args:
+        cfg: the configuration.
+        n: the arm's number of joints; when given, the bounds are checked against it (as
+            :func:`pdpso.tune` will), so that a wrong range names the field.
+    """
+    body = cfg.get("tuning", {})
+    at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
+    bounds = body.get("bounds")
+    if bounds is not None and not isinstance(bounds, dict):
+        raise ConfigError(at("bounds"), "a table like {kp = [lo, hi], kd = [lo, hi]}", bounds)
+    terms = choice(at("terms"), body.get("terms", "pd"), ("pd", "pid"))
+    sharing = body.get("sharing")
+    if sharing is not None:
+        sharing = choice(at("sharing"), sharing, ("shared", "per_joint"))
+    elif n is not None:
+        sharing = "shared" if n <= 2 else "per_joint"
+    if bounds is None:
+        return _options(cfg, body, None, terms, sharing)
+    bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
+    names = search_names(bounds, terms)  # (kp, kd[, ki]) or natural (omega, zeta[, kappa])
+    for key in bounds:
+        if key not in names:
+            raise ConfigError(
+                f"{at('bounds')}.{key}",
+                f"ranges for {', '.join(names)} only (terms = {terms!r})",
+                key,
+            )
+    if n is not None:
+        try:
+            GainLayout(names, n, sharing == "per_joint").box(bounds)
+        except ConfigError as e:  # its names are bounds or bounds['kp']
+            field = re.sub(r"\['(\w+)'\]", r".\1", e.name)
+            raise type(e)(f"{_where(cfg, 'tuning')}.{field}", e.expected, e.got) from e
+    return _options(cfg, body, bounds, terms, sharing)
+
+
+def _options(cfg: dict, body: dict, bounds, terms: str, sharing: str | None) -> TuningOptions:
+    at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
+    weight = numbers(body.get("effort_weight", 0.0), at("effort_weight"))
+    if isinstance(weight, list) or weight < 0:
+        raise ConfigError(at("effort_weight"), "one number >= 0", weight)
+    return TuningOptions(
+        bounds=bounds,
+        objective=choice(at("objective"), body.get("objective", "rms"), OBJECTIVES),
+        sharing=sharing,
+        terms=terms,
+        effort_weight=weight,
+        early_stopping=flag(at("early_stopping"), body.get("early_stopping", True)),
+        constraints=choice(at("constraints"), body.get("constraints", "penalty"), CONSTRAINTS),
+        max_saturation=_fraction(at("max_saturation"), body.get("max_saturation", 0.01)),
+        stability_margin=_margin(at("stability_margin"), body.get("stability_margin", GAIN_MARGIN)),
+        phase_margin=_angle(at("phase_margin"), body.get("phase_margin", PHASE_MARGIN)),
+        polish=flag(at("polish"), body.get("polish", False)),
+    )
+
+
+def _angle(name: str, value: Any) -> float | None:
+    if value is None or value == "none":
+        return None
+    x = numbers(value, name)
+    if isinstance(x, list) or not 0 < x < 180:
+        raise ConfigError(name, 'an angle in (0, 180) [deg] or "none"', value)
+    return float(x)
+
+
+def _margin(name: str, value: Any) -> float | None:
+    if value is None or value == "none":
+        return None
+    x = numbers(value, name)
+    if isinstance(x, list) or not x >= 1:
+        raise ConfigError(name, 'a factor >= 1 or "none"', value)
+    return float(x)
+
+
+def _fraction(name: str, value: Any) -> float:
+    x = numbers(value, name)
+    if isinstance(x, list) or not 0 <= x <= 1:
+        raise ConfigError(name, "one fraction in [0, 1]", value)
+    return float(x)
+
+
+#: the [pso] fields that are real numbers, where π strings are read (the others are names,
+#: integers or flags)
+PSO_REALS = ("c1", "c2", "inertia", "velocity_clamp", "ftol", "time_limit")
+
+
+def pso_config(cfg: dict) -> PSOConfig:
+    """The [pso] table as a :class:`PSOConfig`: its fields over :meth:`PSOConfig.paper`'s,
+    ``tune``'s default search."""
+    body = dict(cfg.get("pso", {}))
+    for key, value in body.items():
+        if isinstance(value, list):
+            body[key] = tuple(numbers(value, _where(cfg, "pso", key)))
+        elif isinstance(value, str) and key in PSO_REALS:
+            body[key] = numbers(value, _where(cfg, "pso", key))
+    try:
+        return PSOConfig.paper(**body)
+    except ConfigError as e:
+        raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e

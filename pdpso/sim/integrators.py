@@ -1,0 +1,697 @@
+"""Batched time integrators: fixed-step RK4, and embedded Runge–Kutta pairs with per-item steps.
+
+Both advance a batch of independent systems together. The state is an array ``y`` of shape
+(S, b, n): S blocks (position, velocity, integral of the error, running integrals ...), b active
+batch items, n joints; block 1 is the time derivative of block 0 (q̇ of q). Keeping every block a
+C-contiguous (b, n) array lets Pinocchio's batched calls read and write them without copies.
+
+The adaptive pairs are Verner's 7(6) (the default: fewest stages at the tolerances tuning and
+reproduction use) and Dormand–Prince 5(4), whose coefficients :mod:`pdpso.sim.tableaus` holds. Every
+active item takes the same stages at once — one batched right-hand side per stage — with a step
+size of its own, accepted or rejected on its own error estimate (Gustafsson's PI control).
+
+Each item lives on the uniform output grid t_k = k · dt (k = 0 … N). RK4 hands the states at the
+grid instants to :meth:`System.observe`; the adaptive integrator hands
+:meth:`System.observe_dense` the dense output of its steps (quintic Hermite interpolation of q
+from q, q̇, q̈ at both step ends), so metrics and recordings do not depend on where the steps fell.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from pdpso.sim.tableaus import DEFAULT_TABLEAU, Tableau
+from pdpso.sim.tableaus import (
+    TABLEAUS as TABLEAUS,  # re-exported: callers select pairs by name here
+)
+from pdpso.sim.tableaus import tableau as tableau
+
+Array = np.ndarray
+
+# Dense output: on each accepted step the position q (block 0) is the quintic Hermite
+# interpolant of q, q̇ = y[1] and q̈ = ẏ[1] at both ends (local error O(h⁶), beyond both pairs'
+# own order near the grid), the velocity is its derivative, and any further observed block the
+# cubic Hermite interpolant of y and ẏ. With θ = (t − t0)/h, Δ = q1 − q0, d = h q̇, s = h² q̈:
+# q(θ) = q0 + d0 θ + s0/2 θ² + c3 θ³ + c4 θ⁴ + c5 θ⁵, (c3, c4, c5) = _QUINTIC · (Δ, d0, d1, s0, s1).
+_QUINTIC = np.array(
+    [
+        [10.0, -6.0, -4.0, -1.5, 0.5],
+        [-15.0, 8.0, 7.0, 1.5, -1.0],
+        [6.0, -3.0, -3.0, -0.5, 0.5],
+    ]
+)
+# Gustafsson's PI step-size control: factor = SAFETY · err^(−0.7/k) · err_prev^(0.4/k), k = the
+# error estimate's order + 1. Fewer rejected steps than the plain controller where stability,
+# not accuracy, limits the step (stiff, heavily damped gain sets).
+_PI_I, _PI_P = 0.7, 0.4
+_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
+#: a step over which a switching function changes sign is redone to end this fraction of its
+#: length past the (secant-estimated) crossing, so that the kink sits at a step's very end
+EVENT_TOL = 1e-3
+#: the adaptive integrator's default step limit per item: this many attempted steps per grid
+#: interval, at least MIN_MAX_STEPS. On the paper's arm at dt = 1 ms and the default tolerances,
+#: its gains take 44 steps in 5000 intervals, Kd = 1e4 /s about 2 per interval, 1e5 /s about 21.
+STEPS_PER_SAMPLE = 25
+MIN_MAX_STEPS = 20_000
+
+
+class System(Protocol):
+    """What the integrators advance. ``rows`` are the batch indices of the active items."""
+
+    n_blocks: int  # S
+    n_state_blocks: int  # the first blocks that are the physical state (divergence check)
+    n_error_blocks: int  # the first blocks that enter the step-size control
+    n_observed_blocks: int  # the first blocks that observe() needs on the grid
+
+    def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
+        """dy/dt (S, b, n) at times t (b,) and states y (S, b, n), into ``out`` if given."""
+
+    def observe(self, rows: Array, counts: Array, starts: Array, k: Array, t: Array, y: Array):
+        """States on the grid, P points grouped by item.
+
+        ``rows`` (b,) items, ``counts`` (b,) points of each, ``starts`` (b,) offset of each
+        item's first point; ``k`` (P,) grid indices, ``t`` (P,) times, ``y`` (So, P, n) states.
+        """
+
+    def observe_dense(self, pieces: DensePieces) -> None:
+        """The adaptive integrator's dense output on the grid (``pieces.points()`` evaluates it)."""
+
+    def should_stop(self, rows: Array, y: Array) -> Array:
+        """Bool (b,): items whose outcome is decided and that may stop now; y (S, b, n)."""
+
+    def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
+        """Called when items reach a control sampling instant (zero-order hold update)."""
+
+    # Optional: a system whose right-hand side has kinks (a torque limit under continuous
+    # control) sets ``switching = True`` and, after every rhs call, ``margin`` (b, m): signed
+    # switching functions of the rows just evaluated; a kink is where one changes sign.
+
+
+@dataclass
+class Outcome:
+    """Per-item end state of an integration (arrays over the full batch)."""
+
+    t: Array  # (B,) time reached [s]
+    y: Array  # (S, B, n) state reached
+    diverged: Array  # (B,) bool: non-finite, beyond the bound, or the step size collapsed
+    stopped: Array  # (B,) bool: stopped early by System.should_stop
+    n_steps: Array  # (B,) accepted steps
+    n_rejected: Array  # (B,) rejected steps
+    n_rhs: int  # batched right-hand-side evaluations (stages)
+    reason: list[str | None] = field(default_factory=list)  # (B,) why an item diverged, or None
+
+
+#: what the first two blocks' derivatives are (block 1 is the time derivative of block 0)
+_RATE_NAMES = ("velocity", "acceleration")
+
+
+def _when(t: float) -> str:
+    """A time in a reason: ``t=0.0123 s``."""
+    return f"t={t:.6g} s"
+
+
+def _nonfinite_reason(stages: Sequence[Array], times: Sequence[float]) -> str | None:
+    """Which derivative went non-finite first, and when: the stages (S, n) of one item's step in
+    the order they were evaluated, at ``times`` [s]; None if every stage is finite."""
+    for stage, when in zip(stages, times, strict=True):
+        bad = ~np.isfinite(stage)
+        if bad.any():
+            block = int(np.flatnonzero(bad.any(axis=1))[0])
+            what = _RATE_NAMES[block] if block < 2 else f"derivative of state block {block}"
+            return f"non-finite {what} at {_when(when)}"
+    return None
+
+
+def _state_reason(y: Array, bound: float, t: float) -> str:
+    """Why a state (S, n) that the divergence check refused is refused."""
+    if not np.all(np.isfinite(y)):
+        return f"non-finite state at {_when(t)}"
+    return f"state beyond bound {bound:.3g} at {_when(t)}"
+
+
+def rk4(
+    system: System,
+    y0: Array,
+    dt: float,
+    n_steps: int,
+    *,
+    steps_per_sample: int = 1,
+    control_every: int | None = None,
+    bound: float = 1e8,
+    skip: Sequence[str | None] | None = None,
+) -> Outcome:
+    """Classic fixed-step RK4: step h = dt / steps_per_sample, grid every ``steps_per_sample``.
+
+    ``control_every`` (in steps) calls ``on_breakpoint`` at sampling instants (ZOH control).
+    An item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond ``bound``
+    after a step is flagged diverged there and leaves, with the reason (the first non-finite
+    stage, or the state); that step's sample is not observed. ``skip`` gives, per item, a
+    reason not to integrate it at all (e.g. RK4 would be unstable for it) or None: such an item
+    is flagged diverged at t = 0 with that reason.
+    """
+    from pdpso.sim import (
+        kernels as _kernels,  # numba: compiled (or loaded from its cache) on first use
+    )
+
+    _S, B, _n = y0.shape
+    h = dt / steps_per_sample
+    y_all = y0.copy()
+    reason: list[str | None] = [None] * B if skip is None else list(skip)
+    diverged = np.array([r is not None for r in reason], bool)
+    rows = np.flatnonzero(~diverged)
+    y = y0.copy() if skip is None else np.ascontiguousarray(y0[:, rows])
+    stopped = np.zeros(B, bool)
+    t_end = np.zeros(B)
+    steps_done = np.zeros(B, np.int64)
+    n_rhs = 0
+    so = system.n_observed_blocks
+    if control_every and rows.size:
+        system.on_breakpoint(rows, np.zeros(rows.size), y)
+    for step in range(n_steps * steps_per_sample if rows.size else 0):
+        t = step * h
+        tb = np.full(rows.size, t)
+        k1 = system.rhs(tb, y, rows)
+        k2 = system.rhs(tb + h / 2, y + (h / 2) * k1, rows)
+        k3 = system.rhs(tb + h / 2, y + (h / 2) * k2, rows)
+        k4 = system.rhs(tb + h, y + h * k3, rows)
+        n_rhs += 4
+        y = y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
+        t_new = (step + 1) * h
+        drop, n_bad = _kernels.beyond(y, system.n_state_blocks, bound, np.ones(rows.size, bool))
+        if n_bad:  # rare: say why, from the stages (a non-finite rhs) or the state
+            times = (t, t + h / 2, t + h / 2, t + h)
+            for i in np.flatnonzero(drop):
+                stages = (k1[:, i], k2[:, i], k3[:, i], k4[:, i])
+                reason[rows[i]] = _nonfinite_reason(stages, times) or _state_reason(
+                    y[: system.n_state_blocks, i], bound, t_new
+                )
+            diverged[rows[drop]] = True
+        live = np.flatnonzero(~drop)
+        if (step + 1) % steps_per_sample == 0 and live.size:
+            system.observe(
+                rows[live],
+                np.ones(live.size, np.int64),
+                np.arange(live.size),
+                np.full(live.size, (step + 1) // steps_per_sample),
+                np.full(live.size, t_new),
+                y[:so, live],
+            )
+            halt = system.should_stop(rows, y) & ~drop
+            stopped[rows[halt]] = True
+            drop = drop | halt
+        if control_every and (step + 1) % control_every == 0:
+            system.on_breakpoint(rows, np.full(rows.size, t_new), y)
+        if drop.any():
+            y_all[:, rows[drop]] = y[:, drop]
+            t_end[rows[drop]] = t_new
+            steps_done[rows[drop]] = step + 1
+            keep = ~drop
+            rows, y = rows[keep], np.ascontiguousarray(y[:, keep])
+            if rows.size == 0:
+                break
+    y_all[:, rows] = y
+    t_end[rows] = n_steps * dt
+    steps_done[rows] = n_steps * steps_per_sample
+    rejected = np.zeros(B, np.int64)
+    return Outcome(t_end, y_all, diverged, stopped, steps_done, rejected, n_rhs, reason)
+
+
+def _item_mean(a: Array) -> Array:
+    """Mean over blocks and joints of (S, b, n), per item, in an order that does not depend on
+    the batch: blocks are added elementwise, then each item's row is reduced. (A reduction over
+    axes (0, 2) at once may add in another order for another batch size, and an ulp of
+    difference in an error norm is enough to change a step size: batched runs must equal
+    single runs.)"""
+    return a.sum(axis=0).sum(axis=1) * (1.0 / (a.shape[0] * a.shape[2]))
+
+
+def _initial_step(system, t, y, f0, rows, rtol, atol, ne, order=5):
+    """Hairer's starting step size, vectorised over items (scipy's ``select_initial_step``).
+
+    An item whose derivative is not finite here (at the start, or at the trial Euler step)
+    gets 1e-6 s; the first step's control then drops it or grows its step.
+    """
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        h = _hairer_step(system, t, y, f0, rows, rtol, atol, ne, order)
+    return np.where(np.isfinite(h) & (h > 0), h, 1e-6)
+
+
+def _hairer_step(system, t, y, f0, rows, rtol, atol, ne, order):
+    scale = atol + np.abs(y[:ne]) * rtol
+    d0 = np.sqrt(_item_mean((y[:ne] / scale) ** 2))
+    d1 = np.sqrt(_item_mean((f0[:ne] / scale) ** 2))
+    with np.errstate(over="ignore"):  # the branch not taken (d1 ≈ 0) may overflow
+        h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / np.maximum(d1, 1e-300))
+    f1 = system.rhs(t + h0, y + h0[None, :, None] * f0, rows)
+    d2 = np.sqrt(_item_mean(((f1[:ne] - f0[:ne]) / scale) ** 2)) / h0
+    dmax = np.maximum(d1, d2)
+    h1 = np.where(
+        dmax <= 1e-15,
+        np.maximum(1e-6, h0 * 1e-3),
+        (0.01 / np.maximum(dmax, 1e-300)) ** (1 / order),
+    )
+    return np.minimum(100 * h0, h1)
+
+
+def _hermite(so: int, h: Array, y0: Array, f0: Array, y1: Array, f1: Array) -> Array:
+    """θ-polynomial coefficients (6, so, b, n) of the dense output of b steps of size h (b,).
+
+    y0, f0 / y1, f1: state and its derivative (S, b, n) at the step's start / end; block 1 is
+    the derivative of block 0 (y = q, q̇, …), so f[1] is the acceleration.
+    """
+    b, n = h.size, y0.shape[2]
+    hh = h[:, None]
+    h2 = hh * hh
+    coef = np.zeros((6, so, b, n))
+    q = coef[:, 0]
+    data = np.empty((5, b, n))  # Δ, d0, d1, s0, s1
+    np.subtract(y1[0], y0[0], out=data[0])
+    np.multiply(hh, y0[1], out=data[1])
+    np.multiply(hh, y1[1], out=data[2])
+    np.multiply(h2, f0[1], out=data[3])
+    np.multiply(h2, f1[1], out=data[4])
+    q[0] = y0[0]
+    q[1] = data[1]
+    np.multiply(data[3], 0.5, out=q[2])
+    q[3:] = np.dot(_QUINTIC, data.reshape(5, -1)).reshape(3, b, n)
+    if so > 1:  # q̇ = dq/dt = (1/h) dq/dθ
+        inv_h = 1.0 / hh
+        for m in range(1, 6):
+            np.multiply(q[m], m * inv_h, out=coef[m - 1, 1])
+    if so > 2:  # cubic Hermite: z0 + d0 θ + (3Δ − 2d0 − d1) θ² + (d0 + d1 − 2Δ) θ³
+        z0, z1, d0, d1 = y0[2:so], y1[2:so], hh * f0[2:so], hh * f1[2:so]
+        delta = z1 - z0
+        coef[0, 2:] = z0
+        coef[1, 2:] = d0
+        coef[2, 2:] = 3 * delta - 2 * d0 - d1
+        coef[3, 2:] = d0 + d1 - 2 * delta
+    return coef
+
+
+@dataclass
+class DensePieces:
+    """The dense output of accepted steps over the grid points they cover.
+
+    Piece j covers the grid indices first[j] … first[j] + count[j] − 1 of item rows[j]; there
+    the state is y(t0 + θh) = Σ_m coef[m] θ^m with θ = (t_k − t0)/h.
+    """
+
+    rows: Array  # (p,) batch item
+    first: Array  # (p,) first grid index
+    count: Array  # (p,) grid points
+    t0: Array  # (p,) step start [s]
+    h: Array  # (p,) step size [s]
+    coef: Array  # (6, so, p, n) θ-polynomial coefficients
+    dt: float  # grid spacing [s]
+
+    def subset(self, mask: Array) -> DensePieces:
+        return DensePieces(
+            self.rows[mask],
+            self.first[mask],
+            self.count[mask],
+            self.t0[mask],
+            self.h[mask],
+            self.coef[:, :, mask],
+            self.dt,
+        )
+
+    def points(self) -> tuple[Array, Array, Array, Array]:
+        """Every covered grid point, grouped by piece: starts (p,), k (P,), t (P,), y (so, P, n)."""
+        cnt = self.count
+        starts = np.cumsum(cnt) - cnt
+        k = np.arange(int(cnt.sum())) - np.repeat(starts - self.first, cnt)
+        tk = k * self.dt
+        n = self.coef.shape[3]
+        theta = (tk - np.repeat(self.t0, cnt)) / np.repeat(self.h, cnt)
+        theta = np.repeat(theta, n).reshape(-1, n)  # (P, n)
+        c = np.repeat(self.coef, cnt, axis=2)  # (6, so, P, n), each coefficient contiguous
+        y = c[5] * theta  # Horner's rule in θ
+        for m in (4, 3, 2, 1):
+            y += c[m]
+            y *= theta
+        y += c[0]
+        return starts, k, tk, y
+
+    def power_sums(self, degree: int) -> Array:
+        """Σ_k θ_k^r over each piece's grid points, r = 0 … degree: (p, degree + 1).
+
+        θ_j = α + β j (j = 0 … count − 1, α = (t_first − t0)/h, β = dt/h), so by the binomial
+        theorem Σ_j θ_j^r = Σ_i C(r, i) α^(r−i) β^i Σ_j j^i: a sum of non-negative terms.
+        """
+        alpha = (self.first * self.dt - self.t0) / self.h
+        beta = self.dt / self.h
+        binom = _binomials(degree)
+        g = (
+            np.vander(beta, degree + 1, increasing=True)
+            * _faulhaber(self.count.max(), degree)[self.count]
+        )
+        a = np.vander(alpha, degree + 1, increasing=True)
+        sums = np.empty_like(a)
+        for r in range(degree + 1):  # Σ_i C(r, i) α^(r−i) · β^i F_i
+            sums[:, r] = (a[:, r::-1] * g[:, : r + 1]) @ binom[r, : r + 1]
+        return sums
+
+
+@functools.cache
+def _binomials(degree: int) -> Array:
+    """C(r, i) for r, i = 0 … degree (zero for i > r)."""
+    r = range(degree + 1)
+    return np.array([[math.comb(ri, i) for i in r] for ri in r], dtype=float)
+
+
+_FAULHABER: dict[int, Array] = {}
+
+
+def _faulhaber(count: int, degree: int) -> Array:
+    """Table (≥ count + 1, degree + 1) of Σ_{j < c} j^i, grown on demand and kept."""
+    table = _FAULHABER.get(degree)
+    if table is None or table.shape[0] <= count:
+        size = max(2 * int(count), 64)
+        j = np.arange(size, dtype=float)
+        powers = np.vander(j, degree + 1, increasing=True)
+        table = np.vstack([np.zeros(degree + 1), np.cumsum(powers, axis=0)])
+        _FAULHABER[degree] = table
+    return table
+
+
+class _DenseBuffer:
+    """Dense-output pieces of accepted steps, handed to the system in bulk.
+
+    Observing the continuous extension step by step costs a couple of dozen small numpy calls
+    per step; collecting the pieces and handing over many steps at once makes that cost per
+    grid point (or per piece) instead of per step.
+    """
+
+    def __init__(self, system: System, dt: float, so: int) -> None:
+        self.system, self.dt, self.so = system, dt, so
+        self.pieces: list[tuple[Array, ...]] = []
+
+    def add(self, rows, first, count, t0, h, ends) -> None:
+        """ends: (4, m, b, n) = y, ẏ at the step's start, y, ẏ at its end (m ≥ 2 blocks)."""
+        self.pieces.append((rows, first, count, t0, h, ends))
+
+    def flush(self) -> None:
+        if not self.pieces:
+            return
+        if len(self.pieces) == 1:
+            cols = list(self.pieces[0])
+        else:
+            cols = [np.concatenate([p[i] for p in self.pieces]) for i in range(5)]
+            cols.append(np.concatenate([p[5] for p in self.pieces], axis=2))
+        self.pieces = []
+        cols[5] = _hermite(self.so, cols[4], *cols[5])
+        self.system.observe_dense(DensePieces(*cols, self.dt))
+
+
+def adaptive(
+    system: System,
+    y0: Array,
+    dt: float,
+    n_samples: int,
+    *,
+    tableau: Tableau = DEFAULT_TABLEAU,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+    max_step: float = np.inf,
+    control_period: float | None = None,
+    bound: float = 1e8,
+    max_steps: int | None = None,
+    flush_every: int = 16,
+) -> Outcome:
+    """An embedded Runge–Kutta pair (default :data:`~pdpso.sim.tableaus.VERN7`), a step size per
+    item.
+
+    All active items take their stages together (one batched right-hand side per stage); an
+    item's step is accepted or rejected on its own error estimate. Items leave the batch when they
+    reach t_final = n_samples · dt, diverge, or are stopped by ``system.should_stop``.
+
+    Args:
+        system: the batched right-hand side and grid observer.
+        y0: initial states (S, B, n).
+        dt: output grid spacing [s].
+        n_samples: number of grid intervals; t_final = n_samples · dt.
+        tableau: the pair, :data:`~pdpso.sim.tableaus.VERN7` (default) or
+            :data:`~pdpso.sim.tableaus.DOPRI5`.
+        rtol, atol: relative and absolute tolerances on the error-controlled blocks.
+        max_step: largest step [s].
+        control_period: sampling period of a zero-order-hold controller [s]; steps end on its
+            instants and ``on_breakpoint`` is called there.
+        bound: an item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond
+            this magnitude at the end of an accepted step is flagged diverged there and leaves
+            (as in :func:`rk4`, every step is checked); that step's dense output is observed.
+        max_steps: per-item cap on attempted steps; an item that needs more is flagged diverged.
+            None: :data:`STEPS_PER_SAMPLE` per grid interval, at least :data:`MIN_MAX_STEPS`
+            (an item that needs more is a loop too stiff or chattering for the pair; at about
+            0.1 ms per batched step, the million steps allowed before held a batch for minutes).
+        flush_every: grid observations are made in bulk every this many steps; ``should_stop``
+            and ``max_steps`` are consulted at those moments.
+
+    Kinks: when ``system.switching`` is set, a step over which one of the system's switching
+    functions (``system.margin``) changes sign is redone, shortened to end just past the
+    crossing (a secant estimate; :data:`EVENT_TOL`), and the step size from before the kink is
+    resumed after it. The kink then sits at the end of a step instead of inside one, where the
+    pair's error estimate (which assumes a smooth right-hand side) underestimates the error:
+    measured on saturating computed-torque runs, costs at rtol 3e-5 erred by 8e-4 (median)
+    without this and agree with a tight reference to about 1e-6 with it.
+
+    Every item's outcome is decided within a few steps of its failure: a stage that is not
+    finite (a NaN or infinite right-hand side: a singular mass matrix, say) drops the item at
+    that step, and so does a rejected step that would shrink the step size below
+    1e-14 · max(t_final, 1 s). ``Outcome.reason`` says which, and when.
+    """
+    from pdpso.sim import (
+        kernels as _kernels,  # numba: compiled (or loaded from its cache) on first use
+    )
+
+    tab = tableau
+    n_st = tab.stages
+    a_rows = [np.ascontiguousarray(tab.a[i, :i]) for i in range(n_st)]
+    k_err = tab.error_order + 1
+    S, B, n = y0.shape
+    ne, so, ns = system.n_error_blocks, system.n_observed_blocks, system.n_state_blocks
+    t_final = n_samples * dt
+    if max_steps is None:
+        max_steps = max(MIN_MAX_STEPS, STEPS_PER_SAMPLE * n_samples)
+    grid_eps = 1e-9 * dt
+    inv_dt = 1.0 / dt
+    # Per-item arrays hold the active items only (rows are their batch indices); t, h and
+    # next_k are replaced, never written in place, as the dense-output buffer keeps them.
+    rows = np.arange(B)
+    t = np.zeros(B)
+    y = y0.copy()
+    y_all = y0.copy()
+    t_all = np.zeros(B)
+    diverged = np.zeros(B, bool)
+    reason: list[str | None] = [None] * B
+    stopped = np.zeros(B, bool)
+    n_acc = np.zeros(B, np.int64)  # per batch item, filled in when an item leaves
+    n_rej = np.zeros(B, np.int64)
+    acc = np.zeros(B, np.int64)  # per active item
+    rej = np.zeros(B, np.int64)
+    next_k = np.ones(B, np.int64)  # first grid index not yet observed (k = 0 is the initial state)
+    if control_period:
+        system.on_breakpoint(rows, t, y)
+        next_break = np.full(B, control_period)
+        stop_at = np.minimum(next_break, t_final)
+    else:
+        next_break = stop_at = np.full(B, t_final)
+    # K[0] = f(t, y) (carried from step to step), K[1 … s−1] the stages, K[s] = f(t + h, y_new)
+    K = np.empty((n_st + 1, S, B, n))
+    K[0] = system.rhs(t, y, rows)
+    switching = bool(getattr(system, "switching", False))
+    if switching:
+        # the switching functions at the step's start, its stages (in time order) and its end
+        stage_order = np.argsort(np.r_[tab.c, 1.0], kind="stable")
+        stage_c = np.r_[tab.c, 1.0][stage_order]
+        G = np.empty((n_st + 1, B, system.margin.shape[1]))
+        G[0] = system.margin
+        h_resume = np.zeros(B)  # the step size to go on with after a located kink (0: none)
+    h = np.minimum(_initial_step(system, t, y, K[0], rows, rtol, atol, ne, k_err), max_step)
+    n_rhs = 2
+    system.observe(
+        rows, np.ones(B, np.int64), np.arange(B), np.zeros(B, np.int64), np.zeros(B), y[:so]
+    )
+    buffer = _DenseBuffer(system, dt, so)
+    m = max(so, 2)  # blocks the dense output is built from
+    tiny = 1e-14 * max(t_final, 1.0)
+    hit_tol = 1e-12 * t_final
+    step = 0
+    prev_pow = np.ones(B)  # err_prev^(0.4/k) of each item's last accepted step (PI control)
+    pow_floor = 1e-4 ** (_PI_P / k_err)  # err_prev is taken as at least 1e-4
+    ys = np.empty((S, B, n))
+    while rows.size:
+        step += 1
+        b = rows.size
+        room = stop_at - t
+        hits = h >= room - hit_tol  # land exactly on t_final or the next sampling instant
+        h = np.where(hits, room, h)
+        stage_t = t + np.multiply.outer(tab.c, h)  # (s, b): the stage times of this step
+        for i in range(1, n_st):
+            _kernels.stage_state(a_rows[i], K, y, h, ys)
+            system.rhs(stage_t[i], ys, rows, K[i])
+            if switching:
+                G[i] = system.margin
+        y_new = np.empty((S, b, n))
+        _kernels.stage_state(tab.b, K, y, h, y_new)
+        t_new = np.where(hits, stop_at, t + h)
+        system.rhs(t_new, y_new, rows, K[n_st])
+        n_rhs += n_st
+        err_norm, h_next, new_pow, status, n_failed = _kernels.step_control(
+            tab.e, K, y, y_new, h, ne, rtol, atol, prev_pow, _PI_I / k_err, _PI_P / k_err,
+            pow_floor, _SAFETY, _MIN_FACTOR, _MAX_FACTOR, max_step, tiny,
+        )  # fmt: skip
+        accept = err_norm <= 1.0  # False for NaN (and for every failed item)
+        if switching:
+            G[n_st] = system.margin  # at (t_new, y_new): the last rhs call
+            accept, h_next, h_resume = _locate_kinks(
+                accept, G[stage_order], stage_c, h, h_next, h_resume, tiny
+            )
+        # every accepted state is held to the bound, not only those at a flush: an item may
+        # cross it and come back, or reach t_final, between flushes
+        bad, n_bad = _kernels.beyond(y_new, ns, bound, accept)
+        everyone = accept.all()
+        # grid points inside the accepted steps
+        last_k = ((t_new + grid_eps) * inv_dt).astype(np.int64)
+        has = accept & (last_k >= next_k)
+        if has.any():
+            ends = np.empty((4, m, b, n))  # y, ẏ at the step's start and end
+            ends[0], ends[1], ends[2], ends[3] = y[:m], K[0, :m], y_new[:m], K[n_st, :m]
+            if everyone and has.all():
+                buffer.add(rows, next_k, last_k - next_k + 1, t, h, ends)
+                next_k = last_k + 1
+            else:
+                sel = np.flatnonzero(has)
+                buffer.add(
+                    rows[sel],
+                    next_k[sel],
+                    last_k[sel] - next_k[sel] + 1,
+                    t[sel],
+                    h[sel],
+                    ends[:, :, sel],
+                )
+                next_k = np.where(has, last_k + 1, next_k)
+        if everyone:
+            t, y, prev_pow = t_new, y_new, new_pow
+            K[0] = K[n_st]
+            acc += 1
+            if switching:
+                G[0] = G[n_st]
+        else:
+            rejected = ~accept
+            t = np.where(accept, t_new, t)
+            y[:, accept] = y_new[:, accept]
+            K[0][:, accept] = K[n_st][:, accept]
+            if switching:
+                G[0][accept] = G[n_st][accept]
+            prev_pow = np.where(accept, new_pow, prev_pow)
+            acc += accept
+            rej += rejected
+        if control_period:
+            at_break = np.flatnonzero(
+                accept & (np.abs(t - next_break) <= hit_tol) & (t < t_final - grid_eps)
+            )
+            if at_break.size:
+                y_break = np.ascontiguousarray(y[:, at_break])
+                system.on_breakpoint(rows[at_break], t[at_break], y_break)
+                next_break = next_break.copy()
+                next_break[at_break] += control_period
+                stop_at = np.minimum(next_break, t_final)
+                K[0][:, at_break] = system.rhs(t[at_break], y_break, rows[at_break])
+                n_rhs += 1
+        done = t >= t_final - grid_eps
+        if n_bad:
+            for i in np.flatnonzero(bad):
+                reason[rows[i]] = _state_reason(y_new[:ns, i], bound, t_new[i])
+            diverged[rows[bad]] = True
+            done |= bad
+        if n_failed:  # rare: a non-finite stage, or the step size collapsed; no retry helps
+            failed = status != _kernels.OK
+            for i in np.flatnonzero(failed):
+                if status[i] == _kernels.NON_FINITE:
+                    times = np.concatenate([[t[i]], stage_t[1:, i], [t_new[i]]])
+                    reason[rows[i]] = _nonfinite_reason(K[:, :, i], times) or (
+                        f"non-finite error estimate at {_when(t[i])}"
+                    )
+                else:
+                    reason[rows[i]] = f"step size underflow (h = {h[i]:.3g} s) at {_when(t[i])}"
+            diverged[rows[failed]] = True
+            done |= failed
+        h = h_next
+        if step % flush_every == 0:
+            out_of_steps = (acc + rej >= max_steps) & ~done
+            if out_of_steps.any():
+                for i in np.flatnonzero(out_of_steps):
+                    reason[rows[i]] = (
+                        f"step limit: {max_steps} steps by {_when(t[i])} (step size about "
+                        f"{h[i]:.3g} s: a loop too stiff or chattering for the adaptive pair)"
+                    )
+                diverged[rows[out_of_steps]] = True
+                done |= out_of_steps
+            buffer.flush()
+            halt = system.should_stop(rows, y) & ~done
+            if halt.any():
+                stopped[rows[halt]] = True
+                done |= halt
+        if done.any():  # items leave; their buffered pieces stay until the next flush
+            gone = rows[done]
+            y_all[:, gone] = y[:, done]
+            t_all[gone] = t[done]
+            n_acc[gone], n_rej[gone] = acc[done], rej[done]
+            keep = ~done
+            rows, t, h, prev_pow = rows[keep], t[keep], h[keep], prev_pow[keep]
+            acc, rej = acc[keep], rej[keep]
+            y, K = np.ascontiguousarray(y[:, keep]), np.ascontiguousarray(K[:, :, keep])
+            ys = np.empty((S, rows.size, n))
+            next_k, next_break, stop_at = next_k[keep], next_break[keep], stop_at[keep]
+            if switching:
+                G, h_resume = np.ascontiguousarray(G[:, keep]), h_resume[keep]
+    buffer.flush()
+    return Outcome(t_all, y_all, diverged, stopped, n_acc, n_rej, n_rhs, reason)
+
+
+def _locate_kinks(
+    accept: Array, G: Array, c: Array, h: Array, h_next: Array, h_resume: Array, tiny: float
+) -> tuple[Array, Array, Array]:
+    """Redo accepted steps over which a switching function changes sign (see :func:`adaptive`).
+
+    ``G`` (s, b, m): the switching functions at each step's start, stages and end, in time
+    order (``c`` (s,): their fractions of the step; ``c[0] = 0``). A function that changes sign
+    and back within the step shows at a stage. Returns the new acceptance, the next step sizes
+    and the step sizes to resume after a kink.
+    """
+    flips = (G > 0) != (G[0] > 0)  # (s, b, m)
+    flipped = flips.any(axis=2)  # (s, b)
+    crossing = accept & flipped.any(axis=0)
+    resumed = accept & ~crossing & (h_resume > 0)
+    if resumed.any():  # past the kink: go on at the step size from before it
+        h_next = np.where(resumed, np.maximum(h_next, h_resume), h_next)
+        h_resume = np.where(resumed, 0.0, h_resume)
+    if not crossing.any():
+        return accept, h_next, h_resume
+    first = flipped.argmax(axis=0)  # the first stage past a crossing (>= 1 where crossing)
+    items = np.arange(G.shape[1])
+    before, after = G[np.maximum(first - 1, 0), items], G[first, items]  # (b, m)
+    c0, c1 = c[np.maximum(first - 1, 0)], c[first]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        where = before / (before - after)  # secant between the two stages
+        frac = np.where(flips[first, items], where, np.inf).min(axis=1)
+    frac = c0 + (c1 - c0) * np.clip(np.nan_to_num(frac, nan=0.5, posinf=1.0), 0.0, 1.0)
+    # a crossing this close to the step's start is where the step begins (the secant reached it
+    # from below, as it does when the dynamics past the kink turn the function faster)
+    near = 1e5 * tiny
+    redo = crossing & (frac < 1.0 - EVENT_TOL) & (frac * h > near)
+    if redo.any():
+        accept = accept & ~redo
+        h_resume = np.where(redo & (h_resume == 0), h_next, h_resume)
+        h_next = np.where(redo, frac * h * (1.0 + 0.5 * EVENT_TOL), h_next)
+    kept = crossing & ~redo  # the kink is at this accepted step's end: resume after it
+    if kept.any():
+        h_next = np.where(kept & (h_resume > 0), np.maximum(h_next, h_resume), h_next)
+        h_resume = np.where(kept, 0.0, h_resume)
+    return accept, h_next, h_resume

@@ -1,0 +1,609 @@
+"""Batched closed-loop simulation of an :class:`~pdpso.sim.experiment.Experiment`, many gain sets.
+
+``simulate(experiment, controller)`` runs every batch item (gain set and/or initial state) of
+one experiment in lockstep: each integrator stage is one batched controller evaluation (an RNEA
+of the controller's model for computed torque) and one batched ABA of the plant.
+
+Before a fixed-step RK4 run, :func:`rk4_instability` checks every gain set's error dynamics
+against RK4's stability region: an item whose numbers RK4 would get wrong is flagged diverged
+with the reason, rather than returned as a plausible, wrong cost.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from pdpso.checks import strict_keywords
+from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.model.arm import Arm
+from pdpso.sim import integrators
+from pdpso.sim.controllers import BoundController, Controller
+from pdpso.sim.costs import EarlyStop, RunningCost
+from pdpso.sim.experiment import Experiment
+from pdpso.sim.limits import LimitTracker, limits_info
+from pdpso.sim.metrics import INTEGRALS
+from pdpso.sim.result import SimResult
+
+Array = np.ndarray
+
+#: |R(hλ)| above 1 by more than this is RK4 instability (below it: round-off of |R| = 1 on the
+#: imaginary axis near 0, and a growth of at most e^0.001 over a million steps)
+RK4_GROWTH_TOL = 1e-9
+#: the accuracy (relative, over a mode's life) of the substeps an "RK4 unstable" reason suggests
+RK4_ACCURACY = 0.01
+
+#: the positional parameters of the older call form ``simulate(arm, controller, reference, ...)``
+LEGACY_POSITIONAL = (
+    "reference",
+    "t_final",
+    "q0",
+    "v0",
+    "dt",
+    "integrator",
+    "disturbance",
+    "plant",
+    "control_rate",
+)
+
+
+class ClosedLoop:
+    """The batched closed loop as an integrator :class:`~pdpso.sim.integrators.System`.
+
+    State blocks: 0 q, 1 q̇, then ∫e dt for continuous PID, then the requested running integrals.
+    The squared-error sums and early stopping live in a :class:`~pdpso.sim.costs.RunningCost`.
+    """
+
+    def __init__(
+        self,
+        exp: Experiment,
+        ctrl: BoundController,
+        batch: int,
+        integrals: Sequence[str],
+        record: bool,
+        early_stop: EarlyStop | None,
+    ) -> None:
+        n, n_samples, dt = exp.n, exp.n_samples, exp.dt
+        self.plant, self.ctrl, self.ref, self.load = exp.true_plant, ctrl, exp.reference, exp.loads
+        self.B, self.n, self.N, self.dt = batch, n, n_samples, dt
+        self.period = period = exp.control_period
+        self.sampled = sampled = period is not None
+        self.pid = ctrl.n_integral > 0
+        self.z_block = 2 if (self.pid and not sampled) else None
+        first = 2 + (self.z_block is not None)
+        self.integral_names = tuple(integrals)
+        self.integral_block = {name: first + i for i, name in enumerate(self.integral_names)}
+        self.n_blocks = first + len(self.integral_names)
+        self.n_state_blocks = first
+        # "position" leaves out the velocities only: a continuous PID's error integral drives the
+        # torque as directly as q does (measured: leaving it out erred by 0.02 rad on a
+        # saturated PID step where "state" erred by 8e-6)
+        position_only = exp.tolerance[1] == "position" and self.z_block is None
+        self.n_error_blocks = 1 if position_only else first
+        # saturation under continuous control puts kinks in the right-hand side, which the
+        # adaptive integrator locates (its ``switching`` protocol); sampled control clips only
+        # at the sampling instants, which steps already end on
+        self.switching = not sampled and ctrl.limit is not None
+        self.record = record
+        plant = exp.true_plant
+        lower, upper = plant.position_limits
+        vmax = plant.velocity_limits
+        limit = ctrl.limit
+        self.limits = limits_info(lower, upper, vmax, limit)
+        # the running limit statistics need velocities on the grid; the run itself does not
+        self.tracker = None
+        if not record and (
+            np.isfinite(np.r_[lower, upper, vmax]).any() or (sampled and limit is not None)
+        ):
+            self.tracker = LimitTracker(batch, lower, upper, vmax, limit)
+        self.n_observed_blocks = first if record else (2 if self.tracker else 1)
+        grid_ref = self.ref(exp.times)[0]  # q_d(t_k)
+        hold_from = getattr(self.ref, "hold_from", None)  # q_d is constant after this time [s]
+        self.cost = RunningCost(grid_ref, hold_from, batch, exp.t_final, early_stop)
+        if sampled:
+            self.held = np.zeros((batch, n))
+            self.z_discrete = np.zeros((batch, n))
+            self.samples = np.zeros(batch, np.int64)  # sampling instants each item has passed
+            self.delay = exp.delay_samples
+            if self.delay:  # the torques computed, not yet applied (slot k % (delay + 1))
+                self.pending = np.zeros((self.delay + 1, batch, n))
+            self.resolution = exp.encoder_resolution
+            self.measured = exp.measured
+            self.noise = None
+            if exp.encoder_noise is not None:  # one sequence for every item (see Experiment)
+                instants = round(exp.t_final / period) + 1
+                rng = np.random.default_rng(exp.noise_seed)
+                self.noise = rng.normal(0.0, exp.encoder_noise, (instants + 1, n))
+            if self.measured:
+                self.alpha = float(np.exp(-2 * np.pi * exp.cutoff * period))
+                self.q_measured = np.zeros((batch, n))
+                self.v_measured = np.zeros((batch, n))
+            self.saturation = sampled and limit is not None
+        if record:
+            self.series = np.zeros((first, batch, n_samples + 1, n))
+            if sampled:  # the held torque of every sampling instant, for the recorded series
+                self.tau_samples = np.zeros((batch, round(n_samples * dt / period) + 1, n))
+
+    def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
+        q, v = y[0], y[1]
+        dy = np.empty(y.shape) if out is None else out
+        if self.sampled:
+            tau = self.held[rows] if rows.size != self.B else self.held
+            qd = self.ref(t)[0] if self.integral_names else None  # held control needs no q_d
+        else:
+            qd, vd, ad = self.ref(t)
+            z = y[self.z_block] if self.z_block is not None else None
+            tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
+            if self.z_block is not None:
+                dy[self.z_block] = dz
+        dy[0] = v
+        net = tau - self.load(t, q, v) if self.load is not None else tau
+        self.plant.aba_into(q, v, net, dy[1])
+        if self.integral_names:
+            e = qd - q
+            for name, blk in self.integral_block.items():
+                if name == "ise":
+                    dy[blk] = e * e
+                elif name == "iae":
+                    dy[blk] = np.abs(e)
+                elif name == "itae":
+                    dy[blk] = t[:, None] * np.abs(e)
+                else:  # effort
+                    dy[blk] = tau * tau
+        return dy
+
+    @property
+    def margin(self) -> Array:
+        """Saturation's switching functions |τ| − limit of the last rhs call, (b, n)."""
+        return self.ctrl.margin
+
+    def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
+        """Zero-order hold: sample the controller (discrete integral by forward Euler).
+
+        With an encoder, the controller sees noisy (``encoder_noise``: q + n_k), quantised
+        positions and a low-pass filtered finite difference of them (the filter starts at the
+        true initial velocity); with a delay of d samples, the torque computed now is applied
+        d periods later (the torque computed at t = 0 is applied until then, as if the
+        controller had been running before).
+        """
+        q, v = y[0], y[1]
+        k = self.samples[rows]
+        if self.measured:
+            q_m = q if self.noise is None else q + self.noise.take(k, axis=0)
+            if self.resolution is not None:
+                q_m = np.round(q_m / self.resolution) * self.resolution
+            first = k == 0
+            previous = np.where(first[:, None], q_m, self.q_measured[rows])
+            rate = (q_m - previous) / self.period
+            v_m = np.where(first[:, None], v, self.alpha * self.v_measured[rows])
+            v_m += np.where(first[:, None], 0.0, (1 - self.alpha) * rate)
+            self.q_measured[rows], self.v_measured[rows] = q_m, v_m
+            q, v = q_m, v_m
+        qd, vd, ad = self.ref(t)
+        z = self.z_discrete[rows] if self.pid else None
+        tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
+        if self.delay:
+            slots = self.delay + 1
+            if (k == 0).any():  # fill the pipeline with the first torque
+                start = rows[k == 0]
+                self.pending[:, start] = tau[k == 0]
+            self.pending[k % slots, rows] = tau
+            tau = self.pending[(k + 1) % slots, rows]
+        self.held[rows] = tau
+        self.samples[rows] = k + 1
+        if self.pid:
+            self.z_discrete[rows] += self.period * dz
+        if self.tracker is not None:
+            self.tracker.add_sample(rows, tau)
+        if self.record:
+            j = np.minimum(np.rint(t / self.period).astype(np.int64), self.tau_samples.shape[1] - 1)
+            self.tau_samples[rows, j] = tau
+
+    def observe_dense(self, pieces: integrators.DensePieces) -> None:
+        hold_from = self.cost.hold_from
+        if not self.record and hold_from is not None and self.tracker is None:
+            held = pieces.t0 >= hold_from
+            if held.all():
+                self.cost.add_held(pieces)
+                return
+            if held.any():
+                self.cost.add_held(pieces.subset(held))
+                pieces = pieces.subset(~held)
+        starts, k, t, y = pieces.points()
+        self.observe(pieces.rows, pieces.count, starts, k, t, y)
+
+    def observe(self, rows, counts, starts, k, t, y) -> None:
+        self.cost.add_points(rows, starts, k, y[0])
+        if self.tracker is not None:
+            self.tracker.add_points(rows, starts, y[0], y[1])
+        if self.record:
+            self.series[:, np.repeat(rows, counts), k] = y
+
+    def should_stop(self, rows: Array, y: Array) -> Array:
+        if self.cost.early_stop is None:
+            return np.zeros(rows.size, bool)
+        integ = {name: y[blk] for name, blk in self.integral_block.items()}
+        return self.cost.should_stop(rows, integ)
+
+
+@strict_keywords(options=[name for name in Experiment.__dataclass_fields__ if name != "arm"])
+def simulate(
+    experiment: Experiment | Arm,
+    controller: Controller,
+    *args: Any,
+    record: bool = True,
+    integrals: Sequence[str] = (),
+    early_stop: EarlyStop | None = None,
+    batch: int | None = None,
+    **settings: Any,
+) -> SimResult:
+    """Simulate the closed loop of an experiment for one or many gain sets (batch items) at once.
+
+    The controller sees ``experiment.arm`` (or its own ``model``); the plant is
+    ``experiment.plant`` (default the arm) and alone feels the disturbance and the friction:
+    M q̈ + C q̇ + G = τ − τ_d − F(q̇). The actuators saturate at ``experiment.torque_limit`` on
+    top of any limit of the controller's own.
+
+    The older form ``simulate(arm, controller, reference, t_final, q0, v0, dt, integrator,
+    disturbance, plant, control_rate, **settings)`` is a thin wrapper: it builds
+    ``Experiment(arm=arm, reference=reference, t_final=t_final, ...)`` from the same names (every
+    :class:`~pdpso.sim.experiment.Experiment` field is accepted as a keyword) and runs that, with
+    the
+    experiment's defaults.
+
+    Args:
+        experiment: the run's settings (or, in the older form, the arm).
+        controller: e.g. :class:`pdpso.ComputedTorque`; gains of shape (B, n) make a batch.
+        *args: the older form's positional settings, in the order above.
+        record: keep the time series; False keeps only running sums (for tuning).
+        integrals: running integrals to carry as exact extra states (``"ise"``, ``"iae"``,
+            ``"itae"``, ``"effort"`` = ∫τ² dt).
+        early_stop: stop items whose partial cost reaches their threshold (flagged in
+            ``stopped``); its cost's running integrals are added to ``integrals``. Exact: the
+            cost only grows with time.
+        batch: force a batch size (otherwise from the gains and the initial states).
+        **settings: the older form's keyword settings (Experiment fields); not allowed beside an
+            Experiment (use ``experiment.replace(...)``).
+
+    With ``integrator="rk4"`` and continuous control, a gain set whose error dynamics put
+    h·λ outside RK4's stability region (h = dt / substeps) is not integrated: it is flagged
+    diverged at t = 0 with the reason (see :func:`rk4_instability`). Every diverged item's
+    ``SimResult.divergence_reason`` says what happened and when (a non-finite acceleration, a
+    state beyond ``bound``, a collapsed step size, RK4 instability).
+
+    Returns:
+        A :class:`SimResult`; its ``info`` records the experiment (``info["experiment"]``) and the
+        solver settings used (``info["solver"]``).
+
+    Raises:
+        ConfigError: a bad setting, or settings beside an Experiment.
+        UnknownOptionError: a keyword that is neither an option nor an Experiment field.
+    """
+    started = time.perf_counter()
+    exp = _experiment(experiment, args, settings)
+    if not isinstance(controller, Controller):
+        raise ConfigError("controller", "a pdpso controller (e.g. ComputedTorque)", controller)
+    extra = () if early_stop is None else early_stop.cost.integrals
+    integrals = tuple(integrals) + tuple(name for name in extra if name not in integrals)
+    for name in integrals:
+        if name not in INTEGRALS:
+            raise ConfigError("integrals", f"names among {', '.join(INTEGRALS)}", name)
+    n = exp.n
+    q0, v0 = exp.initial_q, exp.initial_v
+    sizes = {controller.batch_size, exp.state_batch}
+    if batch is not None:
+        sizes.add(int(batch))
+    sizes.discard(1)
+    if len(sizes) > 1:
+        raise ShapeError("batch", "one batch size across gains, q0, v0 and batch", sorted(sizes))
+    B = sizes.pop() if sizes else 1
+    if early_stop is not None:
+        thresholds = np.broadcast_to(np.asarray(early_stop.thresholds, dtype=float), (B,))
+        early_stop = EarlyStop(early_stop.cost, thresholds.copy())
+    bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
+    system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
+    y0 = np.zeros((system.n_blocks, B, n))
+    y0[0], y0[1] = q0, v0
+    ratio = None if exp.control_period is None else round(exp.control_period / exp.dt)
+    if exp.integrator == "rk4":
+        unstable = None if ratio is not None else rk4_instability(exp, controller, bound_ctrl)
+        out = integrators.rk4(
+            system,
+            y0,
+            exp.dt,
+            exp.n_samples,
+            steps_per_sample=exp.substeps,
+            control_every=ratio and ratio * exp.substeps,
+            bound=exp.bound,
+            skip=unstable if unstable is not None and any(unstable) else None,
+        )
+        if record:
+            system.series[:, :, 0] = y0[: system.n_state_blocks]
+    else:
+        out = integrators.adaptive(
+            system,
+            y0,
+            exp.dt,
+            exp.n_samples,
+            tableau=integrators.tableau(exp.integrator),
+            rtol=exp.tolerance[0],
+            atol=exp.atol,
+            max_step=np.inf if exp.max_step is None else exp.max_step,
+            control_period=exp.control_period,
+            bound=exp.bound,
+        )
+
+    t = exp.times
+    res = SimResult(
+        t=t,
+        dt=exp.dt,
+        diverged=out.diverged,
+        stopped=out.stopped,
+        divergence_reason=out.reason,
+        sq_error=system.cost.sq_sum,
+        limit_stats=_limit_stats(system),
+        joint_names=exp.arm.joint_names,
+        integrals={name: out.y[blk] for name, blk in system.integral_block.items()},
+        info={
+            "arm": exp.arm.describe(),
+            "plant": None if exp.plant is None else exp.plant.describe(),
+            "experiment": exp.to_dict(),
+            "solver": exp.solver(),
+            "limits": system.limits,
+            "units": [u.position for u in exp.true_plant.joint_units],
+            "controller": controller.to_dict() if bound_ctrl.kp.shape[0] <= 64 else None,
+            "batch_size": B,
+            "n_rhs": int(out.n_rhs),
+            "steps": out.n_steps.tolist() if B <= 64 else int(out.n_steps.sum()),
+            "rejected": int(out.n_rejected.sum()),
+            "final_time": out.t.tolist() if B <= 64 else None,
+        },
+    )
+    if record:
+        _fill_series(res, system, t, ratio, out.t)
+    res.info["wall_time"] = time.perf_counter() - started
+    return res
+
+
+def rk4_instability(
+    exp: Experiment, controller: Controller, ctrl: BoundController
+) -> list[str | None] | None:
+    """Per batch item, why fixed-step RK4 cannot integrate its closed loop stably, or None.
+
+    The error dynamics are linearised about the initial state; λ are their eigenvalues and
+    h = dt / substeps. RK4 multiplies a mode by R(hλ) = 1 + z + z²/2 + z³/6 + z⁴/24 per step
+    (z = hλ), so a mode that decays (Re λ <= 0) but has |R(hλ)| > 1 grows in the numbers alone:
+    the run is wrong however plausible its cost (e.g. Kp = 8.18e6 /s², Kd = 92.5 /s at 1 ms
+    on the paper's arm: |R| = 1.0003, and a 1 s step response's RMS error of 0.84 rad where the
+    true one is 0.071 rad). A mode that grows in the true dynamics too (a continuous PID with
+    Ki > Kp Kd) is not RK4's doing. The reason suggests the substeps that follow every mode
+    to about 1 %, more than stability alone needs.
+
+    - :class:`~pdpso.ComputedTorque` with the plant as its model: per joint
+      ë + Kd ė + Kp e = 0 (with Ki: the cubic s³ + Kd s² + Kp s + Ki), exactly.
+    - Otherwise (torque gains, or a model that differs from the plant): ë ≈ −A (Kp e + Kd ė
+      + Ki ∫e) with A = M⁻¹ M̂ for computed torque, M⁻¹ for :class:`~pdpso.PDGravity` and
+      :class:`~pdpso.IndependentPID`, M and M̂ the plant's and the model's joint-space inertia
+      at q0; λ are the eigenvalues of [[0, I], [−A Kp, −A Kd]] (with the integral as a third
+      block), the joint named is the one that dominates the mode's eigenvector. Gravity and
+      Coriolis terms, and torque saturation, are left out: they are slow next to a mode that
+      RK4 cannot follow (and saturation only clips the torque of a loop whose linear range is
+      unstable: it then chatters at the limits).
+
+    Sampled control (``control_rate``) is not checked: the torque is held over each period,
+    so within a step RK4 sees the plant alone, and the gains act through the sampled loop's
+    own dynamics, which RK4 resolves whatever they are (an unstable sampled loop diverges in
+    the true system too).
+
+    Args:
+        exp: the experiment (its ``dt``, ``substeps``, initial state, plant).
+        controller: the controller (its ``kind`` and ``model``).
+        ctrl: the controller bound to the batch (gains (B, n)).
+
+    Returns:
+        A list of B reasons (None for an item RK4 can integrate), or None when the controller is
+        of a kind this check does not know or the plant's inertia at q0 is singular (the
+        integrator then flags the non-finite accelerations).
+    """
+    kind = getattr(controller, "kind", "")
+    if kind not in ("computed_torque", "pd_gravity", "independent_pid"):
+        return None
+    h = exp.dt / exp.substeps
+    kp, kd, ki = ctrl.kp, ctrl.kd, ctrl.ki
+    B, n = kp.shape
+    pid = ctrl.n_integral > 0
+    plant = exp.true_plant
+    if kind == "computed_torque" and getattr(ctrl, "nominal", None) is plant:
+        if pid:  # roots of s³ + Kd s² + Kp s + Ki per joint: the companion matrix
+            comp = np.zeros((B, n, 3, 3))
+            comp[..., 0, 0], comp[..., 0, 1], comp[..., 0, 2] = -kd, -kp, -ki
+            comp[..., 1, 0] = comp[..., 2, 1] = 1.0
+            lam = np.linalg.eigvals(comp)  # (B, n, 3)
+        else:
+            root = np.sqrt((kd * kd - 4.0 * kp).astype(complex))
+            lam = np.stack([(-kd + root) / 2, (-kd - root) / 2], axis=-1)  # (B, n, 2)
+        joint = np.broadcast_to(np.arange(n)[:, None], lam.shape[1:])
+        joint = np.broadcast_to(joint, lam.shape).reshape(B, -1)
+        lam = lam.reshape(B, -1)
+    else:
+        try:
+            lam, joint = _linearised_modes(exp, ctrl, kind, pid)
+        except np.linalg.LinAlgError:  # a singular or non-finite M: ABA fails first, and says so
+            return None
+    growth = np.abs(_rk4_factor(h * lam))
+    bad = (growth > 1.0 + RK4_GROWTH_TOL) & (lam.real <= 0.0)
+    if not bad.any():
+        return [None] * B
+    reasons: list[str | None] = [None] * B
+    names = exp.arm.joint_names
+    for i in np.flatnonzero(bad.any(axis=1)):
+        worst = int(np.argmax(np.where(bad[i], growth[i], -np.inf)))
+        j = int(joint[i, worst])
+        gains = f"Kp = {kp[i, j]:.4g}, Kd = {kd[i, j]:.4g}" + (
+            f", Ki = {ki[i, j]:.4g}" if pid else ""
+        )
+        need = _rk4_substeps(exp.dt, lam[i], exp.t_final)
+        reasons[i] = (
+            f"RK4 unstable: h·|λ| = {h * abs(lam[i, worst]):.3g} for joint {names[j]!r} "
+            f"({gains}); use integrator='adaptive' or substeps >= {need}"
+        )
+    return reasons
+
+
+def _rk4_factor(z: Array) -> Array:
+    """RK4's stability function R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 (Horner's rule)."""
+    return 1.0 + z * (1.0 + z / 2.0 * (1.0 + z / 3.0 * (1.0 + z / 4.0)))
+
+
+def _rk4_substeps(dt: float, lam: Array, t_final: float) -> int:
+    """The fewest RK4 steps per grid interval that follow every decaying mode λ stably and to
+    about :data:`RK4_ACCURACY`: one step's error |R(z) − e^z| (z = hλ) times the steps the mode
+    lives (1/|Re λ|, at most ``t_final``). Stability alone is not enough: at Kp = 8.18e6 /s²,
+    Kd = 92.5 /s, 2 substeps of 1 ms are stable, but RK4's own damping of the mode (|R| = 0.95
+    per step against the true 0.98) gives a 1 s step response an RMS error of 0.040 rad for
+    0.071; the 8 suggested give 0.0708."""
+    lam = lam[lam.real <= 0.0]
+    life = np.minimum(t_final, 1.0 / np.maximum(-lam.real, 1e-300))
+
+    def good(m: int) -> bool:
+        z = (dt / m) * lam
+        r = _rk4_factor(z)
+        error = life * (m / dt) * np.abs(r - np.exp(z))
+        return bool(np.all(np.abs(r) <= 1.0 + RK4_GROWTH_TOL) and np.all(error <= RK4_ACCURACY))
+
+    # in the left half-plane RK4's region reaches |z| = 2.96 at most (2.78 on the real axis,
+    # 2.83 on the imaginary one): no fewer steps can do
+    low = max(1, int(np.ceil(dt * np.abs(lam).max() / 2.96)))
+    high = low
+    while not good(high):  # the error falls as m⁻⁴: grow geometrically, then bisect
+        low, high = high + 1, 2 * high
+    while low < high:
+        mid = (low + high) // 2
+        low, high = (low, mid) if good(mid) else (mid + 1, high)
+    return high
+
+
+def _linearised_modes(
+    exp: Experiment, ctrl: BoundController, kind: str, pid: bool
+) -> tuple[Array, Array]:
+    """Eigenvalues λ (B, 2n or 3n) of the linearised error dynamics at q0, and the joint that
+    dominates each mode's position part (B, 2n or 3n)."""
+    kp, kd, ki = ctrl.kp, ctrl.kd, ctrl.ki
+    B, n = kp.shape
+    q0 = exp.initial_q
+    inertia = exp.true_plant.mass_matrix(q0)  # (n, n) or (B, n, n)
+    if kind == "computed_torque":
+        gain_map = np.linalg.solve(inertia, ctrl.nominal.mass_matrix(q0))  # type: ignore[attr-defined]
+    else:
+        gain_map = np.linalg.inv(inertia)
+    gain_map = np.broadcast_to(gain_map, (B, n, n))
+    blocks = 3 if pid else 2
+    m = blocks * n
+    a = np.zeros((B, m, m))
+    for b in range(blocks - 1):  # each block is the derivative of the one before: ∫e, e, ė
+        a[:, b * n : (b + 1) * n, (b + 1) * n : (b + 2) * n] = np.eye(n)
+    last = slice((blocks - 1) * n, m)
+    gains = (ki, kp, kd) if pid else (kp, kd)
+    for b, g in enumerate(gains):
+        a[:, last, b * n : (b + 1) * n] = -gain_map * g[:, None, :]
+    lam, vec = np.linalg.eig(a)
+    position = slice((blocks - 2) * n, (blocks - 1) * n)  # the rows of e in the state
+    joint = np.argmax(np.abs(vec[:, position, :]), axis=1)  # (B, m)
+    return lam, joint
+
+
+def _experiment(first: Experiment | Arm, args: tuple, settings: dict[str, Any]) -> Experiment:
+    """The experiment of a call: given, or built from the older form's arguments."""
+    if isinstance(first, Experiment):
+        _refuse_settings(
+            "simulate", first, settings, ["record", "integrals", "early_stop", "batch"]
+        )
+        if args:
+            given = LEGACY_POSITIONAL[: len(args)]
+            raise ConfigError(
+                "simulate",
+                "no settings beside an Experiment (derive one: experiment.replace(...))",
+                given,
+            )
+        return first
+    if not isinstance(first, Arm):
+        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(first).__name__)
+    if len(args) > len(LEGACY_POSITIONAL):
+        raise ConfigError(
+            "simulate", f"at most {2 + len(LEGACY_POSITIONAL)} positional arguments", len(args) + 2
+        )
+    fields = Experiment.__dataclass_fields__
+    for key in settings:
+        if key not in fields or key == "arm":
+            known = ["record", "integrals", "early_stop", "batch", *fields]
+            raise UnknownOptionError("simulate", key, [k for k in known if k != "arm"])
+    given = dict(zip(LEGACY_POSITIONAL, args, strict=False))
+    twice = sorted(set(given) & set(settings))
+    if twice:
+        raise ConfigError("simulate", "each setting once (positional or keyword)", twice)
+    return Experiment(arm=first, **given, **settings)
+
+
+def _refuse_settings(
+    function: str, exp: Experiment, settings: dict[str, Any], options: list[str]
+) -> None:
+    """Beside an Experiment, a setting is an error (derive a variant); anything else unknown."""
+    for key in settings:
+        if key in Experiment.__dataclass_fields__:
+            raise ConfigError(
+                f"{function}({key}=...)",
+                f"no experiment setting beside an Experiment (use experiment.replace({key}=...))",
+                settings[key],
+            )
+        raise UnknownOptionError(function, key, options)
+
+
+def _limit_stats(system: ClosedLoop) -> dict[str, Array]:
+    """The tracker's statistics as :attr:`SimResult.limit_stats` (empty without a tracker)."""
+    tr = system.tracker
+    if tr is None:
+        return {}
+    sampled = system.sampled and system.saturation
+    with np.errstate(invalid="ignore", divide="ignore"):
+        saturated = tr.saturated_periods / tr.periods[:, None] if sampled else None
+    nan = np.full_like(tr.peak_v, np.nan)
+    return {
+        "peak_v": tr.peak_v,
+        "excursion": tr.excursion,
+        "peak_tau": tr.peak_tau if system.sampled else nan,
+        "saturated": np.nan_to_num(saturated, nan=0.0) if sampled else nan,
+    }
+
+
+def _fill_series(res: SimResult, system: ClosedLoop, t: Array, ratio, ends: Array) -> None:
+    """Recorded states -> q, v, and the torques recomputed on the grid (one batched call)."""
+    B, n, T = system.B, system.n, t.size
+    ref, load = system.ref, system.load
+    series = system.series
+    q, v = series[0], series[1]
+    qd, vd, ad = ref(t)
+    res.q, res.v = q, v
+    res.q_des = np.broadcast_to(qd, (B, T, n)).copy()
+    res.v_des = np.broadcast_to(vd, (B, T, n)).copy()
+    flat = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, T, n)).reshape(B * T, n))  # noqa: E731
+    if ratio is not None:
+        idx = np.minimum(np.arange(T) // ratio, system.tau_samples.shape[1] - 1)
+        tau = system.tau_samples[:, idx]
+    else:
+        rows = np.repeat(np.arange(B), T)
+        z = flat(series[system.z_block]) if system.z_block is not None else None
+        tau, _ = system.ctrl.torque(rows, flat(q), flat(v), flat(qd), flat(vd), flat(ad), z)
+        tau = tau.reshape(B, T, n)
+    res.tau = tau
+    if load is not None:
+        tt = np.broadcast_to(t, (B, T)).reshape(-1)
+        res.tau_load = np.asarray(load(tt, flat(q), flat(v))).reshape(B, T, n)
+    # items that stopped or diverged keep zeros after their end; mark them as NaN
+    ended = res.diverged | res.stopped
+    if np.any(ended):
+        after = (t[None, :] > ends[:, None] + 1e-12) & ended[:, None]  # (B, T)
+        for arr in (res.q, res.v, res.tau):
+            arr[after] = np.nan

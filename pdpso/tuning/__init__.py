@@ -1,0 +1,24 @@
+"""Gain tuning over closed-loop simulations: the search space and cost, the sampled loop's
+margins, batch evaluation over plant scenarios on an executor, :func:`tune` and its polish, and
+Ziegler–Nichols."""
+
+from pdpso.tuning.batch import Aggregate, RobustReport
+from pdpso.tuning.cost import Objective
+from pdpso.tuning.polish import PolishReport
+from pdpso.tuning.scenarios import RATED_PAYLOAD, Scenarios
+from pdpso.tuning.tuner import TuningResult, default_bounds, tune
+from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
+
+__all__ = [
+    "RATED_PAYLOAD",
+    "Aggregate",
+    "Objective",
+    "PolishReport",
+    "RobustReport",
+    "Scenarios",
+    "TuningResult",
+    "ZieglerNicholsResult",
+    "default_bounds",
+    "tune",
+    "ziegler_nichols",
+]
