@@ -26,7 +26,7 @@ import pinocchio as pin
 import pytest
 
 import pdpso
-from pdpso.model.arm import ROBOTS, robot_data_share
+from pdpso.model.robots import ROBOTS, robot_data_share
 from pdpso.tuning import executors
 from pdpso.tuning.executors import (
     ExecutorError,
@@ -171,7 +171,7 @@ def test_an_arm_unpickles_without_its_files(tmp_path):
 
 
 def test_an_arm_built_from_a_model_refuses_to_pickle():
-    arm = pdpso.Arm(pin.buildModelFromUrdf(str(pdpso.model.arm.PAPER_URDF)), name="bare")
+    arm = pdpso.Arm(pin.buildModelFromUrdf(str(pdpso.model.robots.PAPER_URDF)), name="bare")
     with pytest.raises(pdpso.ConfigError, match="worker processes") as err:
         pickle.dumps(arm)
     text = str(err.value)

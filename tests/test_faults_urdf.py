@@ -22,8 +22,8 @@ from lxml import etree
 import pdpso
 from pdpso import Arm, ConfigError, PdpsoError
 from pdpso.exceptions import URDFError
-from pdpso.model.arm import PAPER_URDF, robot_data_share
-from pdpso.model.urdf import balanced_inertia, inertia_problem
+from pdpso.model.inertia import balanced_inertia, inertia_problem
+from pdpso.model.robots import PAPER_URDF, robot_data_share
 
 # One moving link with a real (solid) inertia; the fields are the values under test.
 _ARM = """<?xml version="1.0"?>

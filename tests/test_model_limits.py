@@ -16,7 +16,7 @@ from lxml import etree
 import pdpso
 from pdpso import Arm, ConfigError
 from pdpso.exceptions import URDFError
-from pdpso.model.arm import PAPER_URDF, ROBOTS, robot_data_share
+from pdpso.model.robots import PAPER_URDF, ROBOTS, robot_data_share
 
 try:
     importlib.metadata.distribution("example-robot-data")

@@ -14,7 +14,8 @@ from scipy.stats import qmc
 
 import pdpso
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
-from pdpso.tuning.scenarios import PARAMETERS, RATED_PAYLOAD, SAMPLERS, Scenarios
+from pdpso.model.robots import RATED_PAYLOAD
+from pdpso.tuning.scenarios import PARAMETERS, SAMPLERS, Scenarios
 
 GAINS = pdpso.ComputedTorque(kp=400.0, kd=40.0)
 #: every parameter sampled, for the range and stratification tests

@@ -47,14 +47,11 @@ def modules() -> dict[str, Path]:
 MODULES = modules()
 #: modules still to be split or cleaned, each by its own change; strict: a fixed one must leave
 TOO_LONG = {
-    "pdpso.model.arm",
-    "pdpso.model.urdf",
     "pdpso.paper.reproduce",
     "pdpso.sim.experiment",
     "pdpso.sim.integrators",
     "pdpso.sim.simulator",
     "pdpso.tuning.executors",
-    "pdpso.tuning.scenarios",
     "pdpso.tuning.tuner",
     "pdpso.tuning.zn",
 }

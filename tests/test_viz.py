@@ -28,7 +28,7 @@ import pdpso
 from pdpso import viz
 from pdpso.cli import main as cli_main
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
-from pdpso.model.arm import PAPER_URDF, robot_data_share
+from pdpso.model.robots import PAPER_URDF, robot_data_share
 from pdpso.viz import scene
 
 PROCFS = pytest.mark.skipif(

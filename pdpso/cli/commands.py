@@ -559,7 +559,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
-    from pdpso.model.arm import PAPER_ROBOT, ROBOTS
+    from pdpso.model.robots import PAPER_ROBOT, ROBOTS
 
     rows = [(PAPER_ROBOT, "the paper's 2-link planar arm (m = 1 kg, a = 1 m), shipped with pdpso")]
     rows += [(name, spec.description) for name, spec in sorted(ROBOTS.items())]

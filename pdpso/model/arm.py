@@ -1,214 +1,52 @@
 """The robot arm: a Pinocchio model loaded from URDF, with batched dynamics.
 
-:class:`Arm` is the only place pdpso talks to Pinocchio's model API. Every dynamics method accepts
-one state ``(n,)`` or a batch ``(B, n)`` and returns the same leading shape; batches go through a
-``pinocchio.ModelPool`` with ``rneaInParallel`` / ``abaInParallel``.
+:class:`Arm` is the fixed-base arm that pdpso simulates and tunes, with its limits, home pose and
+tool frame. Every dynamics method accepts one state ``(n,)`` or a batch ``(B, n)`` and returns the
+same leading shape; batches go through a ``pinocchio.ModelPool`` with ``rneaInParallel`` /
+``abaInParallel``. The steps of loading, the robot catalogue, the description, pickling and
+variants of an arm are the modules beside this one.
 """
 
 from __future__ import annotations
 
 import copy
-import hashlib
-import importlib.metadata
-import math
-import re
-import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from lxml import etree
 
-from pdpso.checks import choice, number, pose, real, strict_keywords
-from pdpso.exceptions import ConfigError, ShapeError, UnknownNameError, URDFError
-from pdpso.model.urdf import (
-    INERTIA_MODES,
-    MOVING_TYPES,
-    caller_level,
-    check_dynamics,
-    mimic_joints,
-    validate_urdf,
+from pdpso.checks import choice, pose, strict_keywords
+from pdpso.exceptions import ConfigError, UnknownNameError, URDFError
+from pdpso.model.batched import _batched_call, batched_arrays
+from pdpso.model.description import describe, from_description
+from pdpso.model.dynamics_check import check_dynamics
+from pdpso.model.inertia import INERTIA_MODES
+from pdpso.model.joints import (
+    JOINT_UNITS,
+    JointUnits,
+    _deepest_frame,
+    _joint_kind,
+    _position_limits,
+    _unlimited_zero,
 )
+from pdpso.model.loading import build_geometry, build_model
+from pdpso.model.locking import _locked_mapping, _reduce
+from pdpso.model.pickling import arm_state, rebuild_arm
+from pdpso.model.robots import (
+    DEFAULT_CONTROL_RATE,
+    PAPER_ROBOT,
+    PAPER_URDF,
+    ROBOTS,
+    _control_rate,
+    robot_data_share,
+)
+from pdpso.model.srdf import _home, _read_srdf, _srdf_path
+from pdpso.model.variants import perturbed_model
 
 Array = np.ndarray
-
-
-def robot_data_share() -> Path:
-    """The ``share`` folder of the installed ``example-robot-data`` package.
-
-    Its ``package://example-robot-data/...`` mesh URIs resolve with this folder in
-    ``package_dirs``. Found through ``importlib.metadata``, not a fixed path.
-    """
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as e:
-        raise URDFError(
-            "example-robot-data", "not installed; run `pip install example-robot-data`"
-        ) from e
-    for f in dist.files or ():
-        parts = Path(str(f)).parts
-        if "example-robot-data" in parts and "share" in parts:
-            share = Path(str(dist.locate_file(Path(*parts[: parts.index("share") + 1]))))
-            if share.is_dir():
-                return share
-    raise URDFError("example-robot-data", "installed, but its share/ folder was not found")
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """An arm shipped by example-robot-data (or by pdpso itself).
-
-    Attributes:
-        name: the name users type (``pdpso robots`` lists them).
-        urdf: path of the URDF below ``share/example-robot-data/robots``.
-        locked_joints: joints fixed at 0 so that only the arm remains (grippers, fingers).
-        description: one line for listings.
-        control_rate: the rate the robot's real controller samples at [Hz] (the manufacturer's
-            control loop), None for continuous control.
-        srdf: path of the SRDF below ``share/example-robot-data/robots`` when it is not named
-            like the URDF (:meth:`Arm.from_urdf` finds those); None: look for one.
-    """
-
-    name: str
-    urdf: str
-    locked_joints: tuple[str, ...] = ()
-    description: str = ""
-    control_rate: float | None = 1000.0
-    srdf: str | None = None
-
-
-#: The arms :meth:`Arm.from_robot_data` loads by name, name → :class:`RobotSpec`.
-#:
-#: Control rates (``Arm.control_rate``, the rate the real controller samples at):
-#:
-#: ===================  =========  ==============================================
-#: robot                rate [Hz]  source
-#: ===================  =========  ==============================================
-#: ``paper``            None       continuous control, as in the paper
-#: ``ur3/ur5/ur10``     500        the e-Series control loop (RTDE, servoj)
-#: ``panda``            1000       Franka Control Interface (libfranka)
-#: every other one      1000       a typical joint-torque loop; not a datasheet
-#: ===================  =========  ==============================================
-#:
-#: SRDFs (home pose, end effector): the ones example-robot-data ships next to the URDF are found
-#: by name (panda, kinova, xarm7, z1); UR5's is named explicitly (``ur5.srdf``, which holds only
-#: collision pairs, so UR5's home is the middle of its limits).
-ROBOTS: dict[str, RobotSpec] = {
-    spec.name: spec
-    for spec in (
-        RobotSpec(
-            "ur3",
-            "ur_description/urdf/ur3_robot.urdf",
-            (),
-            "Universal Robots UR3, 6-DOF",
-            control_rate=500.0,
-        ),
-        RobotSpec(
-            "ur5",
-            "ur_description/urdf/ur5_robot.urdf",
-            (),
-            "Universal Robots UR5, 6-DOF",
-            control_rate=500.0,
-            srdf="ur_description/srdf/ur5.srdf",
-        ),
-        RobotSpec(
-            "ur10",
-            "ur_description/urdf/ur10_robot.urdf",
-            (),
-            "Universal Robots UR10, 6-DOF",
-            control_rate=500.0,
-        ),
-        RobotSpec(
-            "panda",
-            "panda_description/urdf/panda.urdf",
-            ("panda_finger_joint1", "panda_finger_joint2"),
-            "Franka Emika Panda, 7-DOF (fingers locked)",
-            control_rate=1000.0,
-        ),
-        RobotSpec("kinova", "kinova_description/robots/kinova.urdf", (), "Kinova Jaco arm"),
-        RobotSpec("xarm7", "xarm_description/urdf/xarm7.urdf", (), "UFactory xArm7, 7-DOF"),
-        RobotSpec("so100", "so_arm_description/urdf/so100.urdf", (), "SO-100 arm"),
-        RobotSpec("z1", "z1_description/urdf/z1.urdf", (), "Unitree Z1 arm"),
-        RobotSpec(
-            "double_pendulum",
-            "double_pendulum_description/urdf/double_pendulum.urdf",
-            (),
-            "Double pendulum (2-DOF)",
-        ),
-    )
-}
-
-#: the control rate [Hz] of an arm loaded from a user's own URDF, unless told otherwise
-DEFAULT_CONTROL_RATE = 1000.0
-
-#: a position limit at least this large is unbounded: continuous joints reach Pinocchio as
-#: revolute joints with limits ±1e10 (see :attr:`Arm.position_limits`)
-UNBOUNDED = 1e10
-
-#: names of the SRDF group states taken as the home pose, in order of preference (else the
-#: file's first group state)
-HOME_STATES = ("default", "home", "ready", "neutral")
-
-#: words in a frame name that mark a gripper part, never the default tool frame
-GRIPPER_WORDS = ("finger", "gripper", "jaw", "claw")
-
-
-@strict_keywords
-@dataclass(frozen=True)
-class JointUnits:
-    """The units of one joint's quantities, for labels in plots and the command line.
-
-    Attributes:
-        position: ``"rad"`` (revolute) or ``"m"`` (prismatic).
-        velocity: ``"rad/s"`` or ``"m/s"``.
-        acceleration: ``"rad/s²"`` or ``"m/s²"``.
-        effort: ``"N·m"`` or ``"N"``.
-    """
-
-    position: str
-    velocity: str
-    acceleration: str
-    effort: str
-
-
-#: the units of each joint kind (:attr:`Arm.joint_kinds`)
-JOINT_UNITS = {
-    "revolute": JointUnits("rad", "rad/s", "rad/s²", "N·m"),
-    "prismatic": JointUnits("m", "m/s", "m/s²", "N"),
-}
-
-# Pinocchio's joint model names (without "JointModel") of each kind
-_KINDS = {
-    "revolute": re.compile(r"R[XYZ]|RUB[XYZ]|RevoluteUnaligned|RevoluteUnboundedUnaligned"),
-    "prismatic": re.compile(r"P[XYZ]|PrismaticUnaligned"),
-}
-
-
-def _pinocchio_xml(tree: etree._ElementTree) -> str:
-    """A validated URDF's XML with continuous joints made revolute, for Pinocchio."""
-    tree = copy.deepcopy(tree)
-    for node in tree.getroot().findall("joint"):
-        axis = node.find("axis")
-        if node.get("type") in MOVING_TYPES and axis is not None and axis.get("xyz") is not None:
-            # Pinocchio divides by the norm, which overflows for an axis like (1e200, 0, 0);
-            # scaled first, any non-zero axis (the validator ensures it) has a unit direction.
-            xyz = np.array([float(x) for x in axis.get("xyz").split()])
-            xyz /= np.abs(xyz).max()
-            axis.set("xyz", " ".join(repr(float(x)) for x in xyz / np.linalg.norm(xyz)))
-        # Continuous joints have (cos, sin) coordinates in Pinocchio (nq != nv); as unbounded
-        # revolute joints they keep one angle per joint, which a joint-space controller wants.
-        if node.get("type") == "continuous":
-            node.set("type", "revolute")
-            limit = node.find("limit")
-            if limit is None:
-                limit = etree.SubElement(node, "limit", effort="0", velocity="0")
-            limit.set("lower", "-1e10")
-            limit.set("upper", "1e10")
-    return etree.tostring(tree, encoding="unicode")
 
 
 @strict_keywords
@@ -374,16 +212,7 @@ class Arm:
         inertia = choice("inertia", inertia, INERTIA_MODES)
         control_rate = _control_rate(control_rate)
         srdf_path = _srdf_path(path, srdf)
-        tree = validate_urdf(path, inertia=inertia)
-        xml = _pinocchio_xml(tree)
-        try:
-            full = pin.buildModelFromXML(xml)
-        except (RuntimeError, ValueError) as e:
-            raise URDFError(path, f"Pinocchio could not build it: {e}") from e
-        locked = _locked_mapping(locked_joints)
-        _check_locked(full, locked)  # named against the URDF's joints, before the mimic locks
-        locked = {**_mimic_locks(tree, locked, path), **locked}
-        model = _reduce(full, locked)
+        model, xml, locked = build_model(path, inertia, locked_joints)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
         arm = cls(
@@ -528,23 +357,7 @@ class Arm:
         frame, inertia (``"error"``, ``"warn"`` or ``"balance"``), control rate [Hz] (None:
         continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
         Stored in results so that they can be re-run and re-animated."""
-        return {
-            "name": self.name,
-            "robot": self.robot,
-            "urdf": None if self.urdf_path is None else str(self.urdf_path.resolve()),
-            "package_dirs": [str(Path(p).resolve()) for p in self.package_dirs],
-            "srdf": None if self.srdf_path is None else str(self.srdf_path.resolve()),
-            "locked_joints": self._locked_at_load(),
-            "tool_frame": self._source_tool_frame,
-            "inertia": self.inertia,
-            "control_rate": self.control_rate,
-            "nq": self.nq,
-            "variants": [dict(v) for v in self._variants],
-        }
-
-    def _locked_at_load(self) -> dict[str, float]:
-        later = {k for v in self._variants for k in v.get("locked", {})}
-        return {k: x for k, x in self._locked.items() if k not in later}
+        return describe(self)
 
     @classmethod
     @strict_keywords
@@ -572,99 +385,7 @@ class Arm:
             URDFError: the URDF (or SRDF) file is missing or does not load (the message names
                 it).
         """
-        known = (
-            "name",
-            "robot",
-            "urdf",
-            "package_dirs",
-            "srdf",
-            "locked_joints",
-            "tool_frame",
-            "inertia",
-            "control_rate",
-            "nq",
-        )
-        if not isinstance(d, Mapping):
-            raise ConfigError(where, "a table with a 'robot' name or a 'urdf' path", d)
-        for key in d:
-            if key not in (*known, "variants"):
-                raise ConfigError(f"{where}.{key}", f"a field among {[*known, 'variants']}", key)
-        robot, urdf = d.get("robot"), d.get("urdf")
-        for key in ("robot", "urdf", "srdf", "tool_frame"):
-            value = d.get(key)
-            if value is not None and not isinstance(value, str):
-                raise ConfigError(f"{where}.{key}", "a string", value)
-        if robot is not None and urdf is not None and Path(urdf).name != _robot_urdf_name(robot):
-            # describe() records a named robot's own file; another file is a contradiction
-            raise ConfigError(
-                f"{where}.robot",
-                "either robot or urdf (or urdf the robot's own file)",
-                (robot, urdf),
-            )
-        dirs = d.get("package_dirs")
-        if dirs is not None and (
-            not isinstance(dirs, list | tuple) or not all(isinstance(x, str) for x in dirs)
-        ):
-            raise ConfigError(f"{where}.package_dirs", "a list of folder names", dirs)
-        locked = d.get("locked_joints")
-        if locked is not None and not (
-            isinstance(locked, Mapping)
-            or (isinstance(locked, list | tuple) and all(isinstance(x, str) for x in locked))
-        ):
-            raise ConfigError(
-                f"{where}.locked_joints", "a list of joint names or a table name = position", locked
-            )
-        kwargs = {
-            "locked_joints": locked or None,
-            "tool_frame": d.get("tool_frame"),
-            "inertia": "error" if d.get("inertia") is None else d["inertia"],
-        }
-        if "control_rate" in d:
-            kwargs["control_rate"] = d["control_rate"]
-        try:
-            if robot is None and urdf is not None:
-                srdf = d.get("srdf", True)
-                kwargs["srdf"] = False if srdf is None else srdf
-                arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
-            else:
-                if not kwargs["locked_joints"]:
-                    kwargs.pop("locked_joints")
-                arm = cls.from_robot_data(robot or PAPER_ROBOT, **kwargs)
-        except ConfigError as e:  # a bad locked-joint position, say: name this description's field
-            raise type(e)(f"{where}.{e.name}", e.expected, e.got) from e
-        except UnknownNameError as e:  # the loaders do not know which field held the name
-            field = {"robot": "robot", "joint": "locked_joints", "frame": "tool_frame"}
-            shown = ", ".join(repr(k) for k in e.known[:20])
-            more = "" if len(e.known) <= 20 else f", ... ({len(e.known)} in all)"
-            raise ConfigError(
-                f"{where}.{field.get(e.kind, e.kind)}", f"a {e.kind} among {shown}{more}", e.name
-            ) from e
-        if d.get("name") is not None:
-            arm.name = str(d["name"])
-        variants = d.get("variants") or []
-        if not isinstance(variants, list | tuple):
-            raise ConfigError(f"{where}.variants", "a list of variants", variants)
-        for i, variant in enumerate(variants):
-            label = f"{where}.variants[{i}]"
-            if not isinstance(variant, Mapping) or len(variant) != 1:
-                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
-            ((kind, args),) = variant.items()
-            if kind not in ("perturbed", "locked") or not isinstance(args, Mapping):
-                raise ConfigError(label, "{'perturbed': {...}} or {'locked': {...}}", variant)
-            if kind == "perturbed":
-                extra = set(args) - {"payload", "payload_offset", "mass_scale"}
-                if extra:
-                    raise ConfigError(label, "payload, payload_offset, mass_scale", sorted(extra))
-            try:
-                arm = arm.perturbed(**args) if kind == "perturbed" else arm.with_locked(args)
-            except ConfigError as e:
-                raise type(e)(f"{label}.{kind}.{e.name}", e.expected, e.got) from e
-            except UnknownNameError as e:
-                shown = ", ".join(repr(k) for k in e.known[:20])
-                raise ConfigError(f"{label}.{kind}", f"a {e.kind} among {shown}", e.name) from e
-        if d.get("nq") is not None and d["nq"] != arm.nq:
-            raise ConfigError(f"{where}.nq", f"{arm.nq} (the loaded arm's)", d["nq"])
-        return arm
+        return from_description(cls, d, where)
 
     def __repr__(self) -> str:
         return f"Arm({self.name!r}, nq={self.nq}, joints={self.joint_names})"
@@ -689,28 +410,7 @@ class Arm:
                 "Pinocchio object is pickled (or run it with the 'local' executor)",
                 "an arm built from a pinocchio.Model, which has no URDF text",
             )
-        refs = self.model.referenceConfigurations
-        state = {
-            "urdf_xml": self._urdf_xml,
-            "locked_at_load": self._locked_at_load(),
-            "variants": [dict(v) for v in self._variants],
-            "name": self.name,
-            "robot": self.robot,
-            "urdf_path": None if self.urdf_path is None else str(self.urdf_path),
-            "package_dirs": list(self.package_dirs),
-            "srdf_path": None if self.srdf_path is None else str(self.srdf_path),
-            "srdf_tool": self._srdf_tool,
-            "source_tool_frame": self._source_tool_frame,
-            "tool_frame": self.tool_frame,
-            "home": dict(zip(self.joint_names, self._home.tolist(), strict=True)),
-            "control_rate": self.control_rate,
-            "inertia": self.inertia,
-            "num_threads": self.num_threads,
-            "reference_configurations": {str(e.key()): np.array(e.data()) for e in refs},
-            "pinocchio": pin.__version__,
-            "digest": _model_digest(self.model),
-        }
-        return (_rebuild_arm, (state,))
+        return (rebuild_arm, (type(self), arm_state(self)))
 
     def __copy__(self) -> Arm:
         # as before __reduce__ existed (copy.copy would rebuild through it): the model is shared
@@ -729,21 +429,6 @@ class Arm:
     def _pool(self) -> pin.ModelPool:
         return pin.ModelPool(self.model, max(1, self.num_threads))
 
-    def _batched(self, name: str, *arrays: Array) -> tuple[list[Array], bool]:
-        out, single = [], None
-        for label, arr in zip(("q", "v", "third"), arrays, strict=False):
-            a = np.asarray(arr, dtype=float)
-            if a.ndim not in (1, 2) or a.shape[-1] != self.nq:
-                raise ShapeError(
-                    f"{name}: {label}", f"shape ({self.nq},) or (B, {self.nq})", a.shape
-                )
-            single = a.ndim == 1 if single is None else single
-            out.append(np.ascontiguousarray(np.atleast_2d(a)))
-        batch = {a.shape[0] for a in out}
-        if len(batch) > 1:
-            raise ShapeError(name, "the same batch size for every argument", sorted(batch))
-        return out, bool(single)
-
     def rnea_into(self, q: Array, v: Array, a: Array, out: Array) -> None:
         """Batched RNEA into ``out``: (B, n) float arrays (the simulator's hot path)."""
         _batched_call(pin.rneaInParallel, self.num_threads, self._pool, q, v, a, out)
@@ -754,14 +439,14 @@ class Arm:
 
     def inverse_dynamics(self, q: Array, v: Array, a: Array) -> Array:
         """Joint torques τ = M(q) a + C(q, q̇) q̇ + G(q) [N·m], shape of ``q``."""
-        (q, v, a), single = self._batched("inverse_dynamics", q, v, a)
+        (q, v, a), single = batched_arrays("inverse_dynamics", self.nq, q, v, a)
         out = np.empty_like(q)
         self.rnea_into(q, v, a, out)
         return out[0] if single else out
 
     def forward_dynamics(self, q: Array, v: Array, tau: Array) -> Array:
         """Joint accelerations q̈ = M⁻¹(τ − C q̇ − G) [rad/s²], shape of ``q``."""
-        (q, v, tau), single = self._batched("forward_dynamics", q, v, tau)
+        (q, v, tau), single = batched_arrays("forward_dynamics", self.nq, q, v, tau)
         out = np.empty_like(q)
         self.aba_into(q, v, tau, out)
         return out[0] if single else out
@@ -778,7 +463,7 @@ class Arm:
 
     def mass_matrix(self, q: Array) -> Array:
         """Joint-space inertia M(q) [kg·m²], (n, n) or (B, n, n)."""
-        (q,), single = self._batched("mass_matrix", q)
+        (q,), single = batched_arrays("mass_matrix", self.nq, q)
         out = np.empty((q.shape[0], self.nq, self.nq))
         for i, qi in enumerate(q):
             m = pin.crba(self.model, self._data, qi)
@@ -791,7 +476,7 @@ class Arm:
         if not self.model.existFrame(frame):
             raise UnknownNameError("frame", frame, [f.name for f in self.model.frames])
         fid = self.model.getFrameId(frame)
-        (q,), single = self._batched("frame_positions", q)
+        (q,), single = batched_arrays("frame_positions", self.nq, q)
         out = np.empty((q.shape[0], 3))
         for i, qi in enumerate(q):
             pin.framesForwardKinematics(self.model, self._data, qi)
@@ -818,51 +503,14 @@ class Arm:
         Returns:
             A new :class:`Arm`; this one is unchanged.
         """
-        payload = real("payload", payload, "a finite mass >= 0 [kg]")
-        if payload < 0:
-            raise ConfigError("payload", "a finite mass >= 0 [kg]", payload)
-        try:
-            np.asarray(mass_scale, dtype=float), np.asarray(payload_offset, dtype=float)
-        except (TypeError, ValueError) as e:
-            raise ConfigError(
-                "mass_scale, payload_offset", "numbers", (mass_scale, payload_offset)
-            ) from e
-        scale = (
-            np.broadcast_to(np.asarray(mass_scale, dtype=float), (self.nq,))
-            if np.ndim(mass_scale) == 0
-            else np.asarray(mass_scale, dtype=float)
+        model, variant = perturbed_model(
+            self.model, self.tool_frame, payload, payload_offset, mass_scale
         )
-        if scale.shape != (self.nq,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise ConfigError("mass_scale", f"a positive scalar or ({self.nq},) values", mass_scale)
-        offset = np.asarray(payload_offset, dtype=float)
-        if offset.shape != (3,):
-            raise ShapeError("payload_offset", "shape (3,)", offset.shape)
-        model = self.model.copy()
-        for j in range(1, model.njoints):
-            inertia = model.inertias[j]
-            s = float(scale[j - 1])
-            model.inertias[j] = pin.Inertia(inertia.mass * s, inertia.lever, inertia.inertia * s)
-        if payload > 0:
-            frame = model.frames[model.getFrameId(self.tool_frame)]
-            placement = frame.placement * pin.SE3(np.eye(3), offset)
-            joint = frame.parentJoint
-            model.inertias[joint] = model.inertias[joint] + pin.Inertia(
-                payload, np.zeros(3), np.zeros((3, 3))
-            ).se3Action(placement)
         arm = copy.copy(self)
         arm.model = model
         arm._data = model.createData()
         arm.__dict__.pop("_pool", None)
-        arm._variants = (
-            *self._variants,
-            {
-                "perturbed": {
-                    "payload": float(payload),
-                    "payload_offset": offset.tolist(),
-                    "mass_scale": scale.tolist(),
-                }
-            },
-        )
+        arm._variants = (*self._variants, {"perturbed": variant})
         return arm
 
     @strict_keywords
@@ -904,306 +552,10 @@ class Arm:
             raise UnknownNameError("geometry kind", kind, list(kinds))
         if self._urdf_xml is None:
             raise URDFError(self.name, "this arm was not loaded from a URDF; it has no geometry")
-        full = pin.buildModelFromXML(self._urdf_xml)
-        try:
-            geom = pin.buildGeomFromUrdfString(
-                full, self._urdf_xml, kinds[kind], package_dirs=self.package_dirs
-            )
-        except (RuntimeError, ValueError) as e:
-            raise URDFError(self.urdf_path or self.name, f"cannot load {kind} geometry: {e}") from e
-        if self._locked:
-            ids = [full.getJointId(n) for n in self._locked]
-            _, geom = pin.buildReducedModel(full, geom, ids, _locked_q(full, self._locked))
-        return geom
-
-
-def _batched_call(fn, threads: int, pool, q: Array, v: Array, x: Array, out: Array) -> None:
-    """Call a Pinocchio ``*InParallel`` function on (B, n) arrays.
-
-    Pinocchio reads an (n, B) column-major matrix, which is the transpose of a C-contiguous
-    (B, n) array. A strided view would be copied on the way in and, as an output, written to a
-    temporary (or worse), so inputs are made contiguous and a strided output is written back.
-    """
-    if not q.flags.c_contiguous:
-        q = np.ascontiguousarray(q)
-    if not v.flags.c_contiguous:
-        v = np.ascontiguousarray(v)
-    if not x.flags.c_contiguous:
-        x = np.ascontiguousarray(x)
-    if out.flags.c_contiguous:
-        fn(threads, pool, q.T, v.T, x.T, out.T)
-    else:
-        tmp = np.empty(out.shape)
-        fn(threads, pool, q.T, v.T, x.T, tmp.T)
-        out[...] = tmp
-
-
-def _locked_mapping(locked: Sequence[str] | Mapping[str, float] | None) -> dict[str, float]:
-    if locked is None:
-        return {}
-    if isinstance(locked, str):
-        raise ConfigError("locked_joints", "a list of joint names or a mapping", locked)
-    if isinstance(locked, Mapping):
-        return {str(k): number(v, f"locked_joints[{k!r}]") for k, v in locked.items()}
-    return {str(k): 0.0 for k in locked}
-
-
-def _locked_q(full: pin.Model, locked: Mapping[str, float]) -> Array:
-    q = pin.neutral(full)
-    for name, value in locked.items():
-        q[full.joints[full.getJointId(name)].idx_q] = value
-    return q
-
-
-def _robot_urdf_name(robot: str) -> str | None:
-    """The file name of a named robot's URDF (None for an unknown name)."""
-    if robot == PAPER_ROBOT:
-        return PAPER_URDF.name
-    return Path(ROBOTS[robot].urdf).name if robot in ROBOTS else None
-
-
-def _check_locked(full: pin.Model, locked: Mapping[str, float]) -> None:
-    """Every locked joint exists and at least one joint stays free."""
-    known = [str(n) for n in list(full.names)[1:]]
-    for name in locked:
-        if name not in known:
-            raise UnknownNameError("joint", name, known)
-    if not set(known) - set(locked):
-        # A model without joints has nq = 0; the simulator would divide by it.
-        raise ConfigError("locked_joints", "at least one joint left free", sorted(locked))
-
-
-def _reduce(full: pin.Model, locked: Mapping[str, float]) -> pin.Model:
-    if not locked:
-        return full
-    _check_locked(full, locked)
-    ids = [full.getJointId(n) for n in locked]
-    return pin.buildReducedModel(full, ids, _locked_q(full, locked))
-
-
-def _model_digest(model: pin.Model) -> str:
-    """SHA-256 of the model's serialisation: equal for models equal in every number."""
-    return hashlib.sha256(model.saveToString().encode()).hexdigest()
-
-
-def _rebuild_arm(state: dict[str, Any]) -> Arm:
-    """Unpickle an :class:`Arm` (see :meth:`Arm.__reduce__`): the model built from the URDF text
-    and reduced as :meth:`Arm.from_urdf` did, the variants applied again in order."""
-    xml, locked = state["urdf_xml"], state["locked_at_load"]
-    model = _reduce(pin.buildModelFromXML(xml), locked)
-    # The home of a joint that a variant locks later is never used again, so it is not sent.
-    home = _home(model, None)
-    for i, name in enumerate(list(model.names)[1:]):
-        home[i] = state["home"].get(str(name), home[i])
-    tool, srdf_tool = state["source_tool_frame"], state["srdf_tool"]
-    if tool is None and srdf_tool is not None and model.existFrame(srdf_tool):
-        tool = srdf_tool  # the default the SRDF gave at load time
-    arm = Arm(
-        model,
-        name=state["name"],
-        urdf_path=state["urdf_path"],
-        urdf_xml=xml,
-        package_dirs=state["package_dirs"],
-        locked_joints=locked,
-        tool_frame=tool,
-        num_threads=state["num_threads"],
-        home=home,
-        control_rate=state["control_rate"],
-    )
-    arm.srdf_path = None if state["srdf_path"] is None else Path(state["srdf_path"])
-    arm._srdf_tool, arm._source_tool_frame = srdf_tool, state["source_tool_frame"]
-    arm.robot, arm.inertia = state["robot"], state["inertia"]
-    for variant in state["variants"]:
-        ((kind, args),) = variant.items()
-        arm = arm.perturbed(**args) if kind == "perturbed" else arm.with_locked(args)
-    arm.tool_frame = state["tool_frame"]
-    arm._home = np.array([state["home"][n] for n in arm.joint_names])
-    for name, q in state["reference_configurations"].items():
-        arm.model.referenceConfigurations[name] = q
-    if _model_digest(arm.model) != state["digest"]:
-        raise ConfigError(
-            f"arm {state['name']!r}",
-            "the model its URDF text and variants give (it was pickled with Pinocchio "
-            f"{state['pinocchio']}, rebuilt with {pin.__version__}); an arm whose model was "
-            "changed after loading cannot be sent to worker processes",
-            "a rebuilt model that differs from the pickled one",
+        source = self.urdf_path or self.name
+        return build_geometry(
+            self._urdf_xml, kind, kinds[kind], self.package_dirs, self._locked, source
         )
-    return arm
-
-
-def _mimic_locks(
-    tree: etree._ElementTree, locked: Mapping[str, float], path: Path
-) -> dict[str, float]:
-    """The mimic joints that the caller left free, each at its position with the leader at its
-    locked position (0 when free), with a warning naming them."""
-    mimics = [m for m in mimic_joints(tree) if m.joint not in locked]
-    if not mimics:
-        return {}
-    found = {m.joint: m.position(locked.get(m.leader, 0.0)) for m in mimics}
-    shown = ", ".join(f"{m.joint!r} (follows {m.leader!r}) at {found[m.joint]:g}" for m in mimics)
-    warnings.warn(
-        f"{path}: mimic joints locked: {shown}; Pinocchio {pin.__version__}'s forward dynamics "
-        "(ABA) do not support mimic joints, and as free joints they would be independent degrees "
-        "of freedom (lock them yourself to silence this)",
-        UserWarning,
-        stacklevel=caller_level(),
-    )
-    return found
-
-
-def _control_rate(rate: float | None) -> float | None:
-    expected = "a finite rate > 0 [Hz], or None for continuous control"
-    if rate is None:
-        return None
-    value = real("control_rate", rate, expected)
-    if value <= 0:
-        raise ConfigError("control_rate", expected, rate)
-    return value
-
-
-def _position_limits(model: pin.Model) -> tuple[Array, Array]:
-    """:attr:`Arm.position_limits` of a model."""
-    lower = model.lowerPositionLimit.copy()
-    upper = model.upperPositionLimit.copy()
-    lower[lower <= -UNBOUNDED] = -np.inf
-    upper[upper >= UNBOUNDED] = np.inf
-    point = lower == upper
-    lower[point], upper[point] = -np.inf, np.inf
-    return lower, upper
-
-
-def _unlimited_zero(limit: Array) -> Array:
-    """A URDF effort or velocity limit with 0 (URDF's "none given") as inf."""
-    out = np.array(limit, dtype=float)
-    out[out == 0] = np.inf
-    return out
-
-
-def _joint_kind(model: pin.Model, joint: int) -> str | None:
-    """``"revolute"``, ``"prismatic"`` or None (another kind) for a joint id."""
-    short = model.joints[joint].shortname().removeprefix("JointModel")
-    return next((kind for kind, rule in _KINDS.items() if rule.fullmatch(short)), None)
-
-
-def _deepest_frame(model: pin.Model) -> str:
-    """The frame with the most joints between it and the root (the later one on a tie) whose name
-    has no :data:`GRIPPER_WORDS`; the last frame if every name has one."""
-    depth = [0] * model.njoints
-    for j in range(1, model.njoints):
-        depth[j] = depth[model.parents[j]] + 1
-    best, best_key = model.frames[len(model.frames) - 1].name, (-1, -1)
-    for i, frame in enumerate(model.frames):
-        if any(word in frame.name.lower() for word in GRIPPER_WORDS):
-            continue
-        key = (depth[frame.parentJoint], i)
-        if key > best_key:
-            best, best_key = frame.name, key
-    return str(best)
-
-
-# ---------------------------------------------------------------------- SRDF
-@dataclass(frozen=True)
-class _Srdf:
-    """What pdpso reads of an SRDF: the group states in file order and the end effector."""
-
-    path: Path
-    states: dict[str, tuple[str, ...]]  # group state name -> the joints it sets, in file order
-    end_effector: str | None  # the first <end_effector parent_link>
-
-
-def _srdf_path(urdf: Path, srdf: str | Path | bool) -> Path | None:
-    """The SRDF that ``srdf`` (a path, True: look beside the URDF, False: none) names."""
-    if isinstance(srdf, bool):
-        if not srdf:
-            return None
-        for folder in (urdf.parent.parent / "srdf", urdf.parent):
-            candidate = folder / f"{urdf.stem}.srdf"
-            if candidate.is_file():
-                return candidate
-        return None
-    if not isinstance(srdf, str | Path):
-        raise ConfigError("srdf", "an SRDF file, True (look beside the URDF) or False", srdf)
-    path = Path(srdf)
-    if not path.is_file():
-        raise URDFError(path, "no such SRDF file")
-    return path
-
-
-def _read_srdf(path: Path) -> _Srdf:
-    parser = etree.XMLParser(
-        resolve_entities=False, no_network=True, remove_comments=True, remove_pis=True
-    )
-    try:
-        root = etree.parse(str(path), parser).getroot()
-    except etree.XMLSyntaxError as e:
-        raise URDFError(path, f"malformed XML: {e}") from e
-    except OSError as e:
-        raise URDFError(path, f"cannot read it: {e}") from e
-    if root.tag != "robot":
-        raise URDFError(path, f"root element is <{root.tag}>, expected <robot> (an SRDF)")
-    states: dict[str, tuple[str, ...]] = {}
-    for i, state in enumerate(root.findall("group_state")):
-        name = state.get("name")
-        if not name:
-            raise URDFError(path, f"<group_state> number {i + 1} has no name")
-        joints = []
-        for joint in state.findall("joint"):
-            value = joint.get("value", "")
-            try:
-                finite = all(math.isfinite(float(x)) for x in value.split()) and bool(value.split())
-            except ValueError:
-                finite = False
-            if not joint.get("name") or not finite:
-                raise URDFError(
-                    path,
-                    f"group_state {name!r} <joint name={joint.get('name')!r} value={value!r}>: "
-                    "expected a joint name and a finite number",
-                )
-            joints.append(joint.get("name"))
-        states.setdefault(name, tuple(joints))
-    effector = root.find("end_effector")
-    return _Srdf(path, states, None if effector is None else effector.get("parent_link"))
-
-
-def _home(model: pin.Model, srdf: _Srdf | None) -> Array:
-    """The SRDF's preferred group state mapped onto ``model`` by joint name, the middle of the
-    limits for every joint that it does not set (see :attr:`Arm.home`)."""
-    lower, upper = _position_limits(model)
-    bounded = np.isfinite(lower) & np.isfinite(upper)
-    with np.errstate(invalid="ignore"):  # inf - inf where unbounded, replaced just below
-        home = np.where(bounded, (lower + upper) / 2, np.clip(0.0, lower, upper))
-    if srdf is None or not srdf.states:
-        return home
-    state = next((s for s in HOME_STATES if s in srdf.states), next(iter(srdf.states)))
-    try:
-        pin.loadReferenceConfigurations(model, str(srdf.path), False)
-    except (RuntimeError, ValueError) as e:
-        raise URDFError(srdf.path, f"Pinocchio could not read its group states: {e}") from e
-    values = model.referenceConfigurations[state]
-    for name in srdf.states[state]:
-        if not model.existJointName(name):  # a locked joint, or one of another robot
-            continue
-        j = model.getJointId(name)
-        i = model.joints[j].idx_q
-        value = float(values[i])
-        outside = not lower[i] <= value <= upper[i]
-        if outside and np.isfinite(lower[i]) and _joint_kind(model, j) == "revolute":
-            # the same pose a turn away (Kinova's SRDF has -π/2 for a joint limited to 0.3..6)
-            value += 2 * np.pi * math.ceil((lower[i] - value) / (2 * np.pi))
-        if not lower[i] <= value <= upper[i]:
-            raise URDFError(
-                srdf.path,
-                f"group_state {state!r} puts joint {name!r} at {float(values[i]):g}, outside its "
-                f"limits [{lower[i]:g}, {upper[i]:g}]; fix the SRDF or load with srdf=False",
-            )
-        home[i] = value
-    return home
-
-
-PAPER_URDF = Path(__file__).resolve().parents[1] / "data" / "two_link_arm.urdf"
-
-
-PAPER_ROBOT = "paper"
 
 
 @strict_keywords

@@ -1,39 +1,13 @@
-"""Validation of a URDF's XML and physics, before and right after Pinocchio builds the model.
+"""Reading a URDF: its XML checked before Pinocchio builds a model from it.
 
 urdfdom, the parser inside Pinocchio, logs what it cannot read and carries on: ``ixx="nan"``
 drops the link's inertial, ``mass="inf"`` makes the link massless, a link with two parent joints
 appears twice, and the run "succeeds" with a different robot. :func:`validate_urdf` reads the file
-with lxml and checks everything that reaches the dynamics; :func:`check_dynamics` checks the
-model Pinocchio then builds. A failure is a :class:`~pdpso.exceptions.URDFError` of one line that
-names the file, the link or joint, the element and the value.
-
-What is accepted:
-
-- numbers are decimal literals (``1``, ``-0.5``, ``2e-3``) and finite: ``nan``, ``inf``, ``1e400``,
-  ``abc`` and empty strings are errors, and a vector has exactly 3 of them;
-- the links form one tree: unique names, no link with two parent joints, no cycle, one root;
-- a joint is fixed, revolute, continuous or prismatic (floating and planar joints need a floating
-  base); a moving joint's axis is finite and non-zero; a ``<limit>`` has finite values, effort and
-  velocity (which URDF requires) ≥ 0 and, for revolute and prismatic joints, lower ≤ upper;
-  ``<dynamics>`` damping and friction are finite and ≥ 0; a ``<mimic>`` names another moving
-  joint and has a finite multiplier and offset (:func:`mimic_joints` lists them; the arm locks
-  them, as Pinocchio's forward dynamics do not support mimic joints);
-- every ``<origin>`` (joint, inertial, visual, collision) has finite xyz and rpy, and the shapes
-  of visuals and collisions have finite sizes ≥ 0 (urdfdom drops a shape it cannot read);
-- an ``<inertial>`` has one ``<mass>`` ≥ 0 kg and one ``<inertia>`` with all six entries; a link
-  without one is massless, which is normal for frames;
-- the inertia is physically possible (:func:`inertia_problem`): a zero inertia is a point mass
-  (the paper's arm) and mass 0 with zero inertia is an explicit massless frame (UR's ``tool0``);
-  otherwise the mass is > 0, the matrix is positive semi-definite (a thin rod has one zero
-  principal moment) and each principal moment is at most the sum of the other two (the triangle
-  inequality that every mass distribution meets), both up to :data:`INERTIA_RTOL` of the trace
-  for rounding in the printed values. With ``inertia="warn"`` an impossible inertia is a warning
-  and the file loads as it is; with ``inertia="balance"`` it is a warning and the nearest possible
-  inertia is loaded instead (:func:`balanced_inertia`); everything else stays an error;
-- the mass matrix at the neutral pose, and at the arm's home pose, is positive definite: a joint
-  that moves no mass (massless tip links) would give infinite accelerations, so it is named at
-  load time, with the links it moves, instead; and the forward dynamics there are numerically
-  sound (:func:`check_dynamics`).
+with lxml and checks everything that reaches the dynamics (its docstring lists the rules; the
+inertias are checked by :mod:`pdpso.model.inertia`, the model built from the file by
+:mod:`pdpso.model.dynamics_check`). A failure is a :class:`~pdpso.exceptions.URDFError` of one
+line that names the file, the link or joint, the element and the value. :func:`mimic_joints`
+lists the ``<mimic>`` joints, which the arm locks.
 """
 
 from __future__ import annotations
@@ -41,37 +15,15 @@ from __future__ import annotations
 import re
 import sys
 import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 from lxml import etree
 
 from pdpso.checks import choice
-from pdpso.exceptions import ConfigError, ShapeError, URDFError
-
-#: what :func:`validate_urdf` does with a physically impossible inertia: raise, warn and load it
-#: as it is, or warn and load the nearest possible one (:func:`balanced_inertia`)
-INERTIA_MODES = ("error", "warn", "balance")
-
-#: tolerance of the inertia checks, relative to the sum of the principal moments: URDF exporters
-#: print 6 significant digits or so, and a thin rod's moments (0, I, I) printed that way may miss
-#: the triangle inequality by a few 1e-7 of the trace
-INERTIA_RTOL = 1e-5
-
-#: the smallest principal moment :func:`balanced_inertia` gives, relative to the largest |moment|:
-#: positive, so that the balanced body is strictly positive definite
-BALANCE_FLOOR = 1e-6
-
-#: a mass-matrix eigenvalue (or diagonal entry) at most this fraction of the largest is singular;
-#: the shipped arms have condition numbers up to ~2e4 at the neutral pose
-SINGULAR_RTOL = 1e-10
-
-#: the largest error of the forward dynamics at the neutral pose, relative to the accelerations;
-#: the shipped arms are within 1e-12
-DYNAMICS_RTOL = 1e-6
+from pdpso.exceptions import URDFError
+from pdpso.model.inertia import INERTIA_MODES, _moments, balanced_inertia, inertia_problem
 
 #: joint types a fixed-base arm can have, and those that move
 _JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
@@ -110,93 +62,39 @@ _SINGLE_CHILDREN = {
 }
 
 
-def inertia_problem(mass: float, inertia: Sequence[Sequence[float]] | np.ndarray) -> str | None:
-    """Why a rigid body's mass and rotational inertia are physically impossible, or None.
-
-    Args:
-        mass: the body's mass [kg].
-        inertia: its rotational inertia about its centre of mass [kg·m²], (3, 3) symmetric.
-
-    Returns:
-        None for a possible body (a zero inertia is a point mass, or with mass 0 a massless
-        frame), else the reason in words, e.g. ``"principal moments (1, 1, 5) kg·m² violate the
-        triangle inequality (5 > 1 + 1)"``.
-    """
-    mat = np.asarray(inertia, dtype=float)
-    with np.errstate(over="ignore"):  # moments near 1e308 are shown as inf, not warned about
-        return _inertia_problem(float(mass), mat)
-
-
-def _inertia_problem(mass: float, mat: np.ndarray) -> str | None:
-    if not (np.isfinite(mass) and np.all(np.isfinite(mat))):
-        return f"non-finite mass {mass!r} or inertia {mat.tolist()}"
-    if mass < 0:
-        return f"negative mass {mass:g} kg"
-    if not np.any(mat):
-        return None
-    if mass == 0:
-        return "mass 0 kg with a non-zero inertia"
-    # Every test below is homogeneous: on the matrix scaled to entries <= 1, 1e300 cannot overflow.
-    peak = float(np.abs(mat).max())
-    moments = np.linalg.eigvalsh((mat / peak + mat.T / peak) / 2)
-    tol = INERTIA_RTOL * float(np.abs(moments).sum())
-    shown = ", ".join(f"{m * peak:.6g}" for m in moments)
-    for axis, value in zip(("ixx", "iyy", "izz"), np.diag(mat), strict=True):
-        if value / peak < -tol:
-            return f"negative moment of inertia {axis} = {value:g} kg·m²"
-    if moments[0] < -tol:
-        return (
-            f"inertia matrix is not positive semi-definite: principal moments ({shown}) kg·m²; "
-            "the products ixy, ixz, iyz are too large for the moments"
-        )
-    small, middle, large = moments
-    if large > small + middle + tol:
-        return (
-            f"principal moments ({shown}) kg·m² violate the triangle inequality "
-            f"({large * peak:.6g} > {small * peak:.6g} + {middle * peak:.6g}); "
-            "no mass distribution has them"
-        )
-    return None
-
-
-def balanced_inertia(inertia: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    """The physically possible rotational inertia nearest to ``inertia``.
-
-    The principal axes are kept. The principal moments are raised to at least
-    :data:`BALANCE_FLOOR` times the largest moment's magnitude, and then, where the largest is
-    more than the sum of the other two (the triangle inequality), moved to the nearest moments
-    that meet it (the Euclidean projection: the two smaller rise and the largest falls by a third
-    of the excess each, so that the largest equals the sum of the others).
-
-    Args:
-        inertia: a rotational inertia about the centre of mass [kg·m²], (3, 3), finite; its
-            symmetric part is used.
-
-    Returns:
-        The balanced inertia [kg·m²], (3, 3) symmetric, positive definite, its principal moments
-        meeting the triangle inequality; ``inertia`` itself (symmetrised) when it was possible.
-
-    Raises:
-        ConfigError: ``inertia`` is not a finite (3, 3) matrix.
-    """
-    mat = np.asarray(inertia, dtype=float)
-    if mat.shape != (3, 3) or not np.all(np.isfinite(mat)):
-        raise ConfigError("inertia", "a finite (3, 3) matrix [kg·m²]", inertia)
-    peak = float(np.abs(mat).max())
-    if peak == 0 or inertia_problem(1.0, mat) is None:
-        return (mat + mat.T) / 2
-    # scaled to entries <= 1 so that moments near 1e308 cannot overflow on the way
-    moments, axes = np.linalg.eigh((mat / peak + mat.T / peak) / 2)
-    moments = np.maximum(moments, BALANCE_FLOOR * float(np.abs(moments).max()))
-    excess = moments[2] - moments[0] - moments[1]
-    if excess > 0:
-        moments += excess / 3 * np.array([1.0, 1.0, -1.0])
-    out = axes @ np.diag(moments) @ axes.T
-    return (out + out.T) / 2 * peak
-
-
 def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._ElementTree:
-    """Parse a URDF file and check it (the module docstring lists the rules).
+    """Parse a URDF file and check everything in it that reaches the dynamics.
+
+    The rules:
+
+    - numbers are decimal literals (``1``, ``-0.5``, ``2e-3``) and finite: ``nan``, ``inf``,
+      ``1e400``, ``abc`` and empty strings are errors, and a vector has exactly 3 of them;
+    - the links form one tree: unique names, no link with two parent joints, no cycle, one root;
+    - a joint is fixed, revolute, continuous or prismatic (floating and planar joints need a
+      floating base); a moving joint's axis is finite and non-zero; a ``<limit>`` has finite
+      values, effort and velocity (which URDF requires) ≥ 0 and, for revolute and prismatic
+      joints, lower ≤ upper; ``<dynamics>`` damping and friction are finite and ≥ 0; a
+      ``<mimic>`` names another moving joint and has a finite multiplier and offset
+      (:func:`mimic_joints` lists them; the arm locks them, as Pinocchio's forward dynamics do
+      not support mimic joints);
+    - every ``<origin>`` (joint, inertial, visual, collision) has finite xyz and rpy, and the
+      shapes of visuals and collisions have finite sizes ≥ 0 (urdfdom drops a shape it cannot
+      read);
+    - an ``<inertial>`` has one ``<mass>`` ≥ 0 kg and one ``<inertia>`` with all six entries; a
+      link without one is massless, which is normal for frames;
+    - the inertia is physically possible (:func:`~pdpso.model.inertia.inertia_problem`): a zero
+      inertia is a point mass (the paper's arm) and mass 0 with zero inertia is an explicit
+      massless frame (UR's ``tool0``); otherwise the mass is > 0, the matrix is positive
+      semi-definite (a thin rod has one zero principal moment) and each principal moment is at
+      most the sum of the other two (the triangle inequality that every mass distribution
+      meets), both up to :data:`~pdpso.model.inertia.INERTIA_RTOL` of the trace for rounding in
+      the printed values. With ``inertia="warn"`` an impossible inertia is a warning and the
+      file loads as it is; with ``inertia="balance"`` it is a warning and the nearest possible
+      inertia is loaded instead (:func:`~pdpso.model.inertia.balanced_inertia`); everything else
+      stays an error.
+
+    The model Pinocchio then builds is checked by
+    :func:`~pdpso.model.dynamics_check.check_dynamics`.
 
     Args:
         path: the URDF file.
@@ -230,150 +128,6 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
         raise URDFError(path, f"cannot read it: {e}") from e
     _Checker(path, inertia).check(tree.getroot())
     return tree
-
-
-def check_dynamics(
-    model: pin.Model, source: str | Path, home: Sequence[float] | np.ndarray | None = None
-) -> None:
-    """Check the model's dynamics at the neutral pose q₀, and at ``home``, before anything
-    simulates it.
-
-    Two checks at each pose q: the joint-space inertia M(q) is positive definite (a moving joint
-    whose subtree has no mass, or has it all on the joint axis, makes it singular and the forward
-    dynamics infinite), and the forward dynamics as the simulator computes them (Pinocchio's ABA
-    in the world convention, which ``abaInParallel`` uses) agree with a direct solve of
-    M(q) q̈ = τ − G(q) to :data:`DYNAMICS_RTOL`. The second catches absurd magnitudes (a
-    centre of mass 1e24 m away): M stays well conditioned, but ABA's world-frame sums lose every
-    digit and return NaN or noise.
-
-    Args:
-        model: the Pinocchio model, as simulated (locked joints already removed).
-        source: the file or arm name for the message.
-        home: a second pose to check [rad or m], (nq,) (the arm's home pose); None: only q₀.
-
-    Raises:
-        URDFError: M(q) is not finite, or a joint (named, with the links it moves and whether
-            they carry no inertia or have it on the joint axis) moves no inertia, or a
-            combination of joints (named) does, or the forward dynamics are unsound; the
-            message names the pose.
-        ShapeError: ``home`` is not (nq,).
-    """
-    poses = [("the neutral pose", pin.neutral(model))]
-    if home is not None:
-        q = np.asarray(home, dtype=float)
-        if q.shape != (model.nq,):
-            raise ShapeError("home", f"shape ({model.nq},)", q.shape)
-        if not np.array_equal(q, poses[0][1]):
-            poses.append(("the home pose", q))
-    # Absurd magnitudes overflow on the way; the non-finite results are reported, not warned.
-    with np.errstate(all="ignore"):
-        for pose, q in poses:
-            _check_dynamics(model, source, q, pose)
-
-
-def _check_dynamics(model: pin.Model, source: str | Path, q0: np.ndarray, pose: str) -> None:
-    data = model.createData()
-    m = pin.crba(model, data, q0)
-    m = np.triu(m) + np.triu(m, 1).T
-    if not np.all(np.isfinite(m)):
-        raise URDFError(
-            source,
-            f"the mass matrix at {pose} is not finite; a length, mass, inertia or axis "
-            "is absurdly large",
-        )
-    owner: list[int] = [0] * model.nv  # joint id of each velocity coordinate
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        for k in range(joint.nv):
-            owner[joint.idx_v + k] = j
-    diag = np.diag(m)
-    scale = max(float(np.abs(diag).max(initial=0.0)), np.finfo(float).tiny)
-    for i, value in enumerate(diag):
-        if value <= SINGULAR_RTOL * scale:
-            raise _moves_no_inertia(model, source, pose, i, owner[i], value)
-    # scaled to entries <= 1 (the test is homogeneous), LAPACK converges even near 1e308
-    moments, vectors = np.linalg.eigh(m / scale)
-    moments *= scale
-    if moments[0] <= SINGULAR_RTOL * moments[-1]:
-        v = np.abs(vectors[:, 0])
-        joints = [owner[i] for i in np.flatnonzero(v > 0.1 * v.max())]
-        named = ", ".join(f"{model.names[j]!r} (link {_child_link(model, j)!r})" for j in joints)
-        kind = "singular" if moments[0] >= 0 else "not positive definite"
-        raise URDFError(
-            source,
-            f"the mass matrix at {pose} is {kind} (eigenvalues {moments[0]:.3g} to "
-            f"{moments[-1]:.3g}): together, joints {named} move no inertia; check their links' "
-            "inertials",
-        )
-    # A torque that gives unit accelerations on top of free fall: a test of every joint.
-    tau = m @ np.ones(model.nv)
-    try:
-        fall = np.linalg.solve(m, -pin.computeGeneralizedGravity(model, data, q0))
-    except np.linalg.LinAlgError:  # singular to working precision after all: unsound below
-        fall = np.full(model.nv, np.nan)
-    got = pin.aba(model, data, q0, np.zeros(model.nv), tau, pin.Convention.WORLD)
-    error = float(np.max(np.abs(got - (1.0 + fall))))
-    if not error <= DYNAMICS_RTOL * (1.0 + float(np.max(np.abs(fall)))):
-        raise URDFError(
-            source,
-            f"the forward dynamics at {pose} are numerically unsound (ABA is off by "
-            f"{error:.3g} rad/s² from M⁻¹(τ − G)); a length, mass or inertia is absurdly large "
-            "or small",
-        )
-    # Relative to the largest entry, a one-joint arm's M[0,0] is never small. Relative to the
-    # inertia its subtree could have about the joint (all of it at right angles to the axis), a
-    # mass on the axis gives rounding noise (1e-33 for 1 kg at 1 m), and the accelerations of
-    # any torque are then noise too.
-    pin.forwardKinematics(model, data, q0)
-    for i, value in enumerate(diag):
-        j = owner[i]
-        origin = data.oMi[j].translation
-        spread = 0.0
-        for k in model.subtrees[j]:
-            body = model.inertias[k]
-            arm = data.oMi[k].act(body.lever) - origin
-            spread += body.mass * float(arm @ arm) + float(np.trace(body.inertia))
-        if value <= SINGULAR_RTOL * spread:
-            raise _moves_no_inertia(model, source, pose, i, j, value)
-
-
-def _moves_no_inertia(
-    model: pin.Model, source: str | Path, pose: str, i: int, joint: int, value: float
-) -> URDFError:
-    """The error of a joint whose own entry M[i, i] of the mass matrix is (nearly) 0 or < 0."""
-    what = "moves no inertia" if value >= 0 else "has negative inertia"
-    return URDFError(
-        source,
-        f"joint {model.names[joint]!r} {what} at {pose} (M[{i},{i}] = {value:.3g}): "
-        f"{_moved_links(model, joint, value >= 0)}; give them an <inertial> or lock the joint",
-    )
-
-
-def _moved_links(model: pin.Model, joint: int, singular: bool) -> str:
-    """What is wrong with the links a joint moves (its child link first), for a message."""
-    subtree = set(model.subtrees[joint])
-    links = [_child_link(model, joint)]
-    for frame in model.frames:
-        if frame.parentJoint in subtree and frame.type == pin.FrameType.BODY:
-            if str(frame.name) not in links:
-                links.append(str(frame.name))
-    named = " and ".join(f"link {name!r}" for name in links)
-    if not singular:
-        return f"the links it moves, {named}, have an impossible inertia among them"
-    # Pinocchio sums the links fixed to a joint into the joint's body: that sum tells apart
-    # links without any inertia from links whose mass lies on the joint axis
-    body = [model.inertias[k] for k in subtree]
-    if all(b.mass == 0 and not np.any(b.inertia) for b in body):
-        return f"the links it moves, {named}, carry no inertia"
-    return f"the links it moves, {named}, have all their mass on the joint axis"
-
-
-def _child_link(model: pin.Model, joint: int) -> str:
-    """The link a joint moves: the first body frame attached to it (fixed children come later)."""
-    for frame in model.frames:
-        if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
-            return str(frame.name)
-    return str(model.names[joint])
 
 
 class _Checker:
@@ -669,13 +423,6 @@ def caller_level() -> int:
     while frame is not None and frame.f_code.co_filename.startswith(package):
         frame, level = frame.f_back, level + 1
     return level
-
-
-def _moments(inertia: np.ndarray) -> str:
-    """The principal moments of a (3, 3) inertia, ascending, for a message."""
-    peak = max(float(np.abs(inertia).max()), np.finfo(float).tiny)
-    moments = np.linalg.eigvalsh((inertia / peak + inertia.T / peak) / 2) * peak
-    return ", ".join(f"{m:.6g}" for m in moments)
 
 
 def _owner(element: etree._Element) -> str:

@@ -5,12 +5,11 @@ Ziegler–Nichols."""
 from pdpso.tuning.batch import Aggregate, RobustReport
 from pdpso.tuning.cost import Objective
 from pdpso.tuning.polish import PolishReport
-from pdpso.tuning.scenarios import RATED_PAYLOAD, Scenarios
+from pdpso.tuning.scenarios import Scenarios
 from pdpso.tuning.tuner import TuningResult, default_bounds, tune
 from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
 
 __all__ = [
-    "RATED_PAYLOAD",
     "Aggregate",
     "Objective",
     "PolishReport",

@@ -73,42 +73,11 @@ from scipy.stats import qmc
 from pdpso.checks import choice, integer, jsonable, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model.arm import Arm
+from pdpso.model.robots import RATED_PAYLOAD
 from pdpso.sim.experiment import FRICTION_RATE, FRICTION_SMOOTHING, Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
 
 Array = np.ndarray
-
-#: Rated payloads [kg] of the arms pdpso knows by name (``Arm.robot``; see
-#: :data:`pdpso.model.ROBOTS`), the upper end of ``payload="rated"``:
-#:
-#: ==========  ========  ====================================================================
-#: robot       kg        source
-#: ==========  ========  ====================================================================
-#: ``ur3``     3         Universal Robots data sheet
-#: ``ur5``     5         Universal Robots data sheet
-#: ``ur10``    10        Universal Robots data sheet
-#: ``panda``   3         Franka Emika data sheet
-#: ``kinova``  2.6       Kinova data sheet of the JACO² 6-DOF arm (the j2s6s200 model that
-#:                       example-robot-data ships), mid-range continuous payload
-#: ``xarm7``   3.5       UFactory data sheet
-#: ``z1``      2         Unitree data sheet of the Z1 Air (the Z1 Pro's is 3–5 kg)
-#: ``so100``   0.2       an estimate: the open-source SO-100 has no data sheet
-#: ``paper``   0.5       pdpso's choice, half the 1 kg tip mass (the paper states none)
-#: ==========  ========  ====================================================================
-#:
-#: An arm not in the table (a URDF of your own, ``double_pendulum``) gets no payload from
-#: ``"rated"``; give a range instead.
-RATED_PAYLOAD: dict[str, float] = {
-    "ur3": 3.0,
-    "ur5": 5.0,
-    "ur10": 10.0,
-    "panda": 3.0,
-    "kinova": 2.6,
-    "xarm7": 3.5,
-    "z1": 2.0,
-    "so100": 0.2,
-    "paper": 0.5,
-}
 
 #: the first word of the encoder-noise seeds' stream (apart from the unit cube's)
 NOISE_STREAM = 0x6E6F6973
