@@ -32,11 +32,9 @@ from pdpso.tuning.executors import (
     ExecutorError,
     MissingDependencyError,
     ProcessExecutor,
-    _probe,
-    _ProbeTask,
-    _simulate_chunk,
     get_executor,
 )
+from pdpso.tuning.executors.probe import _probe, _ProbeTask, _simulate_chunk
 
 
 def _load(name: str, **kwargs) -> pdpso.Arm:

@@ -51,7 +51,6 @@ TOO_LONG = {
     "pdpso.sim.experiment",
     "pdpso.sim.integrators",
     "pdpso.sim.simulator",
-    "pdpso.tuning.executors",
     "pdpso.tuning.tuner",
     "pdpso.tuning.zn",
 }
