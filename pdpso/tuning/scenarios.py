@@ -8,53 +8,9 @@ default) or given as explicit points; every scenario is a JSON-ready dict of its
 (:attr:`Scenarios.samples`) and becomes an :class:`~pdpso.Experiment`
 (:meth:`Scenarios.experiments`).
 
-The defaults, stated once (``Scenarios(experiment)`` is the robot's default uncertainty):
-
-=========================  =======================================================================
-``n``                      20 scenarios (with ``points``: one per point)
-``payload``                ``"rated"``: 0 to the robot's rated payload [kg] (:data:`RATED_PAYLOAD`)
-                           at the tool frame; no payload for an arm the table does not know
-``payload_offset``         0 m (the payload's centre of mass on the tool frame's origin)
-``mass_scale``             0.9 to 1.1, one factor on every link's mass and rotational inertia
-``viscous``, ``coulomb``   none (no friction beyond the experiment's own)
-``delay``                  none (the experiment's ``delay_samples``)
-``disturbance_*``          none (no disturbance beyond the experiment's own)
-``q0_offset``              0 (the experiment's initial positions)
-``encoder_noise``          none (the experiment's encoder); a std [rad or m]: every scenario reads
-                           positions with white noise of it, from a seed of its own
-``sampler``                ``"lhs"`` (Latin hypercube), ``seed`` 0
-=========================  =======================================================================
-
-Sampling draws one point of the unit cube per scenario, one dimension per sampled number, in
-this order: payload; the payload offset's x, y, z (when ``payload_offset`` > 0); mass scale;
-viscous; Coulomb; delay; the disturbance's amplitude, frequency and one phase per joint; one
-initial-position offset per joint (when ``q0_offset`` > 0). A coordinate u in [0, 1) maps to
-lo + u · (hi − lo); a delay to lo + ⌊u · (hi − lo + 1)⌋, so each of lo … hi is equally likely
-(and an LHS of n = k · (hi − lo + 1) points hits each exactly k times); a phase to 2π u.
-``"sobol"`` draws the next power of 2 of scrambled Sobol' points and keeps the first n: a
-prefix of the sequence is still low-discrepancy, while ``Sobol.random(n)`` would warn that n
-breaks its balance (the full balance holds when n is a power of 2).
-
-How a scenario becomes an experiment (``experiment.replace(...)``):
-
-- plant: the nominal plant (``experiment.true_plant``) ``.perturbed(payload=...,
-  payload_offset=..., mass_scale=...)``, built only when the scenario has a payload or a mass
-  scale, and once per distinct combination (cached);
-- friction: the scenario's viscous and Coulomb coefficients on every joint, added to the
-  experiment's own ``friction``; its Coulomb term is smoothed as the experiment smooths the
-  URDF's (c · tanh(q̇ / s), s at least :data:`~pdpso.sim.experiment.FRICTION_SMOOTHING`, widened on
-  a light link to c / (:data:`~pdpso.sim.experiment.FRICTION_RATE` · M_jj(home)) so that it stays
-  integrable);
-- disturbance: a :class:`~pdpso.sim.SineDisturbance` of the scenario's amplitude on every joint at
-  its frequency, with one phase per joint, after the experiment's own disturbances;
-- delay: replaces ``delay_samples`` (sampled control only);
-- q0: the experiment's initial positions plus the offset, clipped into the plant's position
-  limits (a start outside them would be refused or meaningless);
-- encoder noise: ``encoder_noise`` (the std) and ``noise_seed`` (the scenario's own, drawn from
-  ``seed`` apart from the unit cube, so adding noise does not move the other samples), sampled
-  control only. Every particle of a scenario meets the same noise sequence.
-
-Friction and disturbance act on the plant only, like every load of an experiment.
+The defaults, stated once, are the robot's default uncertainty; the class lists them and says
+how scenarios are drawn, :meth:`Scenarios.experiments` how each becomes an experiment. Friction
+and disturbance act on the plant only, like every load of an experiment.
 """
 
 from __future__ import annotations
@@ -68,19 +24,25 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
-from pdpso.checks import choice, integer, jsonable, real, strict_keywords
+from pdpso.checks import choice, integer, jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model.arm import Arm
 from pdpso.model.robots import RATED_PAYLOAD
 from pdpso.sim.experiment import FRICTION_RATE, FRICTION_SMOOTHING, Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
+from pdpso.tuning.sampling import (
+    DISTURBANCE_KEYS,
+    _at_least,
+    _disturbance,
+    _noise,
+    _noise_seeds,
+    _range,
+    _unit_cube,
+    _values,
+)
 
 Array = np.ndarray
-
-#: the first word of the encoder-noise seeds' stream (apart from the unit cube's)
-NOISE_STREAM = 0x6E6F6973
 
 #: the samplers of the unit cube
 SAMPLERS = ("lhs", "sobol", "random")
@@ -98,8 +60,6 @@ PARAMETERS = (
 )
 #: the sampled dimensions that are vectors: three axes, or one per joint
 VECTORS = ("payload_offset", "disturbance_phase", "q0_offset")
-#: the keys of a point's ``disturbance``
-DISTURBANCE_KEYS = ("amplitude", "frequency", "phase")
 #: scenarios when neither ``n`` nor ``points`` is given
 DEFAULT_N = 20
 
@@ -107,7 +67,33 @@ DEFAULT_N = 20
 @strict_keywords
 @dataclass(frozen=True, eq=False)
 class Scenarios:
-    """S perturbed plants around a nominal experiment (see the module for defaults and mapping).
+    """S perturbed plants around a nominal experiment.
+
+    The defaults, stated once (``Scenarios(experiment)`` is the robot's default uncertainty):
+
+    =========================  ===================================================================
+    ``n``                      20 scenarios (with ``points``: one per point)
+    ``payload``                ``"rated"``: 0 to the robot's rated payload [kg]
+                               (:data:`RATED_PAYLOAD`) at the tool frame; no payload for an arm
+                               the table does not know
+    ``payload_offset``         0 m (the payload's centre of mass on the tool frame's origin)
+    ``mass_scale``             0.9 to 1.1, one factor on every link's mass and rotational inertia
+    ``viscous``, ``coulomb``   none (no friction beyond the experiment's own)
+    ``delay``                  none (the experiment's ``delay_samples``)
+    ``disturbance_*``          none (no disturbance beyond the experiment's own)
+    ``q0_offset``              0 (the experiment's initial positions)
+    ``encoder_noise``          none (the experiment's encoder); a std [rad or m]: every scenario
+                               reads positions with white noise of it, from a seed of its own
+    ``sampler``                ``"lhs"`` (Latin hypercube), ``seed`` 0
+    =========================  ===================================================================
+
+    Sampling draws one point of the unit cube per scenario, one dimension per sampled number, in
+    this order: payload; the payload offset's x, y, z (when ``payload_offset`` > 0); mass scale;
+    viscous; Coulomb; delay; the disturbance's amplitude, frequency and one phase per joint; one
+    initial-position offset per joint (when ``q0_offset`` > 0). A coordinate u in [0, 1) maps to
+    lo + u · (hi − lo); a delay to lo + ⌊u · (hi − lo + 1)⌋, so each of lo … hi is equally
+    likely (and an LHS of n = k · (hi − lo + 1) points hits each exactly k times); a phase to
+    2π u (:mod:`~pdpso.tuning.sampling` draws the unit cube).
 
     Ranges are ``(lo, hi)`` with lo <= hi, both finite; a range with lo = hi fixes the value.
 
@@ -361,8 +347,28 @@ class Scenarios:
 
     def experiments(self) -> list[Experiment]:
         """The ``n`` experiments, one per sample: the nominal one with the scenario's plant,
-        friction, disturbance, delay and initial positions (see the module). The controller's
-        model stays ``experiment.arm``. Built once; later calls return the same experiments."""
+        friction, disturbance, delay and initial positions. The controller's model stays
+        ``experiment.arm``. Built once; later calls return the same experiments.
+
+        How a scenario becomes an experiment (``experiment.replace(...)``):
+
+        - plant: the nominal plant (``experiment.true_plant``) ``.perturbed(payload=...,
+          payload_offset=..., mass_scale=...)``, built only when the scenario has a payload or a
+          mass scale, and once per distinct combination (cached);
+        - friction: the scenario's viscous and Coulomb coefficients on every joint, added to the
+          experiment's own ``friction``; its Coulomb term is smoothed as the experiment smooths the
+          URDF's (c · tanh(q̇ / s), s at least :data:`~pdpso.sim.experiment.FRICTION_SMOOTHING`,
+          widened on a light link to c / (:data:`~pdpso.sim.experiment.FRICTION_RATE` · M_jj(home))
+          so that it stays integrable);
+        - disturbance: a :class:`~pdpso.sim.SineDisturbance` of the scenario's amplitude on every
+          joint at its frequency, with one phase per joint, after the experiment's own disturbances;
+        - delay: replaces ``delay_samples`` (sampled control only);
+        - q0: the experiment's initial positions plus the offset, clipped into the plant's position
+          limits (a start outside them would be refused or meaningless);
+        - encoder noise: ``encoder_noise`` (the std) and ``noise_seed`` (the scenario's own, drawn
+          from ``seed`` apart from the unit cube, so adding noise does not move the other samples),
+          sampled control only. Every particle of a scenario meets the same noise sequence.
+        """
         return list(self._experiments)
 
     @functools.cached_property
@@ -489,101 +495,3 @@ class Scenarios:
                 )
             object.__setattr__(out, "_samples", samples)
         return out
-
-
-def _noise_seeds(seed: int | np.random.Generator | None, n: int) -> Array:
-    """One encoder-noise seed per scenario, from a stream of ``seed`` apart from the unit cube's
-    (a Generator seed is drawn from after the cube)."""
-    rng = (
-        seed
-        if isinstance(seed, np.random.Generator)
-        else np.random.default_rng([NOISE_STREAM, seed or 0])
-    )
-    return rng.integers(0, 2**31 - 1, n)
-
-
-def _noise(name: str, value: Any) -> dict[str, Any]:
-    """A point's ``encoder_noise``: ``{"std": [rad or m] >= 0, "seed": int >= 0}``."""
-    if not isinstance(value, Mapping) or set(value) != {"std", "seed"}:
-        raise ConfigError(name, "a mapping {std, seed}", value)
-    std = _at_least(f"{name}.std", value["std"], 0.0, "[rad or m]")
-    return {"std": std, "seed": integer(f"{name}.seed", value["seed"], 0)}
-
-
-def _unit_cube(sampler: str, d: int, n: int, seed: int | np.random.Generator | None) -> Array:
-    """n points of the unit cube [0, 1)^d, (n, d)."""
-    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    if d == 0:
-        return np.empty((n, 0))
-    if sampler == "lhs":
-        return qmc.LatinHypercube(d, seed=rng).random(n)
-    if sampler == "sobol":
-        # a prefix of the next power of 2: Sobol.random(n) warns about the broken balance
-        return qmc.Sobol(d, scramble=True, seed=rng).random_base2(math.ceil(math.log2(n)))[:n]
-    return rng.random((n, d))
-
-
-def _at_least(name: str, value: Any, low: float, unit: str, strict: bool = False) -> float:
-    """A finite number >= ``low`` (> with ``strict``)."""
-    sign = ">" if strict else ">="
-    expected = f"a finite number {sign} {low:g}" + (f" {unit}" if unit else "")
-    x = real(name, value, expected)
-    if x < low or (strict and x == low):
-        raise ConfigError(name, expected, value)
-    return x
-
-
-def _range(
-    name: str, value: Any, low: float, unit: str, *, strict: bool = False, integral: bool = False
-) -> tuple[Any, Any] | None:
-    """None, or (lo, hi) with ``low`` <= lo <= hi (``low`` < lo with ``strict``), both finite
-    (both integers with ``integral``, returned as ints)."""
-    if value is None:
-        return None
-    sign = "<" if strict else "<="
-    kind = "integers" if integral else "finite numbers"
-    expected = f"a range (lo, hi) of {kind}, {low:g} {sign} lo <= hi" + (f" {unit}" if unit else "")
-    if isinstance(value, str | Mapping) or not isinstance(value, Sequence | np.ndarray):
-        raise ConfigError(name, expected, value)
-    if len(value) != 2:
-        raise ConfigError(name, expected, value)
-    lo, hi = (real(name, x, expected) for x in value)
-    if lo > hi or lo < low or (strict and lo == low):
-        raise ConfigError(name, expected, value)
-    if integral and not (lo.is_integer() and hi.is_integer()):
-        raise ConfigError(name, expected, value)
-    return (int(lo), int(hi)) if integral else (lo, hi)
-
-
-def _values(name: str, value: Any, size: int, unit: str) -> list[float]:
-    """``size`` finite numbers as a list."""
-    expected = f"{size} finite numbers {unit}"
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, expected, value) from e
-    if arr.shape != (size,):
-        raise ShapeError(name, expected, arr.shape)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(name, expected, value)
-    return arr.tolist()
-
-
-def _disturbance(name: str, value: Any, n: int) -> dict[str, Any]:
-    """A point's ``{"amplitude", "frequency"[, "phase"]}`` with the phase one per joint."""
-    if not isinstance(value, Mapping):
-        raise ConfigError(name, f"a mapping with keys {list(DISTURBANCE_KEYS)}", value)
-    for key in value:
-        if key not in DISTURBANCE_KEYS:
-            raise ConfigError(f"{name}.{key}", f"a key among {list(DISTURBANCE_KEYS)}", key)
-    for key in ("amplitude", "frequency"):
-        if key not in value:
-            raise ConfigError(f"{name}.{key}", "a number >= 0 (it is required)", None)
-    phase = value.get("phase", 0.0)
-    if np.ndim(phase) == 0:
-        phase = [real(f"{name}.phase", phase, "a finite phase [rad]")] * n
-    return {
-        "amplitude": _at_least(f"{name}.amplitude", value["amplitude"], 0.0, "[N·m]"),
-        "frequency": _at_least(f"{name}.frequency", value["frequency"], 0.0, "[Hz]"),
-        "phase": _values(f"{name}.phase", phase, n, "[rad]"),
-    }
