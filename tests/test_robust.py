@@ -9,7 +9,7 @@ import pytest
 import pdpso
 from pdpso.exceptions import CheckpointError, ConfigError
 from pdpso.paper import TUNING_BOUNDS, tuning_experiment
-from pdpso.paper.reproduce import ROBUST_SCENARIOS
+from pdpso.paper.cases import ROBUST_SCENARIOS
 from pdpso.tuning import batch as robust
 from pdpso.tuning.executors import LocalExecutor, get_executor
 from pdpso.tuning.scenarios import Scenarios

@@ -47,7 +47,6 @@ def modules() -> dict[str, Path]:
 MODULES = modules()
 #: modules still to be split or cleaned, each by its own change; strict: a fixed one must leave
 TOO_LONG = {
-    "pdpso.paper.reproduce",
     "pdpso.sim.experiment",
     "pdpso.sim.integrators",
     "pdpso.sim.simulator",

@@ -1,7 +1,7 @@
-"""The paper: Table 1's gains, its two tracking cases and their experiments, the reproduction
-that runs them (:func:`reproduce`) and the report written from its summary."""
+"""The paper: Table 1's gains, its two tracking cases and their experiments (:mod:`.cases`), the
+reproduction that runs them (:func:`reproduce`) and the report written from its summary."""
 
-from pdpso.paper.reproduce import (
+from pdpso.paper.cases import (
     CASES,
     GAIN_SETS,
     PAPER_PSO,
@@ -11,11 +11,9 @@ from pdpso.paper.reproduce import (
     TUNING_BOUNDS,
     Case,
     gain_set,
-    publish,
-    reproduce,
     tuning_experiment,
-    write_report,
 )
+from pdpso.paper.reproduce import publish, reproduce, write_report
 
 __all__ = [
     "CASES",

@@ -1,8 +1,6 @@
-"""Reproduction of the paper (../shared/paper.md): tuning, the two tracking cases, figures, report.
-
-Everything the paper leaves open is a named constant here and is written into ``summary.json``:
-simulation lengths, the time step, the PSO bounds and inertia, and how its equations are read
-(``docs/reproduction.md`` discusses each).
+"""Reproduction of the paper (../shared/paper.md): tuning, the two tracking cases, the robustness
+table, figures and the report (:func:`reproduce`), and the report copied into the documentation
+(:func:`publish`). The paper's numbers and every setting of the run are :mod:`pdpso.paper.cases`'s.
 """
 
 from __future__ import annotations
@@ -10,21 +8,43 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pdpso.checks import integer, jsonable, strict_keywords
-from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
+from pdpso.exceptions import ConfigError, ZieglerNicholsError
 from pdpso.files import atomic_write, check_writable, clear_run, results_folder
 from pdpso.model.arm import Arm, paper_arm
 from pdpso.optimizers import PSOConfig
+from pdpso.paper.cases import (
+    ACCURATE,
+    CASES,
+    DT,
+    LENGTHS,
+    PAPER_PSO,
+    PAPER_RMS,
+    PAPER_ZN,
+    PSO_SETTINGS,
+    QUICK_ITERATIONS,
+    REF1_RMS,
+    ROBUST_AGGREGATE,
+    ROBUST_HOLDOUT,
+    ROBUST_PSO,
+    ROBUST_QUICK_ITERATIONS,
+    ROBUST_SCENARIOS,
+    ROBUST_TRAINING,
+    TRACKING_T_FINAL,
+    TUNING_BOUNDS,
+    TUNING_T_FINAL,
+    ZN_DEMO,
+    Case,
+    case_experiment,
+    tuning_experiment,
+)
 from pdpso.sim.controllers import ComputedTorque, GainSet
 from pdpso.sim.experiment import Experiment
-from pdpso.sim.loads import Friction, SineDisturbance
-from pdpso.sim.references import Sine, Step
 from pdpso.sim.result import SimResult
 from pdpso.sim.simulator import simulate
 from pdpso.tuning import batch as robust
@@ -34,152 +54,7 @@ from pdpso.tuning.scenarios import Scenarios
 from pdpso.tuning.tuner import TuningResult, tune, versions
 from pdpso.tuning.zn import ziegler_nichols
 
-__all__ = [
-    "CASES",
-    "GAIN_SETS",
-    "PAPER_PSO",
-    "PAPER_RMS",
-    "PAPER_ZN",
-    "REF1_RMS",
-    "TUNING_BOUNDS",
-    "Case",
-    "gain_set",
-    "publish",
-    "reproduce",
-    "tuning_experiment",
-    "write_report",
-]
-
-# ---------------------------------------------------------------------------- the paper's numbers
-#: Table 1 of the paper as named gain sets
-PAPER_PSO = GainSet("paper-pso", kp=645.477, kd=43.905, ki=0.0, source="Table 1, PSO")
-PAPER_ZN = GainSet(
-    "paper-zn", kp=310.0, kd=60.0, ki=400.0, source="Table 1, Ziegler–Nichols (paper's ref. [1])"
-)
-GAIN_SETS: dict[str, GainSet] = {g.name: g for g in (PAPER_PSO, PAPER_ZN)}
-
-
-@strict_keywords
-def gain_set(name: str) -> GainSet:
-    """The named gain set of Table 1 (``"paper-pso"``, ``"paper-zn"``).
-
-    Args:
-        name: ``"paper-pso"`` or ``"paper-zn"``.
-
-    Raises:
-        UnknownNameError: no gain set has this name; the message lists those that exist.
-    """
-    if name not in GAIN_SETS:
-        raise UnknownNameError("gain set", name, sorted(GAIN_SETS))
-    return GAIN_SETS[name]
-
-
-PAPER_RMS = (0.0016, 4.2775e-4)  # reported for case 1 and, identically, for case 2 [rad]
-REF1_RMS = (0.02445, 0.0233)  # the paper's ref. [1], with disturbance [rad]
-
-# ---------------------------------------------------------------------------- choices made here
-TUNING_BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
-TUNING_T_FINAL = 5.0  # step-response length of one PSO evaluation [s]
-TRACKING_T_FINAL = 10.0  # length of the tracking cases [s]
-DT = 1e-3  # sample grid of eqs. (17)-(18) [s]
-# The cases run with the adaptive integrator at tight tolerances (dense output onto the grid):
-# more accurate than RK4 at DT and several times faster.
-ACCURATE = dict(integrator="adaptive", rtol=1e-8, atol=1e-10)
-LENGTHS = (5.0, 10.0, 20.0, 40.0)  # run lengths [s] of the RMS-versus-length analysis
-PSO_SETTINGS = dict(n_particles=50, iterations=300, c1=1.5, c2=0.75, inertia=(0.9, 0.4))
-QUICK_ITERATIONS = 30
-#: the plant uncertainty of the robustness table (pdpso's choice; the paper tests one disturbance
-#: on the nominal plant): a payload at the tip up to half a link's mass, link masses within 20 %,
-#: and a sine torque of up to 1 N·m at 0.5–3 Hz on both joints
-ROBUST_SCENARIOS = dict(
-    payload=(0.0, 0.5),
-    mass_scale=(0.8, 1.2),
-    disturbance_amplitude=(0.0, 1.0),
-    disturbance_frequency=(0.5, 3.0),
-)
-#: scenarios tuned on, and held-out scenarios the four gain sets are compared on (other seeds)
-ROBUST_TRAINING = dict(n=20, seed=1)
-ROBUST_HOLDOUT = dict(n=100, seed=2)
-#: the robust search: the worst ⌈(1 − 0.9) · 20⌉ = 2 scenarios' mean cost, a smaller swarm
-ROBUST_AGGREGATE = dict(aggregate="cvar", alpha=0.9)
-ROBUST_PSO = dict(n_particles=30, iterations=30)
-ROBUST_QUICK_ITERATIONS = 10
-DISTURBANCE = SineDisturbance([0.4, 0.6], omega=5 * np.pi)  # eq. (21) read as sin(5πt)
-
-
-@strict_keywords
-@dataclass(frozen=True)
-class Case:
-    """One of the paper's tracking experiments.
-
-    Attributes:
-        name: ``"case1"`` or ``"case2"``.
-        reference: q_d(t) [rad], 2 joints.
-        q0: initial positions [rad], (2,).
-        v0: initial velocities [rad/s], (2,).
-        disturbed: whether the plant feels the disturbance of eq. (21).
-        description: one line for reports.
-    """
-
-    name: str
-    reference: Sine
-    q0: tuple[float, float]
-    v0: tuple[float, float]
-    disturbed: bool
-    description: str
-
-
-CASES = (
-    Case(
-        "case1",
-        Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2]),
-        (0.5, 0.0),
-        (0.1, 0.1),
-        False,
-        "q_d = [sin t, cos t], q(0) = [0.5, 0], q̇(0) = [0.1, 0.1]",
-    ),
-    Case(
-        "case2",
-        Sine(amplitude=[1, 1], omega=[1, 1]),
-        (0.5, 0.0),
-        (0.0, 0.0),
-        True,
-        "q_d = [sin t, sin t], q(0) = [0.5, 0], q̇(0) = 0, τ_d = [0.4, 0.6] sin(5πt)",
-    ),
-)
-
-
-@strict_keywords
-def tuning_experiment(arm: Arm | None = None) -> Experiment:
-    """The experiment every PSO evaluation runs: the step response from rest to q_d = [1, 1]
-    over :data:`TUNING_T_FINAL`, sampled every :data:`DT` (the Experiment's solver defaults).
-
-    Args:
-        arm: the arm; None: the paper's arm.
-    """
-    return Experiment(
-        arm=paper_arm() if arm is None else arm,
-        reference=Step([1, 1]),
-        t_final=TUNING_T_FINAL,
-        dt=DT,
-        q0=[0, 0],
-        v0=[0, 0],
-    )
-
-
-def case_experiment(arm: Arm, case: Case, t_final: float, **changes) -> Experiment:
-    """One tracking case as an experiment (tight tolerances: :data:`ACCURATE`)."""
-    exp = Experiment(
-        arm=arm,
-        reference=case.reference,
-        t_final=t_final,
-        dt=DT,
-        q0=case.q0,
-        v0=case.v0,
-        disturbance=DISTURBANCE if case.disturbed else None,
-        **ACCURATE,
-    )
-    return exp.replace(**changes) if changes else exp
+__all__ = ["publish", "reproduce", "write_report"]
 
 
 def _gains(gain_sets: list[GainSet]) -> ComputedTorque:
@@ -506,9 +381,6 @@ def _robustness(
         "training_costs": found.robust.to_dict()["summary"],
         "gain_sets": rows,
     }
-
-
-ZN_DEMO = dict(friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
 
 
 def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
