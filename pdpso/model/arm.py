@@ -163,10 +163,10 @@ class Arm:
     ) -> Arm:
         """Load an arm from a URDF file.
 
-        The file is checked before Pinocchio reads it (:mod:`pdpso.model.urdf` lists the rules:
-        finite numbers, one tree, possible inertias, non-zero axes, ordered limits) and the
-        model after: its mass matrix at the neutral pose and at the home pose must be positive
-        definite and its forward dynamics there numerically sound.
+        The file is checked before Pinocchio reads it (:func:`~pdpso.model.urdf.validate_urdf`
+        lists the rules: finite numbers, one tree, possible inertias, non-zero axes, ordered limits)
+        and the model after: its mass matrix at the neutral pose and at the home pose must be
+        positive definite and its forward dynamics there numerically sound.
 
         Continuous joints become revolute joints without position limits (one angle each, not
         Pinocchio's (cos, sin) pair). Mimic joints are locked, with a ``UserWarning`` naming
@@ -190,7 +190,7 @@ class Arm:
                 error (``"error"``), or a ``UserWarning`` naming the link, loaded as it is
                 (``"warn"``), or a ``UserWarning`` naming the link and its old and new principal
                 moments, replaced by the nearest possible inertia (``"balance"``, see
-                :func:`pdpso.model.urdf.balanced_inertia`). Either way the mass matrix must be
+                :func:`pdpso.model.inertia.balanced_inertia`). Either way the mass matrix must be
                 positive definite.
             control_rate: the rate the real controller samples at [Hz], finite and > 0; None:
                 continuous control. Recorded as :attr:`control_rate`.
