@@ -31,7 +31,7 @@ from pdpso.model.arm import Arm
 from pdpso.model.robots import RATED_PAYLOAD
 from pdpso.sim.experiment import FRICTION_RATE, FRICTION_SMOOTHING, Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
-from pdpso.tuning.sampling import (
+from pdpso.tuning.draws import (
     DISTURBANCE_KEYS,
     _at_least,
     _disturbance,
@@ -93,7 +93,7 @@ class Scenarios:
     initial-position offset per joint (when ``q0_offset`` > 0). A coordinate u in [0, 1) maps to
     lo + u · (hi − lo); a delay to lo + ⌊u · (hi − lo + 1)⌋, so each of lo … hi is equally
     likely (and an LHS of n = k · (hi − lo + 1) points hits each exactly k times); a phase to
-    2π u (:mod:`~pdpso.tuning.sampling` draws the unit cube).
+    2π u (:mod:`~pdpso.tuning.draws` draws the unit cube).
 
     Ranges are ``(lo, hi)`` with lo <= hi, both finite; a range with lo = hi fixes the value.
 
