@@ -19,12 +19,13 @@ import numpy as np
 from common import DT, STEP, T_FINAL, loop_rk4_rms, random_gains, timed
 
 import pdpso
+from pdpso.sim import Solver
 
 # the Experiment defaults, spelled out: Verner 7(6), position error control
-ADAPTIVE = dict(integrator="adaptive", rtol=3e-5, atol=1e-8, error_control="position")
-RK4 = dict(integrator="rk4")
+ADAPTIVE = Solver(integrator="adaptive", rtol=3e-5, atol=1e-8, error_control="position")
+RK4 = Solver(integrator="rk4")
 # Dormand–Prince 5(4) needs a tighter tolerance for the same cost accuracy
-DOPRI5 = dict(integrator="dopri5", rtol=1e-6, atol=1e-8, error_control="position")
+DOPRI5 = Solver(integrator="dopri5", rtol=1e-6, atol=1e-8, error_control="position")
 
 
 def main() -> None:
@@ -41,7 +42,7 @@ def main() -> None:
         ctrl = pdpso.ComputedTorque(kp, kd)
         t_final = T_FINAL if batch <= 50 else 1.0
         for name, kw in (("rk4", RK4), ("adaptive", ADAPTIVE)):
-            exp = step.replace(t_final=t_final, **kw)
+            exp = step.replace(t_final=t_final, solver=kw)
             wall, _ = timed(pdpso.simulate, exp, ctrl, record=False, repeat=2 if batch <= 50 else 1)
             rate = batch * round(t_final / DT) / wall
             print(f"{batch:>6} {name:>10} {t_final:>8.1f} {wall:>9.3f} {rate:>13.3e}")
@@ -49,9 +50,9 @@ def main() -> None:
     print("\n== the paper's step response: 50 random gain sets, 5 s, costs = sum of joint RMS ==")
     kp, kd = random_gains(50, seed=0)
     ctrl = pdpso.ComputedTorque(kp, kd)
-    t_rk4, ref = timed(pdpso.simulate, step.replace(**RK4), ctrl, record=False)
-    t_ad, res = timed(pdpso.simulate, step.replace(**ADAPTIVE), ctrl, record=False, repeat=5)
-    t_dp, res_dp = timed(pdpso.simulate, step.replace(**DOPRI5), ctrl, record=False, repeat=5)
+    t_rk4, ref = timed(pdpso.simulate, step.replace(solver=RK4), ctrl, record=False)
+    t_ad, res = timed(pdpso.simulate, step.replace(solver=ADAPTIVE), ctrl, record=False, repeat=5)
+    t_dp, res_dp = timed(pdpso.simulate, step.replace(solver=DOPRI5), ctrl, record=False, repeat=5)
     cost_rk4 = ref.rms().sum(axis=1)
     rel = np.max(np.abs(res.rms().sum(axis=1) / cost_rk4 - 1))
     rel_dp = np.max(np.abs(res_dp.rms().sum(axis=1) / cost_rk4 - 1))
@@ -93,7 +94,7 @@ def main() -> None:
         0.5,
         dt=DT,
         record=False,
-        **ADAPTIVE,
+        solver=ADAPTIVE,
     )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
@@ -131,7 +132,7 @@ def _pinocchio_share(arm, ctrl) -> float:
 
     arm.rnea_into, arm.aba_into = timed_call(rnea), timed_call(aba)
     try:
-        exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=T_FINAL, dt=DT, **ADAPTIVE)
+        exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=T_FINAL, dt=DT, solver=ADAPTIVE)
         pdpso.simulate(exp, ctrl, record=False)
     finally:
         del arm.rnea_into, arm.aba_into

@@ -18,6 +18,7 @@ import numpy as np
 from common import BOUNDS, DT, STEP, T_FINAL, loop_rk4_rms, solve_ivp_rms
 
 import pdpso
+from pdpso.sim import Solver
 
 ITERATIONS, PARTICLES = 300, 50
 
@@ -47,7 +48,9 @@ def main() -> None:
         wall = time.perf_counter() - start
         rows.append((f"pdpso.tune (early stopping {'on' if early else 'off'})", wall, res))
     best = rows[0][2]
-    check = pdpso.simulate(step.replace(integrator="rk4"), best.controller(), record=False)
+    check = pdpso.simulate(
+        step.replace(solver=Solver(integrator="rk4")), best.controller(), record=False
+    )
     rk4_cost = float(check.rms().sum())
     same = np.array_equal(rows[0][2].pso.position, rows[1][2].pso.position)
 

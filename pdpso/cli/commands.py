@@ -20,18 +20,29 @@ from pdpso.exceptions import ConfigError, TuningInterrupted
 from pdpso.files import atomic_write, check_writable, clear_run, results_folder
 from pdpso.optimizers import PSOConfig
 from pdpso.sim.experiment import SIMULATION_FIELDS
+from pdpso.sim.solver import Solver
 from pdpso.tuning.cost import PENALTY
 from pdpso.tuning.tuner import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
 
 EXIT_USAGE = 2
+#: the options (their argparse names) that set the [sampling] table's fields
+SAMPLING_OPTIONS = {
+    "control_rate": "rate",
+    "delay_samples": "delay",
+    "encoder_resolution": "encoder_resolution",
+    "encoder_noise": "encoder_noise",
+    "noise_seed": "noise_seed",
+    "velocity_cutoff": "velocity_cutoff",
+}
 EXIT_INTERRUPTED = 130
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
     """The experiment file or saved summary (if any) with the command-line options on top.
 
-    ``cfg["_options"]`` maps each field an option set (``"simulation.dt"``) to that option
-    (``"--dt"``), for :func:`_named_by_options`.
+    ``cfg["_options"]`` maps each field an option set (``"simulation.dt"``,
+    ``"sampling.rate"``) to that option (``"--dt"``, ``"--control-rate"``), for
+    :func:`_named_by_options`.
     """
     cfg: dict[str, Any] = config.load(args.config) if args.config else {}
     source = getattr(args, "from_summary", None)
@@ -67,6 +78,10 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
         put("controller", key, getattr(args, attr, None), option_of(attr.removesuffix("_kind")))
     for key in SIMULATION_FIELDS:
         put("simulation", key, getattr(args, key, None), option_of(key))
+    for option, key in SAMPLING_OPTIONS.items():
+        put("sampling", key, getattr(args, option, None), option_of(option))
+    for key in (f.name for f in dataclasses.fields(Solver)):
+        put("solver", key, getattr(args, key, None), option_of(key))
     put("disturbance", "amplitude", args.disturbance, "--disturbance")
     if args.disturbance is not None or args.disturbance_omega is not None:
         cfg.setdefault("disturbance", {}).setdefault("omega", "5*pi")
@@ -201,7 +216,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "arm": arm.describe(),
         "experiment": exp.to_dict(),
         "controller": ctrl.to_dict(),
-        "solver": exp.solver(),
+        "solver": exp.solver_used(),
         "diverged": res.diverged.tolist(),
         "divergence_reason": res.divergence_reason,
         "rms": res.rms().tolist(),

@@ -16,11 +16,11 @@ command::
                    bc_type) | "moves" (poses, durations, dwell, t_start); none: the arm's
                    default task (pdpso.sim.tasks.default_task)
     [simulation]   t_final, dt, q0, v0, torque_limit ("urdf" | "none" | a number or a list),
-                   control_rate ("arm" | "continuous" | [Hz]), delay_samples,
-                   encoder_resolution, encoder_noise, noise_seed, velocity_cutoff,
-                   urdf_friction, check_limits ("error" | "warn" | "off"), integrator
-                   ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol, atol, error_control
-                   ("position" | "state"), max_step, substeps, bound
+                   urdf_friction, check_limits ("error" | "warn" | "off")
+    [sampling]     rate ("arm" | "continuous" | [Hz]), delay [periods], encoder_resolution,
+                   encoder_noise, noise_seed, velocity_cutoff
+    [solver]       integrator ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol, atol,
+                   error_control ("position" | "state"), max_step, substeps, bound
     [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
     [friction]     viscous, coulomb, smoothing
     [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
@@ -32,6 +32,9 @@ command::
                    max_saturation, stability_margin (a factor >= 1, or "none"),
                    phase_margin ([deg] in (0, 180), or "none")
     [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
+
+A top-level ``format = "pdpso.experiment/2"`` (written in every summary's experiment) is
+optional; a file of another format is refused, naming it.
 
 Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
 Every default is :class:`pdpso.Experiment`'s.
@@ -134,6 +137,8 @@ def check_tables(data: dict[str, Any], where: str) -> None:
     """
     known = (*EXPERIMENT_SECTIONS, *COMMAND_SECTIONS)
     for section, body in data.items():
+        if section == "format":  # the experiment's layout version, checked by Experiment
+            continue
         if section not in known:
             raise ConfigError(f"{where}: [{section}]", f"a table among {list(known)}", section)
         if not isinstance(body, dict):
@@ -264,7 +269,7 @@ def build_experiment(cfg: dict) -> Experiment:
         ConfigError: a bad table or field, a missing URDF file or an unknown robot, joint or
             frame; the message names ``file: table.field``.
     """
-    tables = {k: v for k, v in cfg.items() if k in EXPERIMENT_SECTIONS}
+    tables = {k: v for k, v in cfg.items() if k in (*EXPERIMENT_SECTIONS, "format")}
     where = cfg.get("_source", {}).get("path") or "experiment"
     try:
         return Experiment.from_dict(tables, where)

@@ -26,7 +26,9 @@ from pdpso.sim.experiment import Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
 from pdpso.sim.references import Sine, Step
 from pdpso.sim.result import SimResult
+from pdpso.sim.sampling import Sampling
 from pdpso.sim.simulator import simulate
+from pdpso.sim.solver import Solver
 from pdpso.tuning import batch as robust
 from pdpso.tuning.cost import Objective
 from pdpso.tuning.executors import get_executor
@@ -84,7 +86,7 @@ TRACKING_T_FINAL = 10.0  # length of the tracking cases [s]
 DT = 1e-3  # sample grid of eqs. (17)-(18) [s]
 # The cases run with the adaptive integrator at tight tolerances (dense output onto the grid):
 # more accurate than RK4 at DT and several times faster.
-ACCURATE = dict(integrator="adaptive", rtol=1e-8, atol=1e-10)
+ACCURATE = Solver(rtol=1e-8, atol=1e-10)
 LENGTHS = (5.0, 10.0, 20.0, 40.0)  # run lengths [s] of the RMS-versus-length analysis
 PSO_SETTINGS = dict(n_particles=50, iterations=300, c1=1.5, c2=0.75, inertia=(0.9, 0.4))
 QUICK_ITERATIONS = 30
@@ -177,7 +179,7 @@ def case_experiment(arm: Arm, case: Case, t_final: float, **changes) -> Experime
         q0=case.q0,
         v0=case.v0,
         disturbance=DISTURBANCE if case.disturbed else None,
-        **ACCURATE,
+        solver=ACCURATE,
     )
     return exp.replace(**changes) if changes else exp
 
@@ -251,7 +253,7 @@ def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict
     kps = [100.0, 300.0, 645.477, 1000.0]
     kds = np.concatenate([np.linspace(0.5, 2.0, 61) * np.sqrt(kp) for kp in kps])
     kp_col = np.repeat(kps, 61)
-    step_exp = tuning_experiment(arm).replace(**ACCURATE)
+    step_exp = tuning_experiment(arm).replace(solver=ACCURATE)
     r = simulate(step_exp, ComputedTorque(kp_col[:, None], kds[:, None]), record=False)
     cost = r.rms().sum(axis=1)
     scan = []
@@ -339,7 +341,7 @@ def reproduce(
     }
 
     log(f"[2/4] tracking cases 1 and 2, {TRACKING_T_FINAL:g} s, sampled every {DT * 1e3:g} ms")
-    step = simulate(tuning_experiment(arm).replace(**ACCURATE), _gains(gain_sets))
+    step = simulate(tuning_experiment(arm).replace(solver=ACCURATE), _gains(gain_sets))
     step.save(out / "step.npz")
     results, entries, from_reference = {}, [], {}
     for case in CASES:
@@ -422,7 +424,7 @@ def reproduce(
                 "boundary": cfg.boundary,
             },
             "quick": quick,
-            "accurate": dict(ACCURATE),
+            "accurate": ACCURATE.to_dict(),
             "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
         },
         "tuning": tuned.to_dict(),
@@ -508,7 +510,7 @@ def _robustness(
     }
 
 
-ZN_DEMO = dict(friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+ZN_DEMO = dict(friction=Friction(viscous=1.0), sampling=Sampling(rate=200.0), dt=1 / 200)
 
 
 def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
@@ -525,12 +527,12 @@ def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
             "independent-joint P control, viscous friction 1 N·m·s/rad in the plant, "
             "zero-order hold at 200 Hz",
             Experiment(arm=arm, **ZN_DEMO),
-            "independent",
+            "independent_pid",
         ),
     }
-    for key, (setting, exp, loop) in settings.items():
+    for key, (setting, exp, law) in settings.items():
         try:
-            found = ziegler_nichols(exp, loop=loop, rule="pid")
+            found = ziegler_nichols(exp, law=law, rule="pid")
         except ZieglerNicholsError as e:
             notes[key] = {"setting": setting, "found": False, "reason": str(e)}
         else:

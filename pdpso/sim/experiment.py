@@ -1,47 +1,16 @@
 """One closed-loop run's settings, except the gains: the :class:`Experiment`.
 
 An experiment says which arm the controller believes in and which arm is really there, what it
-should track from which state, what else pushes on it, how its actuators saturate, how often the
-controller samples, how long to run and how to integrate. :func:`pdpso.simulate`,
-:func:`pdpso.tune`, :func:`pdpso.ziegler_nichols`, experiment files and the command line all
-take one. It is validated once, when it is built; :meth:`Experiment.replace` derives variants;
+should track from which state, what else pushes on it, how its actuators saturate, how the
+controller samples and senses (:class:`~pdpso.sim.sampling.Sampling`), how long to run and how
+to integrate (:class:`~pdpso.sim.solver.Solver`). :func:`pdpso.simulate`, :func:`pdpso.tune`,
+:func:`pdpso.ziegler_nichols`, experiment files and the command line all take one. It is
+validated once, when it is built; :meth:`Experiment.replace` derives variants;
 :meth:`Experiment.to_dict` / :meth:`Experiment.from_dict` round-trip it through ``summary.json``
 (and the same dict, written as TOML, is an experiment file), so any saved result can be re-run.
 
-The defaults, stated once:
-
-==================  ==========================================================================
-``reference``       :func:`pdpso.sim.tasks.default_task`: for an arm with position limits,
-                    moves from home to two seeded targets inside the limits and back; for
-                    one without (the paper's arm), ``Step(final=1)`` on every joint, from rest
-``t_final``         the reference's ``t_end`` where it has one (the default task's), else 5 s
-``dt``              1 ms (the sample grid of the RMS error, eqs. (17)–(18); RK4's step)
-``q0``, ``v0``      the reference's initial state (a :class:`~pdpso.sim.Step`: its
-                    ``initial``, at rest)
-``plant``           the arm itself (an exact model)
-``disturbance``     none; ``friction`` none
-``torque_limit``    ``"urdf"``: the plant's URDF effort limits (unlimited where it gives none,
-                    as for the paper's arm); None, a number or one per joint
-``control_rate``    ``"arm"``: the arm's own rate (:attr:`pdpso.Arm.control_rate`: UR 500 Hz,
-                    other robots 1 kHz, the paper's arm continuous); None: continuous
-``delay_samples``   0 (latency of the sampled controller, in periods)
-``encoder``         none (``encoder_resolution``: quantised positions, filtered velocities;
-                    ``encoder_noise``: white noise on them, seeded by ``noise_seed``)
-``urdf_friction``   True: the plant feels the URDF's ``<dynamics damping friction>``
-``check_limits``    ``"error"``: a reference leaving a position or velocity limit is refused
-``integrator``      ``"adaptive"`` (Verner 7(6), one step size per item, dense output on the grid)
-``rtol``, ``atol``  3e-5, 1e-8 (tracking costs within about 2e-6 of a 1 ms RK4 run); rtol 3e-6
-                    where continuous control meets a torque limit (see below)
-``error_control``   ``"position"`` (the step size follows the positions: what costs depend on);
-                    ``"state"`` where continuous control meets a torque limit
-``max_step``        none; ``substeps`` 1 (RK4 steps per grid interval); ``bound`` 1e4
-==================  ==========================================================================
-
-Saturation under continuous control puts kinks in the closed loop's right-hand side. The adaptive
-integrator locates them (a step that crosses one is shortened to end on it); with that, and the
-tighter default tolerance above, saturating runs' costs agree with an rtol 1e-10 reference to
-about 1e-6 (measured on the paper's arm at torque_limit 150; at rtol 3e-5 without location they
-erred by 8e-4). Sampled control clips only at the sampling instants, which steps end on.
+Defaults are stated once, on the fields (see :class:`Experiment`, :class:`Sampling`,
+:class:`Solver`); the guide's "The experiment" lists them all.
 """
 
 from __future__ import annotations
@@ -50,23 +19,23 @@ import dataclasses
 import hashlib
 import json
 import math
-import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from pdpso.checks import choice, flag, integer, jsonable, numbers, positive, strict_keywords
-from pdpso.exceptions import ConfigError, ShapeError
+from pdpso.checks import choice, flag, jsonable, numbers, positive, strict_keywords
+from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
 from pdpso.model.arm import Arm
-from pdpso.sim import integrators
+from pdpso.sim.limits import check_reference
 from pdpso.sim.loads import (
     Friction,
-    SineDisturbance,
     as_load,
-    check_width,
+    check_at_start,
+    check_callable,
     disturbance_from_dict,
+    disturbance_to_dict,
     friction_from_dict,
     load_to_dict,
 )
@@ -76,13 +45,12 @@ from pdpso.sim.references import (
     reference_from_dict,
     reference_to_dict,
 )
+from pdpso.sim.sampling import Sampling
+from pdpso.sim.solver import KINK_RTOL, RTOL, Solver
 from pdpso.sim.tasks import default_task
 
 Array = np.ndarray
 
-#: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
-INTEGRATORS = ("rk4", "adaptive", *integrators.TABLEAUS)
-ERROR_CONTROLS = ("position", "state")
 LIMIT_CHECKS = ("error", "warn", "off")
 #: the tanh velocity scale [rad/s] of the URDF's Coulomb friction on the plant, and the
 #: stiffness c / (s · M_jj) [1/s] it is widened to stay below on light links
@@ -90,82 +58,62 @@ FRICTION_SMOOTHING = 1e-2
 FRICTION_RATE = 3e4
 #: the length of a run [s] whose reference has no ``t_end``
 DEFAULT_T_FINAL = 5.0
-#: the default tolerance where continuous control meets a torque limit (kinks, located)
-KINK_RTOL = 3e-6
-#: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
-#: default low-pass cutoff), at most a fifth of the control rate
-VELOCITY_CUTOFF = 100.0
+#: the version of :meth:`Experiment.to_dict`'s layout (its ``format`` key); version 1 had no
+#: such key and kept the sampling and solver fields in [simulation]
+FORMAT = "pdpso.experiment/2"
 #: the fields of the [simulation] table of :meth:`Experiment.to_dict`
-SIMULATION_FIELDS = (
-    "t_final",
-    "dt",
-    "q0",
-    "v0",
-    "torque_limit",
-    "control_rate",
-    "delay_samples",
-    "encoder_resolution",
-    "encoder_noise",
-    "noise_seed",
-    "velocity_cutoff",
-    "urdf_friction",
-    "check_limits",
-    "integrator",
-    "rtol",
-    "atol",
-    "error_control",
-    "max_step",
-    "substeps",
-    "bound",
-)
+SIMULATION_FIELDS = ("t_final", "dt", "q0", "v0", "torque_limit", "urdf_friction", "check_limits")
 #: the tables of :meth:`Experiment.to_dict` (and of an experiment file's run)
-SECTIONS = ("arm", "plant", "reference", "simulation", "disturbance", "friction")
+SECTIONS = (
+    "arm",
+    "plant",
+    "reference",
+    "simulation",
+    "sampling",
+    "solver",
+    "disturbance",
+    "friction",
+)
+#: the [simulation] fields of format 1 that moved to [sampling] and [solver]
+_MOVED = {
+    "control_rate": "sampling.rate",
+    "delay_samples": "sampling.delay",
+    "encoder_resolution": "sampling.encoder_resolution",
+    "encoder_noise": "sampling.encoder_noise",
+    "noise_seed": "sampling.noise_seed",
+    "velocity_cutoff": "sampling.velocity_cutoff",
+    **{k: f"solver.{k}" for k in ("integrator", "rtol", "atol", "error_control")},
+    **{k: f"solver.{k}" for k in ("max_step", "substeps", "bound")},
+}
 
 
 @strict_keywords
 @dataclass(frozen=True, eq=False)
 class Experiment:
-    """Everything that defines a closed-loop run except the gains (see the module for defaults).
+    """Everything that defines a closed-loop run except the gains.
 
     Attributes:
         arm: the arm the controller's model is (and the plant, unless ``plant`` is given).
         reference: the desired trajectory (a pdpso reference, any object with ``n`` and
             ``__call__``, or a callable t -> (q_d, q̇_d, q̈_d)); None: the arm's
-            :func:`~pdpso.sim.tasks.default_task`.
+            :func:`~pdpso.sim.tasks.default_task` (for an arm with position limits, moves from
+            home to two seeded targets inside the limits and back; for one without, the
+            paper's arm, ``Step(final=1)`` on every joint, from rest).
         t_final: simulated time [s], > 0, a multiple of ``dt``; None: the reference's
-            ``t_end`` where it has one, else 5 s.
-        dt: the output grid's spacing [s] (where the RMS error is sampled), and the RK4 step.
+            ``t_end`` where it has one (the default task's), else :data:`DEFAULT_T_FINAL`.
+        dt: the output grid's spacing [s] (where the RMS error of eqs. (17)–(18) is sampled),
+            and RK4's step.
         q0: initial positions [rad], (n,) or (B, n); None: the reference's initial state.
         v0: initial velocities [rad/s], (n,) or (B, n); None: the reference's initial state.
-        plant: the arm that is really there, if it differs from ``arm`` (same joints).
+        plant: the arm that is really there, if it differs from ``arm`` (same joints); None:
+            the arm itself (an exact model).
         disturbance: torque on the plant only, d(t, q, v) -> (B, n) [N·m] (e.g.
             :class:`~pdpso.sim.SineDisturbance`), or a list of them; the controller does not know
             it.
         friction: friction on the plant only (:class:`~pdpso.sim.Friction`).
         torque_limit: the actuators' saturation [N·m or N]: ``"urdf"`` (the plant's effort
-            limits; a joint whose URDF gives none is unlimited), None (no saturation;
-            ``"none"`` in a file or a dict), a number or (n,) (inf: unlimited).
-        control_rate: zero-order-hold sampling rate of the controller [Hz] (its period a
-            multiple of ``dt``); ``"arm"``: the arm's :attr:`~pdpso.Arm.control_rate`; None:
-            continuous control (``"continuous"`` in a file or a dict).
-        delay_samples: latency of the sampled controller [periods], an integer >= 0: the torque
-            computed at sampling instant k is applied from instant k + delay_samples (the
-            torque computed at t = 0 is applied until then, as if the controller had been
-            running). Needs sampled control.
-        encoder_resolution: position quantisation of the controller's measurements [rad or m];
-            its velocity is then a first-order low-pass filtered finite difference of the
-            quantised positions (cutoff ``velocity_cutoff``), as on hardware. None: the
-            controller measures the true state. Needs sampled control.
-        encoder_noise: the standard deviation [rad or m] of white Gaussian noise on every
-            measured position, before the quantisation (if any): the controller reads
-            q̂_k = q(t_k) + n_k at sampling instant k, its velocity from the filtered finite
-            difference as above. None: no noise. Needs sampled control.
-        noise_seed: the noise's seed, an integer >= 0: n_k is row k of
-            ``numpy.random.default_rng(noise_seed).normal(0, encoder_noise, (K + 1, n))``
-            (K sampling instants), the same for every batch item, so gain sets are compared
-            on the same noise and a run does not depend on its batch.
-        velocity_cutoff: that velocity filter's cutoff [Hz], below half the control rate; None:
-            :data:`VELOCITY_CUTOFF` or a fifth of the rate, whichever is lower.
+            limits; a joint whose URDF gives none is unlimited, as on the paper's arm), None
+            (no saturation; ``"none"`` in a file or a dict), a number or (n,) (inf: unlimited).
         urdf_friction: add the plant's URDF ``<dynamics damping friction>`` (viscous and
             Coulomb; :attr:`~pdpso.Arm.damping`, :attr:`~pdpso.Arm.coulomb_friction`) to the
             plant's friction; the controller does not know it. Coulomb friction is smoothed as
@@ -174,18 +122,11 @@ class Experiment:
         check_limits: a reference whose q_d leaves a joint's position limits or whose q̇_d
             exceeds its velocity limit (on the sample grid) is an error (``"error"``, naming
             joint, time, value and limit), a warning (``"warn"``) or allowed (``"off"``).
-        integrator: ``"adaptive"`` (= ``"vern7"``, Verner's 7(6) pair), ``"dopri5"``
-            (Dormand–Prince 5(4)) or ``"rk4"`` (fixed step ``dt / substeps``).
-        rtol: relative tolerance of the adaptive integrator, > 0; None: 3e-5, or
-            :data:`KINK_RTOL` where continuous control meets a torque limit.
-        atol: absolute tolerance of the adaptive integrator, > 0.
-        error_control: what the adaptive step control measures: ``"position"`` (positions,
-            and a continuous PID's error integral, but not velocities: about half the steps for
-            the same position accuracy) or ``"state"`` (positions, velocities and the integral);
-            None: ``"position"``, or ``"state"`` where continuous control meets a torque limit.
-        max_step: the largest adaptive step [s], > 0; None: no limit.
-        substeps: RK4 steps per grid interval, an integer >= 1.
-        bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged, > 0.
+        sampling: the controller's sampling rate, delay and sensing
+            (:class:`~pdpso.sim.sampling.Sampling`; default: the arm's rate, no delay, the true
+            state).
+        solver: the integrator and its tolerances (:class:`~pdpso.sim.solver.Solver`; default:
+            Verner 7(6), rtol and error control resolved by :attr:`tolerance`).
     """
 
     arm: Arm
@@ -198,21 +139,10 @@ class Experiment:
     disturbance: Any = None
     friction: Friction | None = None
     torque_limit: Any = "urdf"
-    control_rate: float | str | None = "arm"
-    delay_samples: int = 0
-    encoder_resolution: float | None = None
-    encoder_noise: float | None = None
-    noise_seed: int = 0
-    velocity_cutoff: float | None = None
     urdf_friction: bool = True
     check_limits: str = "error"
-    integrator: str = "adaptive"
-    rtol: float | None = None
-    atol: float = 1e-8
-    error_control: str | None = None
-    max_step: float | None = None
-    substeps: int = 1
-    bound: float = 1e4
+    sampling: Sampling = field(default_factory=Sampling)
+    solver: Solver = field(default_factory=Solver)
 
     def __post_init__(self) -> None:
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -245,72 +175,41 @@ class Experiment:
             raise ConfigError("friction", "a pdpso.sim.Friction or None", self.friction)
         for label, load in (("disturbance", self.disturbance), ("friction", self.friction)):
             for part in load if isinstance(load, list | tuple) else (load,):
-                _check_width(label, part, n)
+                check_callable(label, part, n)
         if isinstance(self.disturbance, list):
             put("disturbance", tuple(self.disturbance))
         q_start = d_q if self.q0 is None else self.q0
         v_start = d_v if self.v0 is None else self.v0
-        _check_load("disturbance", as_load(self.disturbance, "disturbance"), q_start, v_start)
+        check_at_start("disturbance", as_load(self.disturbance, "disturbance"), q_start, v_start)
         put("torque_limit", _torque_limit(self.torque_limit, n))
-        rate = self.control_rate
-        if isinstance(rate, str):
-            if rate != "arm":
-                raise ConfigError("control_rate", "'arm', None or a rate > 0 [Hz]", rate)
-            rate = self.arm.control_rate
-        if rate is not None:
-            rate = positive("control_rate", rate)
-            ratio = round(1.0 / (rate * self.dt))
-            if ratio < 1 or abs(ratio * self.dt * rate - 1.0) > 1e-9:
-                whose = " (the arm's own rate; control_rate=None: continuous)"
-                raise ConfigError(
-                    "control_rate",
-                    f"a rate whose period is a multiple of dt = {self.dt}"
-                    + (whose if self.control_rate == "arm" else ""),
-                    rate,
-                )
-            if self.control_rate != "arm":
-                put("control_rate", rate)
-        put("_rate", rate)
-        self._check_measurement(rate)
         put("urdf_friction", flag("urdf_friction", self.urdf_friction))
         choice("check_limits", self.check_limits, LIMIT_CHECKS)
-        choice("integrator", self.integrator, INTEGRATORS)
-        if self.rtol is not None:
-            put("rtol", positive("rtol", self.rtol))
-        put("atol", positive("atol", self.atol))
-        if self.error_control is not None:
-            choice("error_control", self.error_control, ERROR_CONTROLS)
-        if self.max_step is not None:
-            put("max_step", positive("max_step", self.max_step))
-        put("substeps", integer("substeps", self.substeps, 1))
-        bound = self.bound
-        if not (isinstance(bound, int | float) and not isinstance(bound, bool) and bound > 0):
-            raise ConfigError("bound", "a number > 0 (inf: never)", bound)
-        put("bound", float(bound))
+        if not isinstance(self.sampling, Sampling):
+            raise ConfigError("sampling", "a pdpso.sim.Sampling", type(self.sampling).__name__)
+        if not isinstance(self.solver, Solver):
+            raise ConfigError("solver", "a pdpso.sim.Solver", type(self.solver).__name__)
+        put("_rate", self._resolved_rate())
         put("_initial", (d_q, d_v))
         put("_n_samples", n_samples)
         if self.check_limits != "off":
-            _check_reference_limits(self, self.check_limits)
+            check_reference(self.true_plant, self.reference, self.times, self.check_limits)
 
-    def _check_measurement(self, rate: float | None) -> None:
-        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
-        put("delay_samples", integer("delay_samples", self.delay_samples, 0))
-        put("noise_seed", integer("noise_seed", self.noise_seed, 0))
-        for name in ("delay_samples", "encoder_resolution", "encoder_noise"):
-            if getattr(self, name) not in (None, 0) and rate is None:
-                raise ConfigError(name, "sampled control (a control_rate)", getattr(self, name))
-        for name in ("encoder_resolution", "encoder_noise"):
-            if getattr(self, name) is not None:
-                put(name, positive(name, getattr(self, name)))
-        if self.velocity_cutoff is not None:
-            cutoff = positive("velocity_cutoff", self.velocity_cutoff)
-            if rate is not None and cutoff >= rate / 2:
+    def _resolved_rate(self) -> float | None:
+        """``sampling.rate`` with ``"arm"`` resolved, checked against ``dt``."""
+        given = self.sampling.rate
+        rate = self.arm.control_rate if given == "arm" else given
+        if rate is not None:
+            ratio = round(1.0 / (rate * self.dt))
+            if ratio < 1 or abs(ratio * self.dt * rate - 1.0) > 1e-9:
+                whose = " (the arm's own rate; sampling.rate=None: continuous)"
                 raise ConfigError(
-                    "velocity_cutoff",
-                    f"a cutoff below half the control rate ({rate / 2:g} Hz)",
-                    cutoff,
+                    "sampling.rate",
+                    f"a rate whose period is a multiple of dt = {self.dt}"
+                    + (whose if given == "arm" else ""),
+                    rate,
                 )
-            put("velocity_cutoff", cutoff)
+        self.sampling.check_rate(rate)
+        return rate
 
     # ------------------------------------------------------------------ derived values
     @property
@@ -351,7 +250,7 @@ class Experiment:
 
     @property
     def rate(self) -> float | None:
-        """The controller's sampling rate [Hz] (``control_rate`` resolved); None: continuous."""
+        """The controller's sampling rate [Hz] (``sampling.rate`` resolved); None: continuous."""
         return self._rate  # type: ignore[attr-defined]
 
     @property
@@ -364,18 +263,13 @@ class Experiment:
     @property
     def cutoff(self) -> float | None:
         """The encoder velocity filter's cutoff [Hz] (None without an encoder)."""
-        if not self.measured:
-            return None
-        if self.velocity_cutoff is not None:
-            return self.velocity_cutoff
-        return min(VELOCITY_CUTOFF, self.rate / 5)
+        return self.sampling.cutoff(self.rate) if self.measured else None  # type: ignore[arg-type]
 
     @property
     def measured(self) -> bool:
         """Whether the controller reads an encoder model (quantised or noisy positions, filtered
         velocities) rather than the true state."""
-        sensed = self.encoder_resolution is not None or self.encoder_noise is not None
-        return sensed and self.rate is not None
+        return self.sampling.sensed and self.rate is not None
 
     @property
     def kinks(self) -> bool:
@@ -385,9 +279,13 @@ class Experiment:
 
     @property
     def tolerance(self) -> tuple[float, str]:
-        """The adaptive integrator's (rtol, error control) in use (None fields resolved)."""
-        rtol = self.rtol if self.rtol is not None else (KINK_RTOL if self.kinks else 3e-5)
-        control = self.error_control
+        """The adaptive integrator's (rtol, error control) in use (the solver's None fields
+        resolved: :data:`~pdpso.sim.solver.KINK_RTOL` and ``"state"`` where continuous control
+        meets a torque limit, else :data:`~pdpso.sim.solver.RTOL` and ``"position"``)."""
+        rtol = self.solver.rtol
+        if rtol is None:
+            rtol = KINK_RTOL if self.kinks else RTOL
+        control = self.solver.error_control
         if control is None:
             control = "state" if self.kinks else "position"
         return rtol, control
@@ -424,21 +322,20 @@ class Experiment:
             return self.true_plant.effort_limits
         return np.broadcast_to(np.asarray(limit, dtype=float), (self.n,)).copy()
 
-    def solver(self) -> dict[str, Any]:
-        """The solver settings in use (recorded in every result)."""
-        adaptive = self.integrator != "rk4"
+    def solver_used(self) -> dict[str, Any]:
+        """The solver settings in use, resolved (recorded in every result's ``info["solver"]``)."""
+        solver = self.solver
+        adaptive = solver.adaptive
         return {
-            "integrator": self.integrator,
-            "method": "fixed-step RK4"
-            if not adaptive
-            else integrators.tableau(self.integrator).title,
+            "integrator": solver.integrator,
+            "method": solver.method,
             "dt": self.dt,
             "rtol": self.tolerance[0] if adaptive else None,
-            "atol": self.atol if adaptive else None,
+            "atol": solver.atol if adaptive else None,
             "error_control": self.tolerance[1] if adaptive else None,
-            "max_step": self.max_step if adaptive else None,
-            "substeps": None if adaptive else self.substeps,
-            "bound": self.bound,
+            "max_step": solver.max_step if adaptive else None,
+            "substeps": None if adaptive else solver.substeps,
+            "bound": solver.bound,
         }
 
     # ------------------------------------------------------------------ variants
@@ -455,8 +352,9 @@ class Experiment:
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready description: the tables ``arm``, ``plant``, ``reference``, ``simulation``,
-        ``disturbance``, ``friction`` (None where unused).
+        """JSON-ready description: ``format`` (:data:`FORMAT`) and the tables ``arm``,
+        ``plant``, ``reference``, ``simulation``, ``sampling``, ``solver``, ``disturbance``,
+        ``friction`` (None where unused).
 
         The same dict, written as TOML, is an experiment file; :meth:`from_dict` rebuilds it.
         A reference or load given as a bare callable is recorded as ``{"kind": "callable"}`` and
@@ -464,20 +362,20 @@ class Experiment:
         """
         sim = {name: getattr(self, name) for name in SIMULATION_FIELDS}
         limit = sim["torque_limit"]
-        # None is not the default of these two, and a file has no null: say it in words
+        # None is not the default, and a file has no null: say it in words
         sim["torque_limit"] = "none" if limit is None else _json_limit(limit)
-        if sim["control_rate"] is None:
-            sim["control_rate"] = "continuous"
         for key in ("q0", "v0"):
             sim[key] = None if sim[key] is None else sim[key].tolist()
-        sim["bound"] = _json_float(sim["bound"])
         return jsonable(
             {
+                "format": FORMAT,
                 "arm": self.arm.describe(),
                 "plant": None if self.plant is None else self.plant.describe(),
                 "reference": reference_to_dict(self.reference),
                 "simulation": sim,
-                "disturbance": _disturbance_dict(self.disturbance),
+                "sampling": self.sampling.to_dict(),
+                "solver": self.solver.to_dict(),
+                "disturbance": disturbance_to_dict(self.disturbance),
                 "friction": load_to_dict(self.friction),
             }
         )
@@ -486,17 +384,20 @@ class Experiment:
     def from_dict(cls, d: Mapping[str, Any], where: str = "experiment") -> Experiment:
         """Rebuild an experiment from :meth:`to_dict`'s dict (or an experiment file's tables).
 
-        Every table is optional: ``arm`` defaults to the paper's arm, the rest to the defaults.
-        Numbers may be π strings (``"5*pi"``).
+        Every table is optional: ``arm`` defaults to the paper's arm, the rest to the defaults;
+        so is ``format`` (a file written by hand need not state it). Numbers may be π strings
+        (``"5*pi"``).
 
         Raises:
-            ConfigError: an unknown table or field, or a value of the wrong type, width or
-                range; the message names ``where: table.field``.
+            ConfigError: a dict of another format (naming the version that wrote it), an
+                unknown table or field, or a value of the wrong type, width or range; the
+                message names ``where: table.field``.
         """
         if not isinstance(d, Mapping):
             raise ConfigError(where, f"a mapping with tables among {SECTIONS}", d)
+        _check_format(d, where)
         for key in d:
-            if key not in SECTIONS:
+            if key not in (*SECTIONS, "format"):
                 raise ConfigError(f"{where}: [{key}]", f"a table among {list(SECTIONS)}", key)
         at = lambda table: f"{where}: {table}"  # noqa: E731
         arm = Arm.from_description(d.get("arm") or {"robot": "paper"}, at("arm"))
@@ -513,30 +414,14 @@ class Experiment:
         if d.get("friction") is not None:
             _refuse_callable(d["friction"], at("friction"))
             kwargs["friction"] = friction_from_dict(d["friction"], n, at("friction"))
-        sim = d.get("simulation") or {}
-        if not isinstance(sim, Mapping):
-            raise ConfigError(at("simulation"), "a table", sim)
-        for key, value in sim.items():
-            if key not in SIMULATION_FIELDS:
-                raise ConfigError(
-                    f"{at('simulation')}.{key}", f"a field among {list(SIMULATION_FIELDS)}", key
-                )
-            if value is None:
-                continue
-            label = f"{at('simulation')}.{key}"
-            if key in ("integrator", "error_control", "check_limits"):
-                if not isinstance(value, str):
-                    raise ConfigError(label, "a string", value)
-                kwargs[key] = value
-            elif key == "urdf_friction":
-                kwargs[key] = flag(label, value)
-            elif (key, value) in (("torque_limit", "urdf"), ("control_rate", "arm")):
-                kwargs[key] = value
-            elif (key, value) in (("torque_limit", "none"), ("control_rate", "continuous")):
-                kwargs[key] = None
-            else:
-                kwargs[key] = numbers(value, label)
         try:
+            for table, kind in (("sampling", Sampling), ("solver", Solver)):
+                try:
+                    kwargs[table] = kind.from_dict(_table(d, table, where))
+                except UnknownOptionError as e:
+                    expected = f"a field among {e.known}"
+                    raise ConfigError(f"{at(table)}.{e.name}", expected, e.name) from e
+            kwargs.update(_simulation(_table(d, "simulation", where), at("simulation")))
             return cls(**kwargs)
         except ConfigError as e:
             if e.name.startswith(where):
@@ -555,13 +440,61 @@ class Experiment:
         changed = [
             f"{f.name}={getattr(self, f.name)!r}"
             for f in dataclasses.fields(self)
-            if f.name not in ("arm", "reference") and not _same(getattr(self, f.name), f.default)
+            if f.name not in ("arm", "reference") and not _same(getattr(self, f.name), _default(f))
         ]
         return (
             f"Experiment({self.arm.name!r}, {self.reference!r}"
             + "".join(f", {c}" for c in changed)
             + ")"
         )
+
+
+def _check_format(d: Mapping[str, Any], where: str) -> None:
+    """Refuse a dict of another layout than :data:`FORMAT`, naming the version that wrote it."""
+    version = d.get("format")
+    sim = d.get("simulation")
+    moved = [k for k in sim if k in _MOVED] if isinstance(sim, Mapping) else []
+    if version is None and moved:
+        version = "pdpso.experiment/1"
+    if version is not None and version != FORMAT:
+        raise ConfigError(
+            f"{where}: format",
+            f"{FORMAT} (sampling and solver settings in [sampling] and [solver]); "
+            "re-create the file with this pdpso",
+            f"{version}" + (f" ({moved[0]} in [simulation])" if moved else ""),
+        )
+
+
+def _table(d: Mapping[str, Any], table: str, where: str) -> Mapping[str, Any]:
+    body = d.get(table) or {}
+    if not isinstance(body, Mapping):
+        raise ConfigError(f"{where}: {table}", "a table", body)
+    return body
+
+
+def _simulation(sim: Mapping[str, Any], label: str) -> dict[str, Any]:
+    """The [simulation] table as keyword arguments of :class:`Experiment`."""
+    kwargs: dict[str, Any] = {}
+    for key, value in sim.items():
+        if key not in SIMULATION_FIELDS:
+            raise ConfigError(f"{label}.{key}", f"a field among {list(SIMULATION_FIELDS)}", key)
+        if value is None:
+            continue
+        if key == "check_limits":
+            if not isinstance(value, str):
+                raise ConfigError(f"{label}.{key}", "a string", value)
+            kwargs[key] = value
+        elif key == "urdf_friction":
+            kwargs[key] = flag(f"{label}.{key}", value)
+        elif key == "torque_limit" and value in ("urdf", "none"):
+            kwargs[key] = None if value == "none" else value
+        else:
+            kwargs[key] = numbers(value, f"{label}.{key}")
+    return kwargs
+
+
+def _default(f: dataclasses.Field) -> Any:
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default  # type: ignore[misc]
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -606,48 +539,6 @@ def _torque_limit(value: Any, n: int) -> Any:
     return arr
 
 
-def _check_reference_limits(exp: Experiment, mode: str) -> None:
-    """The reference's q_d inside the plant's position limits and |q̇_d| within its velocity
-    limits on the sample grid (a relative slack of 1e-9); the first violation is reported."""
-    plant = exp.true_plant
-    lower, upper = plant.position_limits
-    vmax = plant.velocity_limits
-    bounds = np.r_[lower, upper]
-    if not (np.isfinite(bounds).any() or np.isfinite(vmax).any()):
-        return
-    t = exp.times
-    q, v, _ = exp.reference(t)
-    units = [u.position for u in plant.joint_units]
-    slack = 1e-9 * np.abs(bounds[np.isfinite(bounds)]).max(initial=1.0)
-    problems = []
-    bad = (q < lower - slack) | (q > upper + slack)
-    if bad.any():
-        k, j = np.argwhere(bad)[0]
-        problems.append(
-            f"joint {plant.joint_names[j]!r}: q_d = {q[k, j]:.6g} {units[j]} at t = {t[k]:g} s, "
-            f"outside its position limits [{lower[j]:.6g}, {upper[j]:.6g}] {units[j]}"
-        )
-    fast = np.abs(v) > vmax * (1 + 1e-9)
-    if fast.any():
-        k, j = np.argwhere(fast)[0]
-        unit = plant.joint_units[j].velocity
-        problems.append(
-            f"joint {plant.joint_names[j]!r}: q̇_d = {v[k, j]:.6g} {unit} at t = {t[k]:g} s, "
-            f"beyond its velocity limit {vmax[j]:.6g} {unit}"
-        )
-    if not problems:
-        return
-    message = "; ".join(problems)
-    if mode == "error":
-        raise ConfigError(
-            "reference",
-            "a trajectory inside the plant's limits (pdpso.sim.tasks builds one; "
-            "check_limits='warn' or 'off' allows it)",
-            message,
-        )
-    warnings.warn(f"reference leaves the limits: {message}", UserWarning, stacklevel=4)
-
-
 def _json_limit(limit: Any) -> Any:
     if isinstance(limit, np.ndarray):
         return [_json_float(x) for x in limit]
@@ -657,44 +548,6 @@ def _json_limit(limit: Any) -> Any:
 def _json_float(x: Any) -> Any:
     """inf as the string "inf", which :func:`~pdpso.checks.number` reads back (JSON has no inf)."""
     return "inf" if isinstance(x, float) and math.isinf(x) else x
-
-
-def _check_width(name: str, load: Any, n: int) -> None:
-    """A load is callable, with 1 or n of each per-joint coefficient."""
-    if load is None:
-        return
-    if not callable(load):
-        raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
-    check_width(name, load, n)
-
-
-def _check_load(name: str, load: Any, q0: Array, v0: Array) -> None:
-    """Call a load once at t = 0 on the initial state: it must give one finite torque per joint
-    (a callable of the wrong width would otherwise fail deep inside the integrator)."""
-    if load is None:
-        return
-    q, v = np.atleast_2d(q0), np.atleast_2d(v0)
-    q, v = np.broadcast_arrays(q, v)
-    try:
-        tau = np.asarray(load(np.zeros(q.shape[0]), q.copy(), v.copy()), dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, "a callable d(t (B,), q (B, n), v (B, n)) -> (B, n)", str(e)) from e
-    try:
-        np.broadcast_to(tau, q.shape)
-    except ValueError as e:
-        raise ShapeError(name, f"torques of shape {q.shape} (one per joint)", tau.shape) from e
-    if not np.all(np.isfinite(tau)):
-        raise ConfigError(name, "finite torques at t = 0", tau.tolist())
-
-
-def _disturbance_dict(d: Any) -> dict | None:
-    if d is None:
-        return None
-    if isinstance(d, tuple) and len(d) == 1:
-        d = d[0]
-    if isinstance(d, SineDisturbance):
-        return d.to_dict()
-    return {"kind": "callable", "repr": repr(d)}
 
 
 def _refuse_callable(d: Any, where: str) -> None:

@@ -20,12 +20,17 @@ A joint without a limit gives 0 for its ratio (nothing to approach).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pdpso.checks import strict_keywords
+from pdpso.exceptions import ConfigError
+
+if TYPE_CHECKING:
+    from pdpso.model.arm import Arm
 
 Array = np.ndarray
 
@@ -87,7 +92,7 @@ class LimitTracker:
     def add_sample(self, rows: Array, applied: Array) -> None:
         """One sampling period begins for items ``rows``: the (clipped) torque applied over it,
         (b, n). The period counts as saturated where that torque is at the limit: with a delay
-        it is the torque computed ``delay_samples`` periods earlier, not the one computed now."""
+        it is the torque computed ``sampling.delay`` periods earlier, not the one computed now."""
         np.maximum.at(self.peak_tau, rows, np.abs(applied))
         self.saturated_periods[rows] += np.abs(applied) >= self.effort * SATURATED
         self.periods[rows] += 1
@@ -197,3 +202,48 @@ def report(
         units=list(units),
         ranges=np.where(np.isfinite(upper - lower) & (upper > lower), upper - lower, 1.0),
     )
+
+
+def check_reference(plant: Arm, reference: Any, t: Array, mode: str) -> None:
+    """The reference's q_d inside the plant's position limits and |q̇_d| within its velocity
+    limits on the sample grid ``t`` [s] (a relative slack of 1e-9); the first violation is an
+    error (``mode="error"``) or a warning (``"warn"``).
+
+    Raises:
+        ConfigError: a violation, with ``mode="error"``: joint, time, value and limit.
+    """
+    lower, upper = plant.position_limits
+    vmax = plant.velocity_limits
+    bounds = np.r_[lower, upper]
+    if not (np.isfinite(bounds).any() or np.isfinite(vmax).any()):
+        return
+    q, v, _ = reference(t)
+    units = [u.position for u in plant.joint_units]
+    slack = 1e-9 * np.abs(bounds[np.isfinite(bounds)]).max(initial=1.0)
+    problems = []
+    bad = (q < lower - slack) | (q > upper + slack)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        problems.append(
+            f"joint {plant.joint_names[j]!r}: q_d = {q[k, j]:.6g} {units[j]} at t = {t[k]:g} s, "
+            f"outside its position limits [{lower[j]:.6g}, {upper[j]:.6g}] {units[j]}"
+        )
+    fast = np.abs(v) > vmax * (1 + 1e-9)
+    if fast.any():
+        k, j = np.argwhere(fast)[0]
+        unit = plant.joint_units[j].velocity
+        problems.append(
+            f"joint {plant.joint_names[j]!r}: q̇_d = {v[k, j]:.6g} {unit} at t = {t[k]:g} s, "
+            f"beyond its velocity limit {vmax[j]:.6g} {unit}"
+        )
+    if not problems:
+        return
+    message = "; ".join(problems)
+    if mode == "error":
+        raise ConfigError(
+            "reference",
+            "a trajectory inside the plant's limits (pdpso.sim.tasks builds one; "
+            "check_limits='warn' or 'off' allows it)",
+            message,
+        )
+    warnings.warn(f"reference leaves the limits: {message}", UserWarning, stacklevel=4)

@@ -197,3 +197,42 @@ def load_to_dict(load: Any) -> dict | None:
         return None
     own = getattr(load, "to_dict", None)
     return own() if callable(own) else {"kind": "callable", "repr": repr(load)}
+
+
+def disturbance_to_dict(d: Any) -> dict | None:
+    """A disturbance (or a tuple of one) as :func:`load_to_dict` records it."""
+    if d is None:
+        return None
+    if isinstance(d, tuple) and len(d) == 1:
+        d = d[0]
+    if isinstance(d, SineDisturbance):
+        return d.to_dict()
+    return {"kind": "callable", "repr": repr(d)}
+
+
+def check_callable(name: str, load: Any, n: int) -> None:
+    """A load is callable, with 1 or n of each per-joint coefficient."""
+    if load is None:
+        return
+    if not callable(load):
+        raise ConfigError(name, "a callable d(t, q, v) -> torque, or a list of them", load)
+    check_width(name, load, n)
+
+
+def check_at_start(name: str, load: Any, q0: Array, v0: Array) -> None:
+    """Call a load once at t = 0 on the initial state: it must give one finite torque per joint
+    (a callable of the wrong width would otherwise fail deep inside the integrator)."""
+    if load is None:
+        return
+    q, v = np.atleast_2d(q0), np.atleast_2d(v0)
+    q, v = np.broadcast_arrays(q, v)
+    try:
+        tau = np.asarray(load(np.zeros(q.shape[0]), q.copy(), v.copy()), dtype=float)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(name, "a callable d(t (B,), q (B, n), v (B, n)) -> (B, n)", str(e)) from e
+    try:
+        np.broadcast_to(tau, q.shape)
+    except ValueError as e:
+        raise ShapeError(name, f"torques of shape {q.shape} (one per joint)", tau.shape) from e
+    if not np.all(np.isfinite(tau)):
+        raise ConfigError(name, "finite torques at t = 0", tau.tolist())

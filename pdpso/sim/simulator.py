@@ -4,9 +4,9 @@
 one experiment in lockstep: each integrator stage is one batched controller evaluation (an RNEA
 of the controller's model for computed torque) and one batched ABA of the plant.
 
-Before a fixed-step RK4 run, :func:`rk4_instability` checks every gain set's error dynamics
-against RK4's stability region: an item whose numbers RK4 would get wrong is flagged diverged
-with the reason, rather than returned as a plausible, wrong cost.
+Before a fixed-step RK4 run, :func:`~pdpso.sim.stability.rk4_instability` checks every gain
+set's error dynamics against RK4's stability region: an item whose numbers RK4 would get wrong
+is flagged diverged with the reason, rather than returned as a plausible, wrong cost.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import numpy as np
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
-from pdpso.model.arm import Arm
 from pdpso.sim import integrators
 from pdpso.sim.controllers import BoundController, Controller
 from pdpso.sim.costs import EarlyStop, RunningCost
@@ -27,27 +26,9 @@ from pdpso.sim.experiment import Experiment
 from pdpso.sim.limits import LimitTracker, limits_info
 from pdpso.sim.metrics import INTEGRALS
 from pdpso.sim.result import SimResult
+from pdpso.sim.stability import rk4_instability
 
 Array = np.ndarray
-
-#: |R(hλ)| above 1 by more than this is RK4 instability (below it: round-off of |R| = 1 on the
-#: imaginary axis near 0, and a growth of at most e^0.001 over a million steps)
-RK4_GROWTH_TOL = 1e-9
-#: the accuracy (relative, over a mode's life) of the substeps an "RK4 unstable" reason suggests
-RK4_ACCURACY = 0.01
-
-#: the positional parameters of the older call form ``simulate(arm, controller, reference, ...)``
-LEGACY_POSITIONAL = (
-    "reference",
-    "t_final",
-    "q0",
-    "v0",
-    "dt",
-    "integrator",
-    "disturbance",
-    "plant",
-    "control_rate",
-)
 
 
 class ClosedLoop:
@@ -107,16 +88,16 @@ class ClosedLoop:
             self.held = np.zeros((batch, n))
             self.z_discrete = np.zeros((batch, n))
             self.samples = np.zeros(batch, np.int64)  # sampling instants each item has passed
-            self.delay = exp.delay_samples
+            self.delay = exp.sampling.delay
             if self.delay:  # the torques computed, not yet applied (slot k % (delay + 1))
                 self.pending = np.zeros((self.delay + 1, batch, n))
-            self.resolution = exp.encoder_resolution
+            self.resolution = exp.sampling.encoder_resolution
             self.measured = exp.measured
             self.noise = None
-            if exp.encoder_noise is not None:  # one sequence for every item (see Experiment)
+            if exp.sampling.encoder_noise is not None:  # one sequence for every item
                 instants = round(exp.t_final / period) + 1
-                rng = np.random.default_rng(exp.noise_seed)
-                self.noise = rng.normal(0.0, exp.encoder_noise, (instants + 1, n))
+                rng = np.random.default_rng(exp.sampling.noise_seed)
+                self.noise = rng.normal(0.0, exp.sampling.encoder_noise, (instants + 1, n))
             if self.measured:
                 self.alpha = float(np.exp(-2 * np.pi * exp.cutoff * period))
                 self.q_measured = np.zeros((batch, n))
@@ -229,35 +210,27 @@ class ClosedLoop:
         return self.cost.should_stop(rows, integ)
 
 
-@strict_keywords(options=[name for name in Experiment.__dataclass_fields__ if name != "arm"])
+@strict_keywords
 def simulate(
-    experiment: Experiment | Arm,
+    experiment: Experiment,
     controller: Controller,
-    *args: Any,
+    *,
     record: bool = True,
     integrals: Sequence[str] = (),
     early_stop: EarlyStop | None = None,
     batch: int | None = None,
-    **settings: Any,
 ) -> SimResult:
     """Simulate the closed loop of an experiment for one or many gain sets (batch items) at once.
 
     The controller sees ``experiment.arm`` (or its own ``model``); the plant is
     ``experiment.plant`` (default the arm) and alone feels the disturbance and the friction:
     M q̈ + C q̇ + G = τ − τ_d − F(q̇). The actuators saturate at ``experiment.torque_limit`` on
-    top of any limit of the controller's own.
-
-    The older form ``simulate(arm, controller, reference, t_final, q0, v0, dt, integrator,
-    disturbance, plant, control_rate, **settings)`` is a thin wrapper: it builds
-    ``Experiment(arm=arm, reference=reference, t_final=t_final, ...)`` from the same names (every
-    :class:`~pdpso.sim.experiment.Experiment` field is accepted as a keyword) and runs that, with
-    the
-    experiment's defaults.
+    top of any limit of the controller's own. A variant of the experiment is
+    ``experiment.replace(...)``.
 
     Args:
-        experiment: the run's settings (or, in the older form, the arm).
+        experiment: the run's settings.
         controller: e.g. :class:`pdpso.ComputedTorque`; gains of shape (B, n) make a batch.
-        *args: the older form's positional settings, in the order above.
         record: keep the time series; False keeps only running sums (for tuning).
         integrals: running integrals to carry as exact extra states (``"ise"``, ``"iae"``,
             ``"itae"``, ``"effort"`` = ∫τ² dt).
@@ -265,25 +238,25 @@ def simulate(
             ``stopped``); its cost's running integrals are added to ``integrals``. Exact: the
             cost only grows with time.
         batch: force a batch size (otherwise from the gains and the initial states).
-        **settings: the older form's keyword settings (Experiment fields); not allowed beside an
-            Experiment (use ``experiment.replace(...)``).
 
-    With ``integrator="rk4"`` and continuous control, a gain set whose error dynamics put
-    h·λ outside RK4's stability region (h = dt / substeps) is not integrated: it is flagged
-    diverged at t = 0 with the reason (see :func:`rk4_instability`). Every diverged item's
-    ``SimResult.divergence_reason`` says what happened and when (a non-finite acceleration, a
-    state beyond ``bound``, a collapsed step size, RK4 instability).
+    With ``solver.integrator="rk4"`` and continuous control, a gain set whose error dynamics
+    put h·λ outside RK4's stability region (h = dt / substeps) is not integrated: it is flagged
+    diverged at t = 0 with the reason (see :func:`~pdpso.sim.stability.rk4_instability`). Every
+    diverged item's ``SimResult.divergence_reason`` says what happened and when (a non-finite
+    acceleration, a state beyond ``solver.bound``, a collapsed step size, RK4 instability).
 
     Returns:
         A :class:`SimResult`; its ``info`` records the experiment (``info["experiment"]``) and the
         solver settings used (``info["solver"]``).
 
     Raises:
-        ConfigError: a bad setting, or settings beside an Experiment.
-        UnknownOptionError: a keyword that is neither an option nor an Experiment field.
+        ConfigError: ``experiment`` is not an Experiment, or a bad option.
+        UnknownOptionError: an unknown keyword.
     """
     started = time.perf_counter()
-    exp = _experiment(experiment, args, settings)
+    if not isinstance(experiment, Experiment):
+        raise ConfigError("experiment", "a pdpso.Experiment", type(experiment).__name__)
+    exp = experiment
     if not isinstance(controller, Controller):
         raise ConfigError("controller", "a pdpso controller (e.g. ComputedTorque)", controller)
     extra = () if early_stop is None else early_stop.cost.integrals
@@ -308,16 +281,16 @@ def simulate(
     y0 = np.zeros((system.n_blocks, B, n))
     y0[0], y0[1] = q0, v0
     ratio = None if exp.control_period is None else round(exp.control_period / exp.dt)
-    if exp.integrator == "rk4":
+    if exp.solver.integrator == "rk4":
         unstable = None if ratio is not None else rk4_instability(exp, controller, bound_ctrl)
         out = integrators.rk4(
             system,
             y0,
             exp.dt,
             exp.n_samples,
-            steps_per_sample=exp.substeps,
-            control_every=ratio and ratio * exp.substeps,
-            bound=exp.bound,
+            steps_per_sample=exp.solver.substeps,
+            control_every=ratio and ratio * exp.solver.substeps,
+            bound=exp.solver.bound,
             skip=unstable if unstable is not None and any(unstable) else None,
         )
         if record:
@@ -328,12 +301,12 @@ def simulate(
             y0,
             exp.dt,
             exp.n_samples,
-            tableau=integrators.tableau(exp.integrator),
+            tableau=integrators.tableau(exp.solver.integrator),
             rtol=exp.tolerance[0],
-            atol=exp.atol,
-            max_step=np.inf if exp.max_step is None else exp.max_step,
+            atol=exp.solver.atol,
+            max_step=np.inf if exp.solver.max_step is None else exp.solver.max_step,
             control_period=exp.control_period,
-            bound=exp.bound,
+            bound=exp.solver.bound,
         )
 
     t = exp.times
@@ -351,7 +324,7 @@ def simulate(
             "arm": exp.arm.describe(),
             "plant": None if exp.plant is None else exp.plant.describe(),
             "experiment": exp.to_dict(),
-            "solver": exp.solver(),
+            "solver": exp.solver_used(),
             "limits": system.limits,
             "units": [u.position for u in exp.true_plant.joint_units],
             "controller": controller.to_dict() if bound_ctrl.kp.shape[0] <= 64 else None,
@@ -368,189 +341,11 @@ def simulate(
     return res
 
 
-def rk4_instability(
-    exp: Experiment, controller: Controller, ctrl: BoundController
-) -> list[str | None] | None:
-    """Per batch item, why fixed-step RK4 cannot integrate its closed loop stably, or None.
-
-    The error dynamics are linearised about the initial state; λ are their eigenvalues and
-    h = dt / substeps. RK4 multiplies a mode by R(hλ) = 1 + z + z²/2 + z³/6 + z⁴/24 per step
-    (z = hλ), so a mode that decays (Re λ <= 0) but has |R(hλ)| > 1 grows in the numbers alone:
-    the run is wrong however plausible its cost (e.g. Kp = 8.18e6 /s², Kd = 92.5 /s at 1 ms
-    on the paper's arm: |R| = 1.0003, and a 1 s step response's RMS error of 0.84 rad where the
-    true one is 0.071 rad). A mode that grows in the true dynamics too (a continuous PID with
-    Ki > Kp Kd) is not RK4's doing. The reason suggests the substeps that follow every mode
-    to about 1 %, more than stability alone needs.
-
-    - :class:`~pdpso.ComputedTorque` with the plant as its model: per joint
-      ë + Kd ė + Kp e = 0 (with Ki: the cubic s³ + Kd s² + Kp s + Ki), exactly.
-    - Otherwise (torque gains, or a model that differs from the plant): ë ≈ −A (Kp e + Kd ė
-      + Ki ∫e) with A = M⁻¹ M̂ for computed torque, M⁻¹ for :class:`~pdpso.PDGravity` and
-      :class:`~pdpso.IndependentPID`, M and M̂ the plant's and the model's joint-space inertia
-      at q0; λ are the eigenvalues of [[0, I], [−A Kp, −A Kd]] (with the integral as a third
-      block), the joint named is the one that dominates the mode's eigenvector. Gravity and
-      Coriolis terms, and torque saturation, are left out: they are slow next to a mode that
-      RK4 cannot follow (and saturation only clips the torque of a loop whose linear range is
-      unstable: it then chatters at the limits).
-
-    Sampled control (``control_rate``) is not checked: the torque is held over each period,
-    so within a step RK4 sees the plant alone, and the gains act through the sampled loop's
-    own dynamics, which RK4 resolves whatever they are (an unstable sampled loop diverges in
-    the true system too).
-
-    Args:
-        exp: the experiment (its ``dt``, ``substeps``, initial state, plant).
-        controller: the controller (its ``kind`` and ``model``).
-        ctrl: the controller bound to the batch (gains (B, n)).
-
-    Returns:
-        A list of B reasons (None for an item RK4 can integrate), or None when the controller is
-        of a kind this check does not know or the plant's inertia at q0 is singular (the
-        integrator then flags the non-finite accelerations).
-    """
-    kind = getattr(controller, "kind", "")
-    if kind not in ("computed_torque", "pd_gravity", "independent_pid"):
-        return None
-    h = exp.dt / exp.substeps
-    kp, kd, ki = ctrl.kp, ctrl.kd, ctrl.ki
-    B, n = kp.shape
-    pid = ctrl.n_integral > 0
-    plant = exp.true_plant
-    if kind == "computed_torque" and getattr(ctrl, "nominal", None) is plant:
-        if pid:  # roots of s³ + Kd s² + Kp s + Ki per joint: the companion matrix
-            comp = np.zeros((B, n, 3, 3))
-            comp[..., 0, 0], comp[..., 0, 1], comp[..., 0, 2] = -kd, -kp, -ki
-            comp[..., 1, 0] = comp[..., 2, 1] = 1.0
-            lam = np.linalg.eigvals(comp)  # (B, n, 3)
-        else:
-            root = np.sqrt((kd * kd - 4.0 * kp).astype(complex))
-            lam = np.stack([(-kd + root) / 2, (-kd - root) / 2], axis=-1)  # (B, n, 2)
-        joint = np.broadcast_to(np.arange(n)[:, None], lam.shape[1:])
-        joint = np.broadcast_to(joint, lam.shape).reshape(B, -1)
-        lam = lam.reshape(B, -1)
-    else:
-        try:
-            lam, joint = _linearised_modes(exp, ctrl, kind, pid)
-        except np.linalg.LinAlgError:  # a singular or non-finite M: ABA fails first, and says so
-            return None
-    growth = np.abs(_rk4_factor(h * lam))
-    bad = (growth > 1.0 + RK4_GROWTH_TOL) & (lam.real <= 0.0)
-    if not bad.any():
-        return [None] * B
-    reasons: list[str | None] = [None] * B
-    names = exp.arm.joint_names
-    for i in np.flatnonzero(bad.any(axis=1)):
-        worst = int(np.argmax(np.where(bad[i], growth[i], -np.inf)))
-        j = int(joint[i, worst])
-        gains = f"Kp = {kp[i, j]:.4g}, Kd = {kd[i, j]:.4g}" + (
-            f", Ki = {ki[i, j]:.4g}" if pid else ""
-        )
-        need = _rk4_substeps(exp.dt, lam[i], exp.t_final)
-        reasons[i] = (
-            f"RK4 unstable: h·|λ| = {h * abs(lam[i, worst]):.3g} for joint {names[j]!r} "
-            f"({gains}); use integrator='adaptive' or substeps >= {need}"
-        )
-    return reasons
-
-
-def _rk4_factor(z: Array) -> Array:
-    """RK4's stability function R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 (Horner's rule)."""
-    return 1.0 + z * (1.0 + z / 2.0 * (1.0 + z / 3.0 * (1.0 + z / 4.0)))
-
-
-def _rk4_substeps(dt: float, lam: Array, t_final: float) -> int:
-    """The fewest RK4 steps per grid interval that follow every decaying mode λ stably and to
-    about :data:`RK4_ACCURACY`: one step's error |R(z) − e^z| (z = hλ) times the steps the mode
-    lives (1/|Re λ|, at most ``t_final``). Stability alone is not enough: at Kp = 8.18e6 /s²,
-    Kd = 92.5 /s, 2 substeps of 1 ms are stable, but RK4's own damping of the mode (|R| = 0.95
-    per step against the true 0.98) gives a 1 s step response an RMS error of 0.040 rad for
-    0.071; the 8 suggested give 0.0708."""
-    lam = lam[lam.real <= 0.0]
-    life = np.minimum(t_final, 1.0 / np.maximum(-lam.real, 1e-300))
-
-    def good(m: int) -> bool:
-        z = (dt / m) * lam
-        r = _rk4_factor(z)
-        error = life * (m / dt) * np.abs(r - np.exp(z))
-        return bool(np.all(np.abs(r) <= 1.0 + RK4_GROWTH_TOL) and np.all(error <= RK4_ACCURACY))
-
-    # in the left half-plane RK4's region reaches |z| = 2.96 at most (2.78 on the real axis,
-    # 2.83 on the imaginary one): no fewer steps can do
-    low = max(1, int(np.ceil(dt * np.abs(lam).max() / 2.96)))
-    high = low
-    while not good(high):  # the error falls as m⁻⁴: grow geometrically, then bisect
-        low, high = high + 1, 2 * high
-    while low < high:
-        mid = (low + high) // 2
-        low, high = (low, mid) if good(mid) else (mid + 1, high)
-    return high
-
-
-def _linearised_modes(
-    exp: Experiment, ctrl: BoundController, kind: str, pid: bool
-) -> tuple[Array, Array]:
-    """Eigenvalues λ (B, 2n or 3n) of the linearised error dynamics at q0, and the joint that
-    dominates each mode's position part (B, 2n or 3n)."""
-    kp, kd, ki = ctrl.kp, ctrl.kd, ctrl.ki
-    B, n = kp.shape
-    q0 = exp.initial_q
-    inertia = exp.true_plant.mass_matrix(q0)  # (n, n) or (B, n, n)
-    if kind == "computed_torque":
-        gain_map = np.linalg.solve(inertia, ctrl.nominal.mass_matrix(q0))  # type: ignore[attr-defined]
-    else:
-        gain_map = np.linalg.inv(inertia)
-    gain_map = np.broadcast_to(gain_map, (B, n, n))
-    blocks = 3 if pid else 2
-    m = blocks * n
-    a = np.zeros((B, m, m))
-    for b in range(blocks - 1):  # each block is the derivative of the one before: ∫e, e, ė
-        a[:, b * n : (b + 1) * n, (b + 1) * n : (b + 2) * n] = np.eye(n)
-    last = slice((blocks - 1) * n, m)
-    gains = (ki, kp, kd) if pid else (kp, kd)
-    for b, g in enumerate(gains):
-        a[:, last, b * n : (b + 1) * n] = -gain_map * g[:, None, :]
-    lam, vec = np.linalg.eig(a)
-    position = slice((blocks - 2) * n, (blocks - 1) * n)  # the rows of e in the state
-    joint = np.argmax(np.abs(vec[:, position, :]), axis=1)  # (B, m)
-    return lam, joint
-
-
-def _experiment(first: Experiment | Arm, args: tuple, settings: dict[str, Any]) -> Experiment:
-    """The experiment of a call: given, or built from the older form's arguments."""
-    if isinstance(first, Experiment):
-        _refuse_settings(
-            "simulate", first, settings, ["record", "integrals", "early_stop", "batch"]
-        )
-        if args:
-            given = LEGACY_POSITIONAL[: len(args)]
-            raise ConfigError(
-                "simulate",
-                "no settings beside an Experiment (derive one: experiment.replace(...))",
-                given,
-            )
-        return first
-    if not isinstance(first, Arm):
-        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(first).__name__)
-    if len(args) > len(LEGACY_POSITIONAL):
-        raise ConfigError(
-            "simulate", f"at most {2 + len(LEGACY_POSITIONAL)} positional arguments", len(args) + 2
-        )
-    fields = Experiment.__dataclass_fields__
-    for key in settings:
-        if key not in fields or key == "arm":
-            known = ["record", "integrals", "early_stop", "batch", *fields]
-            raise UnknownOptionError("simulate", key, [k for k in known if k != "arm"])
-    given = dict(zip(LEGACY_POSITIONAL, args, strict=False))
-    twice = sorted(set(given) & set(settings))
-    if twice:
-        raise ConfigError("simulate", "each setting once (positional or keyword)", twice)
-    return Experiment(arm=first, **given, **settings)
-
-
 def _refuse_settings(
     function: str, exp: Experiment, settings: dict[str, Any], options: list[str]
 ) -> None:
-    """Beside an Experiment, a setting is an error (derive a variant); anything else unknown."""
+    """Beside an Experiment, a setting is an error (derive a variant); anything else unknown
+    (used by :func:`pdpso.tune`)."""
     for key in settings:
         if key in Experiment.__dataclass_fields__:
             raise ConfigError(

@@ -7,7 +7,8 @@ from pdpso.tuning.cost import Objective
 from pdpso.tuning.polish import PolishReport
 from pdpso.tuning.scenarios import RATED_PAYLOAD, Scenarios
 from pdpso.tuning.tuner import TuningResult, default_bounds, tune
-from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
+from pdpso.tuning.zn import ziegler_nichols
+from pdpso.tuning.zn_table import ZieglerNicholsResult
 
 __all__ = [
     "RATED_PAYLOAD",

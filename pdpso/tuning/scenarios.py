@@ -17,7 +17,7 @@ The defaults, stated once (``Scenarios(experiment)`` is the robot's default unce
 ``payload_offset``         0 m (the payload's centre of mass on the tool frame's origin)
 ``mass_scale``             0.9 to 1.1, one factor on every link's mass and rotational inertia
 ``viscous``, ``coulomb``   none (no friction beyond the experiment's own)
-``delay``                  none (the experiment's ``delay_samples``)
+``delay``                  none (the experiment's ``sampling.delay``)
 ``disturbance_*``          none (no disturbance beyond the experiment's own)
 ``q0_offset``              0 (the experiment's initial positions)
 ``encoder_noise``          none (the experiment's encoder); a std [rad or m]: every scenario reads
@@ -47,12 +47,13 @@ How a scenario becomes an experiment (``experiment.replace(...)``):
   integrable);
 - disturbance: a :class:`~pdpso.sim.SineDisturbance` of the scenario's amplitude on every joint at
   its frequency, with one phase per joint, after the experiment's own disturbances;
-- delay: replaces ``delay_samples`` (sampled control only);
+- delay: replaces ``sampling.delay`` (sampled control only);
 - q0: the experiment's initial positions plus the offset, clipped into the plant's position
   limits (a start outside them would be refused or meaningless);
-- encoder noise: ``encoder_noise`` (the std) and ``noise_seed`` (the scenario's own, drawn from
-  ``seed`` apart from the unit cube, so adding noise does not move the other samples), sampled
-  control only. Every particle of a scenario meets the same noise sequence.
+- encoder noise: ``sampling.encoder_noise`` (the std) and ``sampling.noise_seed`` (the
+  scenario's own, drawn from ``seed`` apart from the unit cube, so adding noise does not move
+  the other samples), sampled control only. Every particle of a scenario meets the same noise
+  sequence.
 
 Friction and disturbance act on the plant only, like every load of an experiment.
 """
@@ -158,7 +159,7 @@ class Scenarios:
             lo >= 0, or None.
         delay: a range of integer latencies [control periods], 0 <= lo <= hi, inclusive;
             sampled control only (an error when ``experiment.rate`` is None); None: the
-            experiment's ``delay_samples``.
+            experiment's ``sampling.delay``.
         disturbance_amplitude: a range of amplitudes [N·m or N] of a sine torque on every
             joint, lo >= 0, or None; given together with ``disturbance_frequency``.
         disturbance_frequency: a range of that sine's frequency [Hz], lo >= 0, or None; its
@@ -382,7 +383,7 @@ class Scenarios:
             "mass_scale": 1.0,
             "viscous": 0.0,
             "coulomb": 0.0,
-            "delay": self.experiment.delay_samples,
+            "delay": self.experiment.sampling.delay,
             "disturbance": {"amplitude": 0.0, "frequency": 0.0, "phase": [0.0] * n},
             "q0_offset": [0.0] * n,
             "encoder_noise": {"std": 0.0, "seed": 0},
@@ -416,15 +417,18 @@ class Scenarios:
                 changes["disturbance"] = sine
             else:
                 changes["disturbance"] = [*(own if isinstance(own, tuple) else (own,)), sine]
+        sampling = {}
         if "delay" in sample:
-            changes["delay_samples"] = sample["delay"]
+            sampling["delay"] = sample["delay"]
         if "q0_offset" in sample:
             lower, upper = plant.position_limits
             changes["q0"] = np.clip(exp.initial_q + sample["q0_offset"], lower, upper)
         if "encoder_noise" in sample:
             noise = sample["encoder_noise"]
-            changes["encoder_noise"] = noise["std"] or None  # 0: none (the nominal point)
-            changes["noise_seed"] = noise["seed"]
+            sampling["encoder_noise"] = noise["std"] or None  # 0: none (the nominal point)
+            sampling["noise_seed"] = noise["seed"]
+        if sampling:
+            changes["sampling"] = exp.sampling.replace(**sampling)
         return exp.replace(**changes) if changes else exp
 
     def _plant(self, sample: Mapping[str, Any]) -> Arm:

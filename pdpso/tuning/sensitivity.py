@@ -22,7 +22,7 @@ quasi-Newton line search needs — and not an approximation of the continuous co
 cost is the experiment's cost with ``integrator="rk4"`` and m substeps: the simulator's own RK4
 gives it to about 1e-13.
 
-The default step (``max_step=None``) is dt / ``experiment.substeps`` — dt itself, 1 ms, for a
+The default step (``max_step=None``) is dt / ``experiment.solver.substeps`` — dt itself, 1 ms, for a
 default experiment — and, for ``"ise"`` under sampled control, at most a quarter of the period
 (:data:`ISE_STEPS_PER_PERIOD`). Its cost against the one :func:`pdpso.tune` evaluates (the
 experiment's own integrator, adaptive by default), relative, as measured:
@@ -49,9 +49,9 @@ discrete cost has a kink at every gain set where a stage's error does. The limit
 it: the cost is the unpenalised tracking cost (:class:`~pdpso.tuning.cost.Objective` with
 ``constraints="off"``), and a gain set's feasibility (position and velocity limits, the
 saturated time, the stability margins) is for :func:`pdpso.simulate` and the objective to judge.
-A diverged run (a non-finite state, or one beyond ``experiment.bound``) costs inf with NaN
+A diverged run (a non-finite state, or one beyond ``experiment.solver.bound``) costs inf with NaN
 gradients; so does, under continuous control, a gain set whose error dynamics RK4 cannot follow
-stably at step h (:func:`pdpso.sim.simulator.rk4_instability`: its discrete cost would be the
+stably at step h (:func:`pdpso.sim.stability.rk4_instability`: its discrete cost would be the
 scheme's, not the loop's).
 
 What the gradient means where the cost is only piecewise smooth:
@@ -101,7 +101,7 @@ from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.sim.controllers import ComputedTorque
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
-from pdpso.sim.simulator import rk4_instability
+from pdpso.sim.stability import rk4_instability
 from pdpso.tuning.cost import Objective
 
 __all__ = ["CostGradient", "check_supported", "cost_gradient"]
@@ -189,7 +189,7 @@ def cost_gradient(
         objective: ``"rms"`` or ``"ise"``.
         effort_weight: weight of the RMS torque [cost/(N·m)], finite and >= 0.
         max_step: the largest RK4 step [s], > 0; the step is dt / m for the fewest m that
-            keeps it at most this. None: dt / ``experiment.substeps``.
+            keeps it at most this. None: dt / ``experiment.solver.substeps``.
 
     Returns:
         A :class:`CostGradient`.
@@ -206,7 +206,7 @@ def cost_gradient(
     gains = {name: _gain(name, value, n) for name, value in zip(GAIN_NAMES, given, strict=True)}
     cost_fn = Objective(objective, effort_weight, constraints="off")
     if max_step is None:
-        substeps = exp.substeps
+        substeps = exp.solver.substeps
         if objective == "ise" and exp.control_period is not None:
             per_period = round(exp.control_period / exp.dt)
             substeps = max(substeps, -(-ISE_STEPS_PER_PERIOD // per_period))
@@ -255,12 +255,12 @@ def check_supported(experiment: Experiment, objective: str = "rms") -> None:
             objective,
         )
     exp = experiment
-    if exp.encoder_resolution is not None:
+    if exp.sampling.encoder_resolution is not None:
         raise ConfigError(
-            "encoder_resolution",
+            "sampling.encoder_resolution",
             "None for a gradient (quantised positions are piecewise constant in the gains, so "
             "the cost jumps)",
-            exp.encoder_resolution,
+            exp.sampling.encoder_resolution,
         )
     for name in ("q0", "v0"):
         value = getattr(exp, name)
@@ -278,7 +278,8 @@ def check_supported(experiment: Experiment, objective: str = "rms") -> None:
 
 def _rk4_unstable(exp: Experiment, gains: dict[str, Array], substeps: int) -> bool:
     """Whether RK4 at step dt / substeps cannot follow the loop's linearised error dynamics."""
-    at_step = exp if substeps == exp.substeps else exp.replace(substeps=substeps)
+    solver = exp.solver.replace(substeps=substeps)
+    at_step = exp if solver == exp.solver else exp.replace(solver=solver)
     controller = ComputedTorque(gains["kp"], gains["kd"], gains["ki"])
     bound = controller.bind(exp.arm, 1, exp.actuator_limit())
     reasons = rk4_instability(at_step, controller, bound)
@@ -363,7 +364,7 @@ class _Loop:
         self.h = exp.dt / substeps
         self.n_steps = exp.n_samples * substeps
         self.n_samples, self.t_final = exp.n_samples, float(exp.times[-1])
-        self.bound = exp.bound
+        self.bound = exp.solver.bound
         self.ctrl_model, self.plant_model = exp.arm.model, exp.true_plant.model
         self.ctrl_data = self.ctrl_model.createData()
         self.plant_data = self.plant_model.createData()
@@ -388,13 +389,14 @@ class _Loop:
         self.saturated = False
         if self.sampled:
             self.ratio = round(self.period / exp.dt) * substeps  # steps per period
-            self.delay = exp.delay_samples
+            self.delay = exp.sampling.delay
             self.measured = exp.measured
             self.noise = None
-            if exp.encoder_noise is not None:  # the simulator's sequence, row k at instant k
+            noise = exp.sampling.encoder_noise
+            if noise is not None:  # the simulator's sequence, row k at instant k
                 instants = round(exp.t_final / self.period) + 1
-                rng = np.random.default_rng(exp.noise_seed)
-                self.noise = rng.normal(0.0, exp.encoder_noise, (instants + 1, n))
+                rng = np.random.default_rng(exp.sampling.noise_seed)
+                self.noise = rng.normal(0.0, noise, (instants + 1, n))
             if self.measured:
                 self.alpha = float(np.exp(-2 * np.pi * exp.cutoff * self.period))
 

@@ -577,7 +577,7 @@ def tune(
             if margin is not None or phase is not None:
                 short = margin_violation(
                     exp.control_period,
-                    exp.delay_samples,
+                    exp.sampling.delay,
                     **gains,
                     margin=1.0 if margin is None else margin,
                     phase=phase,
@@ -629,7 +629,7 @@ def tune(
                 found.position,
                 float(found.cost),
                 period=exp.control_period if exp.rate is not None else None,
-                delay=exp.delay_samples,
+                delay=exp.sampling.delay,
                 margin=margin,
                 phase=phase,
                 search_simulations=found.n_evaluations,
@@ -691,7 +691,7 @@ def tune(
         "scenarios": None if scenarios is None else scenarios.to_dict(),
         "aggregate": combine.to_dict(),
         "executor": executor if isinstance(executor, str) else type(executor).__name__,
-        "solver": exp.solver(),
+        "solver": exp.solver_used(),
         "final_cost": float(cost_fn.of(final)[0]),
         "problem_fingerprint": problem_fingerprint(problem),
     }
@@ -755,7 +755,7 @@ def default_bounds(
     if experiment.rate is None:
         names = ("kp", "kd", "ki") if terms == "pid" else ("kp", "kd")
         return {k: CONTINUOUS_BOUNDS[k] for k in names}
-    period, delay = experiment.control_period, experiment.delay_samples
+    period, delay = experiment.control_period, experiment.sampling.delay
     margin = 1.0 if stability_margin is None else stability_margin
     w = BOX_MARGIN * max(stable_bandwidth(period, delay, z, margin) for z in _ZETA_GRID)
     box = {"omega": (1.0, float(w)), "zeta": ZETA_RANGE}

@@ -9,7 +9,8 @@ with an exact model is ë + Kp e = 0 and a frictionless joint under continuous P
 J θ̈ + Kp θ = Kp r: both oscillate at every gain. A damped joint under continuous P control is
 stable at every gain, and an undamped joint under sampled control is unstable at every gain.
 Damping the controller does not cancel (friction) *and* a delay (sampled control) give a Ku;
-otherwise :class:`~pdpso.exceptions.ZieglerNicholsError` says which case was observed.
+otherwise :class:`~pdpso.exceptions.ZieglerNicholsError` says which case was observed. The table
+and the result live in :mod:`pdpso.tuning.zn_table`.
 """
 
 from __future__ import annotations
@@ -22,228 +23,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdpso.checks import integer, positive, strict_keywords
+from pdpso.checks import choice, integer, positive, strict_keywords
 from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
-from pdpso.model.arm import Arm
-from pdpso.sim.controllers import ComputedTorque, Controller, GainSet, IndependentPID
+from pdpso.sim.controllers import ComputedTorque, IndependentPID
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.loads import Friction
 from pdpso.sim.references import Step
+from pdpso.sim.sampling import Sampling
 from pdpso.sim.simulator import simulate
+from pdpso.sim.solver import Solver
+from pdpso.tuning.zn_table import LAWS, RULES, GainSweep, ZieglerNicholsResult
 
 Array = np.ndarray
 
-# ---------------------------------------------------------------------------------- the table
-LOOPS = ("independent", "computed_torque")
-
-
-@dataclass(frozen=True)
-class ZNRule:
-    """One row of the classic Ziegler–Nichols table.
-
-    Kp = kp_factor · Ku, Ti = ti_factor · Tu (None: no integral action), Td = td_factor · Tu;
-    then Ki = Kp / Ti and Kd = Kp · Td.
-    """
-
-    kp_factor: float
-    ti_factor: float | None
-    td_factor: float
-
-
-RULES: dict[str, ZNRule] = {
-    "p": ZNRule(0.5, None, 0.0),
-    "pi": ZNRule(0.45, 1 / 1.2, 0.0),
-    "pd": ZNRule(0.8, None, 1 / 8),
-    "pid": ZNRule(0.6, 1 / 2, 1 / 8),
-}
-
-# Units of the gains, by loop: (ku and kp, kd, ki).
-_UNITS = {
-    "independent": ("N·m/rad", "N·m·s/rad", "N·m/(rad·s)"),
-    "computed_torque": ("1/s²", "1/s", "1/s³"),
-}
-
-
-def _check_choice(name: str, value: str, known: Sequence[str]) -> str:
-    if not isinstance(value, str) or value not in known:
-        raise ConfigError(name, " or ".join(repr(k) for k in known), value)
-    return value
-
-
-@dataclass(frozen=True, eq=False)
-class GainSweep:
-    """Every gain tried on one joint during the ultimate-gain experiment, sorted by Kp.
-
-    Attributes:
-        joint: the joint's name.
-        kp: the P gains simulated, (K,), in the loop's units.
-        growth: growth rate of the oscillation envelope [1/s], (K,): < 0 decaying, > 0 growing;
-            +inf for runs that diverged, nan for runs too slow to judge within ``t_final``.
-        period: oscillation period [s], (K,); nan where it could not be measured.
-        label: ``"decaying"``, ``"sustained"``, ``"growing"`` or ``"unresolved"`` per gain.
-    """
-
-    joint: str
-    kp: Array
-    growth: Array
-    period: Array
-    label: tuple[str, ...]
-
-    def summary(self) -> str:
-        """One line per label: how many gains and over which Kp range."""
-        parts = []
-        for name in ("unresolved", "decaying", "sustained", "growing"):
-            sel = np.array([lab == name for lab in self.label])
-            if sel.any():
-                lo, hi = self.kp[sel].min(), self.kp[sel].max()
-                parts.append(f"{name} at {sel.sum()} gains in [{lo:.4g}, {hi:.4g}]")
-        return "; ".join(parts)
-
-
-@strict_keywords
-@dataclass(frozen=True, eq=False)
-class ZieglerNicholsResult:
-    """Ultimate gains and periods per joint, and the gains the classic table gives.
-
-    Units depend on ``loop``: for ``"independent"`` the gains are joint torques for
-    :class:`~pdpso.sim.controllers.IndependentPID` — ku, kp [N·m/rad], kd [N·m·s/rad], ki
-    [N·m/(rad·s)];
-    for ``"computed_torque"`` they are the outer-loop gains of
-    :class:`~pdpso.sim.controllers.ComputedTorque` — ku, kp [1/s²], kd [1/s], ki [1/s³].
-
-    Attributes:
-        joints: names of the tuned joints, (n,).
-        ku: ultimate gains, (n,).
-        tu: ultimate periods [s], (n,).
-        rule: ``"p"``, ``"pi"``, ``"pd"`` or ``"pid"``.
-        loop: ``"independent"`` or ``"computed_torque"``.
-        kp, kd, ki: the tuned gains, (n,) each (zeros where the rule has no such term).
-        control_rate: the sampling rate [Hz] the experiment used (None: continuous); the gains
-            belong to a controller sampled at this rate.
-        sweeps: the raw experiment, one :class:`GainSweep` per joint (empty when built with
-            :meth:`from_ultimate`).
-    """
-
-    joints: tuple[str, ...]
-    ku: Array
-    tu: Array
-    rule: str
-    loop: str
-    kp: Array
-    kd: Array
-    ki: Array
-    control_rate: float | None = None
-    sweeps: tuple[GainSweep, ...] = ()
-
-    @classmethod
-    @strict_keywords
-    def from_ultimate(
-        cls,
-        ku,
-        tu,
-        *,
-        rule: str = "pid",
-        loop: str = "independent",
-        joints: Sequence[str] | None = None,
-        control_rate: float | None = None,
-    ) -> ZieglerNicholsResult:
-        """Apply the classic table to known ultimate gains ``ku`` (n,) and periods ``tu`` (n,) [s].
-
-        P: Kp = 0.5 Ku. PI: Kp = 0.45 Ku, Ti = Tu/1.2. PD: Kp = 0.8 Ku, Td = Tu/8.
-        PID: Kp = 0.6 Ku, Ti = Tu/2, Td = Tu/8. Then Ki = Kp/Ti and Kd = Kp·Td.
-
-        Args:
-            ku: ultimate gains, (n,) (or a scalar for one joint), > 0, in the loop's units:
-                [N·m/rad] for ``"independent"``, [1/s²] for ``"computed_torque"``.
-            tu: ultimate periods [s], the shape of ``ku``, > 0.
-            rule: ``"p"``, ``"pi"``, ``"pd"`` or ``"pid"``.
-            loop: ``"independent"`` or ``"computed_torque"`` (sets the units, see the class).
-            joints: the joints' names, n of them; default ``joint1`` … ``jointN``.
-            control_rate: the sampling rate [Hz] the ultimate gains were found at (None:
-                continuous); recorded, not used in the table.
-
-        Raises:
-            ConfigError: an unknown rule or loop, ``ku`` and ``tu`` of different shapes or not
-                finite and > 0, or a wrong number of joint names.
-        """
-        rule = _check_choice("rule", rule, tuple(RULES))
-        loop = _check_choice("loop", loop, LOOPS)
-        ku_arr = np.atleast_1d(np.asarray(ku, dtype=float))
-        tu_arr = np.atleast_1d(np.asarray(tu, dtype=float))
-        if ku_arr.ndim != 1 or tu_arr.shape != ku_arr.shape:
-            raise ConfigError("ku, tu", "two 1-D arrays of equal length", (ku, tu))
-        for name, arr in (("ku", ku_arr), ("tu", tu_arr)):
-            if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise ConfigError(name, "finite values > 0", arr.tolist())
-        names = (
-            tuple(f"joint{i + 1}" for i in range(ku_arr.size)) if joints is None else tuple(joints)
-        )
-        if len(names) != ku_arr.size:
-            raise ConfigError("joints", f"{ku_arr.size} names", names)
-        row = RULES[rule]
-        kp = row.kp_factor * ku_arr
-        kd = kp * row.td_factor * tu_arr
-        ki = np.zeros_like(kp) if row.ti_factor is None else kp / (row.ti_factor * tu_arr)
-        arrays = [a.copy() for a in (ku_arr, tu_arr, kp, kd, ki)]
-        for a in arrays:
-            a.flags.writeable = False
-        return cls(names, *arrays[:2], rule, loop, *arrays[2:], control_rate=control_rate)
-
-    @property
-    def units(self) -> tuple[str, str, str]:
-        """Units of (ku and kp, kd, ki) for this loop."""
-        return _UNITS[self.loop]
-
-    def gains(self) -> dict[str, Array]:
-        """The tuned gains ``{"kp", "kd", "ki"}``, each (n,), as copies."""
-        return {"kp": self.kp.copy(), "kd": self.kd.copy(), "ki": self.ki.copy()}
-
-    def gain_set(self, name: str = "zn") -> GainSet:
-        """The tuned gains as a :class:`~pdpso.sim.controllers.GainSet` with per-joint tuples."""
-        return GainSet(
-            name,
-            kp=tuple(self.kp.tolist()),
-            kd=tuple(self.kd.tolist()),
-            ki=tuple(self.ki.tolist()),
-            source=(
-                f"Ziegler–Nichols {self.rule.upper()} rule, {self.loop} loop, "
-                f"Ku = {_fmt(self.ku)} {self.units[0]}, Tu = {_fmt(self.tu)} s"
-                + ("" if self.control_rate is None else f", sampled at {self.control_rate:g} Hz")
-            ),
-        )
-
-    def controller(self, **kwargs) -> Controller:
-        """The controller these gains are for: :class:`IndependentPID` or :class:`ComputedTorque`.
-
-        Its gains are (n,) over the tuned joints, so it fits an arm whose joints are exactly
-        ``joints``. Simulate it with ``control_rate=result.control_rate``. Keyword arguments go to
-        the controller (``torque_limit``, and ``model`` for computed torque).
-        """
-        cls = IndependentPID if self.loop == "independent" else ComputedTorque
-        return cls(self.kp, self.kd, self.ki, **kwargs)
-
-    def to_dict(self) -> dict:
-        """A JSON-serialisable summary (no sweeps)."""
-        kp_unit, kd_unit, ki_unit = self.units
-        return {
-            "joints": list(self.joints),
-            "rule": self.rule,
-            "loop": self.loop,
-            "control_rate": self.control_rate,
-            "ku": self.ku.tolist(),
-            "tu": self.tu.tolist(),
-            "kp": self.kp.tolist(),
-            "kd": self.kd.tolist(),
-            "ki": self.ki.tolist(),
-            "units": {"ku": kp_unit, "tu": "s", "kp": kp_unit, "kd": kd_unit, "ki": ki_unit},
-        }
-
-
-def _fmt(values: Array) -> str:
-    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
-
-
-# ---------------------------------------------------------------------------------- the experiment
 # |ln(A_late / A_early)| below this counts as a sustained oscillation (5 % amplitude change).
 _SUSTAINED = 0.05
 # A window must hold at least this many sign changes of q − centre (more than one period).
@@ -256,28 +48,23 @@ _STEP_FRACTION = 0.3
 
 @strict_keywords
 def ziegler_nichols(
-    experiment: Experiment | Arm,
+    experiment: Experiment,
     *,
-    loop: str = "independent",
+    law: str = "independent_pid",
     rule: str = "pid",
     step: float = 0.05,
     kp_range: tuple[float, float] = (1e-1, 1e5),
     joints: Sequence[str] | str | None = None,
     n_gains: int = 24,
     refinements: int = 2,
-    control_rate: float | None = None,
-    friction: Friction | None = None,
-    plant: Arm | None = None,
-    q_op=None,
-    t_final: float | None = None,
-    dt: float | None = None,
 ) -> ZieglerNicholsResult:
     """Run the Ziegler–Nichols ultimate-gain experiment on each joint of an experiment's arm.
 
     From ``experiment`` it takes the arm (the controller's model), the plant, the friction, the
-    control rate, the horizon ``t_final`` of each response, the grid ``dt`` and the operating
-    point (its initial positions); its reference, disturbance, torque limit and integrator are
-    not used, since the experiment is a P-only step response of its own, integrated by RK4.
+    sampling rate, the horizon ``t_final`` of each response, the grid ``dt`` and the operating
+    point (its initial positions, at which the other joints are locked); its reference,
+    disturbance, torque limit and solver are not used, since the experiment is a P-only step
+    response of its own, integrated by RK4 (smaller steps than ``dt`` where the loop is fast).
 
     For each joint the other joints are locked at the operating point (a 1-DOF loop), and P-only
     control (Kd = Ki = 0) of a step of ``step`` rad is simulated for ``n_gains`` Kp values
@@ -290,29 +77,18 @@ def ziegler_nichols(
     rate crosses zero (interpolated in log Kp) and Tu is the period measured from zero
     crossings there. Then the classic table (:meth:`ZieglerNicholsResult.from_ultimate`).
 
-    The older form ``ziegler_nichols(arm, control_rate=..., friction=..., plant=..., q_op=...,
-    t_final=5.0, dt=1e-3, ...)`` builds that experiment from an arm; those five keywords are
-    only allowed in it.
-
     Args:
-        experiment: the experiment (or, in the older form, the arm).
-        loop: ``"independent"``: :class:`IndependentPID`, τ = Kp e; gains in N·m/rad etc.
+        experiment: the experiment (sampled control is the delay that gives a damped joint an
+            ultimate gain: ``sampling=Sampling(rate=...)``).
+        law: ``"independent_pid"``: :class:`IndependentPID`, τ = Kp e; gains in N·m/rad etc.
             ``"computed_torque"``: :class:`ComputedTorque`, τ = M̂(q)(Kp e) + Ĉ q̇ + Ĝ; gains
             in 1/s², 1/s, 1/s³.
         rule: ``"pid"``, ``"pd"``, ``"pi"`` or ``"p"``.
         step: size of the step [rad], > 0 (small: the experiment is about the linearised loop).
-        kp_range: (low, high) bounds of the Kp sweep, 0 < low < high, in the loop's units.
+        kp_range: (low, high) bounds of the Kp sweep, 0 < low < high, in the law's units.
         joints: names of the joints to tune (a subset of the arm's joints); default all.
         n_gains: gains per batched sweep, >= 4.
         refinements: sweeps inside the bracket after the first one, >= 0.
-        control_rate: older form: zero-order-hold sampling rate [Hz]; None: continuous. Sampling
-            is the delay that gives a damped joint an ultimate gain.
-        friction: older form: friction on the plant, which the controller does not know.
-        plant: older form: the true arm, if it differs from ``arm`` (same joints).
-        q_op: older form: operating point [rad], (n,); default zeros. Locked joints stay here.
-        t_final: older form: length of each simulated response [s] (default 5).
-        dt: older form: output grid and RK4 step [s] (default 1e-3); smaller steps are used
-            automatically when the loop is fast.
 
     Returns:
         A :class:`ZieglerNicholsResult` over ``joints``.
@@ -321,33 +97,14 @@ def ziegler_nichols(
         ZieglerNicholsError: a joint has no ultimate gain in ``kp_range`` (every gain oscillated,
             every gain decayed, or none decayed); the message says which, why, and what would
             make the experiment meaningful.
-        ConfigError: an option is invalid.
+        ConfigError: an option is invalid, or ``experiment`` is not an Experiment.
         UnknownNameError: a joint in ``joints`` does not exist.
     """
-    older = {
-        "control_rate": control_rate,
-        "friction": friction,
-        "plant": plant,
-        "q0": q_op,
-        "t_final": t_final,
-        "dt": dt,
-    }
-    given = {k: v for k, v in older.items() if v is not None}
-    if isinstance(experiment, Experiment):
-        if given:
-            key = next(iter(given))
-            raise ConfigError(
-                f"ziegler_nichols({'q_op' if key == 'q0' else key}=...)",
-                f"no experiment setting beside an Experiment (use experiment.replace({key}=...))",
-                given[key],
-            )
-        exp = experiment
-    elif isinstance(experiment, Arm):
-        exp = Experiment(arm=experiment, **given)
-    else:
-        raise ConfigError("experiment", "a pdpso.Experiment (or a pdpso.Arm)", type(experiment))
-    loop = _check_choice("loop", loop, LOOPS)
-    rule = _check_choice("rule", rule, tuple(RULES))
+    if not isinstance(experiment, Experiment):
+        raise ConfigError("experiment", "a pdpso.Experiment", type(experiment).__name__)
+    exp = experiment
+    law = choice("law", law, LAWS)
+    rule = choice("rule", rule, tuple(RULES))
     arm, names, n = exp.arm, exp.arm.joint_names, exp.n
     q_op_arr = exp.initial_q
     if q_op_arr.shape != (n,):
@@ -360,7 +117,7 @@ def ziegler_nichols(
     refinements = integer("refinements", refinements, 0)
     tuned = _joint_list(joints, names)
 
-    setting = _Setting(loop, exp.rate, step, exp.t_final, exp.dt, n_gains, (kp_lo, kp_hi))
+    setting = _Setting(law, exp.rate, step, exp.t_final, exp.dt, n_gains, (kp_lo, kp_hi))
     ku, tu, sweeps = [], [], []
     for name in tuned:
         j = names.index(name)
@@ -373,23 +130,22 @@ def ziegler_nichols(
             friction=_friction_of(exp.friction, j, n),
             t_final=exp.t_final,
             dt=exp.dt,
-            control_rate=exp.rate,
-            integrator="rk4",
-            bound=np.inf,
+            sampling=Sampling(rate=exp.rate),
+            solver=Solver(integrator="rk4", bound=np.inf),
         )
         k_u, t_u, sweep = _ultimate(setting, name, one, float(q_op_arr[j]), refinements)
         ku.append(k_u)
         tu.append(t_u)
         sweeps.append(sweep)
     result = ZieglerNicholsResult.from_ultimate(
-        ku, tu, rule=rule, loop=loop, joints=tuned, control_rate=exp.rate
+        ku, tu, rule=rule, law=law, joints=tuned, control_rate=exp.rate
     )
     return dataclasses.replace(result, sweeps=tuple(sweeps))
 
 
 @dataclass(frozen=True)
 class _Setting:
-    loop: str
+    law: str
     control_rate: float | None
     step: float
     t_final: float
@@ -448,7 +204,7 @@ def _ultimate(
     def run(kp: Array) -> GainSweep:
         # The fastest rate of the 1-DOF loop: its natural frequency under continuous control
         # (a ZOH holds the torque, so inside a period only the plant's own damping acts).
-        stiffness = kp.max() * (j_model if s.loop == "computed_torque" else 1.0)
+        stiffness = kp.max() * (j_model if s.law == "computed_torque" else 1.0)
         rate = viscous / j_plant
         if s.control_rate is None:
             rate = max(rate, math.sqrt(stiffness / j_plant))
@@ -459,10 +215,10 @@ def _ultimate(
         gains = kp[:, None]
         ctrl = (
             IndependentPID(kp=gains, kd=0.0, torque_limit=limit)
-            if s.loop == "independent"
+            if s.law == "independent_pid"
             else ComputedTorque(kp=gains, kd=0.0, torque_limit=limit)
         )
-        res = simulate(step_exp.replace(substeps=substeps), ctrl)
+        res = simulate(step_exp.replace(solver=step_exp.solver.replace(substeps=substeps)), ctrl)
         tau = np.abs(res.tau[:, :, 0])
         saturated = np.where(np.isfinite(tau), tau, 0.0).max(axis=1) >= limit * (1 - 1e-9)
         return _judge(joint, kp, res.t, res.q[:, :, 0], res.diverged | saturated, s.step)
@@ -596,7 +352,7 @@ def _no_ultimate_gain(
     """The error for a joint without an ultimate gain: what was seen, why, and what helps."""
     labels = set(sweep.label)
     damped = friction is not None and float(friction.viscous[0]) > 0
-    where = f"joint {joint!r} ({s.loop} loop, " + (
+    where = f"joint {joint!r} ({s.law}, " + (
         "continuous control)"
         if s.control_rate is None
         else f"sampled at {s.control_rate:g} Hz, zero-order hold)"
@@ -604,7 +360,7 @@ def _no_ultimate_gain(
     seen = f"Observed over Kp in [{s.kp_range[0]:.4g}, {s.kp_range[1]:.4g}]: {sweep.summary()}"
     remedy = (
         "The experiment needs damping the controller does not cancel together with a delay, e.g. "
-        "friction=pdpso.sim.Friction(viscous=1.0) and control_rate=200.0."
+        "friction=pdpso.sim.Friction(viscous=1.0) and sampling=pdpso.sim.Sampling(rate=200.0)."
     )
     if labels <= {"unresolved"}:
         why = (
@@ -629,10 +385,10 @@ def _no_ultimate_gain(
         else:
             why = (
                 "responses grew without any decaying one below them; the operating point may be "
-                "unstable (e.g. an arm balanced upright). Choose another q_op."
+                "unstable (e.g. an arm balanced upright). Choose another operating point (q0)."
             )
     elif "decaying" not in labels:
-        if s.loop == "computed_torque" and not damped:
+        if s.law == "computed_torque" and not damped:
             why = (
                 "every gain gave a sustained oscillation. With an exact model and continuous "
                 "control the P-only computed-torque loop is ë + Kp e = 0 (a mass mismatch only "
@@ -650,11 +406,11 @@ def _no_ultimate_gain(
             "every judged response decayed. Under continuous P control a damped joint is a "
             "second-order loop (J θ̈ + b θ̇ + Kp θ = Kp r) whose phase lag never reaches 180°: "
             "stable for every Kp, so it has no ultimate gain. Sample the controller "
-            "(control_rate=...) to add the delay that gives one."
+            "(sampling=pdpso.sim.Sampling(rate=...)) to add the delay that gives one."
         )
     else:
         why = (
             f"the responses were still decaying at the top of kp_range ({s.kp_range[1]:.4g}); "
-            "raise its upper end (or lower control_rate, or the friction)."
+            "raise its upper end (or lower the sampling rate, or the friction)."
         )
     return ZieglerNicholsError(f"no ultimate gain for {where}. {seen}. Why: {why}")

@@ -29,7 +29,6 @@ from pdpso.paper.report.findings import (
     transient_finding,
     zn_demo_sentence,
     zn_loop_finding,
-    zn_loop_result,
 )
 from pdpso.paper.report.formatting import number, pair, percent, sci
 from pdpso.sim import integrators
@@ -319,7 +318,7 @@ def _ziegler_nichols(s: Summary) -> list[str]:
         gains = {k: zn_c2["gains"][k][0] for k in ("kp", "kd", "ki")}
         lines += [ref1_finding(zn_c2["rms"], paper["rms_ref1"], gains), ""]
     zn = s["analysis"].get("ziegler_nichols", {})
-    zn_loop = zn_loop_result(zn.get("computed_torque_exact_continuous"))
+    zn_loop = zn.get("computed_torque_exact_continuous")
     if zn_loop is not None:
         lines += [zn_loop_finding(zn_loop, paper["table1"]["ziegler_nichols"]), ""]
     demo = zn.get("independent_friction_200hz")

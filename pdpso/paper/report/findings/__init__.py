@@ -43,11 +43,9 @@ from pdpso.paper.report.findings.tolerances import (
     TRANSIENT_SHARE,
 )
 from pdpso.paper.report.findings.zn import (
-    ZN_LEGACY_FOUND,
     ref1_finding,
     zn_demo_sentence,
     zn_loop_finding,
-    zn_loop_result,
 )
 
 __all__ = [
@@ -62,7 +60,6 @@ __all__ = [
     "SQRT_T_RTOL",
     "TRANSIENT_END",
     "TRANSIENT_SHARE",
-    "ZN_LEGACY_FOUND",
     "bound_finding",
     "bound_side",
     "decay_sentence",
@@ -87,5 +84,4 @@ __all__ = [
     "transient_finding",
     "zn_demo_sentence",
     "zn_loop_finding",
-    "zn_loop_result",
 ]

@@ -111,7 +111,7 @@ def bound_finding(
     return (
         f"{first} An interior optimum{example} needs something that penalises high gains: a "
         "torque limit (`torque_limit=`), an effort term (`effort_weight=`), sampled control "
-        "(`control_rate=`) or model mismatch (`plant=`), none of which the paper states."
+        "(`sampling.rate`) or model mismatch (`plant=`), none of which the paper states."
     )
 
 

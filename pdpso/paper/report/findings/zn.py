@@ -9,8 +9,6 @@ from pdpso.paper.report.findings.compare import compared, ratios
 from pdpso.paper.report.findings.tolerances import GAIN_RTOL
 from pdpso.paper.report.formatting import Values, factors, pair
 
-ZN_LEGACY_FOUND = "unexpectedly found an ultimate gain"  # old summaries' string when Z–N found Ku
-
 
 def ref1_finding(zn_rms: Values, ref1: Values, gains: Mapping[str, float]) -> str:
     """Table 1's Ziegler–Nichols gains in our loop against the paper's ref. [1] RMS.
@@ -34,36 +32,15 @@ def ref1_finding(zn_rms: Values, ref1: Values, gains: Mapping[str, float]) -> st
     )
 
 
-def zn_loop_result(entry: str | Mapping[str, Any] | None) -> dict[str, Any] | None:
-    """The Ziegler–Nichols entry of a summary in its dict form.
-
-    Args:
-        entry: ``analysis["ziegler_nichols"]["computed_torque_exact_continuous"]``: a dict
-            ``{"found": False, "reason": ...}`` or ``{"found": True, "ku": ..., ...}``; or, in
-            summaries written before that, the error message (no ultimate gain) or
-            :data:`ZN_LEGACY_FOUND`.
-
-    Returns:
-        A dict with at least ``"found"``; None when the summary has no entry.
-    """
-    if entry is None:
-        return None
-    if isinstance(entry, str):
-        if entry == ZN_LEGACY_FOUND:
-            return {"found": True}
-        return {"found": False, "reason": entry}
-    result = dict(entry)
-    result["found"] = bool(result.get("found", "ku" in result))
-    return result
-
-
 def zn_loop_finding(
     result: Mapping[str, Any], table: Mapping[str, float], rtol: float = GAIN_RTOL
 ) -> str:
     """What the ultimate-gain experiment on the paper's loop says about Table 1's Z–N gains.
 
     Args:
-        result: :func:`zn_loop_result` of the summary's entry.
+        result: the summary's ``analysis["ziegler_nichols"]["computed_torque_exact_continuous"]``:
+            ``{"found": False, "reason": ...}``, or ``{"found": True}`` and
+            :meth:`~pdpso.tuning.ZieglerNicholsResult.to_dict`.
         table: Table 1's Z–N gains, ``{"kp": ..., "kd": ..., "ki": ...}``.
         rtol: relative difference within which a gain matches Table 1's.
 
@@ -71,33 +48,21 @@ def zn_loop_finding(
         One paragraph.
     """
     head = (
-        "**Ziegler–Nichols on the paper's loop.** `pdpso.ziegler_nichols(arm, "
-        'loop="computed_torque")` '
+        "**Ziegler–Nichols on the paper's loop.** `pdpso.ziegler_nichols(pdpso.Experiment(arm), "
+        'law="computed_torque")` '
     )
     table_text = f"Kp = {table['kp']:g}, Kd = {table['kd']:g}, Ki = {table['ki']:g}"
     law = "(as the outer-loop gains of the same computed-torque law)"
     if not result["found"]:
-        reason = result.get("reason")
-        said = f"answers: “{reason}”" if reason else "finds no ultimate gain."
         return (
-            f"{head}{said} So the Table 1 Ziegler–Nichols gains cannot come from this loop; "
-            f"we use them as given {law}."
+            f"{head}answers: “{result['reason']}” So the Table 1 Ziegler–Nichols gains cannot "
+            f"come from this loop; we use them as given {law}."
         )
-    if "ku" not in result:
-        return (
-            f"{head}reports an ultimate gain, but this summary does not record it, so Table 1's "
-            f"Ziegler–Nichols gains ({table_text}) cannot be compared with it; we use them as "
-            f"given {law}."
-        )
-    units = result.get("units") or {}
-
-    def unit(key: str) -> str:
-        return f" {units[key]}" if key in units else ""
-
+    units = result["units"]
     found = (
-        f"{head}finds Ku = {pair(result['ku'])}{unit('ku')} and Tu = {pair(result['tu'], 3)} s, "
-        f"giving Kp = {pair(result['kp'])}{unit('kp')}, Kd = {pair(result['kd'])}{unit('kd')}, "
-        f"Ki = {pair(result['ki'])}{unit('ki')}."
+        f"{head}finds Ku = {pair(result['ku'])} {units['ku']} and Tu = {pair(result['tu'], 3)} "
+        f"s, giving Kp = {pair(result['kp'])} {units['kp']}, Kd = {pair(result['kd'])} "
+        f"{units['kd']}, Ki = {pair(result['ki'])} {units['ki']}."
     )
     r = {k: ratios(result[k], [table[k]] * len(result[k])) for k in ("kp", "kd", "ki")}
     if all(abs(x - 1) <= rtol for values in r.values() for x in values):
@@ -116,25 +81,23 @@ def zn_demo_sentence(demo: Mapping[str, Any]) -> str:
     """The ultimate-gain experiment in the setting meant to give it an answer.
 
     Args:
-        demo: ``analysis["ziegler_nichols"]["independent_friction_200hz"]``: its ``setting`` and
-            either :meth:`~pdpso.tuning.ZieglerNicholsResult.to_dict` (``found`` true or absent) or
-            ``{"found": False, "reason": ...}``.
+        demo: ``analysis["ziegler_nichols"]["independent_friction_200hz"]``: its ``setting``
+            and ``{"found": False, "reason": ...}``, or ``{"found": True}`` and
+            :meth:`~pdpso.tuning.ZieglerNicholsResult.to_dict`.
 
     Returns:
         One sentence.
     """
-    result = zn_loop_result(demo) or {"found": False}
-    setting = demo.get("setting", "independent-joint P control")
-    if not result["found"] or "ku" not in result:
-        reason = result.get("reason")
+    result, setting = demo, demo["setting"]
+    if not result["found"]:
         return (
-            f"Where the experiment should be meaningful — {setting} — it finds no ultimate gain"
-            + (f": “{reason}”" if reason else ".")
+            f"Where the experiment should be meaningful — {setting} — it finds no ultimate gain: "
+            f"“{result['reason']}”"
         )
-    units = {"ku": "N·m/rad", "kp": "", "kd": "", "ki": "", **(result.get("units") or {})}
+    units = result["units"]
     kind = (
         "torque gains of an independent-joint PID"
-        if result.get("loop", "independent") == "independent"
+        if result["law"] == "independent_pid"
         else "outer-loop gains of the computed-torque law"
     )
     return (
