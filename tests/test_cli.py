@@ -13,6 +13,7 @@ import pytest
 import pdpso
 from pdpso.checks import number
 from pdpso.cli import main
+from pdpso.sim import Solver
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -130,16 +131,18 @@ def test_case_examples_load_and_run(tmp_path, name, capsys):
         else pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1])
     )
     direct = pdpso.simulate(
-        pdpso.paper_arm(),
+        pdpso.Experiment(
+            arm=pdpso.paper_arm(),
+            reference=ref,
+            t_final=2.0,
+            q0=[0.5, 0],
+            v0=[0.1, 0.1] if name == "case1" else [0, 0],
+            disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], 5 * np.pi)
+            if name == "case2"
+            else None,
+            solver=Solver(integrator="adaptive", rtol=1e-8, atol=1e-10),
+        ),
         pdpso.ComputedTorque(645.477, 43.905),
-        ref,
-        2.0,
-        q0=[0.5, 0],
-        v0=[0.1, 0.1] if name == "case1" else [0, 0],
-        integrator="adaptive",
-        rtol=1e-8,
-        atol=1e-10,
-        disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], 5 * np.pi) if name == "case2" else None,
     )
     np.testing.assert_allclose(res.rms(), direct.rms(), rtol=1e-12)
     assert (res.tau_load is not None) == (name == "case2")

@@ -15,7 +15,8 @@ import pytest
 import pdpso
 from pdpso import ComputedTorque, ConfigError, Experiment
 from pdpso.exceptions import ShapeError, UnknownOptionError
-from pdpso.sim import Sine, Step
+from pdpso.sim import Sampling, Sine, Solver, Step
+from pdpso.sim.experiment import FORMAT
 
 CASE1 = Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
 
@@ -38,26 +39,31 @@ def test_defaults(arm):
     np.testing.assert_array_equal(exp.initial_q, [0.0, 0.0])
     np.testing.assert_array_equal(exp.initial_v, [0.0, 0.0])
     assert (exp.t_final, exp.dt, exp.n_samples) == (5.0, 1e-3, 5000)
-    assert exp.integrator == "adaptive" and exp.tolerance == (3e-5, "position")
-    assert (exp.rtol, exp.atol, exp.bound, exp.substeps) == (None, 1e-8, 1e4, 1)
+    assert exp.solver == Solver() and exp.sampling == Sampling()
+    assert exp.solver.integrator == "adaptive" and exp.tolerance == (3e-5, "position")
+    solver = exp.solver
+    assert (solver.rtol, solver.atol, solver.bound, solver.substeps) == (None, 1e-8, 1e4, 1)
+    assert (exp.sampling.rate, exp.sampling.delay, exp.sampling.noise_seed) == ("arm", 0, 0)
     assert exp.torque_limit == "urdf" and exp.actuator_limit().tolist() == [np.inf, np.inf]
     assert not exp.kinks and exp.replace(torque_limit=150.0).tolerance == (3e-6, "state")
-    assert exp.replace(torque_limit=150.0, control_rate=500.0).tolerance == (3e-5, "position")
+    sampled = exp.replace(torque_limit=150.0, sampling=Sampling(rate=500.0))
+    assert sampled.tolerance == (3e-5, "position")
     assert exp.plant is None and exp.true_plant is arm
     assert exp.replace(torque_limit=None).actuator_limit() is None
     assert exp.rate is None and exp.control_period is None
 
 
-def test_older_call_form_uses_the_same_defaults(arm):
-    """simulate(arm, ctrl, ref, t_final) is a thin wrapper: the same numbers as an Experiment."""
+def test_simulate_takes_only_an_experiment(arm):
+    """One form: simulate(experiment, controller, *, record, integrals, early_stop, batch)."""
     ctrl = ComputedTorque(100.0, 20.0)
-    old = pdpso.simulate(arm, ctrl, CASE1, 1.0, [0.5, 0.0], [0.1, 0.1])
-    new = pdpso.simulate(
-        Experiment(arm=arm, reference=CASE1, t_final=1.0, q0=[0.5, 0], v0=[0.1, 0.1]), ctrl
-    )
-    _same_run(old, new)
-    assert old.info["solver"] == new.info["solver"]
-    assert new.info["solver"]["integrator"] == "adaptive"
+    with pytest.raises(ConfigError) as info:
+        pdpso.simulate(arm, ctrl)
+    assert info.value.name == "experiment"
+    exp = Experiment(arm=arm, t_final=0.1)
+    with pytest.raises(UnknownOptionError, match="'t_final'"):
+        pdpso.simulate(exp, ctrl, t_final=1.0)
+    with pytest.raises(TypeError):
+        pdpso.simulate(exp, ctrl, CASE1)  # no positional settings
 
 
 def test_tune_older_form_equals_experiment_form(arm):
@@ -80,10 +86,6 @@ def test_tune_older_form_equals_experiment_form(arm):
 
 def test_settings_beside_an_experiment_are_refused(arm):
     exp = Experiment(arm=arm, t_final=0.1)
-    with pytest.raises(ConfigError, match=r"experiment\.replace\(dt=\.\.\.\)"):
-        pdpso.simulate(exp, ComputedTorque(1.0, 1.0), dt=1e-2)
-    with pytest.raises(UnknownOptionError):
-        pdpso.simulate(exp, ComputedTorque(1.0, 1.0), speed=2)
     with pytest.raises(ConfigError, match="replace"):
         pdpso.tune(exp, {"kp": (1, 2), "kd": (1, 2)}, t_final=1.0)
     with pytest.raises(UnknownOptionError):
@@ -104,10 +106,13 @@ def test_frozen_and_inputs_copied(arm):
 
 def test_replace_validates_and_keeps_the_rest(arm):
     exp = Experiment(arm=arm, reference=CASE1, t_final=2.0, q0=[0.5, 0])
-    fast = exp.replace(control_rate=500.0)
-    assert fast.control_rate == 500.0 and fast.t_final == 2.0 and fast.reference is exp.reference
+    fast = exp.replace(sampling=exp.sampling.replace(rate=500.0))
+    assert fast.sampling.rate == 500.0 and fast.rate == 500.0 and fast.t_final == 2.0
+    assert fast.reference is exp.reference and fast.solver is exp.solver
     np.testing.assert_array_equal(fast.q0, [0.5, 0.0])
-    assert exp.control_rate == "arm" and exp.rate is None  # the paper's arm: continuous
+    assert exp.sampling.rate == "arm" and exp.rate is None  # the paper's arm: continuous
+    rk4 = exp.replace(solver=exp.solver.replace(integrator="rk4"))
+    assert rk4.solver == Solver(integrator="rk4") and rk4.sampling is exp.sampling
     with pytest.raises(ConfigError) as info:
         exp.replace(dt=-1.0)
     assert info.value.name == "dt"
@@ -145,17 +150,8 @@ def _plant_with_other_joints(tmp_path: Path) -> pdpso.Arm:
         ({"torque_limit": -1.0}, ConfigError, "torque_limit"),
         ({"torque_limit": float("nan")}, ConfigError, "torque_limit"),
         ({"torque_limit": "max"}, ConfigError, "torque_limit"),
-        ({"control_rate": 30.0}, ConfigError, "control_rate"),
-        ({"control_rate": -5.0}, ConfigError, "control_rate"),
-        ({"integrator": "euler"}, ConfigError, "integrator"),
-        ({"error_control": "speed"}, ConfigError, "error_control"),
-        ({"rtol": 0.0}, ConfigError, "rtol"),
-        ({"atol": float("inf")}, ConfigError, "atol"),
-        ({"max_step": 0.0}, ConfigError, "max_step"),
-        ({"substeps": 1.5}, ConfigError, "substeps"),
-        ({"substeps": True}, ConfigError, "substeps"),
-        ({"bound": -1.0}, ConfigError, "bound"),
-        ({"bound": float("nan")}, ConfigError, "bound"),
+        ({"sampling": {"rate": 500.0}}, ConfigError, "sampling"),
+        ({"solver": "rk4"}, ConfigError, "solver"),
         ({"plant": "ur5"}, ConfigError, "plant"),
     ],
 )
@@ -163,6 +159,67 @@ def test_bad_settings_name_the_field(arm, changes, error, name):
     with pytest.raises(error) as info:
         Experiment(arm=arm, **changes)
     assert info.value.name == name
+
+
+@pytest.mark.parametrize(
+    ("kind", "changes", "name"),
+    [
+        (Sampling, {"rate": -5.0}, "sampling.rate"),
+        (Sampling, {"rate": "robot"}, "sampling.rate"),
+        (Sampling, {"delay": -1}, "sampling.delay"),
+        (Sampling, {"delay": 1.5}, "sampling.delay"),
+        (Sampling, {"rate": None, "delay": 1}, "sampling.delay"),
+        (Sampling, {"rate": None, "encoder_noise": 1e-4}, "sampling.encoder_noise"),
+        (Sampling, {"encoder_resolution": 0.0}, "sampling.encoder_resolution"),
+        (Sampling, {"noise_seed": -1}, "sampling.noise_seed"),
+        (Sampling, {"rate": 200.0, "velocity_cutoff": 100.0}, "sampling.velocity_cutoff"),
+        (Solver, {"integrator": "euler"}, "solver.integrator"),
+        (Solver, {"error_control": "speed"}, "solver.error_control"),
+        (Solver, {"rtol": 0.0}, "solver.rtol"),
+        (Solver, {"atol": float("inf")}, "solver.atol"),
+        (Solver, {"max_step": 0.0}, "solver.max_step"),
+        (Solver, {"substeps": 1.5}, "solver.substeps"),
+        (Solver, {"substeps": True}, "solver.substeps"),
+        (Solver, {"bound": -1.0}, "solver.bound"),
+        (Solver, {"bound": float("nan")}, "solver.bound"),
+    ],
+)
+def test_bad_sampling_and_solver_fields_are_named(kind, changes, name):
+    with pytest.raises(ConfigError) as info:
+        kind(**changes)
+    assert info.value.name == name
+
+
+@pytest.mark.parametrize(
+    ("sampling", "name"),
+    [
+        (Sampling(rate=30.0), "sampling.rate"),  # a period that is not a multiple of dt
+        (Sampling(delay=2), "sampling.delay"),  # the paper's arm: continuous
+        (Sampling(encoder_noise=1e-4), "sampling.encoder_noise"),
+    ],
+)
+def test_sampling_is_checked_against_the_arm_and_the_grid(arm, sampling, name):
+    with pytest.raises(ConfigError) as info:
+        Experiment(arm=arm, sampling=sampling)
+    assert info.value.name == name
+
+
+def test_value_objects_round_trip_and_refuse_unknown_keys():
+    for obj in (
+        Sampling(rate=None),
+        Sampling(rate=200.0, delay=2, encoder_noise=1e-4, noise_seed=3, velocity_cutoff=50.0),
+        Solver(integrator="rk4", substeps=3, bound=np.inf),
+        Solver(rtol=1e-7, error_control="state", max_step=0.01),
+    ):
+        text = json.dumps(obj.to_dict(), allow_nan=False)
+        assert type(obj).from_dict(json.loads(text)) == obj
+    assert Sampling(rate=None).to_dict()["rate"] == "continuous"
+    for kind in (Sampling, Solver):
+        with pytest.raises(UnknownOptionError, match="'speed'"):
+            kind.from_dict({"speed": 1})
+        with pytest.raises(UnknownOptionError):
+            kind().replace(speed=1)
+    assert repr(Solver(integrator="rk4")) == "Solver(integrator='rk4')"
 
 
 def test_plant_must_have_the_same_joints(arm, tmp_path):
@@ -213,18 +270,21 @@ def _round_trip(exp: Experiment) -> Experiment:
             "friction": pdpso.sim.Friction(viscous=[0.5, 0.2], coulomb=0.1),
             "t_final": 1.0,
         },
-        {"torque_limit": [150.0, np.inf], "control_rate": 500.0, "t_final": 0.5},
+        {"torque_limit": [150.0, np.inf], "sampling": Sampling(rate=500.0), "t_final": 0.5},
         {
             "reference": pdpso.sim.Quintic([0, 0], [1, -1], duration=0.5),
-            "integrator": "rk4",
-            "substeps": 2,
+            "solver": Solver(integrator="rk4", substeps=2),
         },
         {
             "reference": pdpso.sim.Waypoints([0, 0.3, 0.6], [[0, 0], [1, 0.5], [0.2, 0.1]]),
             "t_final": 1.0,
         },
-        {"q0": np.zeros((3, 2)), "t_final": 0.5, "error_control": "state", "max_step": 0.01},
-        {"bound": np.inf, "integrator": "dopri5", "rtol": 1e-7, "t_final": 0.5},
+        {
+            "q0": np.zeros((3, 2)),
+            "t_final": 0.5,
+            "solver": Solver(error_control="state", max_step=0.01),
+        },
+        {"solver": Solver(bound=np.inf, integrator="dopri5", rtol=1e-7), "t_final": 0.5},
     ],
     ids=["defaults", "case1", "loads", "limits", "quintic", "waypoints", "batch", "dopri5"],
 )
@@ -254,7 +314,7 @@ def test_robot_data_arm_round_trip():
     exp = Experiment(arm=pdpso.Arm.from_robot_data("ur5"), t_final=0.1)
     d = exp.to_dict()
     assert d["arm"]["robot"] == "ur5" and Path(d["arm"]["urdf"]).is_absolute()
-    assert d["simulation"]["control_rate"] == "arm" and exp.rate == 500.0
+    assert d["sampling"]["rate"] == "arm" and exp.rate == 500.0 and d["format"] == FORMAT
     back = Experiment.from_dict(d)
     assert back.arm.joint_names == exp.arm.joint_names and back.rate == 500.0
     assert back.fingerprint() == exp.fingerprint()
@@ -265,7 +325,8 @@ def test_fingerprint_follows_every_setting(arm):
     assert exp.fingerprint() == Experiment(arm=pdpso.paper_arm()).fingerprint()
     for changes in (
         {"t_final": 4.0},
-        {"rtol": 1e-6},
+        {"solver": Solver(rtol=1e-6)},
+        {"sampling": Sampling(rate=500.0)},
         {"reference": Step([1, 0.5])},
         {"torque_limit": 10.0},
     ):
@@ -279,7 +340,14 @@ def test_fingerprint_follows_every_setting(arm):
         ({"simulation": {"speed": 2}}, "experiment: simulation.speed"),
         ({"simulation": {"t_final": "long"}}, "experiment: simulation.t_final"),
         ({"simulation": {"dt": -1}}, "experiment: simulation.dt"),
-        ({"simulation": {"integrator": 4}}, "experiment: simulation.integrator"),
+        ({"solver": {"integrator": 4}}, "experiment: solver.integrator"),
+        ({"solver": {"rtol": -1}}, "experiment: solver.rtol"),
+        ({"solver": {"tolerance": 1}}, "experiment: solver.tolerance"),
+        ({"sampling": {"rate": "fast"}}, "experiment: sampling.rate"),
+        ({"sampling": {"rate": 300}}, "experiment: sampling.rate"),
+        ({"sampling": 3}, "experiment: sampling"),
+        ({"simulation": {"control_rate": 500}}, "experiment: format"),
+        ({"format": "pdpso.experiment/1"}, "experiment: format"),
         ({"reference": {"kind": "step", "amplitude": 1}}, "experiment: reference.amplitude"),
         ({"reference": {"kind": "step", "final": [1, 1, 1]}}, "experiment: reference.final"),
         ({"reference": {"kind": "square"}}, "experiment: reference.kind"),
@@ -314,7 +382,9 @@ def test_callables_are_recorded_but_not_rebuilt(arm):
 
 
 def test_results_record_experiment_and_solver(arm):
-    exp = Experiment(arm=arm, reference=CASE1, t_final=0.2, integrator="dopri5", rtol=1e-7)
+    exp = Experiment(
+        arm=arm, reference=CASE1, t_final=0.2, solver=Solver(integrator="dopri5", rtol=1e-7)
+    )
     res = pdpso.simulate(exp, ComputedTorque(100.0, 20.0))
     assert res.info["experiment"] == exp.to_dict()
     assert res.info["solver"]["integrator"] == "dopri5" and res.info["solver"]["rtol"] == 1e-7
@@ -342,16 +412,15 @@ def test_simulator_does_not_import_the_tuner():
 
 def test_zn_takes_an_experiment(arm):
     exp = Experiment(
-        arm=arm, friction=pdpso.sim.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
+        arm=arm, friction=pdpso.sim.Friction(viscous=1.0), dt=1 / 200, sampling=Sampling(rate=200.0)
     )
-    new = pdpso.ziegler_nichols(exp)
-    old = pdpso.ziegler_nichols(
-        arm, friction=pdpso.sim.Friction(viscous=1.0), control_rate=200.0, dt=1 / 200
-    )
-    np.testing.assert_array_equal(new.ku, old.ku)
-    np.testing.assert_array_equal(new.tu, old.tu)
-    with pytest.raises(ConfigError, match="replace"):
+    found = pdpso.ziegler_nichols(exp)
+    assert found.control_rate == 200.0 and found.law == "independent_pid"
+    with pytest.raises(UnknownOptionError, match="'dt'"):
         pdpso.ziegler_nichols(exp, dt=1e-3)
+    with pytest.raises(ConfigError) as info:
+        pdpso.ziegler_nichols(arm)
+    assert info.value.name == "experiment"
 
 
 @pytest.mark.parametrize(
@@ -374,9 +443,9 @@ def test_callables_are_checked_once_before_simulating(arm, changes, error, name)
 def test_no_limit_and_continuous_control_round_trip_for_a_robot():
     """None is not the default of torque_limit or control_rate: the dict says it in words."""
     ur5 = pdpso.Arm.from_robot_data("ur5")
-    exp = Experiment(arm=ur5, control_rate=None, torque_limit=None, t_final=0.1)
-    sim = exp.to_dict()["simulation"]
-    assert (sim["control_rate"], sim["torque_limit"]) == ("continuous", "none")
+    exp = Experiment(arm=ur5, torque_limit=None, t_final=0.1, sampling=Sampling(rate=None))
+    d = exp.to_dict()
+    assert (d["sampling"]["rate"], d["simulation"]["torque_limit"]) == ("continuous", "none")
     back = Experiment.from_dict(json.loads(json.dumps(exp.to_dict())))
     assert back.rate is None and back.actuator_limit() is None
     assert back.fingerprint() == exp.fingerprint()

@@ -102,7 +102,7 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
         "experiment.simulation.t_final is 0.2 there, 0.3 here",
     ),
     "integrator": (
-        lambda e, _: (e.replace(integrator="rk4"), {}),
+        lambda e, _: (e.replace(solver=e.solver.replace(integrator="rk4")), {}),
         "experiment.simulation.integrator is 'adaptive' there, 'rk4' here",
     ),
     "reference": (

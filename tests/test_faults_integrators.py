@@ -21,7 +21,7 @@ import pytest
 
 import pdpso
 from pdpso import ComputedTorque, ConfigError, Experiment, SimResult, simulate
-from pdpso.sim import integrators
+from pdpso.sim import Sampling, Solver, integrators
 from pdpso.sim.simulator import rk4_instability
 
 # ---------------------------------------------------------------------- non-finite dynamics
@@ -50,7 +50,7 @@ def test_zero_mass_arm_has_non_finite_dynamics():
 def test_non_finite_dynamics_are_flagged_at_once(integrator):
     """Was: 110 s (adaptive, 10⁶ rejected steps) for this 0.2 s run. Now the first step."""
     arm = zero_mass_arm()
-    exp = Experiment(arm=arm, t_final=0.2, integrator=integrator)
+    exp = Experiment(arm=arm, t_final=0.2, solver=Solver(integrator=integrator))
     ctrl = ComputedTorque([[100.0], [400.0]], [[20.0], [40.0]])
     simulate(exp.replace(t_final=0.002), ctrl)  # compile / load the kernels outside the clock
     start = time.perf_counter()
@@ -84,7 +84,10 @@ def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, mon
     arm = pdpso.paper_arm()
     monkeypatch.setattr(arm, "aba_into", NaNBeyond(arm, q_nan=0.5))
     exp = Experiment(
-        arm=arm, reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.3, integrator=integrator
+        arm=arm,
+        reference=pdpso.sim.Step([1.0, 1.0]),
+        t_final=0.3,
+        solver=Solver(integrator=integrator),
     )
     kp, kd = np.array([[4.0], [2500.0], [9.0]]), np.array([[4.0], [100.0], [6.0]])
     simulate(exp.replace(t_final=0.002), ComputedTorque(kp, kd))  # warm up the kernels
@@ -180,7 +183,9 @@ def test_default_step_limit_scales_with_the_grid():
 
 
 def test_state_beyond_bound_reason(arm):
-    exp = Experiment(arm=arm, t_final=3.0, dt=1e-2, control_rate=10.0, bound=1e3)
+    exp = Experiment(
+        arm=arm, t_final=3.0, dt=1e-2, sampling=Sampling(rate=10.0), solver=Solver(bound=1e3)
+    )
     res = simulate(exp, ComputedTorque([[20.0], [1000.0]], [[8.0], [60.0]]))
     np.testing.assert_array_equal(res.diverged, [False, True])
     assert res.divergence_reason[0] is None
@@ -193,14 +198,14 @@ STIFF_KP, STIFF_KD = 8.18e6, 92.5  # h·λ just outside RK4's region at 1 ms: |R
 
 
 def test_rk4_instability_is_flagged_and_healthy_items_are_untouched(arm):
-    exp = Experiment(arm=arm, integrator="rk4", t_final=1.0)
+    exp = Experiment(arm=arm, t_final=1.0, solver=Solver(integrator="rk4"))
     kp = np.array([[STIFF_KP], [645.477]])
     kd = np.array([[STIFF_KD], [43.905]])
     res = simulate(exp, ComputedTorque(kp, kd))
     np.testing.assert_array_equal(res.diverged, [True, False])
     assert res.divergence_reason[0] == (
         "RK4 unstable: h·|λ| = 2.86 for joint 'joint1' (Kp = 8.18e+06, Kd = 92.5); "
-        "use integrator='adaptive' or substeps >= 8"
+        "use solver.integrator='adaptive' or solver.substeps >= 8"
     )
     assert res.divergence_reason[1] is None
     assert np.isinf(res.rms()[0]).all() and res.info["final_time"][0] == 0.0
@@ -216,9 +221,9 @@ def test_flagged_gains_are_right_with_the_adaptive_pair_or_the_substeps_suggeste
     exp = Experiment(arm=arm, t_final=1.0)
     ctrl = ComputedTorque(STIFF_KP, STIFF_KD)
     adaptive = simulate(exp, ctrl)
-    accurate = simulate(exp.replace(rtol=1e-9, atol=1e-12), ctrl)
-    sub = simulate(exp.replace(integrator="rk4", substeps=8), ctrl)
-    stable = simulate(exp.replace(integrator="rk4", substeps=2), ctrl)
+    accurate = simulate(exp.replace(solver=exp.solver.replace(rtol=1e-9, atol=1e-12)), ctrl)
+    sub = simulate(exp.replace(solver=exp.solver.replace(integrator="rk4", substeps=8)), ctrl)
+    stable = simulate(exp.replace(solver=exp.solver.replace(integrator="rk4", substeps=2)), ctrl)
     assert not (adaptive.diverged[0] or sub.diverged[0] or stable.diverged[0])
     rms = accurate.rms()[0]
     assert np.all(np.isfinite(rms)) and np.all((0.05 < rms) & (rms < 0.1))
@@ -232,7 +237,7 @@ def test_rk4_stability_boundary_matches_the_closed_form(arm):
     h = 1e-3
     edge = (2 * np.sqrt(2) / h) ** 2
     kp = np.array([[0.99 * edge], [1.01 * edge], [1.0]])
-    exp = Experiment(arm=arm, integrator="rk4", t_final=0.01)
+    exp = Experiment(arm=arm, t_final=0.01, solver=Solver(integrator="rk4"))
     bound = ComputedTorque(kp, 0.0).bind(arm, 3)
     reasons = rk4_instability(exp, ComputedTorque(kp, 0.0), bound)
     assert reasons[0] is None and reasons[2] is None
@@ -242,21 +247,23 @@ def test_rk4_stability_boundary_matches_the_closed_form(arm):
 def test_rk4_instability_names_the_joint_and_counts_substeps(arm):
     """The joint whose gains fail, and substeps that are stable (h·|λ| = 2.96 at most
     inside RK4's region) and accurate: more than stability alone needs."""
-    exp = Experiment(arm=arm, integrator="rk4", t_final=0.1, substeps=3)
+    exp = Experiment(arm=arm, t_final=0.1, solver=Solver(integrator="rk4", substeps=3))
     ctrl = ComputedTorque([645.0, 2e8], [44.0, 100.0])
     (reason,) = rk4_instability(exp, ctrl, ctrl.bind(arm, 1))
     assert " for joint 'joint2' (Kp = 2e+08, Kd = 100)" in reason
     assert reason.startswith(f"RK4 unstable: h·|λ| = {1e-3 / 3 * np.sqrt(2e8):.3g} ")
     need = int(reason.rsplit(">= ", 1)[1])
     assert need > 1e-3 * np.sqrt(2e8) / 2.96
-    (ok,) = rk4_instability(exp.replace(substeps=need), ctrl, ctrl.bind(arm, 1))
+    (ok,) = rk4_instability(
+        exp.replace(solver=exp.solver.replace(substeps=need)), ctrl, ctrl.bind(arm, 1)
+    )
     assert ok is None
 
 
 def test_rk4_check_with_an_integral_gain(arm):
     """PID: the cubic s³ + Kd s² + Kp s + Ki. A loop that is unstable in truth (Ki > Kp Kd) is
     left to diverge on its own: RK4 follows it faithfully."""
-    exp = Experiment(arm=arm, integrator="rk4", t_final=0.01)
+    exp = Experiment(arm=arm, t_final=0.01, solver=Solver(integrator="rk4"))
     kp, kd = [[100.0], [100.0], [STIFF_KP]], [[20.0], [1.0], [STIFF_KD]]
     ctrl = ComputedTorque(kp, kd, [[50.0], [500.0], [1e3]])
     reasons = rk4_instability(exp, ctrl, ctrl.bind(arm, 3))
@@ -274,7 +281,7 @@ def test_rk4_check_of_torque_gains_uses_the_inertia(arm, kind):
     h = 1e-3
     edge = inertia * (2 * np.sqrt(2) / h) ** 2
     kp = np.array([[0.99 * edge], [1.01 * edge]])
-    exp = Experiment(arm=one, integrator="rk4", t_final=0.01, q0=[0.0], v0=[0.0])
+    exp = Experiment(arm=one, t_final=0.01, q0=[0.0], v0=[0.0], solver=Solver(integrator="rk4"))
     if kind == "independent_pid":
         ctrl = pdpso.IndependentPID(kp, 0.0)
     elif kind == "pd_gravity":
@@ -290,7 +297,9 @@ def test_rk4_check_of_torque_gains_uses_the_inertia(arm, kind):
 def test_sampled_control_is_not_checked(arm):
     """Under a zero-order hold the gains act through the sampled loop, which RK4 resolves:
     an unstable gain set diverges as the true sampled system does, not as RK4's artefact."""
-    exp = Experiment(arm=arm, integrator="rk4", t_final=0.5, control_rate=1000.0)
+    exp = Experiment(
+        arm=arm, t_final=0.5, sampling=Sampling(rate=1000.0), solver=Solver(integrator="rk4")
+    )
     res = simulate(exp, ComputedTorque(STIFF_KP, STIFF_KD))
     reason = res.divergence_reason[0]
     assert reason is None or not reason.startswith("RK4 unstable")
@@ -302,7 +311,7 @@ def test_sampled_control_is_not_checked(arm):
 @pytest.fixture(scope="module")
 def small_result() -> SimResult:
     arm = pdpso.paper_arm()
-    exp = Experiment(arm=arm, integrator="rk4", t_final=0.2, dt=1e-2)
+    exp = Experiment(arm=arm, t_final=0.2, dt=1e-2, solver=Solver(integrator="rk4"))
     return simulate(exp, ComputedTorque([[STIFF_KP * 1e2], [645.0]], [[STIFF_KD], [44.0]]))
 
 

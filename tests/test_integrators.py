@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 import pdpso
 from pdpso import ComputedTorque, simulate
-from pdpso.sim import Quintic, Step, integrators
+from pdpso.sim import Experiment, Quintic, Solver, Step, integrators
 from pdpso.sim.integrators import DensePieces, _hermite
 from pdpso.sim.tableaus import DOPRI5, TABLEAUS, VERN7, tableau
 
@@ -62,7 +62,7 @@ def test_pair_has_its_order_on_a_nonlinear_problem(tab):
 def test_integrator_names_are_the_pairs():
     assert set(TABLEAUS) == {"vern7", "dopri5"}
     assert integrators.TABLEAUS is TABLEAUS and integrators.tableau is tableau  # re-exported
-    from pdpso.sim.experiment import INTEGRATORS
+    from pdpso.sim.solver import INTEGRATORS
 
     assert set(INTEGRATORS) == {"rk4", "adaptive", *TABLEAUS}
     assert tableau("adaptive") is VERN7 and tableau("dopri5") is DOPRI5
@@ -133,11 +133,11 @@ def test_closed_form_sums_equal_the_pointwise_sums(reference, integrator):
     arm = pdpso.paper_arm()
     kp = np.array([[400.0], [30.0], [900.0]])
     kd = np.array([[40.0], [2.0], [95.0]])
-    run = dict(t_final=2.0, dt=1e-3, integrator=integrator, rtol=1e-7, atol=1e-9)
+    run = dict(t_final=2.0, dt=1e-3, solver=Solver(integrator=integrator, rtol=1e-7, atol=1e-9))
     run.update(q0=[0.3, -0.2], v0=[0.0, 0.5])  # a real transient for both references
     ctrl = ComputedTorque(kp, kd)
-    summed = simulate(arm, ctrl, reference, record=False, **run)
-    recorded = simulate(arm, ctrl, reference, record=True, **run)
+    summed = simulate(Experiment(arm=arm, reference=reference, **run), ctrl, record=False)
+    recorded = simulate(Experiment(arm=arm, reference=reference, **run), ctrl, record=True)
     np.testing.assert_allclose(summed.sq_error, recorded.sq_error, rtol=1e-11, atol=1e-300)
     e = recorded.q_des[:, 1:] - recorded.q[:, 1:]
     np.testing.assert_allclose(recorded.sq_error, (e**2).sum(axis=1), rtol=1e-12)

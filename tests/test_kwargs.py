@@ -153,7 +153,9 @@ def test_options_of_show_and_animate_cli_are_those_of_export_html():
 
 def test_scene_option_reaches_show(arm: pdpso.Arm):
     """A real scene option passes the check (and is then validated by the scene)."""
-    res = pdpso.simulate(arm, pdpso.ComputedTorque(kp=100.0, kd=20.0), t_final=0.01, dt=0.005)
+    res = pdpso.simulate(
+        pdpso.Experiment(arm=arm, t_final=0.01, dt=0.005), pdpso.ComputedTorque(kp=100.0, kd=20.0)
+    )
     with pytest.raises(pdpso.ConfigError, match="fps"):
         viz.show(arm, res, fps=-1.0)
 

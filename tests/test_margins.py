@@ -9,6 +9,7 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import ConfigError
+from pdpso.sim import Sampling
 from pdpso.tuning.cost import PENALTY
 from pdpso.tuning.margins import margin_violation, phase_margin, spectral_radius, stable_bandwidth
 
@@ -67,9 +68,9 @@ def test_a_half_inertia_plant_needs_the_margin(ur5, delay):
         reference=task,
         q0=q0,
         t_final=1.0,
-        delay_samples=delay,
         torque_limit=None,
         urdf_friction=False,
+        sampling=Sampling(delay=delay),
     )
     zeta = 0.7
     edge = stable_bandwidth(T, delay, np.sqrt(2) * zeta) / np.sqrt(2)  # the margin-2 limit
@@ -117,7 +118,7 @@ def test_phase_margin_over_crossover_is_the_delay_the_loop_stands(delay):
 def test_gain_sets_short_of_the_margin_cost_the_penalty_unsimulated():
     """The paper's arm sampled at 500 Hz (shared gains: ω, ζ): every particle's cost is the
     penalty of its margin shortfall exactly when it has one, and a simulated cost otherwise."""
-    exp = pdpso.Experiment(arm=pdpso.paper_arm(), control_rate=500.0, t_final=0.5)
+    exp = pdpso.Experiment(arm=pdpso.paper_arm(), t_final=0.5, sampling=Sampling(rate=500.0))
     cfg = pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True)
     result = pdpso.tune(exp, pso=cfg)
     assert result.config["stability_margin"] == 2.0

@@ -50,20 +50,29 @@ def _controller() -> pdpso.ComputedTorque:
 
 @pytest.fixture(scope="module")
 def case1(arm) -> pdpso.SimResult:
-    return pdpso.simulate(arm, _controller(), CASE1_REF, t_final=2.0, q0=[0.5, 0], v0=[0.1, 0.1])
+    return pdpso.simulate(
+        pdpso.Experiment(arm=arm, reference=CASE1_REF, t_final=2.0, q0=[0.5, 0], v0=[0.1, 0.1]),
+        _controller(),
+    )
 
 
 @pytest.fixture(scope="module")
 def case2(arm) -> pdpso.SimResult:
     load = pdpso.sim.SineDisturbance([0.4, 0.6], omega=5 * np.pi)
     return pdpso.simulate(
-        arm, _controller(), CASE2_REF, t_final=2.0, q0=[0.5, 0], v0=[0, 0], disturbance=load
+        pdpso.Experiment(
+            arm=arm, reference=CASE2_REF, t_final=2.0, q0=[0.5, 0], v0=[0, 0], disturbance=load
+        ),
+        _controller(),
     )
 
 
 @pytest.fixture(scope="module")
 def step(arm) -> pdpso.SimResult:
-    return pdpso.simulate(arm, _controller(), pdpso.sim.Step(final=[1, 1]), t_final=1.0)
+    return pdpso.simulate(
+        pdpso.Experiment(arm=arm, reference=pdpso.sim.Step(final=[1, 1]), t_final=1.0),
+        _controller(),
+    )
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ from scipy.integrate import solve_ivp
 
 import pdpso
 from pdpso.exceptions import ConfigError
+from pdpso.sim import Sampling, Solver
 
 
 @pytest.fixture(scope="module")
@@ -78,17 +79,17 @@ PENDULUM_REF = pdpso.sim.Sine(amplitude=0.5, omega=3.0, offset=0.2, n=1)
 PENDULUM_RUN = (400.0, 30.0, [0.0], [0.5])  # kp, kd, q0, v0
 
 
-def pendulum_experiment(pendulum, **settings) -> pdpso.Experiment:
-    """The pendulum tracking a sine for 0.5 s under 100 Hz sampled control."""
+def pendulum_experiment(pendulum, **sampling) -> pdpso.Experiment:
+    """The pendulum tracking a sine for 0.5 s under 100 Hz sampled control (``sampling``: the
+    other fields of its :class:`~pdpso.sim.Sampling`)."""
     _, _, q0, v0 = PENDULUM_RUN
     return pdpso.Experiment(
         arm=pendulum,
         reference=PENDULUM_REF,
         t_final=0.5,
-        control_rate=100,
         q0=q0,
         v0=v0,
-        **settings,
+        sampling=Sampling(rate=100, **sampling),
     )
 
 
@@ -109,18 +110,20 @@ def test_encoder_noise_enters_as_the_documented_seeded_sequence(pendulum, resolu
     np.testing.assert_array_equal(got.q[1], got.q[0])  # every item meets the same noise
     quiet = sampled_loop(pendulum, ref, kp, kd, q0, v0, 100, 0.5, 1e-3, 0, resolution, exp.cutoff)
     assert np.abs(quiet - want).max() > 1e-4  # the noise shows
-    other = pdpso.simulate(exp.replace(noise_seed=8), pdpso.ComputedTorque(kp, kd))
+    other = pdpso.simulate(
+        exp.replace(sampling=exp.sampling.replace(noise_seed=8)), pdpso.ComputedTorque(kp, kd)
+    )
     assert np.abs(other.q[0] - got.q[0]).max() > 1e-5
     with pytest.raises(pdpso.ConfigError, match="encoder_noise"):
-        exp.replace(control_rate=None, encoder_resolution=None)
+        exp.replace(sampling=exp.sampling.replace(rate=None, encoder_resolution=None))
     with pytest.raises(pdpso.ConfigError, match="noise_seed"):
-        exp.replace(noise_seed=-1)
+        exp.replace(sampling=exp.sampling.replace(noise_seed=-1))
     assert pdpso.Experiment.from_dict(exp.to_dict()).fingerprint() == exp.fingerprint()
 
 
 @pytest.mark.parametrize(("delay", "resolution"), CASES)
 def test_sampled_delayed_loop_matches_a_period_by_period_computation(pendulum, delay, resolution):
-    exp = pendulum_experiment(pendulum, delay_samples=delay, encoder_resolution=resolution)
+    exp = pendulum_experiment(pendulum, delay=delay, encoder_resolution=resolution)
     ref, kp, kd, q0, v0 = PENDULUM_REF, *PENDULUM_RUN
     assert exp.rate == 100.0 and exp.control_period == pytest.approx(0.01)
     cutoff = 0.0 if resolution is None else exp.cutoff
@@ -145,7 +148,7 @@ def test_sampled_delayed_loop_on_two_joints_matches(arm):
     kp, kd = np.array([300.0, 500.0]), np.array([25.0, 35.0])
     q0, v0 = [0.2, -0.1], [0.0, 1.0]
     exp = pdpso.Experiment(
-        arm=arm, reference=ref, t_final=0.3, control_rate=100, q0=q0, v0=v0, delay_samples=1
+        arm=arm, reference=ref, t_final=0.3, q0=q0, v0=v0, sampling=Sampling(rate=100, delay=1)
     )
     want = sampled_loop(arm, ref, kp, kd, q0, v0, 100, 0.3, 1e-3, delay=1)
     got = pdpso.simulate(exp, pdpso.ComputedTorque(kp, kd))
@@ -262,7 +265,7 @@ def test_unrecorded_run_reports_the_same_limits(ur5_saturating):
 def test_delayed_saturation_counts_the_torque_applied(ur5):
     """With a delay the period's torque is the one computed delay periods earlier (and the
     first one, repeated): the unrecorded count follows that torque, as the series does."""
-    exp = pdpso.Experiment(arm=ur5, q0=ur5.home + 0.3, t_final=1.0, delay_samples=3)
+    exp = pdpso.Experiment(arm=ur5, q0=ur5.home + 0.3, t_final=1.0, sampling=Sampling(delay=3))
     ctrl = pdpso.ComputedTorque(400.0, 20.0)
     rec, unrec = pdpso.simulate(exp, ctrl), pdpso.simulate(exp, ctrl, record=False)
     held = rec.tau[0, ::2][:500]
@@ -313,9 +316,8 @@ def test_urdf_damping_and_friction_coefficients_on_a_free_pendulum(tmp_path):
         t_final=1.0,
         q0=[0.0],
         v0=[3.0],
-        control_rate=None,
-        rtol=1e-10,
-        atol=1e-12,
+        sampling=Sampling(rate=None),
+        solver=Solver(rtol=1e-10, atol=1e-12),
     )
     got = pdpso.simulate(exp, pdpso.ComputedTorque(0.0, 0.0))
     sol = solve_ivp(
@@ -360,17 +362,19 @@ def paper_gains(seed: int, batch: int) -> pdpso.ComputedTorque:
     "settings",
     [
         {"torque_limit": 150.0},
-        {"torque_limit": 60.0, "control_rate": 500, "delay_samples": 1},
+        {"torque_limit": 60.0, "sampling": Sampling(rate=500, delay=1)},
     ],
     ids=["continuous", "sampled-delayed"],
 )
 def test_saturating_costs_at_the_defaults_match_a_tight_reference(arm, settings):
     exp = pdpso.Experiment(arm=arm, **settings)
     assert exp.reference.final.tolist() == [1.0, 1.0] and exp.t_final == 5.0  # default task
-    assert exp.kinks == ("control_rate" not in settings)
+    assert exp.kinks == ("sampling" not in settings)
     ctrl = paper_gains(11, 9)
     rec = pdpso.simulate(exp, ctrl)
-    tight = pdpso.simulate(exp.replace(rtol=1e-10, atol=1e-13), ctrl, record=False)
+    tight = pdpso.simulate(
+        exp.replace(solver=exp.solver.replace(rtol=1e-10, atol=1e-13)), ctrl, record=False
+    )
     assert not rec.diverged.any() and not tight.diverged.any()
     # the batch really saturates: most items spend over 1 % of the run at the limit
     saturated = rec.limits().saturated.max(axis=-1)

@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 import pdpso
 from pdpso import ComputedTorque, ConfigError, PdpsoError, SimResult
-from pdpso.sim import Step
+from pdpso.sim import Sampling, Solver, Step
 
 # Step responses with an exact model: e(0) = 1, ė(0) = 0 and ë + Kd ė + Kp e = 0 per joint.
 # Item 0: ζ = 0.25 on both joints (ωn = 10, 20); item 1: ζ = 2 on both joints (ωn = 5, 10).
@@ -22,12 +22,14 @@ T_FINAL, DT = 4.0, 1e-3
 def step_result():
     arm = pdpso.paper_arm()
     return pdpso.simulate(
-        arm,
+        pdpso.Experiment(
+            arm=arm,
+            reference=Step(final=[1.0, 1.0]),
+            t_final=T_FINAL,
+            dt=DT,
+            solver=Solver(integrator="rk4"),
+        ),
         ComputedTorque(KP, KD),
-        Step(final=[1.0, 1.0]),
-        t_final=T_FINAL,
-        dt=DT,
-        integrator="rk4",
         integrals=("ise", "iae", "itae", "effort"),
     )
 
@@ -163,15 +165,17 @@ def test_save_load_with_load_and_divergence(tmp_path):
     kp = np.array([[20.0, 20.0], [1000.0, 1000.0]])
     kd = np.array([[8.0, 8.0], [60.0, 60.0]])
     res = pdpso.simulate(
-        arm,
+        pdpso.Experiment(
+            arm=arm,
+            reference=ref,
+            t_final=2.0,
+            dt=1e-2,
+            q0=[0.5, 0.0],
+            disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], omega=5.0),
+            sampling=Sampling(rate=10.0),
+            solver=Solver(bound=1e3),
+        ),
         ComputedTorque(kp, kd),
-        ref,
-        t_final=2.0,
-        dt=1e-2,
-        q0=[0.5, 0.0],
-        control_rate=10.0,
-        bound=1e3,
-        disturbance=pdpso.sim.SineDisturbance([0.4, 0.6], omega=5.0),
     )
     np.testing.assert_array_equal(res.diverged, [False, True])
     back = SimResult.load(res.save(tmp_path / "div.npz"))
@@ -199,8 +203,12 @@ def test_unrecorded_result_keeps_rms_only():
     arm = pdpso.paper_arm()
     common = {"t_final": 1.0, "dt": 1e-2}
     ctrl = ComputedTorque(KP, KD)
-    full = pdpso.simulate(arm, ctrl, Step(final=[1.0, 1.0]), **common)
-    bare = pdpso.simulate(arm, ctrl, Step(final=[1.0, 1.0]), record=False, **common)
+    full = pdpso.simulate(
+        pdpso.Experiment(arm=arm, reference=Step(final=[1.0, 1.0]), **common), ctrl
+    )
+    bare = pdpso.simulate(
+        pdpso.Experiment(arm=arm, reference=Step(final=[1.0, 1.0]), **common), ctrl, record=False
+    )
     assert not bare.recorded and bare.q is None
     np.testing.assert_allclose(bare.rms(), full.rms(), rtol=1e-12)
     for call in (bare.metrics, bare.item):

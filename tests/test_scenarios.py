@@ -42,7 +42,7 @@ def continuous(arm) -> pdpso.Experiment:
 @pytest.fixture(scope="module")
 def sampled(continuous) -> pdpso.Experiment:
     """The same run under 1 kHz sampled control (so that latency can vary)."""
-    return continuous.replace(control_rate=1000.0)
+    return continuous.replace(sampling=continuous.sampling.replace(rate=1000.0))
 
 
 @pytest.fixture(scope="module")
@@ -133,7 +133,7 @@ def test_integer_delays_cover_their_range(sampled):
     assert sorted(delays) == [0, 0, 1, 1, 2, 2, 3, 3]  # n = 2 (hi - lo + 1): each twice
     random = Scenarios(sampled, n=60, sampler="random", payload=None, delay=(2, 4), seed=5)
     assert {s["delay"] for s in random.samples} == {2, 3, 4}
-    assert [e.delay_samples for e in random.experiments()] == [s["delay"] for s in random.samples]
+    assert [e.sampling.delay for e in random.experiments()] == [s["delay"] for s in random.samples]
 
 
 def test_one_joint_arm_keeps_per_joint_lists():
@@ -166,7 +166,7 @@ def test_explicit_points(sampled):
     assert third.plant is first.plant  # one plant per distinct (payload, offset, scale)
     assert total_mass(first.plant) == pytest.approx(2.3, rel=1e-12)
     assert total_mass(second.plant) == pytest.approx(2.4, rel=1e-12)
-    assert (first.delay_samples, second.delay_samples) == (0, 2)
+    assert (first.sampling.delay, second.sampling.delay) == (0, 2)
     assert s.nominal() == {"payload": 0.0, "mass_scale": 1.0, "delay": 0}
 
 
@@ -178,7 +178,7 @@ def test_point_disturbance_phase_defaults_to_zero(sampled):
 def test_nominal_point_reproduces_the_nominal_run(sampled):
     s = Scenarios(sampled, n=2, **EVERYTHING)
     (again,) = Scenarios(sampled, points=[s.nominal()]).experiments()
-    assert again.plant is not None and again.delay_samples == sampled.delay_samples
+    assert again.plant is not None and again.sampling.delay == sampled.sampling.delay
     a, b = pdpso.simulate(sampled, GAINS), pdpso.simulate(again, GAINS)
     assert np.array_equal(a.q, b.q) and np.array_equal(a.tau, b.tau)
 
@@ -456,10 +456,10 @@ def test_encoder_noise_gives_every_scenario_a_seed_of_its_own():
         s["encoder_noise"]["seed"] for s in Scenarios(exp, n=6, seed=3, encoder_noise=1e-4).samples
     ] == seeds
     runs = noisy.experiments()
-    assert [e.noise_seed for e in runs] == seeds and runs[0].encoder_noise == 1e-4
+    assert [e.sampling.noise_seed for e in runs] == seeds and runs[0].sampling.encoder_noise == 1e-4
     assert Scenarios.from_dict(exp, noisy.to_dict()).samples == noisy.samples
     point = Scenarios(exp, points=[noisy.nominal()]).experiments()[0]
-    assert point.encoder_noise is None
+    assert point.sampling.encoder_noise is None
     with pytest.raises(pdpso.ConfigError, match="encoder_noise"):
         Scenarios(pdpso.Experiment(arm=pdpso.paper_arm()), encoder_noise=1e-4)
     with pytest.raises(pdpso.ConfigError, match=r"points\[0\].encoder_noise"):

@@ -213,7 +213,7 @@ def test_cost_is_the_simulators_rk4_run(case, ur5):
     for options in ({}, {"objective": "ise", "effort_weight": 1e-3}):
         result = cost_gradient(exp, kp, kd, ki, max_step=exp.dt / 2, **options)
         assert result.saturated
-        on_rk4 = exp.replace(integrator="rk4", substeps=2)
+        on_rk4 = exp.replace(solver=exp.solver.replace(integrator="rk4", substeps=2))
         fn = Objective(
             options.get("objective", "rms"), options.get("effort_weight", 0.0), constraints="off"
         )
@@ -309,7 +309,7 @@ def test_max_step_sets_steps_per_grid_interval():
     assert cost_gradient(exp, KP, KD, max_step=exp.dt).n_steps == 100
     assert cost_gradient(exp, KP, KD, max_step=0.99 * exp.dt).n_steps == 200
     assert cost_gradient(exp, KP, KD, max_step=exp.dt / 3).n_steps == 300
-    assert cost_gradient(exp.replace(substeps=4), KP, KD).n_steps == 400
+    assert cost_gradient(exp.replace(solver=exp.solver.replace(substeps=4)), KP, KD).n_steps == 400
 
 
 # ---------------------------------------------------------------------------- bad inputs

@@ -16,12 +16,12 @@ from scipy.integrate import solve_ivp
 import pdpso
 from pdpso import ComputedTorque, ConfigError, IndependentPID, PDGravity, PdpsoError, simulate
 from pdpso.exceptions import ShapeError
-from pdpso.sim import Sine, SineDisturbance, Step
+from pdpso.sim import Experiment, Sampling, Sine, SineDisturbance, Solver, Step
 
 G0 = 9.81
 CASE1 = Sine(amplitude=[1.0, 1.0], omega=[1.0, 1.0], phase=[0.0, np.pi / 2])  # [sin t, cos t]
 CASE1_Q0, CASE1_V0 = np.array([0.5, 0.0]), np.array([0.1, 0.1])
-TIGHT = {"rtol": 1e-9, "atol": 1e-11}
+TIGHT = {"rtol": 1e-9, "atol": 1e-11}  # the solver's tolerances
 
 
 def linear_error(t, e0, de0, kp, kd):
@@ -67,21 +67,23 @@ KD = np.array([[4.0, 20.0], [10.0, 10.0], [14.0, 12.0]])
 @pytest.mark.parametrize(
     ("integrator", "options"),
     [
-        ("rk4", {"dt": 1e-3}),
-        ("adaptive", {"dt": 1e-2, **TIGHT}),
-        ("dopri5", {"dt": 1e-2, **TIGHT}),
+        ("rk4", {}),
+        ("adaptive", TIGHT),
+        ("dopri5", TIGHT),
     ],
 )
 def test_exact_model_error_obeys_linear_ode(arm, integrator, options):
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=CASE1,
+            t_final=3.0,
+            q0=CASE1_Q0,
+            v0=CASE1_V0,
+            dt=1e-3 if integrator == "rk4" else 1e-2,
+            solver=Solver(integrator=integrator, **options),
+        ),
         ComputedTorque(KP, KD),
-        CASE1,
-        t_final=3.0,
-        q0=CASE1_Q0,
-        v0=CASE1_V0,
-        integrator=integrator,
-        **options,
     )
     assert not res.diverged.any()
     qd0, vd0, _ = CASE1(np.float64(0.0))
@@ -99,15 +101,16 @@ def test_exact_model_with_payload_arm_still_linear(arm):
     heavy = arm.perturbed(payload=0.5, mass_scale=[1.5, 0.7])
     kp, kd = np.array([100.0, 25.0]), np.array([4.0, 20.0])
     res = simulate(
-        heavy,
+        Experiment(
+            arm=heavy,
+            reference=CASE1,
+            t_final=2.0,
+            q0=CASE1_Q0,
+            v0=CASE1_V0,
+            dt=1e-2,
+            solver=Solver(integrator="adaptive", **TIGHT),
+        ),
         ComputedTorque(kp, kd),
-        CASE1,
-        t_final=2.0,
-        q0=CASE1_Q0,
-        v0=CASE1_V0,
-        integrator="adaptive",
-        dt=1e-2,
-        **TIGHT,
     )
     qd0, vd0, _ = CASE1(np.float64(0.0))
     for j in range(2):
@@ -119,15 +122,17 @@ def test_model_mismatch_breaks_linear_error(arm):
     """Guard: with a plant the controller does not know, the linear prediction is wrong."""
     kp, kd = np.array([100.0, 25.0]), np.array([4.0, 20.0])
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=CASE1,
+            t_final=2.0,
+            q0=CASE1_Q0,
+            v0=CASE1_V0,
+            plant=arm.perturbed(payload=0.5),
+            dt=1e-2,
+            solver=Solver(integrator="adaptive"),
+        ),
         ComputedTorque(kp, kd),
-        CASE1,
-        t_final=2.0,
-        q0=CASE1_Q0,
-        v0=CASE1_V0,
-        plant=arm.perturbed(payload=0.5),
-        dt=1e-2,
-        integrator="adaptive",
     )
     qd0, vd0, _ = CASE1(np.float64(0.0))
     e, _ = linear_error(res.t, qd0[0] - CASE1_Q0[0], vd0[0] - CASE1_V0[0], kp[0], kd[0])
@@ -136,7 +141,9 @@ def test_model_mismatch_breaks_linear_error(arm):
 
 def test_default_initial_state_is_the_reference(arm):
     """Started on the reference (q0, v0 default to q_d(0), q̇_d(0)), an exact model stays on it."""
-    res = simulate(arm, ComputedTorque(100.0, 20.0), CASE1, t_final=1.0, dt=1e-2)
+    res = simulate(
+        Experiment(arm=arm, reference=CASE1, t_final=1.0, dt=1e-2), ComputedTorque(100.0, 20.0)
+    )
     np.testing.assert_allclose(res.q[0, 0], CASE1(np.float64(0.0))[0])
     assert np.max(np.abs(res.error)) < 1e-6  # RK4 truncation only (dt = 10 ms)
 
@@ -150,19 +157,26 @@ def _random_gains(rng, b):
     ("integrator", "b", "options"),
     [
         ("rk4", 64, {"dt": 5e-3, "t_final": 0.5}),
-        ("adaptive", 16, {"dt": 1e-2, "t_final": 1.0, "rtol": 1e-8, "atol": 1e-10}),
+        ("adaptive", 16, {"dt": 1e-2, "t_final": 1.0}),
     ],
 )
 def test_batch_equals_single_runs(arm, rng, integrator, b, options):
     kp, kd = _random_gains(rng, b)
-    common = {"q0": CASE1_Q0, "v0": CASE1_V0, "integrator": integrator, **options}
+    tight = {} if integrator == "rk4" else {"rtol": 1e-8, "atol": 1e-10}
+    solver = Solver(integrator=integrator, **tight)
+    common = {"q0": CASE1_Q0, "v0": CASE1_V0, "solver": solver, **options}
     # a plant mismatch so the error is not the same linear ODE for every item
     plant = arm.perturbed(payload=0.3)
-    batch = simulate(arm, ComputedTorque(kp, kd), CASE1, plant=plant, **common)
+    batch = simulate(
+        Experiment(arm=arm, reference=CASE1, plant=plant, **common), ComputedTorque(kp, kd)
+    )
     assert batch.q.shape == (b, batch.t.size, 2)
     assert not batch.diverged.any()
     for i in range(b):
-        one = simulate(arm, ComputedTorque(kp[i], kd[i]), CASE1, plant=plant, **common)
+        one = simulate(
+            Experiment(arm=arm, reference=CASE1, plant=plant, **common),
+            ComputedTorque(kp[i], kd[i]),
+        )
         np.testing.assert_allclose(one.q[0], batch.q[i], atol=1e-12, rtol=0, err_msg=f"item {i}")
         np.testing.assert_allclose(one.v[0], batch.v[i], atol=1e-10, rtol=0, err_msg=f"item {i}")
         np.testing.assert_allclose(one.rms()[0], batch.rms()[i], rtol=1e-10, err_msg=f"item {i}")
@@ -170,11 +184,15 @@ def test_batch_equals_single_runs(arm, rng, integrator, b, options):
 
 def test_batch_of_initial_states(arm):
     q0 = np.array([[0.5, 0.0], [0.0, 0.5], [-0.3, 0.2]])
-    batch = simulate(arm, ComputedTorque(50.0, 10.0), CASE1, t_final=0.5, q0=q0, v0=[0, 0], dt=1e-2)
+    batch = simulate(
+        Experiment(arm=arm, reference=CASE1, t_final=0.5, q0=q0, v0=[0, 0], dt=1e-2),
+        ComputedTorque(50.0, 10.0),
+    )
     assert batch.batch_size == 3
     for i in range(3):
         one = simulate(
-            arm, ComputedTorque(50.0, 10.0), CASE1, t_final=0.5, q0=q0[i], v0=[0, 0], dt=1e-2
+            Experiment(arm=arm, reference=CASE1, t_final=0.5, q0=q0[i], v0=[0, 0], dt=1e-2),
+            ComputedTorque(50.0, 10.0),
         )
         np.testing.assert_allclose(one.q[0], batch.q[i], atol=1e-12)
 
@@ -183,10 +201,14 @@ def test_batch_of_initial_states(arm):
 def test_rk4_is_fourth_order_on_a_nonlinear_loop(arm):
     """PD + gravity does not cancel M(q): the closed loop is nonlinear."""
     ctrl = PDGravity([50.0, 30.0], [10.0, 5.0])
-    common = {"t_final": 2.0, "q0": CASE1_Q0, "v0": CASE1_V0, "dt": 0.02, "integrator": "rk4"}
-    reference = simulate(arm, ctrl, CASE1, substeps=32, **common).q
-    coarse = np.max(np.abs(simulate(arm, ctrl, CASE1, substeps=2, **common).q - reference))
-    fine = np.max(np.abs(simulate(arm, ctrl, CASE1, substeps=4, **common).q - reference))
+    exp = Experiment(arm=arm, reference=CASE1, t_final=2.0, q0=CASE1_Q0, v0=CASE1_V0, dt=0.02)
+
+    def positions(substeps: int) -> np.ndarray:
+        return simulate(exp.replace(solver=Solver(integrator="rk4", substeps=substeps)), ctrl).q
+
+    reference = positions(32)
+    coarse = np.max(np.abs(positions(2) - reference))
+    fine = np.max(np.abs(positions(4) - reference))
     order = np.log2(coarse / fine)
     assert coarse > 1e-8  # well above round-off, so the ratio measures truncation error
     assert 3.5 < order < 4.5, (coarse, fine, order)
@@ -197,9 +219,16 @@ def test_adaptive_agrees_with_rk4_on_random_step_responses(arm, rng):
     kp, kd = _random_gains(rng, 50)
     ctrl = ComputedTorque(kp, kd)
     step = Step(final=[1.0, 1.0])
-    fixed = simulate(arm, ctrl, step, t_final=5.0, dt=1e-3)
+    fixed = simulate(Experiment(arm=arm, reference=step, t_final=5.0, dt=1e-3), ctrl)
     adaptive = simulate(
-        arm, ctrl, step, t_final=5.0, dt=1e-3, integrator="adaptive", rtol=1e-7, atol=1e-9
+        Experiment(
+            arm=arm,
+            reference=step,
+            t_final=5.0,
+            dt=1e-3,
+            solver=Solver(integrator="adaptive", rtol=1e-7, atol=1e-9),
+        ),
+        ctrl,
     )
     assert not (fixed.diverged.any() or adaptive.diverged.any())
     c_fixed, c_adaptive = fixed.rms().sum(axis=1), adaptive.rms().sum(axis=1)
@@ -220,18 +249,20 @@ def _energy(q, v):
 
 @pytest.mark.parametrize(
     ("integrator", "options"),
-    [("rk4", {"dt": 1e-3}), ("adaptive", {"dt": 1e-2, "rtol": 1e-11, "atol": 1e-13})],
+    [("rk4", {}), ("adaptive", {"rtol": 1e-11, "atol": 1e-13})],
 )
 def test_passive_arm_conserves_energy(arm, integrator, options):
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=Step(final=[0.0, 0.0]),
+            t_final=3.0,
+            q0=[0.3, 0.2],
+            v0=[0.0, 0.0],
+            dt=1e-3 if integrator == "rk4" else 1e-2,
+            solver=Solver(integrator=integrator, **options),
+        ),
         IndependentPID(0.0, 0.0),
-        Step(final=[0.0, 0.0]),
-        t_final=3.0,
-        q0=[0.3, 0.2],
-        v0=[0.0, 0.0],
-        integrator=integrator,
-        **options,
     )
     np.testing.assert_array_equal(res.tau, 0.0)
     q, v = res.q[0], res.v[0]
@@ -243,14 +274,16 @@ def test_passive_arm_conserves_energy(arm, integrator, options):
 def test_friction_dissipates_energy(arm):
     """Guard for the energy test: viscous friction on the plant makes energy decrease."""
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=Step(final=[0.0, 0.0]),
+            t_final=2.0,
+            q0=[0.3, 0.2],
+            v0=[0.0, 0.0],
+            dt=1e-3,
+            friction=pdpso.sim.Friction(viscous=0.5),
+        ),
         IndependentPID(0.0, 0.0),
-        Step(final=[0.0, 0.0]),
-        t_final=2.0,
-        q0=[0.3, 0.2],
-        v0=[0.0, 0.0],
-        dt=1e-3,
-        friction=pdpso.sim.Friction(viscous=0.5),
     )
     energy = _energy(res.q[0], res.v[0])
     assert energy[-1] < energy[0] - 0.1
@@ -274,11 +307,10 @@ def test_diverging_items_are_flagged_and_others_are_exact(arm, integrator):
         "q0": CASE1_Q0,
         "v0": CASE1_V0,
         "dt": 1e-2,
-        "control_rate": 10.0,
-        "integrator": integrator,
-        "bound": 1e3,
+        "sampling": Sampling(rate=10.0),
+        "solver": Solver(integrator=integrator, bound=1e3),
     }
-    res = simulate(arm, ComputedTorque(DIV_KP, DIV_KD), CASE1, **common)
+    res = simulate(Experiment(arm=arm, reference=CASE1, **common), ComputedTorque(DIV_KP, DIV_KD))
     np.testing.assert_array_equal(res.diverged, UNSTABLE)
     rms = res.rms()
     assert np.all(np.isinf(rms[UNSTABLE]))
@@ -291,7 +323,9 @@ def test_diverging_items_are_flagged_and_others_are_exact(arm, integrator):
     for i in np.flatnonzero(UNSTABLE):  # nothing is recorded after an item blew up
         assert np.all(np.isnan(res.q[i, res.t > final[i] + 1e-9]))
     for i in range(len(UNSTABLE)):
-        one = simulate(arm, ComputedTorque(DIV_KP[i], DIV_KD[i]), CASE1, **common)
+        one = simulate(
+            Experiment(arm=arm, reference=CASE1, **common), ComputedTorque(DIV_KP[i], DIV_KD[i])
+        )
         assert bool(one.diverged[0]) == UNSTABLE[i]
         if not UNSTABLE[i]:
             np.testing.assert_allclose(one.q[0], res.q[i], atol=1e-12, rtol=0)
@@ -301,15 +335,17 @@ def test_diverging_items_are_flagged_and_others_are_exact(arm, integrator):
 
 def test_all_items_diverging(arm):
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=CASE1,
+            t_final=3.0,
+            q0=CASE1_Q0,
+            v0=CASE1_V0,
+            dt=1e-2,
+            sampling=Sampling(rate=10.0),
+            solver=Solver(bound=1e3),
+        ),
         ComputedTorque(DIV_KP[UNSTABLE], DIV_KD[UNSTABLE]),
-        CASE1,
-        t_final=3.0,
-        q0=CASE1_Q0,
-        v0=CASE1_V0,
-        dt=1e-2,
-        control_rate=10.0,
-        bound=1e3,
     )
     assert res.diverged.all()
     assert np.all(np.isinf(res.rms()))
@@ -323,14 +359,12 @@ def test_paper_case_2(arm):
         "q0": [0.5, 0.0],
         "v0": [0.0, 0.0],
         "dt": 5e-3,
-        "integrator": "adaptive",
-        "rtol": 1e-8,
-        "atol": 1e-10,
+        "solver": Solver(integrator="adaptive", rtol=1e-8, atol=1e-10),
     }
     ctrl = ComputedTorque(645.477, 43.905)
     dist = SineDisturbance([0.4, 0.6], omega=5 * np.pi)
-    res = simulate(arm, ctrl, ref, disturbance=dist, **common)
-    clean = simulate(arm, ctrl, ref, **common)
+    res = simulate(Experiment(arm=arm, reference=ref, disturbance=dist, **common), ctrl)
+    clean = simulate(Experiment(arm=arm, reference=ref, **common), ctrl)
     assert not res.diverged.any()
     rms, rms_clean = res.rms()[0], clean.rms()[0]
     assert np.all(np.isfinite(rms)) and np.all(rms > 0)
@@ -354,13 +388,15 @@ def test_constant_disturbance_sign_convention(arm):
     dist = SineDisturbance(tau_d, omega=0.0, phase=np.pi / 2)  # sin(π/2) = 1: constant
     kp = 100.0
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=Step(final=[0.4, 0.3]),
+            t_final=3.0,
+            dt=1e-3,
+            disturbance=dist,
+            solver=Solver(rtol=1e-9),
+        ),
         ComputedTorque(kp, 20.0),
-        Step(final=[0.4, 0.3]),
-        t_final=3.0,
-        dt=1e-3,
-        disturbance=dist,
-        rtol=1e-9,
     )
     q_end = res.q[0, -1]
     expected = np.linalg.solve(arm.mass_matrix(q_end), tau_d) / kp
@@ -369,17 +405,21 @@ def test_constant_disturbance_sign_convention(arm):
 
 
 # ---------------------------------------------------------------------- 12. bad inputs
-def _sim(arm, **overrides):
+def _sim(arm, controller=None, integrals=(), sampling=None, solver=None, **overrides):
+    """One short run; ``sampling`` and ``solver`` are the fields of those value objects (built
+    here, where their errors are expected)."""
     kwargs = {
-        "controller": ComputedTorque(10.0, 5.0),
         "reference": CASE1,
         "t_final": 0.1,
         "dt": 1e-2,
         "q0": [0.0, 0.0],
         "v0": [0.0, 0.0],
+        "sampling": Sampling(**(sampling or {})),
+        "solver": Solver(**(solver or {})),
     }
     kwargs.update(overrides)
-    return simulate(arm, **kwargs)
+    controller = ComputedTorque(10.0, 5.0) if controller is None else controller
+    return simulate(Experiment(arm=arm, **kwargs), controller, integrals=integrals)
 
 
 @pytest.mark.parametrize(
@@ -402,20 +442,21 @@ def _sim(arm, **overrides):
         ({"t_final": float("inf")}, ConfigError, "t_final"),
         ({"t_final": 0.105}, ConfigError, "t_final"),
         ({"t_final": 0.004}, ConfigError, "t_final"),
-        ({"integrator": "euler"}, ConfigError, "integrator"),
+        ({"solver": {"integrator": "euler"}}, ConfigError, "solver.integrator"),
         ({"integrals": ["ise", "bogus"]}, ConfigError, "integrals"),
         (
             {"controller": ComputedTorque(1.0, 1.0, torque_limit="bogus")},
             ConfigError,
             "torque_limit",
         ),
-        ({"control_rate": 0.0}, ConfigError, "control_rate"),
-        ({"control_rate": 30.0}, ConfigError, "control_rate"),  # period not a multiple of dt
-        ({"control_rate": 1000.0}, ConfigError, "control_rate"),  # faster than the grid
-        ({"substeps": 0}, ConfigError, "substeps"),
-        ({"substeps": 1.5}, ConfigError, "substeps"),
-        ({"rtol": -1.0, "integrator": "adaptive"}, ConfigError, "rtol"),
-        ({"atol": float("nan"), "integrator": "adaptive"}, ConfigError, "atol"),
+        ({"sampling": {"rate": 0.0}}, ConfigError, "sampling.rate"),
+        # a period that is not a multiple of dt, and one faster than the grid
+        ({"sampling": {"rate": 30.0}}, ConfigError, "sampling.rate"),
+        ({"sampling": {"rate": 1000.0}}, ConfigError, "sampling.rate"),
+        ({"solver": {"substeps": 0}}, ConfigError, "solver.substeps"),
+        ({"solver": {"substeps": 1.5}}, ConfigError, "solver.substeps"),
+        ({"solver": {"rtol": -1.0}}, ConfigError, "solver.rtol"),
+        ({"solver": {"atol": float("nan")}}, ConfigError, "solver.atol"),
         ({"reference": Sine(n=3)}, ShapeError, "reference"),
         ({"plant": pdpso.Arm.from_urdf}, ConfigError, "plant"),
         ({"controller": "pd"}, ConfigError, "controller"),
@@ -441,7 +482,10 @@ def test_bad_gain_values(gain, bad):
 
 def test_arm_must_be_an_arm():
     with pytest.raises(ConfigError) as info:
-        simulate("two_link_arm", ComputedTorque(1.0, 1.0), CASE1, t_final=0.1, dt=1e-2)
+        Experiment(arm="two_link_arm", reference=CASE1, t_final=0.1, dt=1e-2)
+    assert info.value.name == "arm"
+    with pytest.raises(ConfigError) as info:
+        simulate(pdpso.paper_arm(), ComputedTorque(1.0, 1.0))  # an Experiment, not an arm
     assert info.value.name == "experiment"
 
 
@@ -449,16 +493,16 @@ def test_arm_must_be_an_arm():
 def test_torque_limit_caps_recorded_torque(arm):
     limit = np.array([40.0, 12.0])
     res = simulate(
-        arm,
+        Experiment(arm=arm, reference=Step(final=[1.0, 1.0]), t_final=2.0, dt=1e-3),
         ComputedTorque(400.0, 40.0, torque_limit=limit),
-        Step(final=[1.0, 1.0]),
-        t_final=2.0,
-        dt=1e-3,
     )
     peak = np.abs(res.tau[0]).max(axis=0)
     assert np.all(peak <= limit + 1e-12)
     np.testing.assert_allclose(peak, limit)  # it did saturate
-    free = simulate(arm, ComputedTorque(400.0, 40.0), Step(final=[1.0, 1.0]), t_final=2.0, dt=1e-3)
+    free = simulate(
+        Experiment(arm=arm, reference=Step(final=[1.0, 1.0]), t_final=2.0, dt=1e-3),
+        ComputedTorque(400.0, 40.0),
+    )
     assert np.all(np.abs(free.tau[0]).max(axis=0) > 2 * limit)
 
 
@@ -484,7 +528,9 @@ def _manual_pid(arm, t, anti_windup):
 
 def test_anti_windup_bounds_overshoot(arm):
     ctrl = IndependentPID(**PID, torque_limit=PID_LIMIT)
-    res = simulate(arm, ctrl, Step(final=[1.0, 1.0]), t_final=3.0, dt=1e-3)
+    res = simulate(
+        Experiment(arm=arm, reference=Step(final=[1.0, 1.0]), t_final=3.0, dt=1e-3), ctrl
+    )
     assert np.all(np.abs(res.tau[0]) <= PID_LIMIT + 1e-12)
     assert np.any(np.abs(res.tau[0, :, 0]) == PID_LIMIT[0])  # saturated for a while
     overshoot = 100 * np.max(res.q[0] - 1.0, axis=0)
@@ -503,15 +549,17 @@ def test_anti_windup_bounds_overshoot(arm):
 def test_sampled_control_is_piecewise_constant(arm, integrator):
     ratio = 20  # 50 Hz control on a 1 kHz grid
     res = simulate(
-        arm,
+        Experiment(
+            arm=arm,
+            reference=CASE1,
+            t_final=1.0,
+            q0=CASE1_Q0,
+            v0=CASE1_V0,
+            dt=1e-3,
+            sampling=Sampling(rate=50.0),
+            solver=Solver(integrator=integrator),
+        ),
         ComputedTorque([100.0, 60.0], [20.0, 15.0]),
-        CASE1,
-        t_final=1.0,
-        q0=CASE1_Q0,
-        v0=CASE1_V0,
-        dt=1e-3,
-        control_rate=50.0,
-        integrator=integrator,
     )
     assert not res.diverged.any()
     tau = res.tau[0]
@@ -533,9 +581,19 @@ def test_sampled_control_is_piecewise_constant(arm, integrator):
 def test_sampled_control_converges_to_continuous(arm):
     kw = {"t_final": 1.0, "q0": CASE1_Q0, "v0": CASE1_V0, "dt": 1e-3}
     ctrl = ComputedTorque([100.0, 60.0], [20.0, 15.0])
-    cont = simulate(arm, ctrl, CASE1, **kw).q[0]
-    slow = np.abs(simulate(arm, ctrl, CASE1, control_rate=50.0, **kw).q[0] - cont).max()
-    fast = np.abs(simulate(arm, ctrl, CASE1, control_rate=500.0, **kw).q[0] - cont).max()
+    cont = simulate(Experiment(arm=arm, reference=CASE1, **kw), ctrl).q[0]
+    slow = np.abs(
+        simulate(Experiment(arm=arm, reference=CASE1, **kw, sampling=Sampling(rate=50.0)), ctrl).q[
+            0
+        ]
+        - cont
+    ).max()
+    fast = np.abs(
+        simulate(Experiment(arm=arm, reference=CASE1, **kw, sampling=Sampling(rate=500.0)), ctrl).q[
+            0
+        ]
+        - cont
+    ).max()
     assert fast < slow / 5
 
 
@@ -564,14 +622,18 @@ def test_sampled_control_with_diverging_items(integrator):
     """Items leave the batch while others go on: the survivors equal their single runs."""
     arm = pdpso.paper_arm().with_locked({"joint2": 0.0})
     kp = np.geomspace(1e2, 1e5, 8)[:, None]
-    run = dict(t_final=1.0, control_rate=200, integrator=integrator, bound=1e3)
+    run = dict(
+        t_final=1.0, sampling=Sampling(rate=200), solver=Solver(integrator=integrator, bound=1e3)
+    )
     batch = pdpso.simulate(
-        arm, pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)), pdpso.sim.Step([0.05]), **run
+        pdpso.Experiment(arm=arm, reference=pdpso.sim.Step([0.05]), **run),
+        pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)),
     )
     assert batch.diverged.any() and not batch.diverged.all()
     for i in np.flatnonzero(~batch.diverged):
         one = pdpso.simulate(
-            arm, pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])), pdpso.sim.Step([0.05]), **run
+            pdpso.Experiment(arm=arm, reference=pdpso.sim.Step([0.05]), **run),
+            pdpso.ComputedTorque(kp[i], 0.2 * np.sqrt(kp[i])),
         )
         np.testing.assert_allclose(batch.q[i], one.q[0], rtol=0, atol=1e-12)
 
@@ -581,12 +643,14 @@ def test_large_batch_marks_samples_after_divergence_as_nan():
     arm = pdpso.paper_arm().with_locked({"joint2": 0.0})
     kp = np.geomspace(1e2, 1e5, 80)[:, None]
     res = pdpso.simulate(
-        arm,
+        pdpso.Experiment(
+            arm=arm,
+            reference=pdpso.sim.Step([0.05]),
+            t_final=1.0,
+            sampling=Sampling(rate=200),
+            solver=Solver(bound=1e3),
+        ),
         pdpso.ComputedTorque(kp, 0.2 * np.sqrt(kp)),
-        pdpso.sim.Step([0.05]),
-        t_final=1.0,
-        control_rate=200,
-        bound=1e3,
     )
     assert res.batch_size == 80 and res.diverged.any()
     for i in np.flatnonzero(res.diverged):

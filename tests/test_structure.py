@@ -50,20 +50,13 @@ TOO_LONG = {
     "pdpso.model.arm",
     "pdpso.model.urdf",
     "pdpso.paper.reproduce",
-    "pdpso.sim.experiment",
     "pdpso.sim.integrators",
-    "pdpso.sim.simulator",
     "pdpso.tuning.executors",
     "pdpso.tuning.scenarios",
     "pdpso.tuning.tuner",
-    "pdpso.tuning.zn",
 }
 WITH_SHIMS = {
-    "pdpso.paper.report.findings",
-    "pdpso.paper.report.findings.zn",
-    "pdpso.sim.simulator",
     "pdpso.tuning.tuner",
-    "pdpso.tuning.zn",
 }
 
 

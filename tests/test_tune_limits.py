@@ -9,6 +9,7 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import ConfigError
+from pdpso.sim import Sampling
 from pdpso.tuning.cost import PENALTY, Objective
 from pdpso.tuning.margins import margin_violation
 
@@ -30,9 +31,9 @@ def test_default_bounds_follow_the_control_rate(ur5):
         "zeta": (0.3, 2.0),
         "kappa": (0.0, 0.5),
     }
-    faster = pdpso.tuning.default_bounds(exp.replace(control_rate=1000.0))
+    faster = pdpso.tuning.default_bounds(exp.replace(sampling=exp.sampling.replace(rate=1000.0)))
     assert faster["omega"][1] == pytest.approx(2 * box["omega"][1])
-    late = pdpso.tuning.default_bounds(exp.replace(delay_samples=1))
+    late = pdpso.tuning.default_bounds(exp.replace(sampling=exp.sampling.replace(delay=1)))
     assert late["omega"][1] == pytest.approx(0.3535 / 1.4 * box["omega"][1], rel=1e-3)
     # without a margin, the stability limit itself: min(1/ζ, 4ζ)/T, 2/T at ζ = 0.5
     bare = pdpso.tuning.default_bounds(exp, stability_margin=None)
@@ -61,7 +62,12 @@ def test_stable_bandwidth_is_where_the_sampled_loop_loses_stability(ur5, delay):
     task = pdpso.sim.tasks.default_task(ur5)
     q0 = task(np.float64(0.0))[0] + 1e-3  # a small initial error that grows when unstable
     exp = pdpso.Experiment(
-        arm=ur5, reference=task, q0=q0, t_final=1.0, delay_samples=delay, torque_limit=None
+        arm=ur5,
+        reference=task,
+        q0=q0,
+        t_final=1.0,
+        torque_limit=None,
+        sampling=Sampling(delay=delay),
     )
     scale = np.array([0.9, 1.1])[:, None] * w
     res = pdpso.simulate(exp, pdpso.ComputedTorque(kp=scale**2, kd=2 * scale), record=True)

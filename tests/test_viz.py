@@ -29,6 +29,7 @@ from pdpso import viz
 from pdpso.cli import main as cli_main
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
 from pdpso.model.arm import PAPER_URDF, robot_data_share
+from pdpso.sim import Sampling
 from pdpso.viz import scene
 
 PROCFS = pytest.mark.skipif(
@@ -56,7 +57,12 @@ def paper():
     """The paper's case 1 with the PSO gains of Table 1, 10 s."""
     arm = pdpso.paper_arm()
     ctrl = pdpso.ComputedTorque(kp=645.477, kd=43.905)
-    res = pdpso.simulate(arm, ctrl, CASE1, t_final=10.0, q0=[0.5, 0], v0=[0.1, 0.1], dt=0.005)
+    res = pdpso.simulate(
+        pdpso.Experiment(
+            arm=arm, reference=CASE1, t_final=10.0, q0=[0.5, 0], v0=[0.1, 0.1], dt=0.005
+        ),
+        ctrl,
+    )
     return arm, res
 
 
@@ -65,9 +71,17 @@ def _robot_run(name: str, t_final: float = 10.0):
     ref = pdpso.sim.Sine(amplitude=0.3, omega=1.0, n=arm.nq)
     q0 = np.full(arm.nq, 0.2)
     res = pdpso.simulate(
-        arm, pdpso.ComputedTorque(100, 20), ref, t_final=t_final, q0=q0, dt=0.01,
-        control_rate=None, check_limits="off",
-    )  # fmt: skip
+        pdpso.Experiment(
+            arm=arm,
+            reference=ref,
+            t_final=t_final,
+            q0=q0,
+            dt=0.01,
+            check_limits="off",
+            sampling=Sampling(rate=None),
+        ),
+        pdpso.ComputedTorque(100, 20),
+    )
     return arm, res
 
 
@@ -326,9 +340,16 @@ def _set_objects(html: Path) -> dict[str, dict]:
 def _short_run(arm: pdpso.Arm) -> pdpso.SimResult:
     ref = pdpso.sim.Sine(amplitude=0.5, omega=1.0, n=arm.nq)
     return pdpso.simulate(
-        arm, pdpso.ComputedTorque(100, 20), ref, t_final=1.0, dt=0.01,
-        control_rate=None, check_limits="off",
-    )  # fmt: skip
+        pdpso.Experiment(
+            arm=arm,
+            reference=ref,
+            t_final=1.0,
+            dt=0.01,
+            check_limits="off",
+            sampling=Sampling(rate=None),
+        ),
+        pdpso.ComputedTorque(100, 20),
+    )
 
 
 def test_panda_keeps_the_materials_of_its_collada_meshes(panda, tmp_path):
@@ -378,9 +399,20 @@ def test_mesh_colours_come_from_the_file_then_the_urdf(tmp_path):
 def test_a_moved_results_folder_still_animates(tmp_path, capsys):
     urdf, pkgs = _mixed_arm(tmp_path)
     status, _, err = _cli(
-        capsys, "simulate", "--urdf", urdf, "--package-dir", pkgs, "--t-final", 0.5,
-        "--dt", 0.001, "--no-figures", "--out", tmp_path / "A",
-    )  # fmt: skip
+        capsys,
+        "simulate",
+        "--urdf",
+        urdf,
+        "--package-dir",
+        pkgs,
+        "--t-final",
+        0.5,
+        "--dt",
+        0.001,
+        "--no-figures",
+        "--out",
+        tmp_path / "A",
+    )
     assert status == 0, err
     moved = tmp_path / "B"
     shutil.move(tmp_path / "A", moved)
@@ -562,7 +594,9 @@ def test_joint_count_mismatch(paper, ur5, tmp_path):
 def test_result_without_samples(paper, tmp_path):
     arm, res = paper
     unrecorded = pdpso.simulate(
-        arm, pdpso.ComputedTorque(100, 20), CASE1, t_final=0.1, dt=0.01, record=False
+        pdpso.Experiment(arm=arm, reference=CASE1, t_final=0.1, dt=0.01),
+        pdpso.ComputedTorque(100, 20),
+        record=False,
     )
     with pytest.raises(ConfigError, match=r"result: .*no time series"):
         viz.export_html(arm, unrecorded, tmp_path / "x.html")

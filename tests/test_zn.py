@@ -17,11 +17,23 @@ from scipy.optimize import brentq
 from scipy.signal import cont2discrete
 
 import pdpso
-from pdpso.exceptions import ConfigError, UnknownNameError, ZieglerNicholsError
+from pdpso.exceptions import (
+    ConfigError,
+    UnknownNameError,
+    UnknownOptionError,
+    ZieglerNicholsError,
+)
 from pdpso.paper import GAIN_SETS, PAPER_PSO, PAPER_ZN, gain_set
-from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
+from pdpso.sim import Sampling, Solver
+from pdpso.tuning import ZieglerNicholsResult, ziegler_nichols
 
 RATE = 200.0  # Hz; with dt = 1 / RATE one RK4 step per hold, exact for the held torque
+
+
+def sampled(arm: pdpso.Arm, **changes) -> pdpso.Experiment:
+    """The experiment of a ZOH loop at RATE with viscous friction 1 N·m·s/rad (unless changed)."""
+    settings = {"friction": pdpso.sim.Friction(viscous=1.0), "dt": 1 / RATE}
+    return pdpso.Experiment(arm=arm, sampling=Sampling(rate=RATE), **{**settings, **changes})
 
 
 def zoh_ultimate(inertia: float, damping: float, period: float) -> tuple[float, float]:
@@ -79,7 +91,9 @@ def test_gain_set_controller_runs_the_gains():
     """A gain set's controller is the computed-torque law with those gains on every joint: its
     step response's error obeys ë + Kd ė + Kp e = 0, checked at one time against the closed form."""
     arm = pdpso.paper_arm()
-    exp = pdpso.Experiment(arm=arm, t_final=0.1, rtol=1e-10, atol=1e-12, error_control="state")
+    exp = pdpso.Experiment(
+        arm=arm, t_final=0.1, solver=Solver(rtol=1e-10, atol=1e-12, error_control="state")
+    )
     res = pdpso.simulate(exp, gain_set("paper-pso").controller())
     kp, kd = PAPER_PSO.kp, PAPER_PSO.kd
     r = np.roots([1.0, kd, kp])  # two real poles for the paper's gains (Kd² > 4 Kp)
@@ -114,7 +128,7 @@ def test_classic_table(rule, kp, kd, ki):
 
 def test_paper_zn_gains_are_the_classic_pid_rule():
     """Table 1's ZN row is the PID rule at Ku = 310/0.6 ≈ 516.7 1/s², Tu = 1.55 s."""
-    zn = ZieglerNicholsResult.from_ultimate([310 / 0.6], [1.55], loop="computed_torque")
+    zn = ZieglerNicholsResult.from_ultimate([310 / 0.6], [1.55], law="computed_torque")
     assert zn.kp[0] == pytest.approx(PAPER_ZN.kp)
     assert zn.ki[0] == pytest.approx(PAPER_ZN.ki)
     assert zn.kd[0] == pytest.approx(PAPER_ZN.kd, rel=2e-3)
@@ -135,25 +149,24 @@ def test_result_methods():
     data = json.loads(json.dumps(zn.to_dict()))
     assert data["joints"] == ["a", "b"] and data["units"]["kp"] == "N·m/rad"
     assert isinstance(zn.controller(), pdpso.IndependentPID)
-    ct = ZieglerNicholsResult.from_ultimate([1.0], [1.0], loop="computed_torque")
+    ct = ZieglerNicholsResult.from_ultimate([1.0], [1.0], law="computed_torque")
     assert isinstance(ct.controller(), pdpso.ComputedTorque) and ct.units[0] == "1/s²"
 
 
 # ---------------------------------------------------------------------------------- Ku exists
 @pytest.mark.parametrize(
-    ("loop", "arm_name"), [("independent", "one_link"), ("computed_torque", "heavy_link")]
+    ("law", "arm_name"), [("independent_pid", "one_link"), ("computed_torque", "heavy_link")]
 )
-def test_ultimate_gain_matches_the_zoh_discretisation(loop, arm_name, request):
+def test_ultimate_gain_matches_the_zoh_discretisation(law, arm_name, request):
     arm = request.getfixturevalue(arm_name)
     inertia = float(arm.mass_matrix(np.zeros(1))[0, 0])
-    zn = ziegler_nichols(
-        arm, loop=loop, friction=pdpso.sim.Friction(viscous=1.0), control_rate=RATE, dt=1 / RATE
-    )
+    zn = ziegler_nichols(sampled(arm), law=law)
     ku, tu = zoh_ultimate(inertia, 1.0, 1 / RATE)
     # computed torque multiplies the outer-loop gain by the (exact) inertia: Ku_ct = Ku / J
-    expected_ku = ku / inertia if loop == "computed_torque" else ku
+    expected_ku = ku / inertia if law == "computed_torque" else ku
     assert zn.ku[0] == pytest.approx(expected_ku, rel=0.02)
     assert zn.tu[0] == pytest.approx(tu, rel=0.02)
+    assert zn.law == law and zn.control_rate == RATE
     np.testing.assert_allclose(zn.kp, 0.6 * zn.ku)
     np.testing.assert_allclose(zn.kd, zn.kp * zn.tu / 8)
     np.testing.assert_allclose(zn.ki, zn.kp / (zn.tu / 2))
@@ -167,13 +180,8 @@ def test_ultimate_gain_matches_the_zoh_discretisation(loop, arm_name, request):
 
 def test_friction_is_taken_per_joint(arm):
     """Viscous [1, 2] N·m·s/rad: joint2 (J = 1 with joint1 locked at 0) sees b = 2."""
-    zn = ziegler_nichols(
-        arm,
-        friction=pdpso.sim.Friction(viscous=[1.0, 2.0]),
-        control_rate=RATE,
-        dt=1 / RATE,
-        joints=["joint2"],
-    )
+    exp = sampled(arm, friction=pdpso.sim.Friction(viscous=[1.0, 2.0]))
+    zn = ziegler_nichols(exp, joints=["joint2"])
     ku, tu = zoh_ultimate(1.0, 2.0, 1 / RATE)
     assert zn.joints == ("joint2",)
     assert zn.ku[0] == pytest.approx(ku, rel=0.02)
@@ -181,34 +189,36 @@ def test_friction_is_taken_per_joint(arm):
 
 
 # ---------------------------------------------------------------------------------- no Ku
-FAST = {"kp_range": (1.0, 1e3), "t_final": 3.0, "joints": ["joint2"]}
+FAST = {"kp_range": (1.0, 1e3), "joints": ["joint2"]}
+DAMPED = pdpso.sim.Friction(viscous=1.0)
 
 
 @pytest.mark.parametrize(
-    ("options", "phrases"),
+    ("settings", "options", "phrases"),
     [
-        ({"loop": "computed_torque"}, ["ë + Kp e = 0", "every Kp", "sustained"]),
-        ({"loop": "independent"}, ["conservative", "sustained"]),
-        ({"control_rate": RATE, "dt": 1 / RATE}, ["unstable for every Kp", "double integrator"]),
-        ({"friction": pdpso.sim.Friction(viscous=1.0)}, ["stable for every Kp", "control_rate"]),
+        ({}, {"law": "computed_torque"}, ["ë + Kp e = 0", "every Kp", "sustained"]),
+        ({}, {"law": "independent_pid"}, ["conservative", "sustained"]),
         (
-            {
-                "friction": pdpso.sim.Friction(viscous=1.0),
-                "control_rate": RATE,
-                "dt": 1 / RATE,
-                "kp_range": (1.0, 100.0),
-            },
+            {"sampling": Sampling(rate=RATE), "dt": 1 / RATE},
+            {},
+            ["unstable for every Kp", "double integrator"],
+        ),
+        ({"friction": DAMPED}, {}, ["stable for every Kp", "Sampling(rate="]),
+        (
+            {"friction": DAMPED, "sampling": Sampling(rate=RATE), "dt": 1 / RATE},
+            {"kp_range": (1.0, 100.0)},
             ["still decaying at the top of kp_range"],
         ),
     ],
     ids=["exact-computed-torque", "frictionless", "zoh-undamped", "continuous-damped", "top"],
 )
-def test_no_ultimate_gain_is_an_error_that_says_why(arm, options, phrases):
+def test_no_ultimate_gain_is_an_error_that_says_why(arm, settings, options, phrases):
+    exp = pdpso.Experiment(arm=arm, t_final=3.0, **settings)
     with pytest.raises(ZieglerNicholsError) as info:
-        ziegler_nichols(arm, **{**FAST, **options})
+        ziegler_nichols(exp, **{**FAST, **options})
     assert isinstance(info.value, RuntimeError)
     message = str(info.value)
-    assert "'joint2'" in message and options.get("loop", "independent") in message
+    assert "'joint2'" in message and options.get("law", "independent_pid") in message
     for phrase in phrases:
         assert phrase in message
 
@@ -217,15 +227,14 @@ def test_no_ultimate_gain_is_an_error_that_says_why(arm, options, phrases):
 @pytest.mark.parametrize(
     "options",
     [
-        {"loop": "pd"},
+        {"law": "independent"},  # the law's name is independent_pid, as everywhere
+        {"law": "pd"},
         {"rule": "pidd"},
         {"step": 0.0},
         {"step": float("nan")},
         {"kp_range": (10.0, 1.0)},
         {"kp_range": (0.0, 1.0)},
         {"kp_range": (1.0,)},
-        {"q_op": [0.0]},
-        {"friction": 1.0},
         {"joints": []},
         {"n_gains": 2},
         {"refinements": -1},
@@ -233,10 +242,20 @@ def test_no_ultimate_gain_is_an_error_that_says_why(arm, options, phrases):
 )
 def test_bad_options(arm, options):
     with pytest.raises(ConfigError):
-        ziegler_nichols(arm, **options)
+        ziegler_nichols(pdpso.Experiment(arm=arm), **options)
+
+
+def test_experiment_settings_are_not_options(arm):
+    """One form: the experiment carries the friction, rate, grid and operating point."""
+    for key, value in [("friction", DAMPED), ("control_rate", RATE), ("dt", 1e-3), ("q_op", [0])]:
+        with pytest.raises(UnknownOptionError, match=key):
+            ziegler_nichols(pdpso.Experiment(arm=arm), **{key: value})
+    with pytest.raises(ConfigError) as info:
+        ziegler_nichols(pdpso.Experiment(arm=arm, q0=np.zeros((2, 2))))  # one operating point
+    assert info.value.name == "q0"
 
 
 def test_unknown_joint(arm):
     with pytest.raises(UnknownNameError) as info:
-        ziegler_nichols(arm, joints=["joint3"])
+        ziegler_nichols(pdpso.Experiment(arm=arm), joints=["joint3"])
     assert "joint1" in str(info.value)

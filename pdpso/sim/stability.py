@@ -102,7 +102,7 @@ def rk4_instability(
         need = _rk4_substeps(exp.dt, lam[i], exp.t_final)
         reasons[i] = (
             f"RK4 unstable: h·|λ| = {h * abs(lam[i, worst]):.3g} for joint {names[j]!r} "
-            f"({gains}); use integrator='adaptive' or substeps >= {need}"
+            f"({gains}); use solver.integrator='adaptive' or solver.substeps >= {need}"
         )
     return reasons
 
