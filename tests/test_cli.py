@@ -173,7 +173,7 @@ def test_options_override_the_file(tmp_path):
     assert summary["controller"]["kp"] == [100.0] and summary["controller"]["kd"] == [20.0]
     assert summary["experiment"]["simulation"]["t_final"] == 1.0
     # the file's other settings survive the override
-    assert summary["experiment"]["simulation"]["rtol"] == 1e-8
+    assert summary["experiment"]["solver"]["rtol"] == 1e-8
     assert not (out / "overview.png").exists()
 
 

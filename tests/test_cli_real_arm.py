@@ -15,13 +15,9 @@ def test_simulate_options_of_the_real_arm_reach_the_experiment(tmp_path, capsys)
     assert status == 0
     assert text.splitlines()[1].startswith("limits: peak |tau|/limit [")
     summary = json.loads((out / "summary.json").read_text())
-    sim = summary["experiment"]["simulation"]
-    assert (sim["delay_samples"], sim["encoder_resolution"]) == (1, 1e-4)
-    assert (sim["urdf_friction"], sim["check_limits"], sim["control_rate"]) == (
-        False,
-        "warn",
-        "arm",
-    )
+    sim, sampling = summary["experiment"]["simulation"], summary["experiment"]["sampling"]
+    assert (sampling["delay"], sampling["encoder_resolution"], sampling["rate"]) == (1, 1e-4, "arm")
+    assert (sim["urdf_friction"], sim["check_limits"]) == (False, "warn")
     assert summary["info"]["solver"]["error_control"] == "position"
     shoulder = summary["limits"]["shoulder_pan_joint"]
     assert 0 < shoulder["effort"] < 1 and shoulder["saturated"] == 0
@@ -31,8 +27,8 @@ def test_continuous_control_and_no_limit_from_the_command_line(tmp_path, capsys)
     argv = ["simulate", "--robot", "ur5", "--t-final", "0.1", "--control-rate", "continuous"]
     status, _, _ = run_cli(capsys, *argv, "--torque-limit", "none", "--out", tmp_path / "a")
     assert status == 0
-    sim = json.loads((tmp_path / "a" / "summary.json").read_text())["experiment"]["simulation"]
-    assert (sim["control_rate"], sim["torque_limit"]) == ("continuous", "none")
+    exp = json.loads((tmp_path / "a" / "summary.json").read_text())["experiment"]
+    assert (exp["sampling"]["rate"], exp["simulation"]["torque_limit"]) == ("continuous", "none")
     one_error(
         capsys,
         [*argv, "--delay-samples", "2", "--out", tmp_path / "b"],

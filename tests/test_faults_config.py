@@ -373,7 +373,7 @@ def test_lock_applies_to_the_paper_arm(tmp_path, capsys):
 def test_a_tuning_where_every_gain_set_diverges_fails(tmp_path, capsys):
     """An all-diverged tuning used to exit 0 with "cost inf"."""
     cfg = tmp_path / "tight.toml"
-    cfg.write_text("[simulation]\nt_final = 0.1\nbound = 1e-6\n", encoding="utf-8")
+    cfg.write_text("[simulation]\nt_final = 0.1\n[solver]\nbound = 1e-6\n", encoding="utf-8")
     status, err, _ = run_cli(
         capsys, "tune", "--config", cfg, "--iterations", "2", "--particles", "3",
         "--no-progress", "--no-figures", "--out", tmp_path / "r",

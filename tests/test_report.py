@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from pdpso.paper.report import FIGURE_TITLES, render_report
-from pdpso.paper.report.findings import bound_side, initial_error_share, relation, zn_loop_result
+from pdpso.paper.report.findings import bound_side, initial_error_share, relation
 
 ZN_REASON = (
     "no ultimate gain for joint 'joint1' (computed_torque loop, continuous control). Observed "
@@ -203,7 +203,7 @@ def quick_summary() -> dict[str, Any]:
                     "found": True,
                     "joints": ["joint1", "joint2"],
                     "rule": "pid",
-                    "loop": "independent",
+                    "law": "independent_pid",
                     "control_rate": 200.0,
                     "ku": [400.0560235504587, 400.31521416108933],
                     "tu": [0.7019420575921955, 0.3143954873509463],
@@ -455,7 +455,7 @@ def _zn_found(kp: float, kd: float, ki: float) -> dict[str, Any]:
         "found": True,
         "joints": ["joint1", "joint2"],
         "rule": "pid",
-        "loop": "computed_torque",
+        "law": "computed_torque",
         "control_rate": None,
         "ku": [kp / 0.6] * 2,
         "tu": [0.5, 0.5],
@@ -486,17 +486,6 @@ def test_zn_with_ultimate_gain_gives_the_gains_and_compares_with_table1(summary)
     assert "are not these" not in text
 
 
-def test_zn_old_string_entries_are_still_read(summary):
-    s = _variant(summary)
-    zn = s["analysis"]["ziegler_nichols"]
-    zn["computed_torque_exact_continuous"] = ZN_REASON
-    assert f"answers: “{ZN_REASON}” So the Table 1" in render_report(s)
-    zn["computed_torque_exact_continuous"] = "unexpectedly found an ultimate gain"
-    text = render_report(s)
-    assert "cannot come from this loop" not in text
-    assert "reports an ultimate gain, but this summary does not record it" in text
-
-
 def test_zn_demo_sentence_follows_whether_it_found_a_gain(summary):
     text = render_report(summary)
     assert "Where the experiment is meaningful — independent-joint P control" in text
@@ -512,17 +501,6 @@ def test_zn_demo_sentence_follows_whether_it_found_a_gain(summary):
 
 
 # ------------------------------------------------------------------------------- the helpers
-def test_zn_loop_result_normalises_both_forms():
-    assert zn_loop_result(None) is None
-    assert zn_loop_result("no ultimate gain for x") == {
-        "found": False,
-        "reason": "no ultimate gain for x",
-    }
-    assert zn_loop_result("unexpectedly found an ultimate gain") == {"found": True}
-    assert zn_loop_result({"found": False, "reason": "r"}) == {"found": False, "reason": "r"}
-    assert zn_loop_result(_zn_found(1.0, 2.0, 3.0))["found"] is True
-
-
 def test_relation_and_bound_side():
     assert relation([1.05, 0.95], [1.0, 1.0], rtol=0.1) == "match"
     assert relation([2.0, 3.0], [1.0, 1.0], rtol=0.1) == "above"

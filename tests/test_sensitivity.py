@@ -17,7 +17,7 @@ import pdpso
 from pdpso import ComputedTorque, ConfigError, Experiment, simulate
 from pdpso.exceptions import ShapeError, UnknownOptionError
 from pdpso.paper import PAPER_PSO, tuning_experiment
-from pdpso.sim import Friction, SineDisturbance, Step
+from pdpso.sim import Friction, Sampling, SineDisturbance, Step
 from pdpso.tuning.cost import Objective
 from pdpso.tuning.sensitivity import CostGradient, check_supported, cost_gradient
 
@@ -36,10 +36,11 @@ def paper_step(t_final: float = 5.0, **changes) -> Experiment:
     return tuning_experiment().replace(t_final=t_final, **changes)
 
 
-def ur5_experiment(ur5: pdpso.Arm, **changes) -> Experiment:
+def ur5_experiment(ur5: pdpso.Arm, sampling: Sampling | None = None, **changes) -> Experiment:
     """UR5's default task, started 0.02 rad off it on every joint (an exact model would
-    otherwise follow it perfectly and the cost would be round-off)."""
-    exp = Experiment(arm=ur5, **{"control_rate": None, **changes})
+    otherwise follow it perfectly and the cost would be round-off); continuous control unless
+    ``sampling`` says otherwise."""
+    exp = Experiment(arm=ur5, sampling=sampling or Sampling(rate=None), **changes)
     return exp.replace(q0=exp.initial_q + 0.02)
 
 
@@ -102,7 +103,7 @@ def _fd_cases(ur5):
             {},
         ),
         "UR5 500 Hz, delay, noise, PID, ise": (
-            ur5_experiment(ur5, control_rate=500.0, delay_samples=1, encoder_noise=1e-4).replace(
+            ur5_experiment(ur5, Sampling(rate=500.0, delay=1, encoder_noise=1e-4)).replace(
                 t_final=0.3
             ),
             *UR5_GAINS,
@@ -182,7 +183,7 @@ def test_cost_agrees_with_tunes_cost(case, options, ur5):
     exp = {
         "paper": lambda: tuning_experiment(),
         "UR5 continuous": lambda: ur5_experiment(ur5),
-        "UR5 500 Hz": lambda: ur5_experiment(ur5, control_rate=500.0),
+        "UR5 500 Hz": lambda: ur5_experiment(ur5, Sampling(rate=500.0)),
         "UR5 500 Hz, payload": lambda: Experiment(arm=ur5, plant=ur5.perturbed(payload=2.0)),
     }[case]()
     kp, kd = (KP, KD) if case == "paper" else UR5_GAINS
@@ -207,7 +208,7 @@ def test_cost_is_the_simulators_rk4_run(case, ur5):
         kp, kd, ki = KP, KD, 300.0
     else:
         exp = ur5_experiment(
-            ur5, control_rate=500.0, delay_samples=2, encoder_noise=1e-4, t_final=1.0
+            ur5, Sampling(rate=500.0, delay=2, encoder_noise=1e-4), t_final=1.0
         ).replace(q0=Experiment(arm=ur5).initial_q + 0.1, torque_limit=[150, 150, 150, 5, 5, 5])
         kp, kd, ki = *UR5_GAINS, 50.0
     for options in ({}, {"objective": "ise", "effort_weight": 1e-3}):
@@ -346,7 +347,10 @@ def test_not_an_experiment_and_unknown_keyword():
 @pytest.mark.parametrize(
     ("changes", "name"),
     [
-        ({"control_rate": 1000.0, "encoder_resolution": 1e-4}, "encoder_resolution"),
+        (
+            {"sampling": Sampling(rate=1000.0, encoder_resolution=1e-4)},
+            "sampling.encoder_resolution",
+        ),
         ({"disturbance": lambda t, q, v: 0.1 * q}, "disturbance"),
         ({"disturbance": [SineDisturbance(0.1, omega=1.0), lambda t, q, v: 0 * q]}, "disturbance"),
         ({"q0": [[0.0, 0.0], [0.1, 0.1]]}, "q0"),
@@ -361,9 +365,8 @@ def test_features_without_a_derivative_are_refused(changes, name):
 
 
 def test_check_supported_accepts_what_cost_gradient_runs(ur5):
-    exp = ur5_experiment(
-        ur5, control_rate=500.0, delay_samples=1, encoder_noise=1e-4, friction=Friction(0.1)
-    )
+    sampling = Sampling(rate=500.0, delay=1, encoder_noise=1e-4)
+    exp = ur5_experiment(ur5, sampling, friction=Friction(0.1))
     for objective in ("rms", "ise"):
         assert check_supported(exp, objective) is None
     for objective in ("iae", "itae", None):
