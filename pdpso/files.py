@@ -86,7 +86,7 @@ RUN_FILES = (
     "result.npz",
     "gains.json",
     "overview.png",
-    "fitness.png",
+    "cost.png",
     "report.md",
     "step.npz",
     "case1.npz",

@@ -1,4 +1,4 @@
-"""Figures of closed-loop runs and PSO searches, including the paper's Figs. 4–20.
+"""Figures of closed-loop runs and of searches (cost per iteration): the paper's Figs. 4–20.
 
 Every function returns a :class:`matplotlib.figure.Figure` drawn on its own Agg canvas: pyplot is
 never imported, no window opens, no global style or backend is changed, and a figure is freed
@@ -38,8 +38,8 @@ from pdpso.sim.result import RunView, SimResult
 
 __all__ = [
     "QUANTITIES",
+    "cost_curve",
     "disturbance",
-    "fitness_curve",
     "paper_figures",
     "plot_result",
     "save_figure",
@@ -214,11 +214,11 @@ def step_response(
 
 
 @strict_keywords
-def fitness_curve(
+def cost_curve(
     pso_result: SearchResult | SearchHistory,
     log: bool = True,
     *,
-    title: str = "PSO fitness",
+    title: str = "PSO cost",
     ylabel: str = "cost",
     show_mean: bool = True,
 ) -> Figure:
@@ -404,7 +404,7 @@ def paper_figures(
         cost_label: cost axis label of Fig. 5.
 
     Returns:
-        File stem -> path, in figure order: ``fig04_step_response``, ``fig05_fitness``,
+        File stem -> path, in figure order: ``fig04_step_response``, ``fig05_cost``,
         ``fig06_case1_position_link1``, ``fig07_case1_position_link2``,
         ``fig08_case1_velocity_link1``, …, ``fig11_case1_error_link2``,
         ``fig12_case2_position_link1``, …, ``fig17_case2_error_link2``,
@@ -436,8 +436,8 @@ def paper_figures(
     if step_results is not None:
         write("fig04_step_response", step_response(step_results, title="Fig. 4 — Step response"))
     if pso_result is not None:
-        fig = fitness_curve(pso_result, title="Fig. 5 — PSO fitness", ylabel=cost_label)
-        write("fig05_fitness", fig)
+        fig = cost_curve(pso_result, title="Fig. 5 — PSO cost", ylabel=cost_label)
+        write("fig05_cost", fig)
     for case, runs in cases.items():
         for number, quantity, j in _CASE_FIGURES[case]:
             title = f"Fig. {number} — {_CASE_TITLES[case]}: {_WORDS[quantity]}, link {j + 1}"

@@ -201,7 +201,7 @@ def test_tune_example_runs(tmp_path):
     assert t["pso"]["n_iterations"] == 4
     assert 1 <= t["gains"]["kp"][0] <= 1000 and 1 <= t["gains"]["kd"][0] <= 100
     assert t["config"]["pso"]["c1"] == 1.5
-    assert (out / "fitness.png").exists() and (out / "result.npz").exists()
+    assert (out / "cost.png").exists() and (out / "result.npz").exists()
 
 
 def test_tune_checkpoint_and_resume(tmp_path):

@@ -265,7 +265,7 @@ def test_overwrite_replaces_the_run_and_keeps_other_files(tmp_path, capsys):
 
 def test_overwrite_removes_an_emptied_figures_folder(tmp_path, capsys):
     (tmp_path / "figures").mkdir()
-    (tmp_path / "figures" / "fig05_fitness.png").write_bytes(b"old")
+    (tmp_path / "figures" / "fig05_cost.png").write_bytes(b"old")
     (tmp_path / "summary.json").write_text("{}")
     assert run_cli(capsys, "simulate", *TINY, "--out", tmp_path, "--overwrite")[0] == 0
     assert not (tmp_path / "figures").exists()

@@ -22,7 +22,7 @@ DPI = 50  # small files keep the test fast; layout does not depend on it
 
 EXPECTED_FILES = [
     "fig04_step_response",
-    "fig05_fitness",
+    "fig05_cost",
     "fig06_case1_position_link1",
     "fig07_case1_position_link2",
     "fig08_case1_velocity_link1",
@@ -302,30 +302,30 @@ def test_step_response_has_a_panel_per_joint(step):
     assert fig.texts[0].get_text() == "Fig. 4 — step"
 
 
-def test_fitness_curve_plots_best_and_mean_of_personal_bests(pso):
+def test_cost_curve_plots_best_and_mean_of_personal_bests(pso):
     for source in (pso, pso.history):
-        ax = plots.fitness_curve(source, ylabel="cost [rad]").axes[0]
+        ax = plots.cost_curve(source, ylabel="cost [rad]").axes[0]
         np.testing.assert_array_equal(ax.lines[0].get_xdata(), np.arange(pso.n_iterations))
         np.testing.assert_array_equal(ax.lines[0].get_ydata(), pso.history.best)
         np.testing.assert_array_equal(ax.lines[1].get_ydata(), pso.history.mean)
         assert ax.get_yscale() == "log" and ax.get_ylabel() == "cost [rad]"
         assert ax.get_xlabel().startswith("iteration")
         assert _legend(ax) == ["global best", "mean of personal bests"]
-    assert plots.fitness_curve(pso, log=False).axes[0].get_yscale() == "linear"
+    assert plots.cost_curve(pso, log=False).axes[0].get_yscale() == "linear"
 
 
-def test_fitness_curve_draws_infinite_costs_as_gaps_and_falls_back_to_linear():
+def test_cost_curve_draws_infinite_costs_as_gaps_and_falls_back_to_linear():
     history = pdpso.optimizers.SearchHistory(
         best=np.array([1.0, 0.0, -1.0]),
         mean=np.array([np.inf, 2.0, 1.0]),
         median=np.zeros(3),
         diversity=np.zeros(3),
     )
-    ax = plots.fitness_curve(history).axes[0]
+    ax = plots.cost_curve(history).axes[0]
     assert ax.get_yscale() == "linear"  # a cost <= 0 has no logarithm
     np.testing.assert_array_equal(ax.lines[1].get_ydata(), [np.nan, 2.0, 1.0])
     with pytest.raises(pdpso.ConfigError, match="pso_result"):
-        plots.fitness_curve([1.0, 0.5])
+        plots.cost_curve([1.0, 0.5])
 
 
 def test_disturbance_is_the_papers_equation_21(case2):
@@ -369,7 +369,7 @@ def test_no_global_matplotlib_state_is_touched(tmp_path, case2, pso):
     before = dict(matplotlib.rcParams)
     had_pyplot = "matplotlib.pyplot" in sys.modules
     backend = matplotlib.get_backend()
-    for fig in (plots.tracking(_runs(case2), 0, "error"), plots.fitness_curve(pso)):
+    for fig in (plots.tracking(_runs(case2), 0, "error"), plots.cost_curve(pso)):
         plots.save_figure(fig, tmp_path / "fig.png", dpi=DPI)
     assert dict(matplotlib.rcParams) == before
     assert matplotlib.get_backend() == backend

@@ -312,13 +312,13 @@ def cmd_tune(args: argparse.Namespace) -> int:
         from pdpso import plots
 
         plots.save_figure(
-            plots.fitness_curve(result.pso, title=f"{result.pso.method} fitness"),
-            out / "fitness.png",
+            plots.cost_curve(result.pso, title=f"{result.pso.method} cost"),
+            out / "cost.png",
         )
         plots.save_figure(
             plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
         )
-        summary["files"]["figures"] = ["fitness.png", "overview.png"]
+        summary["files"]["figures"] = ["cost.png", "overview.png"]
     _write_summary(out, summary)
     if result.diverged:
         print(

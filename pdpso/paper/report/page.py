@@ -37,7 +37,7 @@ Summary = dict[str, Any]
 
 FIGURE_TITLES = {
     "fig04_step_response": "Fig. 4 — step response",
-    "fig05_fitness": "Fig. 5 — PSO fitness (best cost per iteration)",
+    "fig05_cost": "Fig. 5 — PSO cost (best cost per iteration)",
     "fig06_case1_position_link1": "Fig. 6 — case 1, position, link 1",
     "fig07_case1_position_link2": "Fig. 7 — case 1, position, link 2",
     "fig08_case1_velocity_link1": "Fig. 8 — case 1, velocity, link 1",
