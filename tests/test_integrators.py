@@ -11,7 +11,8 @@ from scipy.integrate import solve_ivp
 import pdpso
 from pdpso import ComputedTorque, simulate
 from pdpso.sim import Experiment, Quintic, Solver, Step, integrators
-from pdpso.sim.integrators import DensePieces, _hermite
+from pdpso.sim.integrators import DensePieces
+from pdpso.sim.integrators.dense import hermite
 from pdpso.sim.tableaus import DOPRI5, TABLEAUS, VERN7, tableau
 
 
@@ -75,7 +76,7 @@ def _pieces_of(f, df, ddf, t0, h, dt, first, count, so=2):
         y = np.array([[f(t)], [df(t)]])[:, :, None]  # (2, 1, 1): blocks q, q̇; one item, one joint
         dy = np.array([[df(t)], [ddf(t)]])[:, :, None]
         ends += [y, dy]
-    coef = _hermite(so, np.array([h]), *ends)
+    coef = hermite(so, np.array([h]), *ends)
     return DensePieces(
         np.array([0]),
         np.array([first]),
@@ -87,7 +88,7 @@ def _pieces_of(f, df, ddf, t0, h, dt, first, count, so=2):
     )
 
 
-def test_dense_output_is_quintic_hermite():
+def test_dense_output_is_quintichermite():
     """Position error ~ h^6 and velocity error ~ h^5 inside a step; exact at both ends."""
     f, df, ddf = np.sin, np.cos, lambda t: -np.sin(t)
     t0, errors = 0.5, []

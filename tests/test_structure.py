@@ -50,7 +50,6 @@ TOO_LONG = {
     "pdpso.model.arm",
     "pdpso.model.urdf",
     "pdpso.paper.reproduce",
-    "pdpso.sim.integrators",
     "pdpso.tuning.executors",
     "pdpso.tuning.scenarios",
     "pdpso.tuning.tuner",

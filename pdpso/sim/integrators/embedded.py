@@ -1,51 +1,16 @@
-"""Batched time integrators: fixed-step RK4, and embedded Runge–Kutta pairs with per-item steps.
-
-Both advance a batch of independent systems together. The state is an array ``y`` of shape
-(S, b, n): S blocks (position, velocity, integral of the error, running integrals ...), b active
-batch items, n joints; block 1 is the time derivative of block 0 (q̇ of q). Keeping every block a
-C-contiguous (b, n) array lets Pinocchio's batched calls read and write them without copies.
-
-The adaptive pairs are Verner's 7(6) (the default: fewest stages at the tolerances tuning and
-reproduction use) and Dormand–Prince 5(4), whose coefficients :mod:`pdpso.sim.tableaus` holds. Every
-active item takes the same stages at once — one batched right-hand side per stage — with a step
-size of its own, accepted or rejected on its own error estimate (Gustafsson's PI control).
-
-Each item lives on the uniform output grid t_k = k · dt (k = 0 … N). RK4 hands the states at the
-grid instants to :meth:`System.observe`; the adaptive integrator hands
-:meth:`System.observe_dense` the dense output of its steps (quintic Hermite interpolation of q
-from q, q̇, q̈ at both step ends), so metrics and recordings do not depend on where the steps fell.
-"""
+"""Embedded Runge–Kutta pairs with a step size per batch item (Gustafsson's PI control), dense
+output on the grid, and the location of kinks (saturation under continuous control)."""
 
 from __future__ import annotations
 
-import functools
-import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Protocol
-
 import numpy as np
 
+from pdpso.sim.integrators.base import Outcome, System, at_time, nonfinite_reason, state_reason
+from pdpso.sim.integrators.dense import DenseBuffer
 from pdpso.sim.tableaus import DEFAULT_TABLEAU, Tableau
-from pdpso.sim.tableaus import (
-    TABLEAUS as TABLEAUS,  # re-exported: callers select pairs by name here
-)
-from pdpso.sim.tableaus import tableau as tableau
 
 Array = np.ndarray
 
-# Dense output: on each accepted step the position q (block 0) is the quintic Hermite
-# interpolant of q, q̇ = y[1] and q̈ = ẏ[1] at both ends (local error O(h⁶), beyond both pairs'
-# own order near the grid), the velocity is its derivative, and any further observed block the
-# cubic Hermite interpolant of y and ẏ. With θ = (t − t0)/h, Δ = q1 − q0, d = h q̇, s = h² q̈:
-# q(θ) = q0 + d0 θ + s0/2 θ² + c3 θ³ + c4 θ⁴ + c5 θ⁵, (c3, c4, c5) = _QUINTIC · (Δ, d0, d1, s0, s1).
-_QUINTIC = np.array(
-    [
-        [10.0, -6.0, -4.0, -1.5, 0.5],
-        [-15.0, 8.0, 7.0, 1.5, -1.0],
-        [6.0, -3.0, -3.0, -0.5, 0.5],
-    ]
-)
 # Gustafsson's PI step-size control: factor = SAFETY · err^(−0.7/k) · err_prev^(0.4/k), k = the
 # error estimate's order + 1. Fewer rejected steps than the plain controller where stability,
 # not accuracy, limits the step (stiff, heavily damped gain sets).
@@ -59,167 +24,6 @@ EVENT_TOL = 1e-3
 #: its gains take 44 steps in 5000 intervals, Kd = 1e4 /s about 2 per interval, 1e5 /s about 21.
 STEPS_PER_SAMPLE = 25
 MIN_MAX_STEPS = 20_000
-
-
-class System(Protocol):
-    """What the integrators advance. ``rows`` are the batch indices of the active items."""
-
-    n_blocks: int  # S
-    n_state_blocks: int  # the first blocks that are the physical state (divergence check)
-    n_error_blocks: int  # the first blocks that enter the step-size control
-    n_observed_blocks: int  # the first blocks that observe() needs on the grid
-
-    def rhs(self, t: Array, y: Array, rows: Array, out: Array | None = None) -> Array:
-        """dy/dt (S, b, n) at times t (b,) and states y (S, b, n), into ``out`` if given."""
-
-    def observe(self, rows: Array, counts: Array, starts: Array, k: Array, t: Array, y: Array):
-        """States on the grid, P points grouped by item.
-
-        ``rows`` (b,) items, ``counts`` (b,) points of each, ``starts`` (b,) offset of each
-        item's first point; ``k`` (P,) grid indices, ``t`` (P,) times, ``y`` (So, P, n) states.
-        """
-
-    def observe_dense(self, pieces: DensePieces) -> None:
-        """The adaptive integrator's dense output on the grid (``pieces.points()`` evaluates it)."""
-
-    def should_stop(self, rows: Array, y: Array) -> Array:
-        """Bool (b,): items whose outcome is decided and that may stop now; y (S, b, n)."""
-
-    def on_breakpoint(self, rows: Array, t: Array, y: Array) -> None:
-        """Called when items reach a control sampling instant (zero-order hold update)."""
-
-    # Optional: a system whose right-hand side has kinks (a torque limit under continuous
-    # control) sets ``switching = True`` and, after every rhs call, ``margin`` (b, m): signed
-    # switching functions of the rows just evaluated; a kink is where one changes sign.
-
-
-@dataclass
-class Outcome:
-    """Per-item end state of an integration (arrays over the full batch)."""
-
-    t: Array  # (B,) time reached [s]
-    y: Array  # (S, B, n) state reached
-    diverged: Array  # (B,) bool: non-finite, beyond the bound, or the step size collapsed
-    stopped: Array  # (B,) bool: stopped early by System.should_stop
-    n_steps: Array  # (B,) accepted steps
-    n_rejected: Array  # (B,) rejected steps
-    n_rhs: int  # batched right-hand-side evaluations (stages)
-    reason: list[str | None] = field(default_factory=list)  # (B,) why an item diverged, or None
-
-
-#: what the first two blocks' derivatives are (block 1 is the time derivative of block 0)
-_RATE_NAMES = ("velocity", "acceleration")
-
-
-def _when(t: float) -> str:
-    """A time in a reason: ``t=0.0123 s``."""
-    return f"t={t:.6g} s"
-
-
-def _nonfinite_reason(stages: Sequence[Array], times: Sequence[float]) -> str | None:
-    """Which derivative went non-finite first, and when: the stages (S, n) of one item's step in
-    the order they were evaluated, at ``times`` [s]; None if every stage is finite."""
-    for stage, when in zip(stages, times, strict=True):
-        bad = ~np.isfinite(stage)
-        if bad.any():
-            block = int(np.flatnonzero(bad.any(axis=1))[0])
-            what = _RATE_NAMES[block] if block < 2 else f"derivative of state block {block}"
-            return f"non-finite {what} at {_when(when)}"
-    return None
-
-
-def _state_reason(y: Array, bound: float, t: float) -> str:
-    """Why a state (S, n) that the divergence check refused is refused."""
-    if not np.all(np.isfinite(y)):
-        return f"non-finite state at {_when(t)}"
-    return f"state beyond bound {bound:.3g} at {_when(t)}"
-
-
-def rk4(
-    system: System,
-    y0: Array,
-    dt: float,
-    n_steps: int,
-    *,
-    steps_per_sample: int = 1,
-    control_every: int | None = None,
-    bound: float = 1e8,
-    skip: Sequence[str | None] | None = None,
-) -> Outcome:
-    """Classic fixed-step RK4: step h = dt / steps_per_sample, grid every ``steps_per_sample``.
-
-    ``control_every`` (in steps) calls ``on_breakpoint`` at sampling instants (ZOH control).
-    An item whose state (the first ``n_state_blocks`` blocks) is non-finite or beyond ``bound``
-    after a step is flagged diverged there and leaves, with the reason (the first non-finite
-    stage, or the state); that step's sample is not observed. ``skip`` gives, per item, a
-    reason not to integrate it at all (e.g. RK4 would be unstable for it) or None: such an item
-    is flagged diverged at t = 0 with that reason.
-    """
-    from pdpso.sim import (
-        kernels as _kernels,  # numba: compiled (or loaded from its cache) on first use
-    )
-
-    _S, B, _n = y0.shape
-    h = dt / steps_per_sample
-    y_all = y0.copy()
-    reason: list[str | None] = [None] * B if skip is None else list(skip)
-    diverged = np.array([r is not None for r in reason], bool)
-    rows = np.flatnonzero(~diverged)
-    y = y0.copy() if skip is None else np.ascontiguousarray(y0[:, rows])
-    stopped = np.zeros(B, bool)
-    t_end = np.zeros(B)
-    steps_done = np.zeros(B, np.int64)
-    n_rhs = 0
-    so = system.n_observed_blocks
-    if control_every and rows.size:
-        system.on_breakpoint(rows, np.zeros(rows.size), y)
-    for step in range(n_steps * steps_per_sample if rows.size else 0):
-        t = step * h
-        tb = np.full(rows.size, t)
-        k1 = system.rhs(tb, y, rows)
-        k2 = system.rhs(tb + h / 2, y + (h / 2) * k1, rows)
-        k3 = system.rhs(tb + h / 2, y + (h / 2) * k2, rows)
-        k4 = system.rhs(tb + h, y + h * k3, rows)
-        n_rhs += 4
-        y = y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
-        t_new = (step + 1) * h
-        drop, n_bad = _kernels.beyond(y, system.n_state_blocks, bound, np.ones(rows.size, bool))
-        if n_bad:  # rare: say why, from the stages (a non-finite rhs) or the state
-            times = (t, t + h / 2, t + h / 2, t + h)
-            for i in np.flatnonzero(drop):
-                stages = (k1[:, i], k2[:, i], k3[:, i], k4[:, i])
-                reason[rows[i]] = _nonfinite_reason(stages, times) or _state_reason(
-                    y[: system.n_state_blocks, i], bound, t_new
-                )
-            diverged[rows[drop]] = True
-        live = np.flatnonzero(~drop)
-        if (step + 1) % steps_per_sample == 0 and live.size:
-            system.observe(
-                rows[live],
-                np.ones(live.size, np.int64),
-                np.arange(live.size),
-                np.full(live.size, (step + 1) // steps_per_sample),
-                np.full(live.size, t_new),
-                y[:so, live],
-            )
-            halt = system.should_stop(rows, y) & ~drop
-            stopped[rows[halt]] = True
-            drop = drop | halt
-        if control_every and (step + 1) % control_every == 0:
-            system.on_breakpoint(rows, np.full(rows.size, t_new), y)
-        if drop.any():
-            y_all[:, rows[drop]] = y[:, drop]
-            t_end[rows[drop]] = t_new
-            steps_done[rows[drop]] = step + 1
-            keep = ~drop
-            rows, y = rows[keep], np.ascontiguousarray(y[:, keep])
-            if rows.size == 0:
-                break
-    y_all[:, rows] = y
-    t_end[rows] = n_steps * dt
-    steps_done[rows] = n_steps * steps_per_sample
-    rejected = np.zeros(B, np.int64)
-    return Outcome(t_end, y_all, diverged, stopped, steps_done, rejected, n_rhs, reason)
 
 
 def _item_mean(a: Array) -> Array:
@@ -257,156 +61,6 @@ def _hairer_step(system, t, y, f0, rows, rtol, atol, ne, order):
         (0.01 / np.maximum(dmax, 1e-300)) ** (1 / order),
     )
     return np.minimum(100 * h0, h1)
-
-
-def _hermite(so: int, h: Array, y0: Array, f0: Array, y1: Array, f1: Array) -> Array:
-    """θ-polynomial coefficients (6, so, b, n) of the dense output of b steps of size h (b,).
-
-    y0, f0 / y1, f1: state and its derivative (S, b, n) at the step's start / end; block 1 is
-    the derivative of block 0 (y = q, q̇, …), so f[1] is the acceleration.
-    """
-    b, n = h.size, y0.shape[2]
-    hh = h[:, None]
-    h2 = hh * hh
-    coef = np.zeros((6, so, b, n))
-    q = coef[:, 0]
-    data = np.empty((5, b, n))  # Δ, d0, d1, s0, s1
-    np.subtract(y1[0], y0[0], out=data[0])
-    np.multiply(hh, y0[1], out=data[1])
-    np.multiply(hh, y1[1], out=data[2])
-    np.multiply(h2, f0[1], out=data[3])
-    np.multiply(h2, f1[1], out=data[4])
-    q[0] = y0[0]
-    q[1] = data[1]
-    np.multiply(data[3], 0.5, out=q[2])
-    q[3:] = np.dot(_QUINTIC, data.reshape(5, -1)).reshape(3, b, n)
-    if so > 1:  # q̇ = dq/dt = (1/h) dq/dθ
-        inv_h = 1.0 / hh
-        for m in range(1, 6):
-            np.multiply(q[m], m * inv_h, out=coef[m - 1, 1])
-    if so > 2:  # cubic Hermite: z0 + d0 θ + (3Δ − 2d0 − d1) θ² + (d0 + d1 − 2Δ) θ³
-        z0, z1, d0, d1 = y0[2:so], y1[2:so], hh * f0[2:so], hh * f1[2:so]
-        delta = z1 - z0
-        coef[0, 2:] = z0
-        coef[1, 2:] = d0
-        coef[2, 2:] = 3 * delta - 2 * d0 - d1
-        coef[3, 2:] = d0 + d1 - 2 * delta
-    return coef
-
-
-@dataclass
-class DensePieces:
-    """The dense output of accepted steps over the grid points they cover.
-
-    Piece j covers the grid indices first[j] … first[j] + count[j] − 1 of item rows[j]; there
-    the state is y(t0 + θh) = Σ_m coef[m] θ^m with θ = (t_k − t0)/h.
-    """
-
-    rows: Array  # (p,) batch item
-    first: Array  # (p,) first grid index
-    count: Array  # (p,) grid points
-    t0: Array  # (p,) step start [s]
-    h: Array  # (p,) step size [s]
-    coef: Array  # (6, so, p, n) θ-polynomial coefficients
-    dt: float  # grid spacing [s]
-
-    def subset(self, mask: Array) -> DensePieces:
-        return DensePieces(
-            self.rows[mask],
-            self.first[mask],
-            self.count[mask],
-            self.t0[mask],
-            self.h[mask],
-            self.coef[:, :, mask],
-            self.dt,
-        )
-
-    def points(self) -> tuple[Array, Array, Array, Array]:
-        """Every covered grid point, grouped by piece: starts (p,), k (P,), t (P,), y (so, P, n)."""
-        cnt = self.count
-        starts = np.cumsum(cnt) - cnt
-        k = np.arange(int(cnt.sum())) - np.repeat(starts - self.first, cnt)
-        tk = k * self.dt
-        n = self.coef.shape[3]
-        theta = (tk - np.repeat(self.t0, cnt)) / np.repeat(self.h, cnt)
-        theta = np.repeat(theta, n).reshape(-1, n)  # (P, n)
-        c = np.repeat(self.coef, cnt, axis=2)  # (6, so, P, n), each coefficient contiguous
-        y = c[5] * theta  # Horner's rule in θ
-        for m in (4, 3, 2, 1):
-            y += c[m]
-            y *= theta
-        y += c[0]
-        return starts, k, tk, y
-
-    def power_sums(self, degree: int) -> Array:
-        """Σ_k θ_k^r over each piece's grid points, r = 0 … degree: (p, degree + 1).
-
-        θ_j = α + β j (j = 0 … count − 1, α = (t_first − t0)/h, β = dt/h), so by the binomial
-        theorem Σ_j θ_j^r = Σ_i C(r, i) α^(r−i) β^i Σ_j j^i: a sum of non-negative terms.
-        """
-        alpha = (self.first * self.dt - self.t0) / self.h
-        beta = self.dt / self.h
-        binom = _binomials(degree)
-        g = (
-            np.vander(beta, degree + 1, increasing=True)
-            * _faulhaber(self.count.max(), degree)[self.count]
-        )
-        a = np.vander(alpha, degree + 1, increasing=True)
-        sums = np.empty_like(a)
-        for r in range(degree + 1):  # Σ_i C(r, i) α^(r−i) · β^i F_i
-            sums[:, r] = (a[:, r::-1] * g[:, : r + 1]) @ binom[r, : r + 1]
-        return sums
-
-
-@functools.cache
-def _binomials(degree: int) -> Array:
-    """C(r, i) for r, i = 0 … degree (zero for i > r)."""
-    r = range(degree + 1)
-    return np.array([[math.comb(ri, i) for i in r] for ri in r], dtype=float)
-
-
-_FAULHABER: dict[int, Array] = {}
-
-
-def _faulhaber(count: int, degree: int) -> Array:
-    """Table (≥ count + 1, degree + 1) of Σ_{j < c} j^i, grown on demand and kept."""
-    table = _FAULHABER.get(degree)
-    if table is None or table.shape[0] <= count:
-        size = max(2 * int(count), 64)
-        j = np.arange(size, dtype=float)
-        powers = np.vander(j, degree + 1, increasing=True)
-        table = np.vstack([np.zeros(degree + 1), np.cumsum(powers, axis=0)])
-        _FAULHABER[degree] = table
-    return table
-
-
-class _DenseBuffer:
-    """Dense-output pieces of accepted steps, handed to the system in bulk.
-
-    Observing the continuous extension step by step costs a couple of dozen small numpy calls
-    per step; collecting the pieces and handing over many steps at once makes that cost per
-    grid point (or per piece) instead of per step.
-    """
-
-    def __init__(self, system: System, dt: float, so: int) -> None:
-        self.system, self.dt, self.so = system, dt, so
-        self.pieces: list[tuple[Array, ...]] = []
-
-    def add(self, rows, first, count, t0, h, ends) -> None:
-        """ends: (4, m, b, n) = y, ẏ at the step's start, y, ẏ at its end (m ≥ 2 blocks)."""
-        self.pieces.append((rows, first, count, t0, h, ends))
-
-    def flush(self) -> None:
-        if not self.pieces:
-            return
-        if len(self.pieces) == 1:
-            cols = list(self.pieces[0])
-        else:
-            cols = [np.concatenate([p[i] for p in self.pieces]) for i in range(5)]
-            cols.append(np.concatenate([p[5] for p in self.pieces], axis=2))
-        self.pieces = []
-        cols[5] = _hermite(self.so, cols[4], *cols[5])
-        self.system.observe_dense(DensePieces(*cols, self.dt))
 
 
 def adaptive(
@@ -517,7 +171,7 @@ def adaptive(
     system.observe(
         rows, np.ones(B, np.int64), np.arange(B), np.zeros(B, np.int64), np.zeros(B), y[:so]
     )
-    buffer = _DenseBuffer(system, dt, so)
+    buffer = DenseBuffer(system, dt, so)
     m = max(so, 2)  # blocks the dense output is built from
     tiny = 1e-14 * max(t_final, 1.0)
     hit_tol = 1e-12 * t_final
@@ -607,7 +261,7 @@ def adaptive(
         done = t >= t_final - grid_eps
         if n_bad:
             for i in np.flatnonzero(bad):
-                reason[rows[i]] = _state_reason(y_new[:ns, i], bound, t_new[i])
+                reason[rows[i]] = state_reason(y_new[:ns, i], bound, t_new[i])
             diverged[rows[bad]] = True
             done |= bad
         if n_failed:  # rare: a non-finite stage, or the step size collapsed; no retry helps
@@ -615,11 +269,11 @@ def adaptive(
             for i in np.flatnonzero(failed):
                 if status[i] == _kernels.NON_FINITE:
                     times = np.concatenate([[t[i]], stage_t[1:, i], [t_new[i]]])
-                    reason[rows[i]] = _nonfinite_reason(K[:, :, i], times) or (
-                        f"non-finite error estimate at {_when(t[i])}"
+                    reason[rows[i]] = nonfinite_reason(K[:, :, i], times) or (
+                        f"non-finite error estimate at {at_time(t[i])}"
                     )
                 else:
-                    reason[rows[i]] = f"step size underflow (h = {h[i]:.3g} s) at {_when(t[i])}"
+                    reason[rows[i]] = f"step size underflow (h = {h[i]:.3g} s) at {at_time(t[i])}"
             diverged[rows[failed]] = True
             done |= failed
         h = h_next
@@ -628,7 +282,7 @@ def adaptive(
             if out_of_steps.any():
                 for i in np.flatnonzero(out_of_steps):
                     reason[rows[i]] = (
-                        f"step limit: {max_steps} steps by {_when(t[i])} (step size about "
+                        f"step limit: {max_steps} steps by {at_time(t[i])} (step size about "
                         f"{h[i]:.3g} s: a loop too stiff or chattering for the adaptive pair)"
                     )
                 diverged[rows[out_of_steps]] = True
