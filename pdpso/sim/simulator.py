@@ -60,8 +60,7 @@ class ClosedLoop:
         self.n_blocks = first + len(self.integral_names)
         self.n_state_blocks = first
         # "position" leaves out the velocities only: a continuous PID's error integral drives the
-        # torque as directly as q does (measured: leaving it out erred by 0.02 rad on a
-        # saturated PID step where "state" erred by 8e-6)
+        # torque as directly as q does (leaving it out errs badly: docs/design.md, "Simulation")
         position_only = exp.tolerance[1] == "position" and self.z_block is None
         self.n_error_blocks = 1 if position_only else first
         # saturation under continuous control puts kinks in the right-hand side, which the

@@ -20,8 +20,7 @@ _SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
 #: length past the (secant-estimated) crossing, so that the kink sits at a step's very end
 EVENT_TOL = 1e-3
 #: the adaptive integrator's default step limit per item: this many attempted steps per grid
-#: interval, at least MIN_MAX_STEPS. On the paper's arm at dt = 1 ms and the default tolerances,
-#: its gains take 44 steps in 5000 intervals, Kd = 1e4 /s about 2 per interval, 1e5 /s about 21.
+#: interval, at least MIN_MAX_STEPS (far above what a healthy loop takes: docs/design.md)
 STEPS_PER_SAMPLE = 25
 MIN_MAX_STEPS = 20_000
 
@@ -101,8 +100,8 @@ def adaptive(
             (as in :func:`rk4`, every step is checked); that step's dense output is observed.
         max_steps: per-item cap on attempted steps; an item that needs more is flagged diverged.
             None: :data:`STEPS_PER_SAMPLE` per grid interval, at least :data:`MIN_MAX_STEPS`
-            (an item that needs more is a loop too stiff or chattering for the pair; at about
-            0.1 ms per batched step, the million steps allowed before held a batch for minutes).
+            (an item that needs more is a loop too stiff or chattering for the pair, which would
+            otherwise hold the whole batch).
         flush_every: grid observations are made in bulk every this many steps; ``should_stop``
             and ``max_steps`` are consulted at those moments.
 
@@ -110,9 +109,8 @@ def adaptive(
     functions (``system.margin``) changes sign is redone, shortened to end just past the
     crossing (a secant estimate; :data:`EVENT_TOL`), and the step size from before the kink is
     resumed after it. The kink then sits at the end of a step instead of inside one, where the
-    pair's error estimate (which assumes a smooth right-hand side) underestimates the error:
-    measured on saturating computed-torque runs, costs at rtol 3e-5 erred by 8e-4 (median)
-    without this and agree with a tight reference to about 1e-6 with it.
+    pair's error estimate (which assumes a smooth right-hand side) underestimates the error
+    (docs/design.md, "Simulation", gives the measured effect).
 
     Every item's outcome is decided within a few steps of its failure: a stage that is not
     finite (a NaN or infinite right-hand side: a singular mass matrix, say) drops the item at
