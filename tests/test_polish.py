@@ -64,7 +64,7 @@ def test_sampled_polish_keeps_the_margins():
     assert report.method == "SLSQP"
     assert report.cost_after <= report.cost_before
     g = {k: v[None] for k, v in result.gains.items()}
-    assert margin_violation(exp.control_period, exp.delay_samples, **g, margin=2.0, phase=45.0) == 0
+    assert margin_violation(exp.control_period, exp.sampling.delay, **g, margin=2.0, phase=45.0) == 0
     assert result.limits.within()
     # with an exact model the error falls with the gains up to a margin: polished gains sit on one
     if report.accepted:

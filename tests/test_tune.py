@@ -118,16 +118,19 @@ def test_per_joint_pid_search(arm):
 def test_diverging_particles_cost_inf_and_never_win(arm):
     """Sampled control at 20 Hz makes high gains unstable: those cost inf, the best is finite
     (without the margins, which would keep such gain sets from being simulated at all)."""
+    exp = pdpso.Experiment(
+        arm=arm,
+        reference=STEP,
+        t_final=2.0,
+        sampling=pdpso.sim.Sampling(rate=20.0),
+        solver=pdpso.sim.Solver(integrator="rk4"),
+    )
     res = pdpso.tune(
-        arm,
-        STEP,
+        exp,
         BOUNDS,
-        control_rate=20.0,
-        integrator="rk4",
         stability_margin=None,
         phase_margin=None,
         pso=pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True),
-        t_final=2.0,
     )
     assert np.isinf(res.pso.costs).any()
     assert np.isfinite(res.cost)
@@ -164,7 +167,6 @@ def test_result_records_configuration_and_versions(arm):
         ({"controller": "lqr"}, "terms"),
         ({"effort_weight": -1.0}, "effort_weight"),
         ({"t_final": -1.0}, "t_final"),
-        ({"integrator": "euler"}, "integrator"),
         ({"pso": "fast"}, "pso"),
     ],
 )
