@@ -102,8 +102,8 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
         "experiment.simulation.t_final is 0.2 there, 0.3 here",
     ),
     "integrator": (
-        lambda e, _: (e.replace(integrator="rk4"), {}),
-        "experiment.simulation.integrator is 'adaptive' there, 'rk4' here",
+        lambda e, _: (e.replace(solver=e.solver.replace(integrator="rk4")), {}),
+        "experiment.solver.integrator is 'adaptive' there, 'rk4' here",
     ),
     "reference": (
         lambda e, _: (e.replace(reference=pdpso.sim.Step([1.0, 0.5])), {}),

@@ -47,18 +47,10 @@ def modules() -> dict[str, Path]:
 MODULES = modules()
 #: modules still to be split or cleaned, each by its own change; strict: a fixed one must leave
 TOO_LONG = {
-    "pdpso.sim.experiment",
-    "pdpso.sim.integrators",
-    "pdpso.sim.simulator",
     "pdpso.tuning.tuner",
-    "pdpso.tuning.zn",
 }
 WITH_SHIMS = {
-    "pdpso.paper.report.findings",
-    "pdpso.paper.report.findings.zn",
-    "pdpso.sim.simulator",
     "pdpso.tuning.tuner",
-    "pdpso.tuning.zn",
 }
 
 

@@ -19,6 +19,8 @@ from pdpso.sim.controllers import GainSet
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
 from pdpso.sim.references import Sine, Step
+from pdpso.sim.sampling import Sampling
+from pdpso.sim.solver import Solver
 
 # ---------------------------------------------------------------------------- the paper's numbers
 #: Table 1 of the paper as named gain sets
@@ -54,7 +56,7 @@ TRACKING_T_FINAL = 10.0  # length of the tracking cases [s]
 DT = 1e-3  # sample grid of eqs. (17)-(18) [s]
 # The cases run with the adaptive integrator at tight tolerances (dense output onto the grid):
 # more accurate than RK4 at DT and several times faster.
-ACCURATE = dict(integrator="adaptive", rtol=1e-8, atol=1e-10)
+ACCURATE = Solver(rtol=1e-8, atol=1e-10)
 LENGTHS = (5.0, 10.0, 20.0, 40.0)  # run lengths [s] of the RMS-versus-length analysis
 PSO_SETTINGS = dict(n_particles=50, iterations=300, c1=1.5, c2=0.75, inertia=(0.9, 0.4))
 QUICK_ITERATIONS = 30
@@ -77,7 +79,7 @@ ROBUST_QUICK_ITERATIONS = 10
 DISTURBANCE = SineDisturbance([0.4, 0.6], omega=5 * np.pi)  # eq. (21) read as sin(5πt)
 #: the loop of the Ziegler–Nichols notes where an ultimate gain exists: viscous friction in the
 #: plant, independent-joint control sampled at 200 Hz
-ZN_DEMO = dict(friction=Friction(viscous=1.0), control_rate=200.0, dt=1 / 200)
+ZN_DEMO = dict(friction=Friction(viscous=1.0), sampling=Sampling(rate=200.0), dt=1 / 200)
 
 
 @strict_keywords
@@ -150,6 +152,6 @@ def case_experiment(arm: Arm, case: Case, t_final: float, **changes) -> Experime
         q0=case.q0,
         v0=case.v0,
         disturbance=DISTURBANCE if case.disturbed else None,
-        **ACCURATE,
+        solver=ACCURATE,
     )
     return exp.replace(**changes) if changes else exp

@@ -126,7 +126,7 @@ def _analysis(arm: Arm, gain: GainSet, tuned: TuningResult, from_reference: dict
     kps = [100.0, 300.0, 645.477, 1000.0]
     kds = np.concatenate([np.linspace(0.5, 2.0, 61) * np.sqrt(kp) for kp in kps])
     kp_col = np.repeat(kps, 61)
-    step_exp = tuning_experiment(arm).replace(**ACCURATE)
+    step_exp = tuning_experiment(arm).replace(solver=ACCURATE)
     r = simulate(step_exp, ComputedTorque(kp_col[:, None], kds[:, None]), record=False)
     cost = r.rms().sum(axis=1)
     scan = []
@@ -214,7 +214,7 @@ def reproduce(
     }
 
     log(f"[2/4] tracking cases 1 and 2, {TRACKING_T_FINAL:g} s, sampled every {DT * 1e3:g} ms")
-    step = simulate(tuning_experiment(arm).replace(**ACCURATE), _gains(gain_sets))
+    step = simulate(tuning_experiment(arm).replace(solver=ACCURATE), _gains(gain_sets))
     step.save(out / "step.npz")
     results, entries, from_reference = {}, [], {}
     for case in CASES:
@@ -297,7 +297,7 @@ def reproduce(
                 "boundary": cfg.boundary,
             },
             "quick": quick,
-            "accurate": dict(ACCURATE),
+            "accurate": ACCURATE.to_dict(),
             "rms_definition": "eqs. (17)-(18) over t_k = k dt, k = 1..N (t = 0 excluded)",
         },
         "tuning": tuned.to_dict(),
@@ -397,12 +397,12 @@ def _ziegler_nichols_notes(arm: Arm) -> dict[str, Any]:
             "independent-joint P control, viscous friction 1 N·m·s/rad in the plant, "
             "zero-order hold at 200 Hz",
             Experiment(arm=arm, **ZN_DEMO),
-            "independent",
+            "independent_pid",
         ),
     }
-    for key, (setting, exp, loop) in settings.items():
+    for key, (setting, exp, law) in settings.items():
         try:
-            found = ziegler_nichols(exp, loop=loop, rule="pid")
+            found = ziegler_nichols(exp, law=law, rule="pid")
         except ZieglerNicholsError as e:
             notes[key] = {"setting": setting, "found": False, "reason": str(e)}
         else:

@@ -29,7 +29,6 @@ from pdpso.paper.report.findings import (
     transient_finding,
     zn_demo_sentence,
     zn_loop_finding,
-    zn_loop_result,
 )
 from pdpso.paper.report.formatting import number, pair, percent, sci
 from pdpso.sim import integrators
@@ -38,7 +37,7 @@ Summary = dict[str, Any]
 
 FIGURE_TITLES = {
     "fig04_step_response": "Fig. 4 — step response",
-    "fig05_fitness": "Fig. 5 — PSO fitness (best cost per iteration)",
+    "fig05_cost": "Fig. 5 — PSO cost (best cost per iteration)",
     "fig06_case1_position_link1": "Fig. 6 — case 1, position, link 1",
     "fig07_case1_position_link2": "Fig. 7 — case 1, position, link 2",
     "fig08_case1_velocity_link1": "Fig. 8 — case 1, velocity, link 1",
@@ -319,7 +318,7 @@ def _ziegler_nichols(s: Summary) -> list[str]:
         gains = {k: zn_c2["gains"][k][0] for k in ("kp", "kd", "ki")}
         lines += [ref1_finding(zn_c2["rms"], paper["rms_ref1"], gains), ""]
     zn = s["analysis"].get("ziegler_nichols", {})
-    zn_loop = zn_loop_result(zn.get("computed_torque_exact_continuous"))
+    zn_loop = zn.get("computed_torque_exact_continuous")
     if zn_loop is not None:
         lines += [zn_loop_finding(zn_loop, paper["table1"]["ziegler_nichols"]), ""]
     demo = zn.get("independent_friction_200hz")
