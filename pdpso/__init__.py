@@ -23,7 +23,15 @@ if TYPE_CHECKING:
         SimResult,
         simulate,
     )
-    from pdpso.tuning import Scenarios, TuningResult, tune, ziegler_nichols
+    from pdpso.tuning import (
+        Cost,
+        RunOptions,
+        Scenarios,
+        SearchSpace,
+        TuningResult,
+        tune,
+        ziegler_nichols,
+    )
 
 __version__ = "0.1.0"
 
@@ -40,6 +48,9 @@ _HOMES = {
     "tune": "tuning",
     "TuningResult": "tuning",
     "Scenarios": "tuning",
+    "SearchSpace": "tuning",
+    "Cost": "tuning",
+    "RunOptions": "tuning",
     "ziegler_nichols": "tuning",
     "minimize": "optimizers",
     "PSOConfig": "optimizers",
@@ -65,13 +76,16 @@ __all__ = [
     "CMAESConfig",
     "ComputedTorque",
     "ConfigError",
+    "Cost",
     "DEConfig",
     "Experiment",
     "IndependentPID",
     "PDGravity",
     "PSOConfig",
     "PdpsoError",
+    "RunOptions",
     "Scenarios",
+    "SearchSpace",
     "SimResult",
     "TuningResult",
     "__version__",

@@ -227,7 +227,7 @@ def fitness_curve(
     Args:
         pso_result: a :class:`~pdpso.optimizers.SearchResult`, its
             :class:`~pdpso.optimizers.SearchHistory`, or any object
-            whose ``pso`` attribute is a SearchResult (a :class:`pdpso.tuning.tuner.TuningResult`).
+            whose ``search`` attribute is a SearchResult (a :class:`pdpso.tuning.TuningResult`).
         log: logarithmic cost axis; ignored (linear axis) when a plotted cost is <= 0.
         title: figure title.
         ylabel: cost axis label; give the cost's unit, e.g. ``"Σ RMS error [rad]"``.
@@ -576,7 +576,7 @@ def _history(value: SearchResult | SearchHistory) -> SearchHistory:
         return value
     if isinstance(value, SearchResult):
         return value.history
-    inner = getattr(value, "pso", None)
+    inner = getattr(value, "search", None)
     if isinstance(inner, SearchResult):
         return inner.history
     raise ConfigError("pso_result", "a SearchResult, a SearchHistory or a TuningResult", value)

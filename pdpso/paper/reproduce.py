@@ -28,10 +28,13 @@ from pdpso.sim.references import Sine, Step
 from pdpso.sim.result import SimResult
 from pdpso.sim.simulator import simulate
 from pdpso.tuning import batch as robust
-from pdpso.tuning.cost import Objective
+from pdpso.tuning.cost import Cost
 from pdpso.tuning.executors import get_executor
+from pdpso.tuning.result import TuningResult, versions
+from pdpso.tuning.run import RunOptions
 from pdpso.tuning.scenarios import Scenarios
-from pdpso.tuning.tuner import TuningResult, tune, versions
+from pdpso.tuning.space import SearchSpace
+from pdpso.tuning.tuner import tune
 from pdpso.tuning.zn import ziegler_nichols
 
 __all__ = [
@@ -320,7 +323,8 @@ def reproduce(
         f"[1/4] PSO tuning on the step response: {cfg.n_particles} particles x {n_iter} "
         f"iterations, Kp in {TUNING_BOUNDS['kp']}, Kd in {TUNING_BOUNDS['kd']}"
     )
-    tuned = tune(tuning_experiment(arm), TUNING_BOUNDS, pso=cfg, progress=progress)
+    space = SearchSpace(bounds=TUNING_BOUNDS)
+    tuned = tune(tuning_experiment(arm), space, optimizer=cfg, run=RunOptions(progress=progress))
     here = GainSet(
         "pso-here",
         kp=float(tuned.gains["kp"][0]),
@@ -377,7 +381,7 @@ def reproduce(
     step_runs = [(labels[g.name], step, i) for i, g in enumerate(gain_sets)]
     figures = plots.paper_figures(
         results,
-        tuned.pso,
+        tuned.search,
         out / "figures",
         step_results=step_runs,
         cost_label="RMS cost (sum over joints) [rad]",
@@ -465,12 +469,11 @@ def _robustness(
     cfg = PSOConfig.paper(**{**PSO_SETTINGS, **ROBUST_PSO, "iterations": iterations}, seed=seed)
     found = tune(
         exp,
-        TUNING_BOUNDS,
+        SearchSpace(bounds=TUNING_BOUNDS),
+        Cost(**ROBUST_AGGREGATE),
+        cfg,
         scenarios=training,
-        **ROBUST_AGGREGATE,
-        nominal_gains=tuned.gains,
-        pso=cfg,
-        progress=progress,
+        run=RunOptions(nominal_gains=tuned.gains, progress=progress),
     )
     robust_set = GainSet(
         "pso-robust",
@@ -483,7 +486,7 @@ def _robustness(
     ctrl = _gains(every)
     costs, _ = robust.evaluate(
         get_executor("local"),
-        robust.Batch(tuple(held_out.experiments()), Objective()),
+        robust.Batch(tuple(held_out.experiments()), Cost()),
         {"kp": ctrl.kp, "kd": ctrl.kd, "ki": ctrl.ki},
     )
     rows = {}

@@ -5,7 +5,7 @@ of dense output) to a :class:`RunningCost`, which keeps Σ_k e(t_k)² per item a
 numerator of the paper's RMS — without storing trajectories. With an :class:`EarlyStop` it also
 tells the integrator which items can stop: those whose partial cost already reaches their
 threshold. The cost itself is any :class:`PartialCost` (the tuner's
-:class:`~pdpso.tuning.cost.Objective` is one); this module knows nothing of tuning.
+:class:`~pdpso.tuning.cost.Cost` is one); this module knows nothing of tuning.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tracking metrics (the tuning cost is :class:`pdpso.tuning.cost.Objective`).
+"""Tracking metrics (the tuning cost is :class:`pdpso.tuning.cost.Cost`).
 
 The paper's RMS error (eqs. (17)–(18)) is taken on the sample grid t_k = k · dt, k = 1 … N
 (t = 0 excluded): RMS_j = sqrt(Σ_k e_j(t_k)² / N). Integral criteria (IAE, ISE, ITAE, effort)

@@ -1,21 +1,26 @@
-"""Gain tuning over closed-loop simulations: the search space and cost, the sampled loop's
-margins, batch evaluation over plant scenarios on an executor, :func:`tune` and its polish, and
-Ziegler–Nichols."""
+"""Gain tuning over closed-loop simulations: the search space and the cost, the sampled loop's
+margins, batch evaluation over plant scenarios on an executor, :func:`tune`, its run options and
+its polish, and Ziegler–Nichols."""
 
-from pdpso.tuning.batch import Aggregate, RobustReport
-from pdpso.tuning.cost import Objective
+from pdpso.tuning.batch import RobustReport
+from pdpso.tuning.cost import Aggregate, Cost
 from pdpso.tuning.polish import PolishReport
+from pdpso.tuning.result import TuningResult
+from pdpso.tuning.run import RunOptions
 from pdpso.tuning.scenarios import RATED_PAYLOAD, Scenarios
-from pdpso.tuning.tuner import TuningResult, default_bounds, tune
+from pdpso.tuning.space import SearchSpace, default_bounds
+from pdpso.tuning.tuner import tune
 from pdpso.tuning.zn import ZieglerNicholsResult, ziegler_nichols
 
 __all__ = [
     "RATED_PAYLOAD",
     "Aggregate",
-    "Objective",
+    "Cost",
     "PolishReport",
     "RobustReport",
+    "RunOptions",
     "Scenarios",
+    "SearchSpace",
     "TuningResult",
     "ZieglerNicholsResult",
     "default_bounds",

@@ -1,94 +1,35 @@
-"""Costs of gain sets over several experiments at once: the robust objective's batch.
+"""Costs of gain sets over several experiments at once: every tuning evaluation's batch.
 
 A tuning evaluation is a batch of P gain sets × S experiments (the nominal one alone, or the
-perturbed plants of a :class:`~pdpso.tuning.scenarios.Scenarios`). :func:`evaluate` splits it into
-chunks, runs them where an :class:`~pdpso.tuning.executors.Executor` says (in this process, in
-worker
-processes, on a Dask cluster) and returns the (P, S) costs; :class:`Aggregate` reduces them to
-one cost per gain set.
+perturbed plants of a :class:`~pdpso.tuning.scenarios.Scenarios`). :func:`evaluate` splits it
+into chunks, runs them where an :class:`~pdpso.tuning.executors.Executor` says (in this process,
+in worker processes, on a Dask cluster) and returns the (P, S) costs, which
+:attr:`Cost.combine <pdpso.tuning.cost.Cost.combine>` reduces to one cost per gain set.
 
 Every chunk is a set of (scenario, particles) pieces; a piece is one batched
 :func:`pdpso.simulate` of that scenario's experiment over those particles' gains. A batch item's
 numbers do not depend on the items beside it (each has its own step size), and an item's
 early-stopping threshold depends only on its own particle's personal best (see
-:meth:`Aggregate.scenario_threshold`), so the costs are bit-identical whatever the executor and
-the chunking.
+:meth:`~pdpso.tuning.cost.Aggregate.scenario_threshold`), so the costs are bit-identical
+whatever the executor and the chunking.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from pdpso.checks import choice, real, strict_keywords
-from pdpso.exceptions import ConfigError
+from pdpso.checks import strict_keywords
 from pdpso.sim.controllers import ComputedTorque
 from pdpso.sim.costs import EarlyStop
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.simulator import simulate
-from pdpso.tuning.cost import Objective
+from pdpso.tuning.cost import AGGREGATES, Aggregate, Cost
 
 Array = np.ndarray
-
-#: how a gain set's costs over the scenarios become its cost
-AGGREGATES = ("mean", "worst", "cvar")
-
-
-@strict_keywords
-@dataclass(frozen=True)
-class Aggregate:
-    """One cost per gain set from its costs over S scenarios.
-
-    Attributes:
-        kind: ``"mean"`` (the average), ``"worst"`` (the largest) or ``"cvar"`` (the
-            conditional value at risk: the mean of the k = ⌈(1 − alpha) · S⌉ largest costs, so
-            ``alpha = 0.9`` averages the worst tenth; k = 1 is ``"worst"``, k = S ``"mean"``).
-        alpha: the CVaR level, 0 <= alpha < 1 (read only by ``"cvar"``).
-    """
-
-    kind: str = "mean"
-    alpha: float = 0.9
-
-    def __post_init__(self) -> None:
-        choice("aggregate", self.kind, AGGREGATES)
-        alpha = real("alpha", self.alpha, "a level 0 <= alpha < 1")
-        if not 0 <= alpha < 1:
-            raise ConfigError("alpha", "a level 0 <= alpha < 1", self.alpha)
-
-    def tail(self, n_scenarios: int) -> int:
-        """How many of the largest costs the aggregate averages (S for the mean)."""
-        if self.kind == "mean":
-            return n_scenarios
-        if self.kind == "worst":
-            return 1
-        # the tolerance keeps e.g. (1 - 0.9) * 20 = 2.0000000000000004 at 2
-        return max(1, min(n_scenarios, math.ceil((1 - self.alpha) * n_scenarios - 1e-9)))
-
-    def __call__(self, costs: Array) -> Array:
-        """The aggregate (P,) of costs (P, S); inf when any scenario's cost is inf and counted."""
-        costs = np.asarray(costs, dtype=float)
-        k = self.tail(costs.shape[-1])
-        if k == costs.shape[-1]:
-            return costs.mean(axis=-1)
-        largest = -np.partition(-costs, k - 1, axis=-1)[..., :k]
-        return largest.mean(axis=-1)
-
-    def scenario_threshold(self, target: Array, n_scenarios: int) -> Array:
-        """The cost (P,) that one scenario's run must reach to prove its particle's aggregate
-        reaches ``target`` (P,), whatever the other scenarios cost (>= 0): S · target for the
-        mean, k · target for CVaR, target for the worst case. A run stopped there is exact:
-        its particle cannot beat its personal best."""
-        return np.asarray(target, dtype=float) * self.tail(n_scenarios)
-
-    def to_dict(self) -> dict:
-        out: dict = {"kind": self.kind}
-        if self.kind == "cvar":
-            out["alpha"] = float(self.alpha)
-        return out
 
 
 @dataclass(frozen=True)
@@ -97,11 +38,11 @@ class Batch:
 
     Attributes:
         experiments: the S experiments (the nominal one, or a scenario set's).
-        objective: the cost of one run.
+        cost: the cost of one run.
     """
 
     experiments: tuple[Experiment, ...]
-    objective: Objective
+    cost: Cost
 
 
 @dataclass(frozen=True)
@@ -128,16 +69,16 @@ def run_chunk(batch: Batch, chunk: Sequence[Piece]) -> ChunkCosts:
     """Simulate a chunk's pieces (the function executors run on workers)."""
     costs, stopped = [], 0
     for piece in chunk:
-        stop = None if piece.thresholds is None else EarlyStop(batch.objective, piece.thresholds)
+        stop = None if piece.thresholds is None else EarlyStop(batch.cost, piece.thresholds)
         res = simulate(
             batch.experiments[piece.scenario],
             ComputedTorque(piece.kp, piece.kd, piece.ki),
             record=False,
             early_stop=stop,
             batch=piece.rows.size,
-            integrals=batch.objective.integrals,
+            integrals=batch.cost.integrals,
         )
-        costs.append(batch.objective.of(res))
+        costs.append(batch.cost.of(res))
         stopped += int(res.stopped.sum())
     return ChunkCosts(costs, stopped)
 
@@ -169,7 +110,7 @@ def evaluate(
 
     Args:
         executor: a :class:`~pdpso.tuning.executors.Executor` (its ``workers`` sets the chunking).
-        batch: the experiments and the objective.
+        batch: the experiments and the cost.
         gains: ``{"kp", "kd", "ki"}`` arrays (P, n).
         thresholds: per-scenario early-stopping thresholds (P,), or None (run every item to the
             end).

@@ -7,11 +7,11 @@ with the state using Pinocchio's analytical derivatives
 not finite differences — mapped to the search's coordinates by the chain rule (Kp = ω²,
 Kd = 2ζω, Ki = κω³ in natural coordinates; summed over the joints for shared gains).
 
-- Without stability margins to keep (continuous control, or ``stability_margin`` and
+- Without margins to keep (continuous control, or the cost's ``gain_margin`` and
   ``phase_margin`` None) the refinement is scipy's L-BFGS-B inside the search box.
 - Under sampled control with margins it is scipy's SLSQP (a quasi-Newton method on the
   Lagrangian) inside the box with each joint's margins as smooth inequality constraints: the
-  spectral radius of the loop at ``stability_margin`` × the gains below 1, and the phase margin
+  spectral radius of the loop at ``gain_margin`` × the gains below 1, and the phase margin
   at least ``phase_margin``. These are closed forms of the gains (:mod:`pdpso.tuning.margins`, no
   simulation), differentiated by finite differences; the cost's gradient is always exact. With
   an exact model the error falls as the gains grow, so the polished optimum usually lies on a
@@ -69,7 +69,7 @@ class PolishReport:
         simulations: closed-loop runs of the polish: gradient runs (state and sensitivities
             together) plus verification runs.
         gradient_simulations: of those, the gradient runs.
-        search_simulations: the global search's objective evaluations, for comparison.
+        search_simulations: the global search's cost evaluations, for comparison.
         iterations: quasi-Newton iterations.
         message: scipy's reason for stopping.
         gradient_norm: the largest |∂cost/∂u| over the coordinates not held by a bound at the
@@ -130,7 +130,7 @@ def chain(layout: Any, x: Array, d_kp: Array, d_kd: Array, d_ki: Array) -> Array
     """∂cost/∂x for a search position x (D,) from ∂cost/∂(kp, kd, ki) (n,) each.
 
     Args:
-        layout: the tuning's :class:`~pdpso.tuning.tuner.GainLayout`.
+        layout: the tuning's :class:`~pdpso.tuning.space.GainLayout`.
         x: the position, shape (D,).
         d_kp, d_kd, d_ki: the cost's gradient with respect to each joint's gains.
     """
@@ -174,8 +174,8 @@ def refine(
     Args:
         gradient: gains ``{"kp", "kd", "ki"}`` (n,) → a
         :class:`~pdpso.tuning.sensitivity.CostGradient`.
-        evaluate: the search's own objective, positions (P, D) → costs (P,).
-        layout: the :class:`~pdpso.tuning.tuner.GainLayout`.
+        evaluate: the search's own cost, positions (P, D) → costs (P,).
+        layout: the :class:`~pdpso.tuning.space.GainLayout`.
         box: the search box.
         x0: the search's best position, (D,).
         cost0: its cost.

@@ -41,14 +41,14 @@ continuous control (kinks inside steps; the paper's arm at torque_limit 150: 4.5
 PID, against an rtol 1e-11 run) and Coulomb friction (a tanh over 0.01 rad/s; 2.7e-6 on the
 paper's arm with 1 N·m).
 
-Cost: the :class:`~pdpso.tuning.cost.Objective`'s definitions, by its own code: ``"rms"`` (the
+Cost: the :class:`~pdpso.tuning.cost.Cost`'s definitions, by its own code: ``"rms"`` (the
 paper's RMS error on the grid t_k = k · dt, k = 1 … N, summed over joints) or ``"ise"`` (∫e² dt,
 carried as an RK4 state), plus ``effort_weight`` · Σ_j RMS(τ_j) with RMS(τ_j) = sqrt(∫τ_j² dt / T).
 ``"iae"`` and ``"itae"`` are refused: |e| has a kink wherever the error crosses zero, so their
 discrete cost has a kink at every gain set where a stage's error does. The limits are no part of
-it: the cost is the unpenalised tracking cost (:class:`~pdpso.tuning.cost.Objective` with
+it: the cost is the unpenalised tracking cost (:class:`~pdpso.tuning.cost.Cost` with
 ``constraints="off"``), and a gain set's feasibility (position and velocity limits, the
-saturated time, the stability margins) is for :func:`pdpso.simulate` and the objective to judge.
+saturated time, the gain and phase margins) is for :func:`pdpso.simulate` and the cost to judge.
 A diverged run (a non-finite state, or one beyond ``experiment.bound``) costs inf with NaN
 gradients; so does, under continuous control, a gain set whose error dynamics RK4 cannot follow
 stably at step h (:func:`pdpso.sim.simulator.rk4_instability`: its discrete cost would be the
@@ -102,7 +102,7 @@ from pdpso.sim.controllers import ComputedTorque
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.loads import Friction, SineDisturbance
 from pdpso.sim.simulator import rk4_instability
-from pdpso.tuning.cost import Objective
+from pdpso.tuning.cost import Cost
 
 __all__ = ["CostGradient", "check_supported", "cost_gradient"]
 
@@ -110,8 +110,8 @@ Array = np.ndarray
 
 #: the gains a :class:`CostGradient` holds a derivative for, in the order of its columns
 GAIN_NAMES = ("kp", "kd", "ki")
-#: the objectives whose gradient :func:`cost_gradient` computes
-OBJECTIVES = ("rms", "ise")
+#: the criteria whose gradient :func:`cost_gradient` computes
+CRITERIA = ("rms", "ise")
 #: the default's fewest RK4 steps per sampling period for ``"ise"`` under sampled control: the
 #: held torque's ripple makes e² about a quartic within each period, which RK4's quadrature
 #: (Simpson's rule) does not integrate exactly (see the module for the errors measured)
@@ -123,7 +123,7 @@ class CostGradient:
     """The cost of one gain set's discrete run and its gradient in the gains (arrays read-only).
 
     Attributes:
-        cost: the objective's value for the run (unpenalised; inf if it diverged).
+        cost: the cost of the run (unpenalised; inf if it diverged).
         kp: ∂cost/∂Kp_j [cost · s²], shape (n,) (NaN if the run diverged).
         kd: ∂cost/∂Kd_j [cost · s], shape (n,).
         ki: ∂cost/∂Ki_j [cost · s³], shape (n,); computed at the given Ki, also at Ki = 0 (PD),
@@ -171,7 +171,7 @@ def cost_gradient(
     kd: Any,
     ki: Any = 0.0,
     *,
-    objective: str = "rms",
+    criterion: str = "rms",
     effort_weight: float = 0.0,
     max_step: float | None = None,
 ) -> CostGradient:
@@ -186,7 +186,7 @@ def cost_gradient(
         kp: proportional gain [1/s²], scalar or (n,), finite and >= 0.
         kd: derivative gain [1/s], scalar or (n,), finite and >= 0.
         ki: integral gain [1/s³], scalar or (n,), finite and >= 0; 0 gives PD.
-        objective: ``"rms"`` or ``"ise"``.
+        criterion: ``"rms"`` or ``"ise"``.
         effort_weight: weight of the RMS torque [cost/(N·m)], finite and >= 0.
         max_step: the largest RK4 step [s], > 0; the step is dt / m for the fewest m that
             keeps it at most this. None: dt / ``experiment.substeps``.
@@ -199,15 +199,15 @@ def cost_gradient(
             known (see the module), naming it.
         ShapeError: a gain that is neither a scalar nor (n,), or a batch of initial states.
     """
-    check_supported(experiment, objective)
+    check_supported(experiment, criterion)
     exp = experiment
     n = exp.n
     given = (kp, kd, ki)
     gains = {name: _gain(name, value, n) for name, value in zip(GAIN_NAMES, given, strict=True)}
-    cost_fn = Objective(objective, effort_weight, constraints="off")
+    cost_fn = Cost(criterion, effort_weight, constraints="off")
     if max_step is None:
         substeps = exp.substeps
-        if objective == "ise" and exp.control_period is not None:
+        if criterion == "ise" and exp.control_period is not None:
             per_period = round(exp.control_period / exp.dt)
             substeps = max(substeps, -(-ISE_STEPS_PER_PERIOD // per_period))
     else:
@@ -233,26 +233,26 @@ def _gain(name: str, value: Any, n: int) -> Array:
 
 
 @strict_keywords
-def check_supported(experiment: Experiment, objective: str = "rms") -> None:
+def check_supported(experiment: Experiment, criterion: str = "rms") -> None:
     """Refuse, without running it, what :func:`cost_gradient` cannot differentiate.
 
     Args:
         experiment: the run (see the module for the features refused).
-        objective: the tuning objective, ``"rms"`` or ``"ise"``.
+        criterion: the tuning cost's criterion, ``"rms"`` or ``"ise"``.
 
     Raises:
-        ConfigError: not an Experiment, an objective other than ``"rms"`` and ``"ise"``,
+        ConfigError: not an Experiment, a criterion other than ``"rms"`` and ``"ise"``,
             encoder quantisation, or a load other than a SineDisturbance or a Friction, naming
             the argument or the experiment's field.
         ShapeError: a batch of initial states, naming ``q0`` or ``v0``.
     """
     if not isinstance(experiment, Experiment):
         raise ConfigError("experiment", "a pdpso.Experiment", type(experiment).__name__)
-    if not isinstance(objective, str) or objective not in OBJECTIVES:
+    if not isinstance(criterion, str) or criterion not in CRITERIA:
         raise ConfigError(
-            "objective",
+            "criterion",
             "'rms' or 'ise' (|e| in 'iae' and 'itae' has a kink wherever the error crosses zero)",
-            objective,
+            criterion,
         )
     exp = experiment
     if exp.encoder_resolution is not None:
@@ -353,7 +353,7 @@ class _Loop:
     """
 
     def __init__(
-        self, exp: Experiment, gains: dict[str, Array], substeps: int, cost_fn: Objective
+        self, exp: Experiment, gains: dict[str, Array], substeps: int, cost_fn: Cost
     ) -> None:
         n = self.n = exp.n
         self.p = 3 * n
@@ -537,7 +537,7 @@ class _Loop:
         return self._result(y, sq_sum, sq_grad)
 
     def _result(self, y: Array, sq_sum: Array, sq_grad: Array) -> CostGradient:
-        """The objective's cost of the run (by the objective's own code) and its gradient."""
+        """The cost of the run (by :class:`~pdpso.tuning.cost.Cost`'s own code) and its gradient."""
         fn = self.cost_fn
         integrals = {}
         if self.ise is not None:
