@@ -18,13 +18,16 @@ from pdpso.checks import integer, jsonable
 from pdpso.cli import config
 from pdpso.exceptions import ConfigError, TuningInterrupted
 from pdpso.files import atomic_write, check_writable, clear_run, results_folder
-from pdpso.optimizers import PSOConfig
+from pdpso.optimizers import Optimizer
 from pdpso.sim.experiment import SIMULATION_FIELDS
 from pdpso.tuning.cost import PENALTY
-from pdpso.tuning.tuner import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
+from pdpso.tuning.space import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+#: the layout of the summary.json (and interrupted.json) the commands write and ``--from`` reads
+#: (1: before it recorded one)
+SUMMARY_FORMAT = "pdpso.summary/2"
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
@@ -123,6 +126,13 @@ def _from_summary(path: Path) -> dict[str, Any]:
             "a summary.json with an 'experiment' entry (pdpso simulate or tune)",
             str(path),
         )
+    found = summary.get("format", "pdpso.summary/1")
+    if found != SUMMARY_FORMAT:
+        raise ConfigError(
+            "--from",
+            f"a summary of format {SUMMARY_FORMAT!r}",
+            f"{path}, of format {found!r}, written by an earlier pdpso",
+        )
     cfg = {k: v for k, v in summary["experiment"].items() if v is not None}
     ctrl = summary.get("controller")
     if isinstance(ctrl, dict):
@@ -139,7 +149,7 @@ def _write_json(path: Path, content: dict[str, Any]) -> None:
 
 
 def _write_summary(out: Path, summary: dict[str, Any]) -> None:
-    _write_json(out / "summary.json", summary)
+    _write_json(out / "summary.json", {"format": SUMMARY_FORMAT, **summary})
 
 
 def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
@@ -250,38 +260,43 @@ def cmd_tune(args: argparse.Namespace) -> int:
     _drop_unused(cfg, "tune", args.strict)
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
-        options = config.tuning_options(cfg, exp.n)
+        table = config.tuning_table(cfg, exp)
         pso = config.pso_config(cfg)
-    search = _search_options(args, cfg)
-    robust = _robust_options(args, exp)
+    optimizer = _optimizer(args, cfg, pso)
+    scenarios = _scenarios(args, exp)
+    spec = _executor_spec(args)
     out, old = _results_folder(args, "tune")
     _check_checkpoint(args)
     clear_run(out, old)
+    run = dataclasses.replace(
+        table.run, progress=not args.no_progress, checkpoint=args.checkpoint, resume=args.resume
+    )
+    criterion = cfg["_options"].get("tuning.criterion", "[tuning] criterion")
     try:
-        with _named_by_options(
-            {
-                "resume": "--resume",
-                "checkpoint": "--checkpoint",
-                "aggregate": "--aggregate",
-                "alpha": "--alpha",
-                "executor": "--executor/--scheduler",
-                "workers": "--workers",
-                "polish": "--polish",
-                "objective": cfg["_options"].get("tuning.objective", "[tuning] objective"),
-            }
+        with (
+            _named_by_options(
+                {
+                    "resume": "--resume",
+                    "checkpoint": "--checkpoint",
+                    "executor": "--executor/--scheduler",
+                    "polish": "--polish",
+                    "criterion": criterion,
+                }
+            ),
+            _executor(spec) as executor,
         ):
             result = pdpso.tune(
                 exp,
-                **options.kwargs(),
-                **robust,
-                **search,
-                pso=pso if "optimizer" not in search else None,
-                progress=not args.no_progress,
-                checkpoint=args.checkpoint,
-                resume=args.resume,
+                table.space,
+                table.cost,
+                optimizer,
+                scenarios=scenarios,
+                executor=executor,
+                polish=table.polish,
+                run=run,
             )
     except TuningInterrupted as e:
-        _interrupted(out, e, exp.to_dict(), options, pso)
+        _interrupted(out, e, exp.to_dict(), table, optimizer)
         return EXIT_INTERRUPTED
     result.simulation.save(out / "result.npz")
     result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
@@ -293,12 +308,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         "tuning": result.to_dict(),
         "files": {"result": "result.npz", "gains": "gains.json"},
     }
+    search = result.search
     if not args.no_figures:
         from pdpso import plots
 
         plots.save_figure(
-            plots.fitness_curve(result.pso, title=f"{result.pso.method} fitness"),
-            out / "fitness.png",
+            plots.fitness_curve(search, title=f"{search.method} cost"), out / "fitness.png"
         )
         plots.save_figure(
             plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
@@ -307,7 +322,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     _write_summary(out, summary)
     if result.diverged:
         print(
-            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations; "
+            f"pdpso: error: every gain set diverged ({search.n_evaluations} simulations; "
             f"e.g. {result.simulation.divergence_reason[0]}); no gains found; "
             f"details in {out}/",
             file=sys.stderr,
@@ -315,8 +330,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         return 1
     gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
     print(
-        f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
-        f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
+        f"best {gains}  cost {result.cost:.6g} ({search.n_iterations} iterations, "
+        f"stopped by {search.stop_reason}, {result.timings['search']:.1f} s); "
         f"results in {out}/"
     )
     print(_limits_row(result.limits))
@@ -324,8 +339,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
         # a finding about the run, beside the limits row (not a warning about the options)
         print(
             f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
-            "best leaves a limit, saturates too long or lacks the stability margins); try a "
-            "larger swarm (--particles, --iterations)"
+            "best leaves a limit, saturates too long or lacks the gain and phase margins); try "
+            "a larger swarm (--particles, --iterations)"
         )
     if result.polish is not None:
         print(_polish_row(result.polish))
@@ -334,21 +349,36 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
-def _robust_options(args: argparse.Namespace, exp) -> dict[str, Any]:
-    """tune()'s scenario and executor keywords from --robust, --scenarios, --aggregate, ..."""
-    from pdpso.tuning.scenarios import Scenarios
-
-    out: dict[str, Any] = {}
+def _executor_spec(args: argparse.Namespace) -> str | int:
+    """What --executor, --workers and --scheduler ask for, checked before any work: an
+    executor's name or address, or a number of worker processes."""
     if args.scheduler is not None and args.executor is not None:
         raise ConfigError("--scheduler", "no --executor beside it", f"--executor {args.executor}")
-    if args.scheduler is not None:
-        out["executor"] = args.scheduler
-    elif args.executor is not None:
-        out["executor"] = args.executor
     if args.workers is not None:
-        if out.get("executor") != "processes":
+        if args.executor != "processes":
             raise ConfigError("--workers", "--executor processes beside it", "no worker processes")
-        out["workers"] = args.workers
+        return integer("--workers", args.workers, 1)
+    return args.scheduler or args.executor or "local"
+
+
+@contextmanager
+def _executor(spec: str | int) -> Iterator[Any]:
+    """tune()'s executor for :func:`_executor_spec`'s answer: worker processes of a given count
+    are this command's, released when it ends."""
+    if isinstance(spec, str):
+        yield spec
+        return
+    from pdpso.tuning.executors import ProcessExecutor
+
+    with ProcessExecutor(workers=spec) as pool:
+        yield pool
+
+
+def _scenarios(args: argparse.Namespace, exp) -> Any:
+    """tune()'s scenarios from --robust and --scenarios (None without --robust); --scenarios,
+    --aggregate and --alpha without --robust are refused."""
+    from pdpso.tuning.scenarios import Scenarios
+
     robust_only = {
         "--scenarios": args.scenarios,
         "--aggregate": args.aggregate,
@@ -358,16 +388,10 @@ def _robust_options(args: argparse.Namespace, exp) -> dict[str, Any]:
         given = [name for name, value in robust_only.items() if value is not None]
         if given:
             raise ConfigError(given[0], "--robust beside it", "no --robust")
-        return out
+        return None
     with _named_by_options({"n": "--scenarios", "seed": "--seed"}):
         seed = 0 if args.seed is None else args.seed
-        scenarios = Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
-    out["scenarios"] = scenarios
-    if args.aggregate is not None:
-        out["aggregate"] = args.aggregate
-    if args.alpha is not None:
-        out["alpha"] = args.alpha
-    return out
+        return Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
 
 
 def _robust_row(report) -> str:
@@ -385,12 +409,11 @@ def _robust_row(report) -> str:
     )
 
 
-def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, Any]:
-    """``tune``'s optimizer= from --optimizer, --evaluations and --restarts; a swarm option
-    beside another optimiser is refused, naming it."""
+def _optimizer(args: argparse.Namespace, cfg: dict[str, Any], pso: Any) -> Optimizer:
+    """``tune``'s optimizer: the [pso] table's swarm, or --optimizer's with --evaluations and
+    --restarts; a swarm option beside another optimiser is refused, naming it."""
     import pdpso
 
-    out: dict[str, Any] = {}
     method = args.optimizer or "pso"
     if method == "pso":
         for flag_name, value in (
@@ -399,7 +422,7 @@ def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, 
         ):
             if value is not None:
                 raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
-        return out
+        return pso
     swarm = sorted(k for k in cfg.get("pso", {}) if k != "seed")  # --seed seeds any method
     if swarm:
         shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
@@ -409,14 +432,14 @@ def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, 
         settings["seed"] = args.seed
     if args.evaluations is not None:
         settings["max_evaluations"] = args.evaluations
-    if method == "cmaes":
-        settings["restarts"] = 9 if args.restarts is None else args.restarts
-        out["optimizer"] = pdpso.CMAESConfig(**settings)
-    else:
+    with _named_by_options({"seed": "--seed", "max_evaluations": "--evaluations"}):
+        if method == "cmaes":
+            settings["restarts"] = 9 if args.restarts is None else args.restarts
+            with _named_by_options({"restarts": "--restarts"}):
+                return pdpso.CMAESConfig(**settings)
         if args.restarts is not None:
             raise ConfigError("--restarts", "--optimizer cmaes", f"--optimizer {method}")
-        out["optimizer"] = pdpso.DEConfig(**settings)
-    return out
+        return pdpso.DEConfig(**settings)
 
 
 def _polish_row(report: Any) -> str:
@@ -432,8 +455,8 @@ def _interrupted(
     out: Path,
     e: TuningInterrupted,
     experiment: dict[str, Any],
-    options: config.TuningOptions,
-    pso: PSOConfig,
+    table: config.TuningTable,
+    optimizer: Optimizer,
 ) -> None:
     """Ctrl-C stopped the search: one line with the best gains so far, which (without a
     checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
@@ -454,6 +477,7 @@ def _interrupted(
     _write_json(
         path,
         {
+            "format": SUMMARY_FORMAT,
             "command": "tune",
             "interrupted": True,
             "experiment": experiment,
@@ -462,12 +486,28 @@ def _interrupted(
                 "gains": e.gains,
                 "cost": e.cost if np.isfinite(e.cost) else None,
                 "n_iterations": e.n_iterations,
-                "options": options.kwargs(),
-                "pso": dataclasses.asdict(pso),
+                "space": table.space.to_dict(),
+                "cost_settings": table.cost.to_dict(),
+                "optimizer": {"method": optimizer.method, "settings": optimizer.to_dict()},
             },
         },
     )
     print(f"{best}; written to {path}", file=sys.stderr)
+
+
+#: the options of ``pdpso tune`` that set a [tuning] field of the same name
+TUNING_OPTIONS = (
+    "sharing",
+    "terms",
+    "criterion",
+    "effort_weight",
+    "constraints",
+    "max_saturation",
+    "gain_margin",
+    "phase_margin",
+    "aggregate",
+    "alpha",
+)
 
 
 def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
@@ -505,8 +545,7 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
         # a file's bounds that are not a table stay as they are, for tuning_options to name
         tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
         options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
-    keys = ("objective", "sharing", "terms", "effort_weight", "constraints", "max_saturation")
-    for key in (*keys, "stability_margin", "phase_margin"):
+    for key in TUNING_OPTIONS:
         if getattr(args, key) is not None:
             tuning[key] = getattr(args, key)
             options[f"tuning.{key}"] = "--" + key.replace("_", "-")

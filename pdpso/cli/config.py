@@ -25,12 +25,13 @@ command::
     [friction]     viscous, coulomb, smoothing
     [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
                    torque_limit (the controller's own clamp, on top of the actuators')
-    [tuning]       bounds = {kp = [lo, hi], kd = [lo, hi], ki = [lo, hi]} or, in natural
-                   coordinates, {omega = [lo, hi], zeta = [lo, hi], kappa = [lo, hi]}, objective,
-                   sharing ("shared" | "per_joint"), terms ("pd" | "pid"), effort_weight,
-                   early_stopping (true | false), constraints ("penalty" | "off"),
-                   max_saturation, stability_margin (a factor >= 1, or "none"),
-                   phase_margin ([deg] in (0, 180), or "none")
+    [tuning]       the fields of pdpso.SearchSpace and pdpso.Cost: bounds = {kp = [lo, hi],
+                   kd = [lo, hi], ki = [lo, hi]} or, in natural coordinates, {omega = [lo, hi],
+                   zeta = [lo, hi], kappa = [lo, hi]}, sharing ("shared" | "per_joint"), terms
+                   ("pd" | "pid"), criterion ("rms" | "iae" | "ise" | "itae"), effort_weight,
+                   constraints ("penalty" | "off"), max_saturation, gain_margin (a factor >= 1,
+                   or "none"), phase_margin ([deg] in (0, 180), or "none"), aggregate, alpha;
+                   and early_stopping (true | false), polish (true | false)
     [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
 
 Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
@@ -58,24 +59,17 @@ from pdpso.sim.controllers import ComputedTorque, Controller, IndependentPID, PD
 from pdpso.sim.experiment import SECTIONS as EXPERIMENT_SECTIONS
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.references import KINDS
-from pdpso.tuning.cost import CONSTRAINTS, OBJECTIVES
-from pdpso.tuning.margins import GAIN_MARGIN, PHASE_MARGIN
-from pdpso.tuning.tuner import GainLayout, search_names
+from pdpso.tuning.cost import Cost
+from pdpso.tuning.run import RunOptions
+from pdpso.tuning.space import SearchSpace
 
 #: the command's own tables and their fields (the experiment's tables are checked by Experiment)
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
     "controller": ("kind", "kp", "kd", "ki", "torque_limit"),
     "tuning": (
-        "bounds",
-        "objective",
-        "sharing",
-        "terms",
-        "effort_weight",
+        *(f.name for f in fields(SearchSpace)),
+        *(f.name for f in fields(Cost)),
         "early_stopping",
-        "constraints",
-        "max_saturation",
-        "stability_margin",
-        "phase_margin",
         "polish",
     ),
     "pso": tuple(f.name for f in fields(PSOConfig)),
@@ -308,130 +302,65 @@ def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:
 
 
 @dataclass(frozen=True)
-class TuningOptions:
-    """The [tuning] table, checked: keyword arguments of :func:`pdpso.tune` besides ``pso``.
+class TuningTable:
+    """The [tuning] table, checked: the value objects :func:`pdpso.tune` takes.
 
     Attributes:
-        bounds: ``{"kp": (lo, hi), ...}`` (checked against the arm by :func:`pdpso.tune`);
-            None: :func:`pdpso.tuning.tuner.default_bounds` (from the control rate).
-        objective: ``"rms"``, ``"iae"``, ``"ise"`` or ``"itae"``.
-        sharing: ``"shared"`` or ``"per_joint"``; None: shared for up to 2 joints, else per
-            joint.
-        terms: ``"pd"`` or ``"pid"``.
-        effort_weight: weight of the RMS torque, >= 0.
-        early_stopping: whether to stop hopeless simulations early (exact).
-        constraints: ``"penalty"`` (limits as constraints) or ``"off"``.
-        max_saturation: the feasible fraction of time saturated, in [0, 1].
-        stability_margin: the gain margin a feasible gain set keeps under sampled control
-            (None: none; ``"none"`` in a file).
-        phase_margin: the phase margin [deg] it keeps (None: none; ``"none"`` in a file).
+        space: the search space (its fields ``bounds``, ``sharing``, ``terms``).
+        cost: the cost (its fields ``criterion``, ``effort_weight``, ``constraints``,
+            ``max_saturation``, ``gain_margin``, ``phase_margin``, ``aggregate``, ``alpha``).
+        run: the run options (``early_stopping``; the command line adds the rest).
         polish: refine the search's best gains with exact gradients (``tune(polish=True)``).
     """
 
-    bounds: dict[str, Any] | None
-    objective: str = "rms"
-    sharing: str | None = None
-    terms: str = "pd"
-    effort_weight: float = 0.0
-    early_stopping: bool = True
-    constraints: str = "penalty"
-    max_saturation: float = 0.01
-    stability_margin: float | None = GAIN_MARGIN
-    phase_margin: float | None = PHASE_MARGIN
+    space: SearchSpace
+    cost: Cost
+    run: RunOptions
     polish: bool = False
-
-    def kwargs(self) -> dict[str, Any]:
-        """Keyword arguments for :func:`pdpso.tune`."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 #: the ranges ``--bounds-kp`` / ``--bounds-kd`` / ``--bounds-ki`` complete when only some are
-#: given (without any, ``pdpso tune`` uses :func:`pdpso.tuning.tuner.default_bounds`)
+#: given (without any, ``pdpso tune`` uses :func:`pdpso.tuning.default_bounds`)
 DEFAULT_BOUNDS = {"kp": [1.0, 1000.0], "kd": [1.0, 100.0]}
+#: the [tuning] fields that may be ``"none"`` in a file (TOML has no null)
+NONE_FIELDS = ("gain_margin", "phase_margin")
+#: the [tuning] fields that are real numbers, where π strings are read
+TUNING_REALS = ("effort_weight", "max_saturation", "gain_margin", "phase_margin", "alpha")
 
 
-def tuning_options(cfg: dict, n: int | None = None) -> TuningOptions:
-    """The [tuning] table as :class:`TuningOptions` (every field checked, named on error).
+def tuning_table(cfg: dict, experiment: Experiment | None = None) -> TuningTable:
+    """The [tuning] table as value objects (every field checked, named ``file: tuning.field``).
 
     Args:
         cfg: the configuration.
-        n: the arm's number of joints; when given, the bounds are checked against it (as
-            :func:`pdpso.tune` will), so that a wrong range names the field.
+        experiment: when given, the bounds are also checked against its arm (as
+            :func:`pdpso.tune` will), so that a wrong width names the field.
     """
-    body = cfg.get("tuning", {})
+    body = dict(cfg.get("tuning", {}))
     at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
     bounds = body.get("bounds")
     if bounds is not None and not isinstance(bounds, dict):
         raise ConfigError(at("bounds"), "a table like {kp = [lo, hi], kd = [lo, hi]}", bounds)
-    terms = choice(at("terms"), body.get("terms", "pd"), ("pd", "pid"))
-    sharing = body.get("sharing")
-    if sharing is not None:
-        sharing = choice(at("sharing"), sharing, ("shared", "per_joint"))
-    elif n is not None:
-        sharing = "shared" if n <= 2 else "per_joint"
-    if bounds is None:
-        return _options(cfg, body, None, terms, sharing)
-    bounds = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
-    names = search_names(bounds, terms)  # (kp, kd[, ki]) or natural (omega, zeta[, kappa])
-    for key in bounds:
-        if key not in names:
-            raise ConfigError(
-                f"{at('bounds')}.{key}",
-                f"ranges for {', '.join(names)} only (terms = {terms!r})",
-                key,
-            )
-    if n is not None:
-        try:
-            GainLayout(names, n, sharing == "per_joint").box(bounds)
-        except ConfigError as e:  # its names are bounds or bounds['kp']
-            field = re.sub(r"\['(\w+)'\]", r".\1", e.name)
-            raise type(e)(f"{_where(cfg, 'tuning')}.{field}", e.expected, e.got) from e
-    return _options(cfg, body, bounds, terms, sharing)
-
-
-def _options(cfg: dict, body: dict, bounds, terms: str, sharing: str | None) -> TuningOptions:
-    at = lambda key: _where(cfg, "tuning", key)  # noqa: E731
-    weight = numbers(body.get("effort_weight", 0.0), at("effort_weight"))
-    if isinstance(weight, list) or weight < 0:
-        raise ConfigError(at("effort_weight"), "one number >= 0", weight)
-    return TuningOptions(
-        bounds=bounds,
-        objective=choice(at("objective"), body.get("objective", "rms"), OBJECTIVES),
-        sharing=sharing,
-        terms=terms,
-        effort_weight=weight,
-        early_stopping=flag(at("early_stopping"), body.get("early_stopping", True)),
-        constraints=choice(at("constraints"), body.get("constraints", "penalty"), CONSTRAINTS),
-        max_saturation=_fraction(at("max_saturation"), body.get("max_saturation", 0.01)),
-        stability_margin=_margin(at("stability_margin"), body.get("stability_margin", GAIN_MARGIN)),
-        phase_margin=_angle(at("phase_margin"), body.get("phase_margin", PHASE_MARGIN)),
-        polish=flag(at("polish"), body.get("polish", False)),
-    )
-
-
-def _angle(name: str, value: Any) -> float | None:
-    if value is None or value == "none":
-        return None
-    x = numbers(value, name)
-    if isinstance(x, list) or not 0 < x < 180:
-        raise ConfigError(name, 'an angle in (0, 180) [deg] or "none"', value)
-    return float(x)
-
-
-def _margin(name: str, value: Any) -> float | None:
-    if value is None or value == "none":
-        return None
-    x = numbers(value, name)
-    if isinstance(x, list) or not x >= 1:
-        raise ConfigError(name, 'a factor >= 1 or "none"', value)
-    return float(x)
-
-
-def _fraction(name: str, value: Any) -> float:
-    x = numbers(value, name)
-    if isinstance(x, list) or not 0 <= x <= 1:
-        raise ConfigError(name, "one fraction in [0, 1]", value)
-    return float(x)
+    if bounds is not None:
+        body["bounds"] = {k: numbers(v, f"{at('bounds')}.{k}") for k, v in bounds.items()}
+    for key in TUNING_REALS:
+        value = body.get(key)
+        if key in NONE_FIELDS and value == "none":
+            body[key] = None
+        elif value is not None:
+            body[key] = numbers(value, at(key))
+    polish = flag(at("polish"), body.pop("polish", False))
+    early = flag(at("early_stopping"), body.pop("early_stopping", True))
+    fields_of = {kind: [f.name for f in fields(kind)] for kind in (SearchSpace, Cost)}
+    try:
+        space = SearchSpace(**{k: v for k, v in body.items() if k in fields_of[SearchSpace]})
+        cost = Cost(**{k: v for k, v in body.items() if k in fields_of[Cost]})
+        if experiment is not None:
+            space.resolve(experiment, cost.margins(experiment)[0]).box(experiment.n)
+    except ConfigError as e:  # its names are fields, bounds or bounds['kp']
+        field = re.sub(r"\['(\w+)'\]", r".\1", e.name)
+        raise type(e)(at(field), e.expected, e.got) from e
+    return TuningTable(space, cost, RunOptions(early_stopping=early), polish)
 
 
 #: the [pso] fields that are real numbers, where π strings are read (the others are names,

@@ -58,7 +58,7 @@ def _rate(text: str) -> str | float:
 
 
 def _margin(text: str) -> str | float:
-    """``--stability-margin``, ``--phase-margin``: a number, or none."""
+    """``--gain-margin``, ``--phase-margin``: a number, or none."""
     if text == "none":
         return text
     try:
@@ -269,10 +269,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "tune",
-        help="tune gains by PSO",
-        description="Tune computed-torque gains by PSO over batched closed-loop "
-        "simulations; writes summary.json, result.npz (best gains' run) and "
-        "figures.",
+        help="tune gains by PSO (or CMA-ES, DE)",
+        description="Tune computed-torque gains by PSO (or CMA-ES, differential evolution) over "
+        "batched closed-loop simulations; writes summary.json, gains.json, result.npz (the best "
+        "gains' run) and figures.",
     )
     _add_model_options(p, controller=False)
     g = p.add_argument_group("search")
@@ -295,7 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
         ("kappa", "integral ratio range (Ki = kappa omega^3; PID; default 0,0.5)"),
     ):
         g.add_argument(f"--bounds-{name}", type=_pair, metavar="LO,HI", help=text)
-    g.add_argument("--objective", choices=["rms", "iae", "ise", "itae"], help="default rms")
+    g.add_argument(
+        "--criterion",
+        choices=["rms", "iae", "ise", "itae"],
+        help="the tracking criterion, summed over joints (default rms)",
+    )
     g.add_argument(
         "--sharing",
         choices=["shared", "per_joint"],
@@ -312,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-saturation", type=float, help="feasible saturated fraction of time (default 0.01)"
     )
     g.add_argument(
-        "--stability-margin",
+        "--gain-margin",
         type=_margin,
         metavar="FACTOR|none",
         help="under sampled control, gain sets must stay stable with their gains times this "
@@ -324,7 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DEG|none",
         help="under sampled control, the phase margin gain sets must keep (default 45); none",
     )
-    g.add_argument("--terms", choices=["pd", "pid"], help="gains searched (default pd)")
+    g.add_argument(
+        "--terms", choices=["pd", "pid"], help="the gains searched: PD or PID (default pd)"
+    )
     g.add_argument("--effort-weight", type=float, help="weight of Σ RMS torque (default 0)")
     g = p.add_argument_group("swarm")
     g.add_argument("--particles", type=int, help="swarm size (default 50)")
@@ -368,7 +374,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--aggregate",
         choices=["mean", "worst", "cvar"],
-        help="cost over the scenarios (default mean; --robust)",
+        help="how the scenarios' costs combine (default mean; --robust)",
     )
     g.add_argument("--alpha", type=float, help="CVaR level (default 0.9; --aggregate cvar)")
     g.add_argument(

@@ -117,17 +117,16 @@ def _checked_bounds(bounds: Any, terms: str) -> dict[str, tuple]:
     if not isinstance(bounds, Mapping):
         raise ConfigError("bounds", "a mapping like {'kp': (lo, hi), 'kd': (lo, hi)}", bounds)
     names = search_names(bounds, terms)
-    unknown = sorted(set(bounds) - set(GAIN_NAMES) - set(NATURAL_NAMES))
-    if unknown:
-        raise ConfigError("bounds", f"keys among {', '.join(names)}", unknown)
+    for key in bounds:
+        if key not in (*GAIN_NAMES, *NATURAL_NAMES):
+            raise ConfigError(f"bounds[{key!r}]", f"a key among {', '.join(names)}", key)
     missing = [name for name in names if name not in bounds]
     if missing:
         raise ConfigError("bounds", f"a range for each of {', '.join(names)}", f"no {missing[0]!r}")
-    extra = [name for name in bounds if name not in names]
-    if extra:
-        raise ConfigError(
-            "bounds", f"only {', '.join(names)} for these terms", f"also {extra[0]!r}"
-        )
+    for key in bounds:
+        if key not in names:
+            expected = f"ranges for {', '.join(names)} only (terms={terms!r})"
+            raise ConfigError(f"bounds[{key!r}]", expected, key)
     out: dict[str, tuple] = {}
     for name in names:
         try:
