@@ -10,15 +10,22 @@ from scipy.linalg import expm
 from scipy.optimize import minimize_scalar
 
 import pdpso
-from pdpso.tuning.tuner import GainLayout
+from pdpso import Cost, RunOptions, SearchSpace
+from pdpso.tuning.space import GainLayout
 
 STEP = pdpso.sim.Step([1.0, 1.0])
 BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
+SPACE = SearchSpace(bounds=BOUNDS)
 
 
 @pytest.fixture(scope="module")
 def arm():
     return pdpso.paper_arm()
+
+
+def step(arm, **settings) -> pdpso.Experiment:
+    """The step response to [1, 1] rad on ``arm``, with the experiment's ``settings``."""
+    return pdpso.Experiment(arm=arm, reference=STEP, **settings)
 
 
 def analytic_step_cost(kp: float, kd: float, t_final: float = 5.0, dt: float = 1e-3) -> float:
@@ -47,7 +54,9 @@ def test_recovers_the_pure_rms_optimum(arm):
     )
     assert abs(best.x / np.sqrt(kp_max) - 1) < 0.05  # damping ratio near 1/2
     res = pdpso.tune(
-        arm, STEP, BOUNDS, pso=pdpso.PSOConfig(n_particles=20, iterations=40, seed=1), t_final=5.0
+        step(arm, t_final=5.0),
+        SPACE,
+        optimizer=pdpso.PSOConfig(n_particles=20, iterations=40, seed=1),
     )
     assert res.gains["kp"][0] == pytest.approx(kp_max, rel=2e-3)
     assert res.gains["kd"][0] == pytest.approx(best.x, rel=0.02)
@@ -58,35 +67,33 @@ def test_recovers_the_pure_rms_optimum(arm):
 
 def test_early_stopping_changes_nothing(arm):
     cfg = pdpso.PSOConfig(n_particles=12, iterations=8, seed=4)
-    on = pdpso.tune(arm, STEP, BOUNDS, pso=cfg, t_final=2.0, early_stopping=True)
-    off = pdpso.tune(arm, STEP, BOUNDS, pso=cfg, t_final=2.0, early_stopping=False)
+    exp = step(arm, t_final=2.0)
+    on = pdpso.tune(exp, SPACE, optimizer=cfg, run=RunOptions(early_stopping=True))
+    off = pdpso.tune(exp, SPACE, optimizer=cfg, run=RunOptions(early_stopping=False))
     assert on.early_stopped > 0 and off.early_stopped == 0
-    np.testing.assert_array_equal(on.pso.position, off.pso.position)
-    assert on.pso.cost == off.pso.cost
-    np.testing.assert_array_equal(on.pso.history.best, off.pso.history.best)
-    np.testing.assert_array_equal(on.pso.history.mean, off.pso.history.mean)
+    np.testing.assert_array_equal(on.search.position, off.search.position)
+    assert on.search.cost == off.search.cost
+    np.testing.assert_array_equal(on.search.history.best, off.search.history.best)
+    np.testing.assert_array_equal(on.search.history.mean, off.search.history.mean)
 
 
-@pytest.mark.parametrize("objective", ["iae", "ise", "itae"])
-def test_integral_objectives_with_early_stopping(arm, objective):
+@pytest.mark.parametrize("criterion", ["iae", "ise", "itae"])
+def test_integral_criteria_with_early_stopping(arm, criterion):
     cfg = pdpso.PSOConfig(n_particles=10, iterations=5, seed=2)
-    on = pdpso.tune(arm, STEP, BOUNDS, objective=objective, pso=cfg, t_final=1.0)
-    off = pdpso.tune(
-        arm, STEP, BOUNDS, objective=objective, pso=cfg, t_final=1.0, early_stopping=False
-    )
-    np.testing.assert_array_equal(on.pso.position, off.pso.position)
-    final = on.simulation.integrals[objective].sum()
+    exp, cost = step(arm, t_final=1.0), Cost(criterion=criterion)
+    on = pdpso.tune(exp, SPACE, cost, cfg)
+    off = pdpso.tune(exp, SPACE, cost, cfg, run=RunOptions(early_stopping=False))
+    np.testing.assert_array_equal(on.search.position, off.search.position)
+    final = on.simulation.integrals[criterion].sum()
     assert final == pytest.approx(on.cost, rel=1e-9)
 
 
 def test_effort_weight_makes_the_optimum_interior(arm):
     res = pdpso.tune(
-        arm,
-        STEP,
-        BOUNDS,
-        effort_weight=1e-3,
-        pso=pdpso.PSOConfig(n_particles=16, iterations=30, seed=0),
-        t_final=5.0,
+        step(arm, t_final=5.0),
+        SPACE,
+        Cost(effort_weight=1e-3),
+        pdpso.PSOConfig(n_particles=16, iterations=30, seed=0),
     )
     assert res.gains["kp"][0] < 0.9 * BOUNDS["kp"][1]
     m = res.simulation.metrics()
@@ -101,15 +108,11 @@ def test_effort_weight_makes_the_optimum_interior(arm):
 def test_per_joint_pid_search(arm):
     bounds = {"kp": [(10, 500), (10, 800)], "kd": (1, 60), "ki": (0, 50)}
     res = pdpso.tune(
-        arm,
-        STEP,
-        bounds,
-        gains="per_joint",
-        controller="pid",
-        pso=pdpso.PSOConfig(n_particles=8, iterations=3, seed=0),
-        t_final=1.0,
+        step(arm, t_final=1.0),
+        SearchSpace(bounds=bounds, sharing="per_joint", terms="pid"),
+        optimizer=pdpso.PSOConfig(n_particles=8, iterations=3, seed=0),
     )
-    assert res.pso.position.shape == (6,)
+    assert res.search.position.shape == (6,)
     assert res.config["search_space"] == ["kp[0]", "kp[1]", "kd[0]", "kd[1]", "ki[0]", "ki[1]"]
     assert 10 <= res.gains["kp"][1] <= 800 and 0 <= res.gains["ki"][0] <= 50
     json.dumps(res.to_dict())  # JSON-ready
@@ -119,26 +122,27 @@ def test_diverging_particles_cost_inf_and_never_win(arm):
     """Sampled control at 20 Hz makes high gains unstable: those cost inf, the best is finite
     (without the margins, which would keep such gain sets from being simulated at all)."""
     res = pdpso.tune(
-        arm,
-        STEP,
-        BOUNDS,
-        control_rate=20.0,
-        integrator="rk4",
-        stability_margin=None,
-        phase_margin=None,
-        pso=pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True),
-        t_final=2.0,
+        step(arm, control_rate=20.0, integrator="rk4", t_final=2.0),
+        SPACE,
+        Cost(gain_margin=None, phase_margin=None),
+        pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True),
     )
-    assert np.isinf(res.pso.costs).any()
+    assert np.isinf(res.search.costs).any()
     assert np.isfinite(res.cost)
 
 
 def test_result_records_configuration_and_versions(arm):
-    res = pdpso.tune(
-        arm, STEP, BOUNDS, pso=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0), t_final=0.5
-    )
+    cfg = pdpso.PSOConfig(n_particles=4, iterations=2, seed=0)
+    res = pdpso.tune(step(arm, t_final=0.5), SPACE, optimizer=cfg)
     d = res.to_dict()
-    assert d["config"]["pso"]["c1"] == 1.5
+    assert d["format"] == "pdpso.tuning.result/2" and "pso" not in d
+    assert d["search"]["method"] == "pso"
+    assert d["config"]["optimizer"] == {"method": "pso", "settings": cfg.to_dict()}
+    assert d["config"]["optimizer"]["settings"]["c1"] == 1.5
+    # the config is made from the value objects: they rebuild from it
+    assert SearchSpace.from_dict(d["config"]["space"]) == SearchSpace(BOUNDS, "shared")
+    assert Cost.from_dict(d["config"]["cost"]) == Cost()
+    assert RunOptions.from_dict(d["config"]["run"]) == RunOptions()
     assert d["config"]["experiment"]["simulation"]["t_final"] == 0.5
     # the experiment round-trips: the tuned gains re-run on it give the search's cost
     again = pdpso.Experiment.from_dict(d["config"]["experiment"])
@@ -151,33 +155,49 @@ def test_result_records_configuration_and_versions(arm):
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "name"),
+    ("make", "name"),
     [
-        ({"bounds": {"kp": (1, 10)}}, "bounds"),
-        ({"bounds": {"kp": (1, 10), "kd": (1, 5), "kx": (0, 1)}}, "bounds"),
-        ({"bounds": {"kp": (10, 1), "kd": (1, 5)}}, "bounds['kp']"),
-        ({"bounds": {"kp": (1, np.inf), "kd": (1, 5)}}, "bounds['kp']"),
-        ({"bounds": {"kp": (1, 2, 3), "kd": (1, 5)}}, "bounds['kp']"),
-        ({"bounds": {"kp": (1, 10), "kd": (1, 5), "ki": (0, 1)}}, "bounds"),
-        ({"objective": "mse"}, "objective"),
-        ({"gains": "each"}, "sharing"),
-        ({"controller": "lqr"}, "terms"),
-        ({"effort_weight": -1.0}, "effort_weight"),
-        ({"t_final": -1.0}, "t_final"),
-        ({"integrator": "euler"}, "integrator"),
-        ({"pso": "fast"}, "pso"),
+        (lambda: SearchSpace(bounds={"kp": (1, 10)}), "bounds"),
+        (lambda: SearchSpace(bounds={"kp": (1, 10), "kd": (1, 5), "kx": (0, 1)}), "bounds['kx']"),
+        (lambda: SearchSpace(bounds={"kp": (10, 1), "kd": (1, 5)}), "bounds['kp']"),
+        (lambda: SearchSpace(bounds={"kp": (1, np.inf), "kd": (1, 5)}), "bounds['kp']"),
+        (lambda: SearchSpace(bounds={"kp": (1, 2, 3), "kd": (1, 5)}), "bounds['kp']"),
+        (lambda: SearchSpace(bounds={"kp": (1, 10), "kd": (1, 5), "ki": (0, 1)}), "bounds['ki']"),
+        (lambda: SearchSpace(sharing="each"), "sharing"),
+        (lambda: SearchSpace(terms="lqr"), "terms"),
+        (lambda: Cost(criterion="mse"), "criterion"),
+        (lambda: Cost(effort_weight=-1.0), "effort_weight"),
     ],
 )
-def test_bad_input(arm, kwargs, name):
-    args = {"bounds": BOUNDS, **kwargs}
+def test_bad_value_objects(make, name):
     with pytest.raises(pdpso.ConfigError) as err:
-        pdpso.tune(
-            arm,
-            STEP,
-            args.pop("bounds"),
-            pso=args.pop("pso", pdpso.PSOConfig(n_particles=4, iterations=2)),
-            **args,
-        )
+        make()
+    assert err.value.name == name
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda arm: pdpso.tune(arm), "experiment"),
+        (lambda arm: pdpso.tune(step(arm), BOUNDS), "space"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, {"criterion": "rms"}), "cost"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, optimizer="fast"), "optimizer"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, optimizer=object()), "optimizer"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, run={"progress": True}), "run"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, polish="yes"), "polish"),
+        (lambda arm: pdpso.tune(step(arm), SPACE, scenarios=[step(arm)]), "scenarios"),
+        # a per-joint range of the wrong width is found against the arm
+        (
+            lambda arm: pdpso.tune(
+                step(arm), SearchSpace({"kp": [(1, 2)] * 3, "kd": (1, 5)}, "per_joint")
+            ),
+            "bounds['kp']",
+        ),
+    ],
+)
+def test_bad_input(arm, call, name):
+    with pytest.raises(pdpso.ConfigError) as err:
+        call(arm)
     assert err.value.name == name
 
 
@@ -191,11 +211,12 @@ def test_layout_split():
 
 @pytest.mark.parametrize(("sharing", "dim"), [("shared", 2), ("per_joint", 4)])
 def test_sharing_sets_the_search_space(arm, sharing, dim):
-    exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=0.2)
     res = pdpso.tune(
-        exp, BOUNDS, sharing=sharing, pso=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0)
+        step(arm, t_final=0.2),
+        SearchSpace(BOUNDS, sharing=sharing),
+        optimizer=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0),
     )
-    assert res.pso.position.shape == (dim,)
+    assert res.search.position.shape == (dim,)
     assert len(res.config["search_space"]) == dim
     if sharing == "shared":
         assert res.gains["kp"][0] == res.gains["kp"][1] and res.gains["kd"][0] == res.gains["kd"][1]

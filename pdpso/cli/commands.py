@@ -130,8 +130,8 @@ def _from_summary(path: Path) -> dict[str, Any]:
     if found != SUMMARY_FORMAT:
         raise ConfigError(
             "--from",
-            f"a summary of format {SUMMARY_FORMAT!r}",
-            f"{path}, of format {found!r}, written by an earlier pdpso",
+            f"a summary of format {SUMMARY_FORMAT!r}, not {found!r} (an earlier pdpso wrote it)",
+            str(path),
         )
     cfg = {k: v for k, v in summary["experiment"].items() if v is not None}
     ctrl = summary.get("controller")
