@@ -60,34 +60,14 @@ def test_older_call_form_uses_the_same_defaults(arm):
     assert new.info["solver"]["integrator"] == "adaptive"
 
 
-def test_tune_older_form_equals_experiment_form(arm):
-    cfg = pdpso.PSOConfig(n_particles=6, iterations=3, seed=1)
-    bounds = {"kp": (10, 500), "kd": (1, 50)}
-    old = pdpso.tune(arm, Step([1, 1]), bounds, pso=cfg, t_final=0.5, sharing="per_joint")
-    new = pdpso.tune(
-        Experiment(arm=arm, reference=Step([1, 1]), t_final=0.5),
-        bounds,
-        pso=cfg,
-        sharing="per_joint",
-    )
-    assert old.cost == new.cost
-    for k in ("kp", "kd"):
-        np.testing.assert_array_equal(old.gains[k], new.gains[k])
-    # the search's cost is what simulate reports for the same experiment and gains
-    again = pdpso.simulate(new.experiment, new.controller(), record=False)
-    assert again.rms().sum() == new.cost
-
-
 def test_settings_beside_an_experiment_are_refused(arm):
     exp = Experiment(arm=arm, t_final=0.1)
     with pytest.raises(ConfigError, match=r"experiment\.replace\(dt=\.\.\.\)"):
         pdpso.simulate(exp, ComputedTorque(1.0, 1.0), dt=1e-2)
     with pytest.raises(UnknownOptionError):
         pdpso.simulate(exp, ComputedTorque(1.0, 1.0), speed=2)
-    with pytest.raises(ConfigError, match="replace"):
-        pdpso.tune(exp, {"kp": (1, 2), "kd": (1, 2)}, t_final=1.0)
     with pytest.raises(UnknownOptionError):
-        pdpso.tune(exp, {"kp": (1, 2), "kd": (1, 2)}, gains="shared")  # the older form's name
+        pdpso.tune(exp, t_final=1.0)  # tune takes the experiment's settings inside it only
 
 
 # ---------------------------------------------------------------------- frozen, validated once

@@ -82,13 +82,11 @@ def test_a_half_inertia_plant_needs_the_margin(ur5, delay):
     assert late[0] < 1e-2 and (res.diverged[1] or late[1] > 1.0)
 
 
-def test_tune_refuses_a_margin_below_one(ur5):
-    exp = pdpso.Experiment(arm=ur5, t_final=0.1)
-    few = pdpso.PSOConfig(n_particles=2, iterations=1)
-    with pytest.raises(ConfigError, match="stability_margin"):
-        pdpso.tune(exp, stability_margin=0.5, pso=few)
+def test_the_cost_refuses_a_margin_below_one():
+    with pytest.raises(ConfigError, match="gain_margin"):
+        pdpso.Cost(gain_margin=0.5)
     with pytest.raises(ConfigError, match="phase_margin"):
-        pdpso.tune(exp, phase_margin=180.0, pso=few)
+        pdpso.Cost(phase_margin=180.0)
 
 
 def test_phase_margin_tends_to_the_continuous_one_less_half_a_sample():
@@ -119,18 +117,18 @@ def test_gain_sets_short_of_the_margin_cost_the_penalty_unsimulated():
     penalty of its margin shortfall exactly when it has one, and a simulated cost otherwise."""
     exp = pdpso.Experiment(arm=pdpso.paper_arm(), control_rate=500.0, t_final=0.5)
     cfg = pdpso.PSOConfig(n_particles=12, iterations=3, seed=0, record_positions=True)
-    result = pdpso.tune(exp, pso=cfg)
-    assert result.config["stability_margin"] == 2.0
+    result = pdpso.tune(exp, optimizer=cfg)
+    assert result.config["cost"]["gain_margin"] == 2.0
     assert pdpso.tuning.default_bounds(exp)["omega"][1] == pytest.approx(1.25 * 1.4 / T, rel=1e-6)
-    w, zeta = result.pso.positions.reshape(-1, 2).T  # (omega, zeta) per evaluated particle
+    w, zeta = result.search.positions.reshape(-1, 2).T  # (omega, zeta) per evaluated particle
     both = np.ones((1, 2))  # the shared gains on both joints: the shortfall is summed over them
     kp, kd = w[:, None] ** 2 * both, 2 * (zeta * w)[:, None] * both
     short = margin_violation(T, 0, kp, kd, 0 * both, phase=45.0)
-    assert result.config["phase_margin"] == 45.0
-    costs = result.pso.costs.reshape(-1)
+    assert result.config["cost"]["phase_margin"] == 45.0
+    costs = result.search.costs.reshape(-1)
     assert 0 < np.sum(short > 0) < short.size  # the box holds both kinds
     np.testing.assert_array_equal(costs[short > 0], PENALTY * (1 + short[short > 0]))
     assert np.all(costs[short == 0] < PENALTY)
-    unchecked = pdpso.tune(exp, pso=cfg, stability_margin=None)
-    assert unchecked.config["stability_margin"] is None
-    assert unchecked.config["bounds"]["omega"][1] == pytest.approx(1.25 * 2 / T, rel=1e-6)
+    unchecked = pdpso.tune(exp, cost=pdpso.Cost(gain_margin=None), optimizer=cfg)
+    assert unchecked.config["cost"]["gain_margin"] is None
+    assert unchecked.config["space"]["bounds"]["omega"][1] == pytest.approx(1.25 * 2 / T, rel=1e-6)

@@ -9,7 +9,7 @@ import pytest
 
 import pdpso
 from pdpso.exceptions import ConfigError
-from pdpso.tuning.cost import PENALTY, Objective
+from pdpso.tuning.cost import PENALTY, Cost
 from pdpso.tuning.margins import margin_violation
 
 
@@ -35,12 +35,12 @@ def test_default_bounds_follow_the_control_rate(ur5):
     late = pdpso.tuning.default_bounds(exp.replace(delay_samples=1))
     assert late["omega"][1] == pytest.approx(0.3535 / 1.4 * box["omega"][1], rel=1e-3)
     # without a margin, the stability limit itself: min(1/ζ, 4ζ)/T, 2/T at ζ = 0.5
-    bare = pdpso.tuning.default_bounds(exp, stability_margin=None)
+    bare = pdpso.tuning.default_bounds(exp, gain_margin=None)
     assert bare["omega"][1] == pytest.approx(1.25 * 2 * 500)
 
 
 def test_natural_coordinates_map_to_gains():
-    from pdpso.tuning.tuner import GainLayout
+    from pdpso.tuning.space import GainLayout
 
     layout = GainLayout(("omega", "zeta", "kappa"), 2, per_joint=True)
     gains = layout.split(np.array([[10.0, 20.0, 0.5, 1.0, 0.1, 0.2]]))
@@ -48,13 +48,15 @@ def test_natural_coordinates_map_to_gains():
     np.testing.assert_allclose(gains["kd"], [[10.0, 40.0]])
     np.testing.assert_allclose(gains["ki"], [[100.0, 1600.0]])
     with pytest.raises(ConfigError, match="kp"):
-        layout.box({"omega": (1, 2), "zeta": (0.5, 1), "kappa": (0, 1), "kp": (1, 2)})
+        pdpso.SearchSpace(
+            bounds={"omega": (1, 2), "zeta": (0.5, 1), "kappa": (0, 1), "kp": (1, 2)}, terms="pid"
+        )
 
 
 @pytest.mark.parametrize("delay", [0, 1, 2])
 def test_stable_bandwidth_is_where_the_sampled_loop_loses_stability(ur5, delay):
     """The bisection's edge against simulations of UR5 just inside and just outside it."""
-    from pdpso.tuning.tuner import stable_bandwidth
+    from pdpso.tuning.margins import stable_bandwidth
 
     w = stable_bandwidth(1 / 500, delay)
     assert w * 2e-3 == pytest.approx({0: 1.0, 1: 0.426, 2: 0.258}[delay], abs=2e-3)
@@ -83,31 +85,32 @@ def test_limits_are_constraints_that_rank_after_every_feasible_cost(ur5):
     report = res.limits()
     assert report.saturated[0].max() == 0 and report.saturated[1].max() > 0.05
     assert report.within().tolist() == [True, False]
-    plain = Objective(constraints="off").of(res)
-    penalised = Objective().of(res)
+    plain = Cost(constraints="off").of(res)
+    penalised = Cost().of(res)
     assert penalised[0] == plain[0]  # feasible: unchanged
     assert penalised[1] > PENALTY > plain.max()  # infeasible: after every feasible cost
     # ... ranked by how far they are from feasible
-    tolerant = Objective(max_saturation=0.05).of(res)
+    tolerant = Cost(max_saturation=0.05).of(res)
     assert plain[1] < tolerant[1] < penalised[1]
     # the recorded run gives the same verdicts
     recorded = _offset_run(ur5, [20.0, 4000.0], [9.0, 126.0], record=True)
     np.testing.assert_allclose(recorded.limits().saturated, report.saturated)
-    np.testing.assert_allclose(Objective().of(recorded), penalised, rtol=1e-9)
+    np.testing.assert_allclose(Cost().of(recorded), penalised, rtol=1e-9)
 
 
-def test_objective_options_are_checked():
+def test_cost_options_are_checked():
     with pytest.raises(ConfigError, match="constraints"):
-        Objective(constraints="soft")
+        Cost(constraints="soft")
     with pytest.raises(ConfigError, match="max_saturation"):
-        Objective(max_saturation=1.5)
+        Cost(max_saturation=1.5)
 
 
 def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
     exp = pdpso.Experiment(arm=ur5, t_final=0.2)
-    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=6, iterations=2, seed=1))
-    assert result.config["sharing"] == "per_joint" and len(result.pso.position) == 12
-    assert result.config["bounds"]["omega"][1] == pytest.approx(875.0)
+    result = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=6, iterations=2, seed=1))
+    space = result.config["space"]
+    assert space["sharing"] == "per_joint" and len(result.search.position) == 12
+    assert space["bounds"]["omega"][1] == pytest.approx(875.0)
     assert result.config["search_space"][:2] == ["omega[0]", "omega[1]"]
     joints = result.joints()
     assert list(joints) == ur5.joint_names
@@ -132,7 +135,7 @@ def test_the_real_thing_defaults_only(robot):
     the gains up to the stability limit; the margins, not the box, stop the search.)"""
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
-    result = pdpso.tune(exp, pso=pdpso.PSOConfig(n_particles=20, iterations=25, seed=0))
+    result = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=20, iterations=25, seed=0))
     box = pdpso.tuning.default_bounds(exp)
     omega = np.sqrt(result.gains["kp"])
     zeta = result.gains["kd"] / (2 * omega)

@@ -1,4 +1,4 @@
-"""`tune(optimizer=...)`: every optimiser on the batched closed-loop objective, with exact early
+"""`tune(optimizer=...)`: every optimiser on the batched closed-loop cost, with exact early
 stopping, checkpoints and resumes, and the command line's --optimizer."""
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from clirun import one_error, run_cli
 import pdpso
 from pdpso import paper
 from pdpso.exceptions import CheckpointError, ConfigError, TuningInterrupted
+
+SPACE = pdpso.SearchSpace(bounds=paper.TUNING_BOUNDS)
 
 
 @pytest.fixture(scope="module")
@@ -29,17 +31,17 @@ OPTIMIZERS = {
 @pytest.mark.parametrize("name", OPTIMIZERS)
 def test_every_optimizer_tunes_with_exact_early_stopping(step, name):
     cfg = OPTIMIZERS[name]
-    fast = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg)
-    full = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg, early_stopping=False)
-    assert fast.pso.method == name and fast.search is fast.pso
+    fast = pdpso.tune(step, SPACE, optimizer=cfg)
+    full = pdpso.tune(step, SPACE, optimizer=cfg, run=pdpso.RunOptions(early_stopping=False))
+    assert fast.search.method == name and not hasattr(fast, "pso")
     assert fast.cost == full.cost and np.array_equal(fast.gains["kp"], full.gains["kp"])
-    assert np.array_equal(fast.pso.history.best, full.pso.history.best)
+    assert np.array_equal(fast.search.history.best, full.search.history.best)
     if name == "cmaes":
         assert fast.early_stopped == 0  # it ranks every candidate: nothing may stop early
     else:
         assert fast.early_stopped > 0
-    assert fast.config["optimizer"] == name
-    assert fast.pso.n_evaluations <= 64
+    assert fast.config["optimizer"]["method"] == name
+    assert fast.search.n_evaluations <= 64
     # the search's best is the experiment's cost of those gains
     rerun = pdpso.simulate(fast.experiment, fast.controller(), record=False)
     assert rerun.rms().sum() == fast.cost
@@ -48,7 +50,7 @@ def test_every_optimizer_tunes_with_exact_early_stopping(step, name):
 @pytest.mark.parametrize("name", ["cmaes", "de"])
 def test_tuning_checkpoints_resume_for_every_optimizer(step, name, tmp_path):
     cfg = OPTIMIZERS[name]
-    plain = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg)
+    plain = pdpso.tune(step, SPACE, optimizer=cfg)
     path = tmp_path / "run.npz"
 
     def stop(info):
@@ -56,29 +58,31 @@ def test_tuning_checkpoints_resume_for_every_optimizer(step, name, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(TuningInterrupted) as e:
-        pdpso.tune(
-            step, paper.TUNING_BOUNDS, optimizer=cfg, checkpoint=path, checkpoint_every=2,
-            callback=stop,
-        )  # fmt: skip
+        run = pdpso.RunOptions(checkpoint=path, checkpoint_every=2, callback=stop)
+        pdpso.tune(step, SPACE, optimizer=cfg, run=run)
     assert e.value.checkpoint == path
-    resumed = pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=cfg, resume=path)
+    resumed = pdpso.tune(step, SPACE, optimizer=cfg, run=pdpso.RunOptions(resume=path))
     assert resumed.cost == plain.cost and np.array_equal(resumed.gains["kd"], plain.gains["kd"])
-    assert resumed.pso.n_evaluations == plain.pso.n_evaluations
+    assert resumed.search.n_evaluations == plain.search.n_evaluations
     other = "de" if name == "cmaes" else "cmaes"
     with pytest.raises(CheckpointError, match="another problem"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=OPTIMIZERS[other], resume=path)
+        run = pdpso.RunOptions(resume=path)
+        pdpso.tune(step, SPACE, optimizer=OPTIMIZERS[other], run=run)
 
 
 def test_optimizer_arguments_are_checked(step):
     with pytest.raises(ConfigError, match="optimizer"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer="nelder-mead")
-    with pytest.raises(ConfigError, match="pso"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer="de", pso=pdpso.PSOConfig())
+        pdpso.tune(step, SPACE, optimizer="nelder-mead")
     with pytest.raises(ConfigError, match="optimizer"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, optimizer=42)
+        pdpso.tune(step, SPACE, optimizer=42)
     with pytest.raises(ConfigError, match="polish"):
         scenarios = pdpso.Scenarios(step, n=2)
-        pdpso.tune(step, paper.TUNING_BOUNDS, scenarios=scenarios, polish=True)
+        pdpso.tune(step, SPACE, scenarios=scenarios, polish=True)
+    # a method name is that method's defaults; None and "pso" are the paper's swarm
+    from pdpso.tuning.tuner import _search_settings
+
+    assert _search_settings(None) == _search_settings("pso") == pdpso.PSOConfig.paper()
+    assert _search_settings("de") == pdpso.DEConfig()
 
 
 SMALL = ["--t-final", "1", "--no-figures", "--seed", "0", "--no-progress"]
@@ -92,9 +96,9 @@ def test_cli_optimizer(tmp_path, capsys):
     assert status == 0, err
     summary = json.loads((out / "summary.json").read_text())
     tuning = summary["tuning"]
-    assert tuning["pso"]["method"] == "de" and tuning["config"]["optimizer"] == "de"
-    assert tuning["pso"]["n_evaluations"] <= 60
-    assert tuning["config"]["search"]["max_evaluations"] == 60
+    assert tuning["search"]["method"] == "de" and tuning["config"]["optimizer"]["method"] == "de"
+    assert tuning["search"]["n_evaluations"] <= 60
+    assert tuning["config"]["optimizer"]["settings"]["max_evaluations"] == 60
     assert "best kp" in text
 
 
