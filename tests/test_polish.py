@@ -16,7 +16,7 @@ from pdpso.exceptions import ConfigError
 from pdpso.tuning.margins import margin_violation
 from pdpso.tuning.polish import chain
 from pdpso.tuning.sensitivity import cost_gradient
-from pdpso.tuning.tuner import GainLayout
+from pdpso.tuning.space import GainLayout
 
 
 @pytest.fixture(scope="module")
@@ -25,9 +25,9 @@ def priced() -> pdpso.TuningResult:
     step = paper.tuning_experiment().replace(t_final=2.0)
     return pdpso.tune(
         step,
-        paper.TUNING_BOUNDS,
-        effort_weight=1e-3,
-        pso=pdpso.PSOConfig(n_particles=12, iterations=10, seed=0),
+        pdpso.SearchSpace(bounds=paper.TUNING_BOUNDS),
+        pdpso.Cost(effort_weight=1e-3),
+        pdpso.PSOConfig(n_particles=12, iterations=10, seed=0),
         polish=True,
     )
 
@@ -35,7 +35,7 @@ def priced() -> pdpso.TuningResult:
 def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
     report = priced.polish
     assert report.method == "L-BFGS-B" and report.accepted
-    assert report.cost_after < report.cost_before == priced.pso.cost
+    assert report.cost_after < report.cost_before == priced.search.cost
     assert priced.cost == report.cost_after
     assert 0 < report.gradient_simulations < 60 < report.search_simulations
     assert report.simulations == report.gradient_simulations + 1  # one verification run
@@ -44,11 +44,11 @@ def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
     kp, kd = priced.gains["kp"][0], priced.gains["kd"][0]
     assert lo[0] < kp < lo[1] and hi[0] < kd < hi[1]
     # ... where the search's own cost is a local minimum: every nearby gain set costs more
-    exp, objective = priced.experiment, pdpso.tuning.Objective("rms", effort_weight=1e-3)
+    exp, cost = priced.experiment, pdpso.Cost("rms", effort_weight=1e-3)
     for dkp, dkd in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1)]:
         near = pdpso.ComputedTorque(kp * (1 + 1e-3 * dkp), kd * (1 + 1e-3 * dkd))
-        run = pdpso.simulate(exp, near, integrals=objective.integrals, record=False)
-        assert objective.of(run)[0] > priced.cost
+        run = pdpso.simulate(exp, near, integrals=cost.integrals, record=False)
+        assert cost.of(run)[0] > priced.cost
     assert report.gradient_norm < 1e-4
     summary = json.loads(json.dumps(priced.to_dict()))
     assert summary["polish"]["cost_after"] == priced.cost
@@ -58,7 +58,7 @@ def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
 def test_sampled_polish_keeps_the_margins():
     exp = pdpso.Experiment(arm=pdpso.Arm.from_robot_data("ur5")).replace(t_final=0.5)
     result = pdpso.tune(
-        exp, pso=pdpso.PSOConfig(n_particles=16, iterations=12, seed=0), polish=True
+        exp, optimizer=pdpso.PSOConfig(n_particles=16, iterations=12, seed=0), polish=True
     )
     report = result.polish
     assert report.method == "SLSQP"
@@ -99,12 +99,13 @@ def test_chain_rule_to_natural_coordinates():
 def test_polish_is_refused_before_the_search():
     step = paper.tuning_experiment()
     calls = []
-    with pytest.raises(ConfigError, match="objective"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, objective="iae", polish=True,
-                   callback=calls.append)  # fmt: skip
+    space = pdpso.SearchSpace(bounds=paper.TUNING_BOUNDS)
+    with pytest.raises(ConfigError, match="criterion"):
+        pdpso.tune(step, space, pdpso.Cost(criterion="iae"), polish=True,
+                   run=pdpso.RunOptions(callback=calls.append))  # fmt: skip
     assert calls == []  # refused before the first iteration
     with pytest.raises(ConfigError, match="polish"):
-        pdpso.tune(step, paper.TUNING_BOUNDS, polish="yes")
+        pdpso.tune(step, space, polish="yes")
 
 
 def test_cli_polish(tmp_path, capsys):
@@ -144,7 +145,7 @@ class _Quadratic:
 
 
 def _verified(penalised_above: float):
-    """The search's own objective: the quadratic, plus a penalty where kp > penalised_above."""
+    """The search's own cost: the quadratic, plus a penalty where kp > penalised_above."""
 
     def evaluate(x: np.ndarray) -> np.ndarray:
         kp, kd = x[:, 0], x[:, 1]

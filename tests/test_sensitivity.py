@@ -2,7 +2,7 @@
 
 Reference answers used here:
 - central finite differences of the returned cost (the gradient is that of the discrete cost);
-- the cost tune evaluates, ``Objective.of(simulate(...))``, and the simulator's own RK4 run;
+- the cost tune evaluates, ``Cost.of(simulate(...))``, and the simulator's own RK4 run;
 - exact model, continuous control: every joint's error obeys ë + Kd ė + Kp e = 0, whose
   sensitivities to the gains solve linear ODEs (scipy at tight tolerances).
 """
@@ -18,7 +18,7 @@ from pdpso import ComputedTorque, ConfigError, Experiment, simulate
 from pdpso.exceptions import ShapeError, UnknownOptionError
 from pdpso.paper import PAPER_PSO, tuning_experiment
 from pdpso.sim import Friction, SineDisturbance, Step
-from pdpso.tuning.cost import Objective
+from pdpso.tuning.cost import Cost
 from pdpso.tuning.sensitivity import CostGradient, check_supported, cost_gradient
 
 KP, KD = PAPER_PSO.kp, PAPER_PSO.kd  # Table 1: 645.477 /s², 43.905 /s
@@ -92,7 +92,7 @@ def _fd_cases(ur5):
             KP,
             KD,
             300.0,
-            {"objective": "ise", "effort_weight": 1e-3},
+            {"criterion": "ise", "effort_weight": 1e-3},
         ),
         "UR5 continuous, rms": (
             ur5_experiment(ur5, t_final=0.3),
@@ -107,7 +107,7 @@ def _fd_cases(ur5):
             ),
             *UR5_GAINS,
             50.0,
-            {"objective": "ise"},
+            {"criterion": "ise"},
         ),
         "paper, other plant, friction, disturbance": (
             paper_step(
@@ -159,9 +159,9 @@ def test_saturated_gradient_is_the_smooth_piece_derivative(ki):
 
 
 # ---------------------------------------------------------------------------- the cost itself
-def tune_cost(exp: Experiment, kp, kd, ki=0.0, objective="rms", effort_weight=0.0) -> float:
-    """The cost tune evaluates for one gain set (its objective, on the experiment's solver)."""
-    fn = Objective(objective, effort_weight)
+def tune_cost(exp: Experiment, kp, kd, ki=0.0, criterion="rms", effort_weight=0.0) -> float:
+    """The cost tune evaluates for one gain set (its cost, on the experiment's solver)."""
+    fn = Cost(criterion, effort_weight)
     run = simulate(exp, ComputedTorque(kp, kd, ki), integrals=fn.integrals, record=False)
     return float(fn.of(run)[0])
 
@@ -170,9 +170,9 @@ def tune_cost(exp: Experiment, kp, kd, ki=0.0, objective="rms", effort_weight=0.
     ("case", "options"),
     [
         ("paper", {}),
-        ("paper", {"objective": "ise", "effort_weight": 1e-3}),
+        ("paper", {"criterion": "ise", "effort_weight": 1e-3}),
         ("UR5 continuous", {}),
-        ("UR5 500 Hz", {"objective": "ise"}),
+        ("UR5 500 Hz", {"criterion": "ise"}),
         ("UR5 500 Hz, payload", {"effort_weight": 1e-3}),
     ],
 )
@@ -188,7 +188,7 @@ def test_cost_agrees_with_tunes_cost(case, options, ur5):
     kp, kd = (KP, KD) if case == "paper" else UR5_GAINS
     result = cost_gradient(exp, kp, kd, **options)
     assert result.cost == pytest.approx(tune_cost(exp, kp, kd, **options), rel=1e-6)
-    steps_per_interval = 2 if (options.get("objective") == "ise" and exp.rate) else 1
+    steps_per_interval = 2 if (options.get("criterion") == "ise" and exp.rate) else 1
     assert result.n_steps == steps_per_interval * exp.n_samples
 
 
@@ -210,12 +210,12 @@ def test_cost_is_the_simulators_rk4_run(case, ur5):
             ur5, control_rate=500.0, delay_samples=2, encoder_noise=1e-4, t_final=1.0
         ).replace(q0=Experiment(arm=ur5).initial_q + 0.1, torque_limit=[150, 150, 150, 5, 5, 5])
         kp, kd, ki = *UR5_GAINS, 50.0
-    for options in ({}, {"objective": "ise", "effort_weight": 1e-3}):
+    for options in ({}, {"criterion": "ise", "effort_weight": 1e-3}):
         result = cost_gradient(exp, kp, kd, ki, max_step=exp.dt / 2, **options)
         assert result.saturated
         on_rk4 = exp.replace(integrator="rk4", substeps=2)
-        fn = Objective(
-            options.get("objective", "rms"), options.get("effort_weight", 0.0), constraints="off"
+        fn = Cost(
+            options.get("criterion", "rms"), options.get("effort_weight", 0.0), constraints="off"
         )
         run = simulate(on_rk4, ComputedTorque(kp, kd, ki), integrals=fn.integrals)
         assert result.cost == pytest.approx(float(fn.of(run)[0]), rel=1e-10)
@@ -323,8 +323,8 @@ def test_max_step_sets_steps_per_grid_interval():
         ({"ki": -1.0}, "ki", ConfigError),
         ({"max_step": 0.0}, "max_step", ConfigError),
         ({"max_step": np.inf}, "max_step", ConfigError),
-        ({"objective": "iae"}, "objective", ConfigError),
-        ({"objective": "mse"}, "objective", ConfigError),
+        ({"criterion": "iae"}, "criterion", ConfigError),
+        ({"criterion": "mse"}, "criterion", ConfigError),
         ({"effort_weight": -1.0}, "effort_weight", ConfigError),
     ],
 )
@@ -364,9 +364,9 @@ def test_check_supported_accepts_what_cost_gradient_runs(ur5):
     exp = ur5_experiment(
         ur5, control_rate=500.0, delay_samples=1, encoder_noise=1e-4, friction=Friction(0.1)
     )
-    for objective in ("rms", "ise"):
-        assert check_supported(exp, objective) is None
-    for objective in ("iae", "itae", None):
+    for criterion in ("rms", "ise"):
+        assert check_supported(exp, criterion) is None
+    for criterion in ("iae", "itae", None):
         with pytest.raises(ConfigError) as info:
-            check_supported(exp, objective)
-        assert info.value.name == "objective"
+            check_supported(exp, criterion)
+        assert info.value.name == "criterion"

@@ -381,7 +381,7 @@ class _Loop:
         # checks only q and q̇ for divergence; the integral is carried here for ∂/∂Ki
         self.n_checked = 2 if (self.sampled or not np.any(self.ki)) else 3
         first = 2 if self.sampled else 3
-        self.ise = first if cost_fn.kind == "ise" else None
+        self.ise = first if cost_fn.criterion == "ise" else None
         self.effort = first + (self.ise is not None) if cost_fn.effort_weight > 0 else None
         self.n_blocks = first + (self.ise is not None) + (self.effort is not None)
         self.q0, self.v0 = exp.initial_q, exp.initial_v
@@ -512,7 +512,7 @@ class _Loop:
         y = np.zeros((self.n_blocks, n, 1 + p))
         y[0, :, 0], y[1, :, 0] = self.q0, self.v0
         sq_sum, sq_grad = np.zeros(n), np.zeros((n, p))
-        rms = self.cost_fn.kind == "rms"
+        rms = self.cost_fn.criterion == "rms"
         held: tuple[Array, Array] | tuple[None, None] = (None, None)
         if self.sampled:
             self._start_sampling()
@@ -545,7 +545,7 @@ class _Loop:
         if self.effort is not None:
             integrals["effort"] = y[self.effort, :, 0][None]
         cost = float(fn.partial(sq_sum[None], integrals, self.n_samples, self.t_final)[0])
-        if fn.kind == "rms":
+        if fn.criterion == "rms":
             grad = _sqrt_grad(sq_sum, sq_grad, self.n_samples)
         else:
             grad = y[self.ise, :, 1:].sum(axis=0)
