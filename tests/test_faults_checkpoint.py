@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 
 import pdpso
+from pdpso import Cost, RunOptions, SearchSpace
 from pdpso.exceptions import CheckpointError, ConfigError, SearchInterrupted, TuningInterrupted
 from pdpso.optimizers import PSOConfig, minimize
 from pdpso.optimizers.checkpoint import problem_fingerprint
-from pdpso.tuning.tuner import GainLayout
+from pdpso.tuning.space import GainLayout
 
 tune_module = importlib.import_module("pdpso.tuning.tuner")  # `pdpso.tune` is the function
 robust_module = importlib.import_module("pdpso.tuning.batch")
@@ -34,6 +35,13 @@ BOUNDS = {"kp": (1.0, 1000.0), "kd": (1.0, 100.0)}
 PSO = PSOConfig(n_particles=4, iterations=3, inertia=0.7, seed=0)
 
 
+def tune(experiment, bounds=BOUNDS, *, pso=PSO, cost=None, sharing=None, terms="pd", **run):
+    """:func:`pdpso.tune` on ``experiment`` over ``bounds`` with the swarm ``pso``, the cost and
+    the run options (``RunOptions``' fields) given."""
+    space = SearchSpace(bounds=bounds, sharing=sharing, terms=terms)
+    return pdpso.tune(experiment, space, cost, pso, run=RunOptions(**run))
+
+
 @pytest.fixture(scope="module")
 def exp(arm: pdpso.Arm) -> pdpso.Experiment:
     return pdpso.Experiment(arm=arm, reference=STEP, t_final=0.2)
@@ -43,7 +51,7 @@ def exp(arm: pdpso.Arm) -> pdpso.Experiment:
 def written(exp: pdpso.Experiment, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A finished tuning run's checkpoint (3 iterations of the problem above)."""
     path = tmp_path_factory.mktemp("tuned") / "swarm.npz"
-    pdpso.tune(exp, BOUNDS, pso=PSO, checkpoint=path)
+    tune(exp, BOUNDS, pso=PSO, checkpoint=path)
     return path
 
 
@@ -89,7 +97,8 @@ def three_link(exp: pdpso.Experiment, tmp_path: Path) -> tuple[pdpso.Experiment,
     return pdpso.Experiment(arm=arm, reference=pdpso.sim.Step([1.0] * 3), t_final=0.2), {}
 
 
-# id -> (what changes: (experiment, tmp_path) -> (experiment, tune keywords), the field, or the
+# id -> (what changes: (experiment, tmp_path) -> (experiment, keywords of the tune() above), the
+# field, or the
 # whole "field is A there, B here" when both values are short)
 CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
     "3-link arm": (three_link, "experiment.arm.name"),
@@ -109,22 +118,25 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
         lambda e, _: (e.replace(reference=pdpso.sim.Step([1.0, 0.5])), {}),
         "experiment.reference.final[1] is 1.0 there, 0.5 here",
     ),
-    "objective": (lambda e, _: (e, {"objective": "iae"}), "objective is 'rms' there, 'iae' here"),
+    "criterion": (
+        lambda e, _: (e, {"cost": Cost(criterion="iae")}),
+        "cost.criterion is 'rms' there, 'iae' here",
+    ),
     "effort weight": (
-        lambda e, _: (e, {"effort_weight": 1e-3}),
-        "effort_weight is 0.0 there, 0.001 here",
+        lambda e, _: (e, {"cost": Cost(effort_weight=1e-3)}),
+        "cost.effort_weight is 0.0 there, 0.001 here",
     ),
     "bounds": (
         lambda e, _: (e, {"bounds": {"kp": (1.0, 500.0), "kd": (1.0, 100.0)}}),
-        "bounds.kp[1] is 1000.0 there, 500.0 here",
+        "space.bounds.kp[1] is 1000.0 there, 500.0 here",
     ),
     "sharing": (
         lambda e, _: (e, {"sharing": "per_joint"}),
-        "sharing is 'shared' there, 'per_joint' here",
+        "space.sharing is 'shared' there, 'per_joint' here",
     ),
     "terms": (
         lambda e, _: (e, {"terms": "pid", "bounds": {**BOUNDS, "ki": (0.0, 10.0)}}),
-        "terms is 'pd' there, 'pid' here",
+        "space.terms is 'pd' there, 'pid' here",
     ),
     "early stopping": (
         lambda e, _: (e, {"early_stopping": False}),
@@ -132,15 +144,15 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
     ),
     "PSO coefficient": (
         lambda e, _: (e, {"pso": replace(PSO, c1=2.0)}),
-        "pso.c1 is 1.5 there, 2.0 here",
+        "optimizer.settings.c1 is 1.5 there, 2.0 here",
     ),
     "PSO swarm size": (
         lambda e, _: (e, {"pso": replace(PSO, n_particles=5)}),
-        "pso.n_particles is 4 there, 5 here",
+        "optimizer.settings.n_particles is 4 there, 5 here",
     ),
     "PSO topology": (
         lambda e, _: (e, {"pso": replace(PSO, topology="ring")}),
-        "pso.topology is 'global' there, 'ring' here",
+        "optimizer.settings.topology is 'global' there, 'ring' here",
     ),
 }
 
@@ -153,14 +165,14 @@ def test_resume_under_another_problem_is_refused_naming_the_field(
     other, kwargs = build(exp, tmp_path)
     kwargs = {"bounds": BOUNDS, "pso": PSO, **kwargs}
     with pytest.raises(ConfigError) as err:
-        pdpso.tune(other, kwargs.pop("bounds"), resume=written, **kwargs)
+        tune(other, kwargs.pop("bounds"), resume=written, **kwargs)
     assert_one_line_naming(err, written, "was written for another problem: ", expected)
     assert err.value.field is not None and expected.startswith(err.value.field)
 
 
 def test_field_values_are_reported_with_the_error(exp, written, no_simulation) -> None:
     with pytest.raises(CheckpointError) as err:
-        pdpso.tune(exp.replace(t_final=0.3), BOUNDS, pso=PSO, resume=written)
+        tune(exp.replace(t_final=0.3), BOUNDS, pso=PSO, resume=written)
     assert (err.value.field, err.value.saved, err.value.given) == (
         "experiment.simulation.t_final",
         0.2,
@@ -169,36 +181,34 @@ def test_field_values_are_reported_with_the_error(exp, written, no_simulation) -
 
 
 def test_same_problem_resumes_bit_identically(exp, tmp_path: Path) -> None:
-    straight = pdpso.tune(exp, BOUNDS, pso=replace(PSO, iterations=6))
+    straight = tune(exp, BOUNDS, pso=replace(PSO, iterations=6))
     path = tmp_path / "swarm.npz"
     with pytest.raises(TuningInterrupted) as err:
-        pdpso.tune(
-            exp, BOUNDS, pso=replace(PSO, iterations=6), checkpoint=path, callback=stop_at(2)
-        )
+        tune(exp, BOUNDS, pso=replace(PSO, iterations=6), checkpoint=path, callback=stop_at(2))
     assert err.value.checkpoint == path and err.value.n_iterations == 3
     # The same problem rebuilt from scratch (a fresh arm, equal bounds as a list) is accepted.
     same = pdpso.Experiment(
         arm=pdpso.paper_arm(), reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.2
     )
     bounds = {"kd": [1.0, 100.0], "kp": [1.0, 1000.0]}
-    resumed = pdpso.tune(same, bounds, pso=replace(PSO, iterations=6), resume=path)
-    assert resumed.pso.n_iterations == 6
+    resumed = tune(same, bounds, pso=replace(PSO, iterations=6), resume=path)
+    assert resumed.search.n_iterations == 6
     assert resumed.cost == straight.cost
-    np.testing.assert_array_equal(resumed.pso.position, straight.pso.position)
+    np.testing.assert_array_equal(resumed.search.position, straight.search.position)
     for name in ("best", "mean", "median", "diversity"):
         np.testing.assert_array_equal(
-            getattr(resumed.pso.history, name), getattr(straight.pso.history, name)
+            getattr(resumed.search.history, name), getattr(straight.search.history, name)
         )
 
 
 def test_stopping_fields_may_change_on_resume(exp, written, tmp_path: Path) -> None:
     longer = replace(PSO, iterations=5, stall_iterations=50, ftol=1e-12, time_limit=60.0)
-    resumed = pdpso.tune(
+    resumed = tune(
         exp, BOUNDS, pso=longer, resume=written, checkpoint=tmp_path / "next.npz", progress=True
     )
-    straight = pdpso.tune(exp, BOUNDS, pso=replace(PSO, iterations=5))
-    assert resumed.pso.n_iterations == 5
-    np.testing.assert_array_equal(resumed.pso.history.best, straight.pso.history.best)
+    straight = tune(exp, BOUNDS, pso=replace(PSO, iterations=5))
+    assert resumed.search.n_iterations == 5
+    np.testing.assert_array_equal(resumed.search.history.best, straight.search.history.best)
 
 
 def test_checkpoint_without_a_problem_is_refused_by_tune(exp, written, tmp_path, no_simulation):
@@ -211,7 +221,7 @@ def test_checkpoint_without_a_problem_is_refused_by_tune(exp, written, tmp_path,
 
     rewrite(old, forget)
     with pytest.raises(ConfigError) as err:
-        pdpso.tune(exp, BOUNDS, pso=PSO, resume=old)
+        tune(exp, BOUNDS, pso=PSO, resume=old)
     assert_one_line_naming(err, old, "does not record the problem it was written for")
 
 
@@ -219,9 +229,9 @@ def test_fingerprint_is_recorded_and_tells_problems_apart(exp, written) -> None:
     _, meta = read(written)
     assert meta["problem_fingerprint"] == problem_fingerprint(meta["problem"])
     assert len(meta["problem_fingerprint"]) == 16
-    again = pdpso.tune(exp, BOUNDS, pso=replace(PSO, iterations=1))  # stopping fields differ
+    again = tune(exp, BOUNDS, pso=replace(PSO, iterations=1))  # stopping fields differ
     assert again.config["problem_fingerprint"] == meta["problem_fingerprint"]
-    shorter = pdpso.tune(exp.replace(t_final=0.1), BOUNDS, pso=replace(PSO, iterations=1))
+    shorter = tune(exp.replace(t_final=0.1), BOUNDS, pso=replace(PSO, iterations=1))
     assert shorter.config["problem_fingerprint"] != meta["problem_fingerprint"]
 
 
@@ -231,10 +241,10 @@ def test_callable_reference_is_compared_without_its_address(exp, tmp_path: Path)
         return q, np.ones_like(q), np.zeros_like(q)
 
     path = tmp_path / "swarm.npz"
-    pdpso.tune(exp.replace(reference=ramp), BOUNDS, pso=PSO, checkpoint=path)
+    tune(exp.replace(reference=ramp), BOUNDS, pso=PSO, checkpoint=path)
     _, meta = read(path)
     assert " at 0x" not in json.dumps(meta["problem"])
-    pdpso.tune(exp.replace(reference=ramp), BOUNDS, pso=PSO, resume=path)
+    tune(exp.replace(reference=ramp), BOUNDS, pso=PSO, resume=path)
 
 
 def sphere(x: np.ndarray) -> np.ndarray:
@@ -388,12 +398,12 @@ def test_checkpoint_path_that_is_a_folder_is_refused_before_any_work(exp, tmp_pa
         minimize(sphere, BOX, CFG, checkpoint=tmp_path)
     assert err.value.name == "checkpoint" and str(tmp_path) in str(err.value)
     with pytest.raises(ConfigError, match=r"^checkpoint: .*not a folder"):
-        pdpso.tune(exp, BOUNDS, pso=PSO, checkpoint=tmp_path)
+        tune(exp, BOUNDS, pso=PSO, checkpoint=tmp_path)
 
 
 def test_resume_from_a_missing_file_through_tune(exp, tmp_path, no_simulation) -> None:
     with pytest.raises(ConfigError) as err:
-        pdpso.tune(exp, BOUNDS, pso=PSO, resume=tmp_path / "nope.npz")
+        tune(exp, BOUNDS, pso=PSO, resume=tmp_path / "nope.npz")
     assert_one_line_naming(err, tmp_path / "nope.npz", "does not exist")
 
 
@@ -441,9 +451,9 @@ def test_ctrl_c_carries_the_best_gains_so_far(exp) -> None:
     def record(info: pdpso.optimizers.IterationInfo) -> None:
         seen[info.iteration] = (info.best_position.copy(), info.best_cost)
 
-    pdpso.tune(exp, BOUNDS, pso=cfg, callback=record)
+    tune(exp, BOUNDS, pso=cfg, callback=record)
     with pytest.raises(TuningInterrupted) as err:
-        pdpso.tune(exp, BOUNDS, pso=cfg, callback=stop_at(3))
+        tune(exp, BOUNDS, pso=cfg, callback=stop_at(3))
     position, cost = seen[3]
     layout = GainLayout(("kp", "kd"), 2, per_joint=False)
     expected = {k: v[0].tolist() for k, v in layout.split(position[None, :]).items()}
@@ -460,7 +470,7 @@ def test_ctrl_c_carries_the_best_gains_so_far(exp) -> None:
 def test_ctrl_c_per_joint_gains(exp) -> None:
     bounds = {**BOUNDS, "ki": (0.0, 5.0)}
     with pytest.raises(TuningInterrupted) as err:
-        pdpso.tune(exp, bounds, sharing="per_joint", terms="pid", pso=PSO, callback=stop_at(0))
+        tune(exp, bounds, sharing="per_joint", terms="pid", pso=PSO, callback=stop_at(0))
     gains = err.value.gains
     assert set(gains) == {"kp", "kd", "ki"} and all(len(v) == 2 for v in gains.values())
     assert 1.0 <= gains["kp"][1] <= 1000.0 and 0.0 <= gains["ki"][0] <= 5.0
@@ -473,14 +483,14 @@ def test_ctrl_c_before_the_first_iteration(exp, tmp_path, monkeypatch) -> None:
     monkeypatch.setattr(robust_module, "simulate", interrupted)  # the search's batches
     path = tmp_path / "swarm.npz"
     with pytest.raises(TuningInterrupted) as err:
-        pdpso.tune(exp, BOUNDS, pso=PSO, checkpoint=path)
+        tune(exp, BOUNDS, pso=PSO, checkpoint=path)
     assert err.value.gains is None and err.value.cost == np.inf
     assert err.value.n_iterations == 0 and err.value.checkpoint is None
     assert not path.exists()
 
 
 def test_ctrl_c_during_the_final_simulation_keeps_the_search(exp, tmp_path, monkeypatch):
-    straight = pdpso.tune(exp, BOUNDS, pso=PSO)
+    straight = tune(exp, BOUNDS, pso=PSO)
     real = tune_module.simulate
 
     def fragile(*args: Any, **kwargs: Any) -> Any:
@@ -491,7 +501,7 @@ def test_ctrl_c_during_the_final_simulation_keeps_the_search(exp, tmp_path, monk
     monkeypatch.setattr(tune_module, "simulate", fragile)
     path = tmp_path / "swarm.npz"
     with pytest.raises(TuningInterrupted) as err:
-        pdpso.tune(exp, BOUNDS, pso=PSO, checkpoint=path)
+        tune(exp, BOUNDS, pso=PSO, checkpoint=path)
     assert err.value.gains == {k: v.tolist() for k, v in straight.gains.items()}
     assert err.value.cost == straight.cost
     assert err.value.n_iterations == PSO.iterations and err.value.checkpoint == path

@@ -89,11 +89,12 @@ class SearchSpace:
         return self.layout(n).box(self.bounds)
 
     def to_dict(self) -> dict[str, Any]:
-        """The fields as JSON types (each range as a list)."""
+        """The fields as JSON types (each range as a list), the terms first: a checkpoint of
+        another problem is refused naming the first field that differs."""
         bounds = None
         if self.bounds is not None:
             bounds = {k: np.asarray(v, dtype=float).tolist() for k, v in self.bounds.items()}
-        return {"bounds": bounds, "sharing": self.sharing, "terms": self.terms}
+        return {"terms": self.terms, "sharing": self.sharing, "bounds": bounds}
 
     @classmethod
     @strict_keywords
