@@ -195,9 +195,9 @@ def test_tune_example_runs(tmp_path):
     )
     summary = json.loads((out / "summary.json").read_text())
     t = summary["tuning"]
-    assert t["pso"]["n_iterations"] == 4
+    assert t["search"]["n_iterations"] == 4
     assert 1 <= t["gains"]["kp"][0] <= 1000 and 1 <= t["gains"]["kd"][0] <= 100
-    assert t["config"]["pso"]["c1"] == 1.5
+    assert t["config"]["optimizer"]["settings"]["c1"] == 1.5
     assert (out / "fitness.png").exists() and (out / "result.npz").exists()
 
 
@@ -227,5 +227,5 @@ def test_tune_checkpoint_and_resume(tmp_path):
     assert main([*common, "--iterations", "5", "--out", str(tmp_path / "c")]) == 0
     b = json.loads((tmp_path / "b" / "summary.json").read_text())["tuning"]
     c = json.loads((tmp_path / "c" / "summary.json").read_text())["tuning"]
-    assert b["pso"]["n_iterations"] == 5
+    assert b["search"]["n_iterations"] == 5
     assert b["gains"] == c["gains"]

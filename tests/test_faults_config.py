@@ -42,7 +42,7 @@ NOT_USED = [
         id="pso-in-simulate",
     ),
     pytest.param(
-        "simulate", '[tuning]\nobjective = "iae"\n', [], "{file}: [tuning]",
+        "simulate", '[tuning]\ncriterion = "iae"\n', [], "{file}: [tuning]",
         "is not used by simulate", id="tuning-in-simulate",
     ),
     pytest.param(

@@ -331,7 +331,7 @@ def test_checkpoint_onto_an_existing_file(tmp_path, capsys):
     # continuing from a checkpoint into the same file is what --checkpoint with --resume is for
     more = ["--iterations", "2", "--resume", ck, "--out", tmp_path / "c"]
     assert run_cli(capsys, *argv, *more)[0] == 0
-    assert _summary(tmp_path / "c")["tuning"]["pso"]["n_iterations"] == 2
+    assert _summary(tmp_path / "c")["tuning"]["search"]["n_iterations"] == 2
 
 
 # ------------------------------------------------------------------ found before the work
@@ -403,7 +403,8 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     data = json.loads(saved.read_text(encoding="utf-8"))
     assert data["tuning"]["gains"] == GAINS and data["tuning"]["n_iterations"] == 3
     assert data["experiment"]["simulation"]["t_final"] == 0.01
-    assert data["tuning"]["pso"]["n_particles"] == 2
+    assert data["format"] == "pdpso.summary/2"
+    assert data["tuning"]["settings"]["optimizer"]["settings"]["n_particles"] == 2
     assert sorted(p.name for p in out.iterdir()) == ["interrupted.json"]
     # the gains re-run as they are ...
     monkeypatch.undo()

@@ -486,9 +486,11 @@ def _interrupted(
                 "gains": e.gains,
                 "cost": e.cost if np.isfinite(e.cost) else None,
                 "n_iterations": e.n_iterations,
-                "space": table.space.to_dict(),
-                "cost_settings": table.cost.to_dict(),
-                "optimizer": {"method": optimizer.method, "settings": optimizer.to_dict()},
+                "settings": {
+                    "space": table.space.to_dict(),
+                    "cost": table.cost.to_dict(),
+                    "optimizer": {"method": optimizer.method, "settings": optimizer.to_dict()},
+                },
             },
         },
     )
