@@ -52,8 +52,8 @@ def test_tune_a_real_arm_writes_its_gains_by_joint(tmp_path, capsys):
     assert next(iter(gains)) == "shoulder_pan_joint"
     assert set(gains["wrist_3_joint"]) == {"kp", "kd", "ki"}
     tuning = json.loads((out / "summary.json").read_text())["tuning"]
-    assert tuning["config"]["sharing"] == "per_joint"
-    assert tuning["config"]["max_saturation"] == 0.05
+    assert tuning["config"]["space"]["sharing"] == "per_joint"
+    assert tuning["config"]["cost"]["max_saturation"] == 0.05
     assert set(tuning["joints"]) == set(gains)
     one_error(capsys, [*argv[:-2], "--max-saturation", "2", "--out", tmp_path / "x"], "max_sat")
 
@@ -84,7 +84,7 @@ def test_natural_coordinate_bounds_from_the_command_line(tmp_path, capsys):
     argv += ["--no-progress", "--no-figures", "--bounds-omega", "10,200"]
     assert run_cli(capsys, *argv, "--out", tmp_path / "a")[0] == 0
     config = json.loads((tmp_path / "a" / "summary.json").read_text())["tuning"]["config"]
-    assert config["bounds"] == {"omega": [10.0, 200.0], "zeta": [0.3, 2.0]}
+    assert config["space"]["bounds"] == {"omega": [10.0, 200.0], "zeta": [0.3, 2.0]}
     gains = json.loads((tmp_path / "a" / "gains.json").read_text())
     assert all(10.0**2 <= g["kp"] <= 200.0**2 for g in gains.values())
     one_error(capsys, [*argv[:-2], "--bounds-zeta", "0.5,1", "--out", tmp_path / "b"], "omega")

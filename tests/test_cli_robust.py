@@ -58,7 +58,7 @@ def test_processes_give_the_local_answer(tmp_path, capsys):
         assert status == 0, err
         answers.append(json.loads((out / "summary.json").read_text())["tuning"])
     assert answers[0]["gains"] == answers[1]["gains"] and answers[0]["cost"] == answers[1]["cost"]
-    assert answers[1]["config"]["executor"] == "processes"
+    assert answers[1]["config"]["executor"] == "ProcessExecutor"  # --workers 2 builds one
 
 
 def test_robust_options_need_robust(tmp_path, capsys):
