@@ -219,7 +219,7 @@ def test_decorated_class_keeps_its_signature_and_docstring():
         pdpso.sim.SineDisturbance.__call__,
         pdpso.sim.Friction.__call__,
         pdpso.sim.Loads.__call__,
-        pdpso.tuning.Objective.partial,
+        pdpso.tuning.Cost.partial,
     ],
     ids=lambda fn: fn.__qualname__,
 )

@@ -55,14 +55,12 @@ TOO_LONG = {
     "pdpso.sim.simulator",
     "pdpso.tuning.executors",
     "pdpso.tuning.scenarios",
-    "pdpso.tuning.tuner",
     "pdpso.tuning.zn",
 }
 WITH_SHIMS = {
     "pdpso.paper.report.findings",
     "pdpso.paper.report.findings.zn",
     "pdpso.sim.simulator",
-    "pdpso.tuning.tuner",
     "pdpso.tuning.zn",
 }
 

@@ -7,14 +7,8 @@ from pathlib import Path
 
 from pdpso.checks import number
 from pdpso.cli import config
-from pdpso.cli.commands import (
-    EXIT_USAGE,
-    cmd_animate,
-    cmd_reproduce,
-    cmd_robots,
-    cmd_simulate,
-    cmd_tune,
-)
+from pdpso.cli.commands import EXIT_USAGE, cmd_animate, cmd_reproduce, cmd_robots, cmd_simulate
+from pdpso.cli.tuning import cmd_tune
 from pdpso.exceptions import PdpsoError
 
 

@@ -1,0 +1,338 @@
+"""``pdpso tune``: the value objects of :func:`pdpso.tune` from the experiment file and the
+options, the run, its results folder and its one-line report."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdpso.checks import integer
+from pdpso.cli import config
+from pdpso.cli.commands import (
+    EXIT_INTERRUPTED,
+    SUMMARY_FORMAT,
+    _check_checkpoint,
+    _config,
+    _drop_unused,
+    _limits_row,
+    _named_by_options,
+    _results_folder,
+    _write_json,
+    _write_summary,
+)
+from pdpso.exceptions import ConfigError, TuningInterrupted
+from pdpso.files import clear_run
+from pdpso.optimizers import Optimizer
+from pdpso.tuning.cost import PENALTY
+from pdpso.tuning.space import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    import pdpso
+
+    cfg = _tune_config(args)
+    _drop_unused(cfg, "tune", args.strict)
+    with _named_by_options(cfg["_options"]):
+        exp = config.build_experiment(cfg)
+        table = config.tuning_table(cfg, exp)
+        pso = config.pso_config(cfg)
+    optimizer = _optimizer(args, cfg, pso)
+    scenarios = _scenarios(args, exp)
+    spec = _executor_spec(args)
+    out, old = _results_folder(args, "tune")
+    _check_checkpoint(args)
+    clear_run(out, old)
+    run = dataclasses.replace(
+        table.run, progress=not args.no_progress, checkpoint=args.checkpoint, resume=args.resume
+    )
+    criterion = cfg["_options"].get("tuning.criterion", "[tuning] criterion")
+    try:
+        with (
+            _named_by_options(
+                {
+                    "resume": "--resume",
+                    "checkpoint": "--checkpoint",
+                    "executor": "--executor/--scheduler",
+                    "polish": "--polish",
+                    "criterion": criterion,
+                }
+            ),
+            _executor(spec) as executor,
+        ):
+            result = pdpso.tune(
+                exp,
+                table.space,
+                table.cost,
+                optimizer,
+                scenarios=scenarios,
+                executor=executor,
+                polish=table.polish,
+                run=run,
+            )
+    except TuningInterrupted as e:
+        _interrupted(out, e, exp.to_dict(), table, optimizer)
+        return EXIT_INTERRUPTED
+    result.simulation.save(out / "result.npz")
+    result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
+    summary = {
+        "command": "tune",
+        "arm": exp.arm.describe(),
+        "experiment": exp.to_dict(),
+        "controller": result.controller().to_dict(),
+        "tuning": result.to_dict(),
+        "files": {"result": "result.npz", "gains": "gains.json"},
+    }
+    search = result.search
+    if not args.no_figures:
+        from pdpso import plots
+
+        plots.save_figure(
+            plots.fitness_curve(search, title=f"{search.method} cost"), out / "fitness.png"
+        )
+        plots.save_figure(
+            plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
+        )
+        summary["files"]["figures"] = ["fitness.png", "overview.png"]
+    _write_summary(out, summary)
+    if result.diverged:
+        print(
+            f"pdpso: error: every gain set diverged ({search.n_evaluations} simulations; "
+            f"e.g. {result.simulation.divergence_reason[0]}); no gains found; "
+            f"details in {out}/",
+            file=sys.stderr,
+        )
+        return 1
+    gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
+    print(
+        f"best {gains}  cost {result.cost:.6g} ({search.n_iterations} iterations, "
+        f"stopped by {search.stop_reason}, {result.timings['search']:.1f} s); "
+        f"results in {out}/"
+    )
+    print(_limits_row(result.limits))
+    if result.cost >= PENALTY:
+        # a finding about the run, beside the limits row (not a warning about the options)
+        print(
+            f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
+            "best leaves a limit, saturates too long or lacks the gain and phase margins); try "
+            "a larger swarm (--particles, --iterations)"
+        )
+    if result.polish is not None:
+        print(_polish_row(result.polish))
+    if result.robust is not None:
+        print(_robust_row(result.robust))
+    return 0
+
+
+def _executor_spec(args: argparse.Namespace) -> str | int:
+    """What --executor, --workers and --scheduler ask for, checked before any work: an
+    executor's name or address, or a number of worker processes."""
+    if args.scheduler is not None and args.executor is not None:
+        raise ConfigError("--scheduler", "no --executor beside it", f"--executor {args.executor}")
+    if args.workers is not None:
+        if args.executor != "processes":
+            raise ConfigError("--workers", "--executor processes beside it", "no worker processes")
+        return integer("--workers", args.workers, 1)
+    return args.scheduler or args.executor or "local"
+
+
+@contextmanager
+def _executor(spec: str | int) -> Iterator[Any]:
+    """tune()'s executor for :func:`_executor_spec`'s answer: worker processes of a given count
+    are this command's, released when it ends."""
+    if isinstance(spec, str):
+        yield spec
+        return
+    from pdpso.tuning.executors import ProcessExecutor
+
+    with ProcessExecutor(workers=spec) as pool:
+        yield pool
+
+
+def _scenarios(args: argparse.Namespace, exp) -> Any:
+    """tune()'s scenarios from --robust and --scenarios (None without --robust); --scenarios,
+    --aggregate and --alpha without --robust are refused."""
+    from pdpso.tuning.scenarios import Scenarios
+
+    robust_only = {
+        "--scenarios": args.scenarios,
+        "--aggregate": args.aggregate,
+        "--alpha": args.alpha,
+    }
+    if not args.robust:
+        given = [name for name, value in robust_only.items() if value is not None]
+        if given:
+            raise ConfigError(given[0], "--robust beside it", "no --robust")
+        return None
+    with _named_by_options({"n": "--scenarios", "seed": "--seed"}):
+        seed = 0 if args.seed is None else args.seed
+        return Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
+
+
+def _robust_row(report) -> str:
+    """One line: the robust and the nominal-tuned gains' mean and worst cost over the
+    scenarios."""
+    stats = report.summary()
+
+    def show(x):
+        return "inf" if x is None else f"{x:.4g}"
+
+    return (
+        f"over {len(report.scenarios)} scenarios: robust-tuned mean {show(stats['robust']['mean'])}"
+        f", worst {show(stats['robust']['worst'])}; nominal-tuned mean "
+        f"{show(stats['nominal']['mean'])}, worst {show(stats['nominal']['worst'])}"
+    )
+
+
+def _optimizer(args: argparse.Namespace, cfg: dict[str, Any], pso: Any) -> Optimizer:
+    """``tune``'s optimizer: the [pso] table's swarm, or --optimizer's with --evaluations and
+    --restarts; a swarm option beside another optimiser is refused, naming it."""
+    import pdpso
+
+    method = args.optimizer or "pso"
+    if method == "pso":
+        for flag_name, value in (
+            ("--evaluations", args.evaluations),
+            ("--restarts", args.restarts),
+        ):
+            if value is not None:
+                raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
+        return pso
+    swarm = sorted(k for k in cfg.get("pso", {}) if k != "seed")  # --seed seeds any method
+    if swarm:
+        shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
+        raise ConfigError(shown, "only with --optimizer pso", f"--optimizer {method}")
+    settings: dict[str, Any] = {}
+    if args.seed is not None:
+        settings["seed"] = args.seed
+    if args.evaluations is not None:
+        settings["max_evaluations"] = args.evaluations
+    with _named_by_options({"seed": "--seed", "max_evaluations": "--evaluations"}):
+        if method == "cmaes":
+            settings["restarts"] = 9 if args.restarts is None else args.restarts
+            with _named_by_options({"restarts": "--restarts"}):
+                return pdpso.CMAESConfig(**settings)
+        if args.restarts is not None:
+            raise ConfigError("--restarts", "--optimizer cmaes", f"--optimizer {method}")
+        return pdpso.DEConfig(**settings)
+
+
+def _polish_row(report: Any) -> str:
+    """One line: the polish's costs before and after and the simulations each took."""
+    kept = "kept" if report.accepted else "not better: the search's gains kept"
+    return (
+        f"polish ({report.method}): cost {report.cost_before:.6g} -> {report.cost_after:.6g} "
+        f"({kept}; {report.simulations} simulations, the search {report.search_simulations})"
+    )
+
+
+def _interrupted(
+    out: Path,
+    e: TuningInterrupted,
+    experiment: dict[str, Any],
+    table: config.TuningTable,
+    optimizer: Optimizer,
+) -> None:
+    """Ctrl-C stopped the search: one line with the best gains so far, which (without a
+    checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
+    done = f"pdpso: interrupted after {e.n_iterations} iterations"
+    if e.gains is None:
+        print(f"{done}, before any gains were found", file=sys.stderr)
+        return
+    from pdpso.sim.controllers import ComputedTorque
+
+    shown = "  ".join(
+        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
+    )
+    best = f"{done}; best {shown}  cost {e.cost:.6g}"
+    if e.checkpoint is not None:
+        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
+        return
+    path = out / "interrupted.json"
+    _write_json(
+        path,
+        {
+            "format": SUMMARY_FORMAT,
+            "command": "tune",
+            "interrupted": True,
+            "experiment": experiment,
+            "controller": ComputedTorque(**e.gains).to_dict(),  # so that --from re-runs them
+            "tuning": {
+                "gains": e.gains,
+                "cost": e.cost if np.isfinite(e.cost) else None,
+                "n_iterations": e.n_iterations,
+                "settings": {
+                    "space": table.space.to_dict(),
+                    "cost": table.cost.to_dict(),
+                    "optimizer": {"method": optimizer.method, "settings": optimizer.to_dict()},
+                },
+            },
+        },
+    )
+    print(f"{best}; written to {path}", file=sys.stderr)
+
+
+#: the options of ``pdpso tune`` that set a [tuning] field of the same name
+TUNING_OPTIONS = (
+    "sharing",
+    "terms",
+    "criterion",
+    "effort_weight",
+    "constraints",
+    "max_saturation",
+    "gain_margin",
+    "phase_margin",
+    "aggregate",
+    "alpha",
+)
+
+
+def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
+    """:func:`_config` with the search options on top: [pso] and [tuning]."""
+    cfg = _config(args)
+    options = cfg["_options"]
+    inertia = args.inertia
+    for key, value, option in (
+        ("n_particles", args.particles, "--particles"),
+        ("iterations", args.iterations, "--iterations"),
+        ("c1", args.c1, "--c1"),
+        ("c2", args.c2, "--c2"),
+        ("seed", args.seed, "--seed"),
+        (
+            "inertia",
+            None if inertia is None else inertia[0] if len(inertia) == 1 else inertia,
+            "--inertia",
+        ),
+    ):
+        if value is not None:
+            cfg.setdefault("pso", {})[key] = value
+            options[f"pso.{key}"] = option
+    tuning = cfg.setdefault("tuning", {})
+    given = {
+        key: value
+        for key in (*GAIN_NAMES, *NATURAL_NAMES)
+        if (value := getattr(args, f"bounds_{key}")) is not None
+    }
+    if given:
+        natural = any(key in NATURAL_NAMES for key in given)
+        base = {"zeta": list(ZETA_RANGE)} if natural else None
+        if natural and (args.terms or tuning.get("terms")) == "pid":
+            base["kappa"] = list(KAPPA_RANGE)
+        bounds = tuning.get("bounds", base or config.DEFAULT_BOUNDS)
+        # a file's bounds that are not a table stay as they are, for tuning_options to name
+        tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
+        options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
+    for key in TUNING_OPTIONS:
+        if getattr(args, key) is not None:
+            tuning[key] = getattr(args, key)
+            options[f"tuning.{key}"] = "--" + key.replace("_", "-")
+    if args.polish:
+        tuning["polish"] = True
+        options["tuning.polish"] = "--polish"
+    return cfg
