@@ -247,7 +247,7 @@ def run_function(job: tuple[str, int, int, str, int]) -> dict[str, Any]:
 
 
 def tuning_problem(name: str, quick: bool):
-    """(experiment, bounds, tune keywords) of a tuning problem."""
+    """(experiment, search space) of a tuning problem."""
     import pdpso
     from pdpso import paper
 
@@ -256,19 +256,20 @@ def tuning_problem(name: str, quick: bool):
         if quick:
             exp = exp.replace(t_final=1.0)
         if name == "paper":
-            return exp, paper.TUNING_BOUNDS, {"sharing": "shared"}
-        return exp.replace(torque_limit=TORQUE_LIMIT), paper.TUNING_BOUNDS, {"sharing": "per_joint"}
+            return exp, pdpso.SearchSpace(paper.TUNING_BOUNDS, sharing="shared")
+        limited = exp.replace(torque_limit=TORQUE_LIMIT)
+        return limited, pdpso.SearchSpace(paper.TUNING_BOUNDS, sharing="per_joint")
     exp = pdpso.Experiment(arm=pdpso.Arm.from_robot_data("ur5"))
     if quick:
         exp = exp.replace(t_final=0.5)
-    return exp, None, {}
+    return exp, pdpso.SearchSpace()
 
 
 def run_tuning(job: tuple[str, int, str, int, bool, bool]) -> dict[str, Any]:
     import pdpso
 
     name, seed, method, budget, quick, polish = job
-    exp, bounds, options = tuning_problem(name, quick)
+    exp, space = tuning_problem(name, quick)
     d = 2 if name == "paper" else 2 * exp.n
     out: dict[str, Any] = {
         "kind": "tuning",
@@ -281,23 +282,18 @@ def run_tuning(job: tuple[str, int, str, int, bool, bool]) -> dict[str, Any]:
     started = time.perf_counter()
     result = pdpso.tune(
         exp,
-        bounds,
+        space,
         optimizer=optimiser(method, budget, seed, d),
-        callback=trace,
         polish=polish,
-        **options,
+        run=pdpso.RunOptions(callback=trace),
     )
     out["wall"] = result.timings["search"]
     out["best"] = {str(q): trace.at(q * budget) for q in FRACTIONS}
-    out["evaluations"] = result.pso.n_evaluations
+    out["evaluations"] = result.search.n_evaluations
     if polish:
         out["polish_1.0"] = _polished(result)
         short = pdpso.tune(
-            exp,
-            bounds,
-            optimizer=optimiser(method, max(budget // 10, 50), seed, d),
-            polish=True,
-            **options,
+            exp, space, optimizer=optimiser(method, max(budget // 10, 50), seed, d), polish=True
         )
         out["polish_0.1"] = _polished(short)
     out["total_wall"] = time.perf_counter() - started
@@ -311,7 +307,7 @@ def _polished(result) -> dict[str, Any]:
         "after": report.cost_after,
         "accepted": report.accepted,
         "simulations": report.simulations,
-        "search_simulations": result.pso.n_evaluations,
+        "search_simulations": result.search.n_evaluations,
         "method": report.method,
         "wall": report.wall_time,
     }

@@ -4,7 +4,7 @@ Run: ``python benchmarks/bench_scaleout.py`` (``--quick``: 10 particles × 4 sce
 iterations on the first 0.5 s of the task). It tunes UR5 on its default task (sampled control at
 500 Hz, the URDF's effort limits and friction) over ``pdpso.Scenarios`` around it (payload up to
 the rated 5 kg, link masses within 10 %): 50 particles × 20 scenarios × 3 iterations, the same
-seed on every executor, every particle simulated (``stability_margin=None, phase_margin=None``:
+seed on every executor, every particle simulated (``Cost(gain_margin=None, phase_margin=None)``:
 with the default margins, the gain sets short of them are not), and prints
 
 - the search's wall time on each executor (``TuningResult.timings["search"]``), the speed-up
@@ -48,15 +48,14 @@ def problem(quick: bool) -> tuple[pdpso.Experiment, pdpso.Scenarios, pdpso.PSOCo
 def run(exp, scenarios, pso, executor) -> pdpso.TuningResult:
     # the comparison with nominal-tuned gains is left out: only the robust search is timed
     nominal = {"kp": np.full(exp.n, 1e4), "kd": np.full(exp.n, 200.0)}
-    # without the stability margins every particle is simulated: the work the benchmark names
+    # without the gain and phase margins every particle is simulated: the work the benchmark names
     return pdpso.tune(
         exp,
+        cost=pdpso.Cost(gain_margin=None, phase_margin=None),
+        optimizer=pso,
         scenarios=scenarios,
-        nominal_gains=nominal,
-        stability_margin=None,
-        phase_margin=None,
-        pso=pso,
         executor=executor,
+        run=pdpso.RunOptions(nominal_gains=nominal),
     )
 
 
@@ -108,7 +107,7 @@ def main() -> None:
     print(f"{'local (1 process)':>22} {base:>11.2f} {1.0:>9.2f} {'-':>9}")
     from dask.distributed import Client, LocalCluster
 
-    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.tuning.Objective())
+    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.Cost())
     overheads = {}
 
     def measure(label: str, spec) -> None:
@@ -118,7 +117,7 @@ def main() -> None:
         same = (
             result.cost == local.cost
             and all(np.array_equal(result.gains[k], local.gains[k]) for k in local.gains)
-            and np.array_equal(result.pso.history.best, local.pso.history.best)
+            and np.array_equal(result.search.history.best, local.search.history.best)
         )
         wall = result.timings["search"]
         print(f"{label:>22} {wall:>11.2f} {base / wall:>9.2f} {same!s:>9}")

@@ -43,13 +43,14 @@ def main() -> None:
 
     for early in (True, False):
         start = time.perf_counter()
-        res = pdpso.tune(step, BOUNDS, pso=cfg, early_stopping=early, progress=False)
+        run = pdpso.RunOptions(early_stopping=early)
+        res = pdpso.tune(step, pdpso.SearchSpace(bounds=BOUNDS), optimizer=cfg, run=run)
         wall = time.perf_counter() - start
         rows.append((f"pdpso.tune (early stopping {'on' if early else 'off'})", wall, res))
     best = rows[0][2]
     check = pdpso.simulate(step.replace(integrator="rk4"), best.controller(), record=False)
     rk4_cost = float(check.rms().sum())
-    same = np.array_equal(rows[0][2].pso.position, rows[1][2].pso.position)
+    same = np.array_equal(rows[0][2].search.position, rows[1][2].search.position)
 
     # (a) per-particle loop: time a few particle simulations, extrapolate to 50 x iterations
     rng = np.random.default_rng(1)

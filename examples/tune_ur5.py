@@ -75,16 +75,16 @@ def main() -> None:
     start = time.perf_counter()
     result = pdpso.tune(
         exp,
-        sharing="per_joint",
-        max_saturation=MAX_SATURATION,
-        pso=pdpso.PSOConfig(n_particles=args.particles, iterations=args.iterations, seed=args.seed),
-        progress=True,
+        pdpso.SearchSpace(sharing="per_joint"),
+        pdpso.Cost(max_saturation=MAX_SATURATION),
+        pdpso.PSOConfig(n_particles=args.particles, iterations=args.iterations, seed=args.seed),
+        run=pdpso.RunOptions(progress=True),
     )
     wall = time.perf_counter() - start
-    evaluations = result.pso.n_evaluations
+    evaluations = result.search.n_evaluations
     print(
         f"\ntuned in {wall:.0f} s: {evaluations} simulations "
-        f"({args.particles} particles x {result.pso.n_iterations} iterations), "
+        f"({args.particles} particles x {result.search.n_iterations} iterations), "
         f"{result.early_stopped} stopped early; search cost {result.cost:.4e}"
     )
     print("gains per joint:")

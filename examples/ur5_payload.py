@@ -28,11 +28,10 @@ exp = pdpso.Experiment(arm=arm, plant=plant, reference=move, t_final=3.0, torque
 before = pdpso.simulate(exp, pdpso.ComputedTorque(kp=100.0, kd=20.0))
 tuned = pdpso.tune(
     exp,
-    {"kp": (10, 2000), "kd": (1, 150)},
-    sharing="per_joint",
-    effort_weight=1e-4,
-    pso=pdpso.PSOConfig(n_particles=30, iterations=40, seed=0),
-    progress=True,
+    pdpso.SearchSpace(bounds={"kp": (10, 2000), "kd": (1, 150)}, sharing="per_joint"),
+    pdpso.Cost(effort_weight=1e-4),
+    pdpso.PSOConfig(n_particles=30, iterations=40, seed=0),
+    run=pdpso.RunOptions(progress=True),
 )
 after = tuned.simulation
 print("RMS per joint [rad], hand-set gains:", np.round(before.rms()[0], 5))
