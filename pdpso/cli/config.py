@@ -1,41 +1,14 @@
 """Experiment files: a TOML description of an experiment, a controller, and a tuning run.
 
 Used by the command line (``pdpso simulate --config FILE``, ``pdpso tune --config FILE``). The
-tables of the experiment are exactly those of :meth:`pdpso.Experiment.to_dict` (so the
-``"experiment"`` entry of any ``summary.json`` is a valid file too); the rest belong to the
-command::
-
-    [arm]          robot = "paper" | "ur5" | ...   or   urdf = "path.urdf" (relative to the file)
-                   package_dirs = [...], locked_joints = [...], tool_frame = "...",
-                   inertia = "error" | "warn" | "balance", srdf = "path.srdf",
-                   control_rate (the arm's own rate [Hz])
-    [plant]        the true arm when it differs: the same fields as [arm], and
-                   variants = [{perturbed = {payload = 2.0, mass_scale = 1.1}}]
-    [reference]    kind = "sine" (amplitude, omega, phase, offset) | "step" (final, initial)
-                   | "quintic" (start, end, duration, t_start) | "waypoints" (times, positions,
-                   bc_type) | "moves" (poses, durations, dwell, t_start); none: the arm's
-                   default task (pdpso.sim.tasks.default_task)
-    [simulation]   t_final, dt, q0, v0, torque_limit ("urdf" | "none" | a number or a list),
-                   control_rate ("arm" | "continuous" | [Hz]), delay_samples,
-                   encoder_resolution, encoder_noise, noise_seed, velocity_cutoff,
-                   urdf_friction, check_limits ("error" | "warn" | "off"), integrator
-                   ("adaptive" | "vern7" | "dopri5" | "rk4"), rtol, atol, error_control
-                   ("position" | "state"), max_step, substeps, bound
-    [disturbance]  amplitude, omega, phase          (τ_d = amplitude sin(omega t + phase))
-    [friction]     viscous, coulomb, smoothing
-    [controller]   kind = "computed_torque" | "pd_gravity" | "independent_pid", kp, kd, ki,
-                   torque_limit (the controller's own clamp, on top of the actuators')
-    [tuning]       the fields of pdpso.SearchSpace and pdpso.Cost: bounds = {kp = [lo, hi],
-                   kd = [lo, hi], ki = [lo, hi]} or, in natural coordinates, {omega = [lo, hi],
-                   zeta = [lo, hi], kappa = [lo, hi]}, sharing ("shared" | "per_joint"), terms
-                   ("pd" | "pid"), criterion ("rms" | "iae" | "ise" | "itae"), effort_weight,
-                   constraints ("penalty" | "off"), max_saturation, gain_margin (a factor >= 1,
-                   or "none"), phase_margin ([deg] in (0, 180), or "none"), aggregate, alpha;
-                   and early_stopping (true | false), polish (true | false)
-    [pso]          n_particles, iterations, c1, c2, inertia, seed, velocity_clamp, topology, ...
-
-Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
-Every default is :class:`pdpso.Experiment`'s.
+experiment's tables are exactly those of :meth:`pdpso.Experiment.to_dict` (``[arm]``,
+``[plant]``, ``[reference]``, ``[simulation]``, ``[disturbance]``, ``[friction]``), so the
+``"experiment"`` entry of any ``summary.json`` is a valid file too; the rest belong to the
+command: ``[controller]`` (``kind``, ``kp``, ``kd``, ``ki``, ``torque_limit``), ``[tuning]``
+(the fields of :class:`pdpso.SearchSpace` and :class:`pdpso.Cost` by name, ``"none"`` for a
+margin's None, plus ``early_stopping`` and ``polish``) and ``[pso]`` (:class:`pdpso.PSOConfig`'s
+fields over :meth:`~pdpso.PSOConfig.paper`'s). The guide's Command line section lists every
+field. Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
 
 A table or field that no command knows is an error. One that belongs to another command or to
 another kind of reference (``[pso]`` in a ``simulate`` file, ``[controller]`` in a ``tune`` file,

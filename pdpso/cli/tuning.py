@@ -325,7 +325,7 @@ def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
         if natural and (args.terms or tuning.get("terms")) == "pid":
             base["kappa"] = list(KAPPA_RANGE)
         bounds = tuning.get("bounds", base or config.DEFAULT_BOUNDS)
-        # a file's bounds that are not a table stay as they are, for tuning_options to name
+        # a file's bounds that are not a table stay as they are, for tuning_table to name
         tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
         options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
     for key in TUNING_OPTIONS:

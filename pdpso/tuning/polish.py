@@ -1,32 +1,22 @@
 """The exact-gradient polish after a global search (``tune(polish=True)``).
 
-From the search's best gains, a bounded quasi-Newton refinement of the tuning cost whose
-gradient with respect to the gains is exact — the closed loop's forward sensitivities, integrated
-with the state using Pinocchio's analytical derivatives
-(:func:`pdpso.tuning.sensitivity.cost_gradient`),
-not finite differences — mapped to the search's coordinates by the chain rule (Kp = ω²,
-Kd = 2ζω, Ki = κω³ in natural coordinates; summed over the joints for shared gains).
+From the search's best gains, a bounded quasi-Newton refinement of the tuning cost whose gradient
+in the gains is exact — the closed loop's forward sensitivities with Pinocchio's analytical
+derivatives (:func:`pdpso.tuning.sensitivity.cost_gradient`), not finite differences — mapped to
+the search's coordinates by the chain rule (Kp = ω², Kd = 2ζω, Ki = κω³; summed over the joints
+for shared gains). Without margins to keep (continuous control, or the cost's ``gain_margin`` and
+``phase_margin`` None) it is scipy's L-BFGS-B inside the search box; under sampled control with
+margins, scipy's SLSQP with each joint's margins as smooth inequality constraints (closed forms
+of the gains, :mod:`pdpso.tuning.margins`, differentiated by finite differences): with an exact
+model the error falls as the gains grow, so the polished optimum usually lies on a margin, where
+a penalty (the search's way) would stop a gradient method.
 
-- Without margins to keep (continuous control, or the cost's ``gain_margin`` and
-  ``phase_margin`` None) the refinement is scipy's L-BFGS-B inside the search box.
-- Under sampled control with margins it is scipy's SLSQP (a quasi-Newton method on the
-  Lagrangian) inside the box with each joint's margins as smooth inequality constraints: the
-  spectral radius of the loop at ``gain_margin`` × the gains below 1, and the phase margin
-  at least ``phase_margin``. These are closed forms of the gains (:mod:`pdpso.tuning.margins`, no
-  simulation), differentiated by finite differences; the cost's gradient is always exact. With
-  an exact model the error falls as the gains grow, so the polished optimum usually lies on a
-  margin, where a penalty (the search's way) would stop a gradient method.
-
-The search works in the unit box (each coordinate over its range) on the cost divided by the
-starting cost, so that the tolerances mean the same on every problem. The polished gains are
-then simulated the way the search simulates (limits, penalties, margins included) and replace the
-search's only if that cost is lower; if not, the points halfway back towards the start are
-tried (:data:`BACKTRACKS` of them). Either way the report records both costs and the
-simulations each took.
-
-What the gradient means where the cost is only piecewise smooth (saturation, sampling): see
-:mod:`pdpso.tuning.sensitivity`. Where the refinement crosses a kink the quasi-Newton model is
-wrong for a step, and the line search shortens it; the verification keeps the result honest.
+It works in the unit box on the cost divided by the starting cost, so that the tolerances mean the
+same on every problem. The polished gains are then simulated the way the search simulates
+(limits, penalties, margins included) and replace the search's only if cheaper; if not, the
+points halfway back towards the start are tried (:data:`BACKTRACKS`). Where the cost is only
+piecewise smooth (saturation; see :mod:`pdpso.tuning.sensitivity`) the line search shortens the
+steps that cross a kink, and the verification keeps the result honest.
 """
 
 from __future__ import annotations
