@@ -47,7 +47,7 @@ def test_summary_is_complete(quick_run):
         assert c["disturbance"] == (c["trajectory"] == "case2")
         assert len(c["rms"]) == 2 and all(np.isfinite(c["rms"]))
     tuning = s["tuning"]
-    assert tuning["pso"]["n_iterations"] == 30
+    assert tuning["search"]["n_iterations"] == 30
     # every run of the reproduction is an experiment that can be rebuilt and re-run
     for name in ("tuning", "case1", "case2"):
         exp = pdpso.Experiment.from_dict(s["experiments"][name])
