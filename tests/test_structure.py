@@ -46,12 +46,8 @@ def modules() -> dict[str, Path]:
 
 MODULES = modules()
 #: modules still to be split or cleaned, each by its own change; strict: a fixed one must leave
-TOO_LONG = {
-    "pdpso.tuning.tuner",
-}
-WITH_SHIMS = {
-    "pdpso.tuning.tuner",
-}
+TOO_LONG = {}
+WITH_SHIMS = {}
 
 
 def cases(known: set[str]) -> list:
@@ -133,7 +129,7 @@ def test_no_import_cycle():
             walk(name)
 
 
-@pytest.mark.parametrize("module", cases(TOO_LONG))
+@pytest.mark.parametrize("module", sorted(MODULES))
 def test_modules_are_short(module: str):
     lines = len(MODULES[module].read_text().splitlines())
     assert lines <= MAX_LINES, f"{module}: {lines} lines"
@@ -174,7 +170,7 @@ def test_import_pdpso_loads_nothing_heavy():
 SHIM_WORDS = ("older form", "older version", "legacy", "backward compat", "deprecated alias")
 
 
-@pytest.mark.parametrize("module", cases(WITH_SHIMS))
+@pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_shims(module: str):
     """One way to call each thing: no "older form" of a call, no class under a second name."""
     text = MODULES[module].read_text()

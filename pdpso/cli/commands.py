@@ -1,4 +1,5 @@
-"""The commands of ``pdpso``: each takes the parsed options and returns the exit status."""
+"""The commands of ``pdpso`` (``tune`` is in :mod:`pdpso.cli.tuning`) and what they share: the
+configuration with the options on top, errors named by the option, the results folder."""
 
 from __future__ import annotations
 
@@ -16,13 +17,10 @@ import numpy as np
 
 from pdpso.checks import integer, jsonable
 from pdpso.cli import config
-from pdpso.exceptions import ConfigError, TuningInterrupted
+from pdpso.exceptions import ConfigError
 from pdpso.files import atomic_write, check_writable, clear_run, results_folder
-from pdpso.optimizers import PSOConfig
 from pdpso.sim.experiment import SIMULATION_FIELDS
 from pdpso.sim.solver import Solver
-from pdpso.tuning.cost import PENALTY
-from pdpso.tuning.tuner import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
 
 EXIT_USAGE = 2
 #: the options (their argparse names) that set the [sampling] table's fields
@@ -35,6 +33,9 @@ SAMPLING_OPTIONS = {
     "velocity_cutoff": "velocity_cutoff",
 }
 EXIT_INTERRUPTED = 130
+#: the layout of the summary.json (and interrupted.json) the commands write and ``--from`` reads
+#: (1: before it recorded one)
+SUMMARY_FORMAT = "pdpso.summary/2"
 
 
 def _config(args: argparse.Namespace) -> dict[str, Any]:
@@ -138,6 +139,13 @@ def _from_summary(path: Path) -> dict[str, Any]:
             "a summary.json with an 'experiment' entry (pdpso simulate or tune)",
             str(path),
         )
+    found = summary.get("format", "pdpso.summary/1")
+    if found != SUMMARY_FORMAT:
+        raise ConfigError(
+            "--from",
+            f"a summary of format {SUMMARY_FORMAT!r}, not {found!r} (an earlier pdpso wrote it)",
+            str(path),
+        )
     cfg = {k: v for k, v in summary["experiment"].items() if v is not None}
     ctrl = summary.get("controller")
     if isinstance(ctrl, dict):
@@ -154,7 +162,7 @@ def _write_json(path: Path, content: dict[str, Any]) -> None:
 
 
 def _write_summary(out: Path, summary: dict[str, Any]) -> None:
-    _write_json(out / "summary.json", summary)
+    _write_json(out / "summary.json", {"format": SUMMARY_FORMAT, **summary})
 
 
 def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
@@ -256,279 +264,6 @@ def _limits_row(use) -> str:
         f"peak |v|/limit {np.array2string(use.velocity[0], precision=2)}"
         + ("" if use.within()[0] else "  (outside the limits)")
     )
-
-
-def cmd_tune(args: argparse.Namespace) -> int:
-    import pdpso
-
-    cfg = _tune_config(args)
-    _drop_unused(cfg, "tune", args.strict)
-    with _named_by_options(cfg["_options"]):
-        exp = config.build_experiment(cfg)
-        options = config.tuning_options(cfg, exp.n)
-        pso = config.pso_config(cfg)
-    search = _search_options(args, cfg)
-    robust = _robust_options(args, exp)
-    out, old = _results_folder(args, "tune")
-    _check_checkpoint(args)
-    clear_run(out, old)
-    try:
-        with _named_by_options(
-            {
-                "resume": "--resume",
-                "checkpoint": "--checkpoint",
-                "aggregate": "--aggregate",
-                "alpha": "--alpha",
-                "executor": "--executor/--scheduler",
-                "workers": "--workers",
-                "polish": "--polish",
-                "objective": cfg["_options"].get("tuning.objective", "[tuning] objective"),
-            }
-        ):
-            result = pdpso.tune(
-                exp,
-                **options.kwargs(),
-                **robust,
-                **search,
-                pso=pso if "optimizer" not in search else None,
-                progress=not args.no_progress,
-                checkpoint=args.checkpoint,
-                resume=args.resume,
-            )
-    except TuningInterrupted as e:
-        _interrupted(out, e, exp.to_dict(), options, pso)
-        return EXIT_INTERRUPTED
-    result.simulation.save(out / "result.npz")
-    result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
-    summary = {
-        "command": "tune",
-        "arm": exp.arm.describe(),
-        "experiment": exp.to_dict(),
-        "controller": result.controller().to_dict(),
-        "tuning": result.to_dict(),
-        "files": {"result": "result.npz", "gains": "gains.json"},
-    }
-    if not args.no_figures:
-        from pdpso import plots
-
-        plots.save_figure(
-            plots.cost_curve(result.pso, title=f"{result.pso.method} cost"),
-            out / "cost.png",
-        )
-        plots.save_figure(
-            plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
-        )
-        summary["files"]["figures"] = ["cost.png", "overview.png"]
-    _write_summary(out, summary)
-    if result.diverged:
-        print(
-            f"pdpso: error: every gain set diverged ({result.pso.n_evaluations} simulations; "
-            f"e.g. {result.simulation.divergence_reason[0]}); no gains found; "
-            f"details in {out}/",
-            file=sys.stderr,
-        )
-        return 1
-    gains = "  ".join(f"{k} = {np.array2string(v, precision=4)}" for k, v in result.gains.items())
-    print(
-        f"best {gains}  cost {result.cost:.6g} ({result.pso.n_iterations} iterations, "
-        f"stopped by {result.pso.stop_reason}, {result.timings['search']:.1f} s); "
-        f"results in {out}/"
-    )
-    print(_limits_row(result.limits))
-    if result.cost >= PENALTY:
-        # a finding about the run, beside the limits row (not a warning about the options)
-        print(
-            f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
-            "best leaves a limit, saturates too long or lacks the stability margins); try a "
-            "larger swarm (--particles, --iterations)"
-        )
-    if result.polish is not None:
-        print(_polish_row(result.polish))
-    if result.robust is not None:
-        print(_robust_row(result.robust))
-    return 0
-
-
-def _robust_options(args: argparse.Namespace, exp) -> dict[str, Any]:
-    """tune()'s scenario and executor keywords from --robust, --scenarios, --aggregate, ..."""
-    from pdpso.tuning.scenarios import Scenarios
-
-    out: dict[str, Any] = {}
-    if args.scheduler is not None and args.executor is not None:
-        raise ConfigError("--scheduler", "no --executor beside it", f"--executor {args.executor}")
-    if args.scheduler is not None:
-        out["executor"] = args.scheduler
-    elif args.executor is not None:
-        out["executor"] = args.executor
-    if args.workers is not None:
-        if out.get("executor") != "processes":
-            raise ConfigError("--workers", "--executor processes beside it", "no worker processes")
-        out["workers"] = args.workers
-    robust_only = {
-        "--scenarios": args.scenarios,
-        "--aggregate": args.aggregate,
-        "--alpha": args.alpha,
-    }
-    if not args.robust:
-        given = [name for name, value in robust_only.items() if value is not None]
-        if given:
-            raise ConfigError(given[0], "--robust beside it", "no --robust")
-        return out
-    with _named_by_options({"n": "--scenarios", "seed": "--seed"}):
-        seed = 0 if args.seed is None else args.seed
-        scenarios = Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
-    out["scenarios"] = scenarios
-    if args.aggregate is not None:
-        out["aggregate"] = args.aggregate
-    if args.alpha is not None:
-        out["alpha"] = args.alpha
-    return out
-
-
-def _robust_row(report) -> str:
-    """One line: the robust and the nominal-tuned gains' mean and worst cost over the
-    scenarios."""
-    stats = report.summary()
-
-    def show(x):
-        return "inf" if x is None else f"{x:.4g}"
-
-    return (
-        f"over {len(report.scenarios)} scenarios: robust-tuned mean {show(stats['robust']['mean'])}"
-        f", worst {show(stats['robust']['worst'])}; nominal-tuned mean "
-        f"{show(stats['nominal']['mean'])}, worst {show(stats['nominal']['worst'])}"
-    )
-
-
-def _search_options(args: argparse.Namespace, cfg: dict[str, Any]) -> dict[str, Any]:
-    """``tune``'s optimizer= from --optimizer, --evaluations and --restarts; a swarm option
-    beside another optimiser is refused, naming it."""
-    import pdpso
-
-    out: dict[str, Any] = {}
-    method = args.optimizer or "pso"
-    if method == "pso":
-        for flag_name, value in (
-            ("--evaluations", args.evaluations),
-            ("--restarts", args.restarts),
-        ):
-            if value is not None:
-                raise ConfigError(flag_name, "--optimizer cmaes or de", "--optimizer pso")
-        return out
-    swarm = sorted(k for k in cfg.get("pso", {}) if k != "seed")  # --seed seeds any method
-    if swarm:
-        shown = cfg["_options"].get(f"pso.{swarm[0]}", f"[pso] {swarm[0]}")
-        raise ConfigError(shown, "only with --optimizer pso", f"--optimizer {method}")
-    settings: dict[str, Any] = {}
-    if args.seed is not None:
-        settings["seed"] = args.seed
-    if args.evaluations is not None:
-        settings["max_evaluations"] = args.evaluations
-    if method == "cmaes":
-        settings["restarts"] = 9 if args.restarts is None else args.restarts
-        out["optimizer"] = pdpso.CMAESConfig(**settings)
-    else:
-        if args.restarts is not None:
-            raise ConfigError("--restarts", "--optimizer cmaes", f"--optimizer {method}")
-        out["optimizer"] = pdpso.DEConfig(**settings)
-    return out
-
-
-def _polish_row(report: Any) -> str:
-    """One line: the polish's costs before and after and the simulations each took."""
-    kept = "kept" if report.accepted else "not better: the search's gains kept"
-    return (
-        f"polish ({report.method}): cost {report.cost_before:.6g} -> {report.cost_after:.6g} "
-        f"({kept}; {report.simulations} simulations, the search {report.search_simulations})"
-    )
-
-
-def _interrupted(
-    out: Path,
-    e: TuningInterrupted,
-    experiment: dict[str, Any],
-    options: config.TuningOptions,
-    pso: PSOConfig,
-) -> None:
-    """Ctrl-C stopped the search: one line with the best gains so far, which (without a
-    checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
-    done = f"pdpso: interrupted after {e.n_iterations} iterations"
-    if e.gains is None:
-        print(f"{done}, before any gains were found", file=sys.stderr)
-        return
-    from pdpso.sim.controllers import ComputedTorque
-
-    shown = "  ".join(
-        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
-    )
-    best = f"{done}; best {shown}  cost {e.cost:.6g}"
-    if e.checkpoint is not None:
-        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
-        return
-    path = out / "interrupted.json"
-    _write_json(
-        path,
-        {
-            "command": "tune",
-            "interrupted": True,
-            "experiment": experiment,
-            "controller": ComputedTorque(**e.gains).to_dict(),  # so that --from re-runs them
-            "tuning": {
-                "gains": e.gains,
-                "cost": e.cost if np.isfinite(e.cost) else None,
-                "n_iterations": e.n_iterations,
-                "options": options.kwargs(),
-                "pso": dataclasses.asdict(pso),
-            },
-        },
-    )
-    print(f"{best}; written to {path}", file=sys.stderr)
-
-
-def _tune_config(args: argparse.Namespace) -> dict[str, Any]:
-    """:func:`_config` with the search options on top: [pso] and [tuning]."""
-    cfg = _config(args)
-    options = cfg["_options"]
-    inertia = args.inertia
-    for key, value, option in (
-        ("n_particles", args.particles, "--particles"),
-        ("iterations", args.iterations, "--iterations"),
-        ("c1", args.c1, "--c1"),
-        ("c2", args.c2, "--c2"),
-        ("seed", args.seed, "--seed"),
-        (
-            "inertia",
-            None if inertia is None else inertia[0] if len(inertia) == 1 else inertia,
-            "--inertia",
-        ),
-    ):
-        if value is not None:
-            cfg.setdefault("pso", {})[key] = value
-            options[f"pso.{key}"] = option
-    tuning = cfg.setdefault("tuning", {})
-    given = {
-        key: value
-        for key in (*GAIN_NAMES, *NATURAL_NAMES)
-        if (value := getattr(args, f"bounds_{key}")) is not None
-    }
-    if given:
-        natural = any(key in NATURAL_NAMES for key in given)
-        base = {"zeta": list(ZETA_RANGE)} if natural else None
-        if natural and (args.terms or tuning.get("terms")) == "pid":
-            base["kappa"] = list(KAPPA_RANGE)
-        bounds = tuning.get("bounds", base or config.DEFAULT_BOUNDS)
-        # a file's bounds that are not a table stay as they are, for tuning_options to name
-        tuning["bounds"] = {**bounds, **given} if isinstance(bounds, dict) else bounds
-        options.update({f"tuning.bounds.{key}": f"--bounds-{key}" for key in given})
-    keys = ("objective", "sharing", "terms", "effort_weight", "constraints", "max_saturation")
-    for key in (*keys, "stability_margin", "phase_margin"):
-        if getattr(args, key) is not None:
-            tuning[key] = getattr(args, key)
-            options[f"tuning.{key}"] = "--" + key.replace("_", "-")
-    if args.polish:
-        tuning["polish"] = True
-        options["tuning.polish"] = "--polish"
-    return cfg
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
 from pdpso.checks import strict_keywords
-from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.sim import integrators
 from pdpso.sim.controllers import BoundController, Controller
 from pdpso.sim.costs import EarlyStop, RunningCost
@@ -338,21 +337,6 @@ def simulate(
         _fill_series(res, system, t, ratio, out.t)
     res.info["wall_time"] = time.perf_counter() - started
     return res
-
-
-def _refuse_settings(
-    function: str, exp: Experiment, settings: dict[str, Any], options: list[str]
-) -> None:
-    """Beside an Experiment, a setting is an error (derive a variant); anything else unknown
-    (used by :func:`pdpso.tune`)."""
-    for key in settings:
-        if key in Experiment.__dataclass_fields__:
-            raise ConfigError(
-                f"{function}({key}=...)",
-                f"no experiment setting beside an Experiment (use experiment.replace({key}=...))",
-                settings[key],
-            )
-        raise UnknownOptionError(function, key, options)
 
 
 def _limit_stats(system: ClosedLoop) -> dict[str, Array]:
