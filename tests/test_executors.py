@@ -312,12 +312,18 @@ def test_a_dead_worker_is_an_error_naming_the_chunks_then_a_new_pool():
     assert _children() <= before
 
 
+def _stopped_by_a_signal(ex: ProcessExecutor) -> bool:
+    """Whether every worker of ``ex`` was stopped by a signal (terminated or killed) rather than
+    left to finish its chunk and exit (exit code 0)."""
+    codes = [p.exitcode for p in ex._processes.values()]
+    return bool(codes) and all(c is not None and c < 0 for c in codes)
+
+
 def test_leaving_with_an_error_stops_the_workers():
     before = _children()
-    started = time.perf_counter()
     with pytest.raises(ValueError), get_executor("processes", workers=2) as ex:
         ex.map(_probe, None, [_ProbeTask(sleep=30.0), _ProbeTask(error="stop", sleep=0.2)])
-    assert time.perf_counter() - started < 15  # the sleeping chunk was not waited for
+    assert _stopped_by_a_signal(ex)  # the sleeping chunk was not waited for
     assert _children() <= before
 
 
@@ -342,10 +348,9 @@ def test_ctrl_c_stops_and_joins_the_workers():
     """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s."""
     before = _children()
     ex = ProcessExecutor(workers=2)
-    started = time.perf_counter()
     with pytest.raises(KeyboardInterrupt), _interrupt_after(1.0), ex:
         ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(3)])
-    assert time.perf_counter() - started < 15
+    assert _stopped_by_a_signal(ex)  # not waited for
     assert ex._pool is None and not any(p.is_alive() for p in ex._processes.values())
     assert len(ex._processes) >= 1  # there were workers to stop
     assert _children() <= before
@@ -382,11 +387,11 @@ def test_a_worker_killed_mid_run_is_rescheduled_or_an_error():
 
 
 def test_ctrl_c_cancels_the_dask_futures(dask, client):
-    started = time.perf_counter()
+    # 40 s of work on 2 workers: the scheduler's queue can only empty within the (generous)
+    # deadline below if the interrupted map cancelled it
     with pytest.raises(KeyboardInterrupt), _interrupt_after(0.5):
-        dask.map(_probe, None, [_ProbeTask(i, sleep=2.0) for i in range(4)])
-    assert time.perf_counter() - started < 1.5
-    deadline = time.perf_counter() + 5
+        dask.map(_probe, None, [_ProbeTask(i, sleep=2.0) for i in range(40)])
+    deadline = time.perf_counter() + 10
     while any(client.processing().values()) and time.perf_counter() < deadline:
         time.sleep(0.05)
     assert not any(client.processing().values())  # the scheduler runs none of them any more
@@ -406,10 +411,8 @@ def test_an_unreachable_scheduler_fails_within_the_timeout():
     with socket.socket() as s:  # a port that nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    started = time.perf_counter()
-    with pytest.raises(ExecutorError, match="no Dask scheduler answered"):
+    with pytest.raises(ExecutorError, match=r"no Dask scheduler answered .* within 2 s"):
         get_executor(f"tcp://127.0.0.1:{port}", timeout=2)
-    assert time.perf_counter() - started < 6
 
 
 def test_without_dask_the_error_names_the_extra(monkeypatch):

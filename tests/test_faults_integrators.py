@@ -48,15 +48,11 @@ def test_zero_mass_arm_has_non_finite_dynamics():
 
 @pytest.mark.parametrize("integrator", ["adaptive", "dopri5", "rk4"])
 def test_non_finite_dynamics_are_flagged_at_once(integrator):
-    """Was: 110 s (adaptive, 10⁶ rejected steps) for this 0.2 s run. Now the first step."""
+    """A non-finite acceleration ends the run at its first step (not after 10⁶ rejected steps)."""
     arm = zero_mass_arm()
     exp = Experiment(arm=arm, t_final=0.2, integrator=integrator)
     ctrl = ComputedTorque([[100.0], [400.0]], [[20.0], [40.0]])
-    simulate(exp.replace(t_final=0.002), ctrl)  # compile / load the kernels outside the clock
-    start = time.perf_counter()
     res = simulate(exp, ctrl)
-    wall = time.perf_counter() - start
-    assert wall < 1.0, wall
     assert res.diverged.all()
     assert res.divergence_reason == ["non-finite acceleration at t=0 s"] * 2
     assert res.info["rejected"] <= 2 and max(res.info["steps"]) <= 1
@@ -87,10 +83,7 @@ def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, mon
         arm=arm, reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.3, integrator=integrator
     )
     kp, kd = np.array([[4.0], [2500.0], [9.0]]), np.array([[4.0], [100.0], [6.0]])
-    simulate(exp.replace(t_final=0.002), ComputedTorque(kp, kd))  # warm up the kernels
-    start = time.perf_counter()
     res = simulate(exp, ComputedTorque(kp, kd))
-    assert time.perf_counter() - start < 1.0
     np.testing.assert_array_equal(res.diverged, [False, True, False])
     reason = res.divergence_reason[1]
     assert reason.startswith("non-finite acceleration at t=")

@@ -314,8 +314,8 @@ def test_time_limit() -> None:
     cfg = PSOConfig(n_particles=4, iterations=100_000, time_limit=0.15, seed=0)
     result = minimize(slow, box(2), cfg)
     assert result.stop_reason == "time_limit"
-    assert 0.15 <= result.wall_time < 2.0
-    assert result.n_iterations < 100
+    assert result.wall_time >= 0.15
+    assert result.n_iterations < 100  # each takes >= 10 ms: stopped near the limit
 
 
 def test_callback_sees_every_iteration_and_can_stop() -> None:

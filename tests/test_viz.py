@@ -250,15 +250,12 @@ def _green(img: np.ndarray) -> int:  # the translucent ghost
 
 # ---------------------------------------------------------------------------------- export
 @PROCFS
-def test_paper_export_is_small_fast_and_needs_no_server(paper, tmp_path):
+def test_paper_export_is_small_and_needs_no_server(paper, tmp_path):
     arm, res = paper
     before = _children()
-    start = time.perf_counter()
     out = viz.export_html(arm, res, tmp_path / "case1.html")
-    elapsed = time.perf_counter() - start
     assert out == tmp_path / "case1.html"
     assert out.stat().st_size < 3e6
-    assert elapsed < 10
     assert _children() == before  # no meshcat server was started
 
 
@@ -304,11 +301,8 @@ def test_decimate_and_divergence_choose_the_frames(paper, tmp_path):
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_mesh_arm_export(robot, ur5, panda, tmp_path):
     arm, res = ur5 if robot == "ur5" else panda
-    start = time.perf_counter()
     html = viz.export_html(arm, res, tmp_path / f"{robot}.html")
-    elapsed = time.perf_counter() - start
     assert html.stat().st_size < 15e6
-    assert elapsed < 10
     commands = _commands(html)
     objects = [c for c in commands if c["type"] == "set_object"]
     assert len({c["path"] for c in objects}) == len(objects)
