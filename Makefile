@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 RESULTS ?= results/paper
 
-.PHONY: reproduce publish test lint bench clean
+.PHONY: reproduce publish test test-fast lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11) and "pdpso needs Python >= 3.11")'
@@ -30,6 +30,13 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check pdpso tests benchmarks examples
 	$(BIN)/ruff format --check pdpso tests benchmarks examples
 	$(BIN)/python -m pytest
+
+# The inner loop: the same checks without the tests marked slow (real arms, the paper's
+# reproduction, worker kills, subprocesses, the second numerical path); CI runs `make test`.
+test-fast: $(VENV)/.installed-test
+	$(BIN)/ruff check pdpso tests benchmarks examples
+	$(BIN)/ruff format --check pdpso tests benchmarks examples
+	$(BIN)/python -m pytest -m "not slow"
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check --fix pdpso tests benchmarks examples

@@ -28,6 +28,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -75,6 +76,7 @@ def test_bad_toml_fields(tmp_path, body, needle, capsys):
     assert len(err) == 1 and needle in err[0], err
 
 
+@pytest.mark.slow
 def test_help_documents_every_option():
     for command in ("reproduce", "simulate", "tune", "animate", "robots"):
         proc = run_cli(command, "--help")
@@ -101,6 +103,7 @@ def test_pi_strings():
         number("tau", "x")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["case1", "case2"])
 def test_case_examples_load_and_run(tmp_path, name, capsys):
     out = tmp_path / name

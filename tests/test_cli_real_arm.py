@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from clirun import one_error, run_cli
+
+pytestmark = pytest.mark.slow
 
 
 def test_simulate_options_of_the_real_arm_reach_the_experiment(tmp_path, capsys):

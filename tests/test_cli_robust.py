@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from clirun import one_error, run_cli
 
 SMALL = ["--particles", "4", "--iterations", "2", "--t-final", "1", "--no-figures", "--seed", "0"]
@@ -39,6 +40,7 @@ def test_robust_tuning_writes_the_scenario_comparison(tmp_path, capsys):
     assert summary["tuning"]["config"]["scenarios"]["n"] == 3
 
 
+@pytest.mark.slow
 def test_processes_give_the_local_answer(tmp_path, capsys):
     answers = []
     for extra in ([], ["--executor", "processes", "--workers", "2"]):
@@ -88,6 +90,7 @@ def test_robust_options_need_robust(tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     status, err, _ = run_cli(
         capsys,

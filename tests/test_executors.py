@@ -217,6 +217,7 @@ def test_local_runs_in_this_process_without_pickling():
     assert {(r.pid, r.shared_id) for r in reports} == {(os.getpid(), id(shared))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_map_gives_the_loop_s_numbers(where, request, experiment, gains):
     ex = request.getfixturevalue(where)
@@ -228,6 +229,7 @@ def test_map_gives_the_loop_s_numbers(where, request, experiment, gains):
     assert ex.map(_simulate_chunk, experiment, []) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_shared_is_unpickled_once_per_worker(where, request, experiment):
     ex = request.getfixturevalue(where)
@@ -246,6 +248,7 @@ def test_shared_is_unpickled_once_per_worker(where, request, experiment):
         assert loads[-1] - loads[0] <= 1, (pid, entries)  # at most `other` was loaded since
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["local", "processes", "dask"])
 def test_an_error_in_fn_is_raised_as_itself(where, request):
     ex = get_executor("local") if where == "local" else request.getfixturevalue(where)
@@ -256,6 +259,7 @@ def test_an_error_in_fn_is_raised_as_itself(where, request):
     assert [r.value for r in ex.map(_probe, None, [_ProbeTask(5)])] == [5]  # still usable
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_a_pdpso_error_keeps_its_type_message_and_fields(where, request, experiment, gains):
     """pdpso's errors do not unpickle by themselves (their __init__ takes the fields)."""
@@ -269,6 +273,7 @@ def test_a_pdpso_error_keeps_its_type_message_and_fields(where, request, experim
     assert any("chunk 1" in note for note in there.value.__notes__)
 
 
+@pytest.mark.slow
 def test_process_workers_start_with_one_thread_per_library():
     before = {name: os.environ.get(name) for name in executors.THREAD_LIMITS}
     with get_executor("processes", workers=1) as ex:
@@ -277,6 +282,7 @@ def test_process_workers_start_with_one_thread_per_library():
     assert {name: os.environ.get(name) for name in executors.THREAD_LIMITS} == before
 
 
+@pytest.mark.slow
 def test_an_executor_passed_in_is_left_open(processes):
     with get_executor(processes) as borrowed:
         assert borrowed.workers == 2
@@ -298,6 +304,7 @@ def _children() -> set[int]:
     return pids - {multiprocessing.resource_tracker._resource_tracker._pid}
 
 
+@pytest.mark.slow
 def test_a_dead_worker_is_an_error_naming_the_chunks_then_a_new_pool():
     before = _children()
     with get_executor("processes", workers=2) as ex:
@@ -319,6 +326,7 @@ def _stopped_by_a_signal(ex: ProcessExecutor) -> bool:
     return bool(codes) and all(c is not None and c < 0 for c in codes)
 
 
+@pytest.mark.slow
 def test_leaving_with_an_error_stops_the_workers():
     before = _children()
     with pytest.raises(ValueError), get_executor("processes", workers=2) as ex:
@@ -344,6 +352,7 @@ def _interrupt_after(seconds: float):
         signal.signal(signal.SIGINT, previous)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_and_joins_the_workers():
     """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s."""
     before = _children()
@@ -357,6 +366,7 @@ def test_ctrl_c_stops_and_joins_the_workers():
 
 
 # ------------------------------------------------------------------------------ Dask
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_is_rescheduled_or_an_error():
     distributed = pytest.importorskip("distributed")
     with (
@@ -386,6 +396,7 @@ def test_a_worker_killed_mid_run_is_rescheduled_or_an_error():
     assert client.status == "closed"  # the executor made this client, so it closed it
 
 
+@pytest.mark.slow
 def test_ctrl_c_cancels_the_dask_futures(dask, client):
     # 40 s of work on 2 workers: the scheduler's queue can only empty within the (generous)
     # deadline below if the interrupted map cancelled it
@@ -398,12 +409,14 @@ def test_ctrl_c_cancels_the_dask_futures(dask, client):
     assert dask.map(_probe, None, [_ProbeTask(7)])[0].value == 7
 
 
+@pytest.mark.slow
 def test_a_client_passed_in_is_left_open(client):
     with get_executor(client) as ex:
         assert ex.map(_probe, None, [_ProbeTask(1)])[0].value == 1
     assert client.status == "running"
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_fails_within_the_timeout():
     pytest.importorskip("distributed")
     import socket

@@ -317,6 +317,7 @@ def test_a_huge_reference_does_not_hang(tmp_path, capsys):
     assert status == 0 and "DIVERGED" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 @settings(
     max_examples=600,
     deadline=10_000,

@@ -146,6 +146,7 @@ def _wait_for_a_write_under_way(folder: Path, name: str, proc: subprocess.Popen)
     raise AssertionError(f"no write of {name} seen under way")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", sorted(TARGETS))
 def test_sigkill_during_a_write_leaves_the_previous_file_whole(tmp_path, kind):
     target = tmp_path / TARGETS[kind]
@@ -414,6 +415,7 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     one_error(capsys, ["tune", *TINY_TUNE, "--out", out], "--out", "interrupted.json")
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_a_real_search(tmp_path):
     """SIGINT to ``pdpso tune`` once an iteration is done: exit 130, the gains kept."""
     out = tmp_path / "out"

@@ -431,6 +431,7 @@ def _leftovers(tmp_path: Path) -> list[str]:
     return sorted(p.name for p in tmp_path.iterdir() if p.name not in ("run.npz", "child.py"))
 
 
+@pytest.mark.slow
 def test_sigkill_mid_save_leaves_the_previous_file(tmp_path):
     """A save killed half-way: the previous file is whole and holds the previous content; the
     only trace is one hidden ``.run.npz.<random>.tmp`` (a SIGKILL leaves no chance to tidy)."""
@@ -453,6 +454,7 @@ def test_sigkill_mid_save_leaves_the_previous_file(tmp_path):
     assert _leftovers(tmp_path) == left
 
 
+@pytest.mark.slow
 def test_sigkill_during_a_save_loop_never_damages_the_file(tmp_path):
     """Real saves, killed whenever the kill lands: the file always loads, whole."""
     child = _child(tmp_path, "loop")

@@ -676,6 +676,7 @@ def mutation_dir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("mutated")
 
 
+@pytest.mark.slow
 @settings(
     max_examples=600,
     deadline=5000,  # typical examples take ~10 ms; 2 s flaked on a machine loaded 8-fold

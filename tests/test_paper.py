@@ -14,7 +14,7 @@ from pdpso.cli import main
 from pdpso.paper import CASES
 from pdpso.paper.report import FIGURE_TITLES
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 
 @pytest.fixture(scope="module")

@@ -97,6 +97,7 @@ def paper_set(tmp_path_factory, case1, case2, step, pso) -> tuple[Path, dict[str
     return folder, plots.paper_figures(results, pso, folder, step_results=step, dpi=DPI)
 
 
+@pytest.mark.slow
 def test_paper_figures_writes_every_file_as_a_png(paper_set):
     folder, out = paper_set
     assert list(out) == EXPECTED_FILES
@@ -109,6 +110,7 @@ def test_paper_figures_writes_every_file_as_a_png(paper_set):
         assert 5_000 < path.stat().st_size < 1_000_000
 
 
+@pytest.mark.slow
 def test_paper_figures_are_not_blank(paper_set):
     image = pytest.importorskip("PIL.Image")
     for stem in ("fig06_case1_position_link1", "fig18_case2_disturbance"):

@@ -32,6 +32,7 @@ def priced() -> pdpso.TuningResult:
     )
 
 
+@pytest.mark.slow
 def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
     report = priced.polish
     assert report.method == "L-BFGS-B" and report.accepted
@@ -55,6 +56,7 @@ def test_polish_lowers_an_interior_optimum_below_the_swarm(priced):
     assert summary["config"]["polish"] is True
 
 
+@pytest.mark.slow
 def test_sampled_polish_keeps_the_margins():
     exp = pdpso.Experiment(arm=pdpso.Arm.from_robot_data("ur5")).replace(t_final=0.5)
     result = pdpso.tune(

@@ -17,6 +17,8 @@ from scipy.integrate import solve_ivp
 import pdpso
 from pdpso.exceptions import ConfigError
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def pendulum(tmp_path_factory) -> pdpso.Arm:

@@ -120,6 +120,7 @@ def test_early_stopping_does_not_change_the_search(exp, scenarios, aggregate):
     assert without.early_stopped == 0
 
 
+@pytest.mark.slow
 def test_executors_give_bit_identical_results(exp, scenarios, local):
     from dask.distributed import Client, LocalCluster
 
@@ -139,6 +140,7 @@ def test_executors_give_bit_identical_results(exp, scenarios, local):
         np.testing.assert_array_equal(run.robust.costs, local.robust.costs)
 
 
+@pytest.mark.slow
 def test_robust_gains_beat_nominal_ones_on_held_out_scenarios():
     """Tuned on 8 scenarios, scored on 100 others: the robust gains' worst case is lower."""
     exp = tuning_experiment()

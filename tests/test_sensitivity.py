@@ -124,6 +124,7 @@ def _fd_cases(ur5):
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case",
     [
@@ -166,6 +167,7 @@ def tune_cost(exp: Experiment, kp, kd, ki=0.0, objective="rms", effort_weight=0.
     return float(fn.of(run)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("case", "options"),
     [

@@ -123,6 +123,7 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
     assert f"{ur5.joint_names[5]}:\n  kp: " in text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_the_real_thing_defaults_only(robot):
     """`tune` on a robot with nothing but a small budget: its default task, sampled at its rate,

@@ -298,6 +298,7 @@ def test_decimate_and_divergence_choose_the_frames(paper, tmp_path):
     assert 4.9 < frame_times(diverged)[-1] < 5.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_mesh_arm_export(robot, ur5, panda, tmp_path):
     arm, res = ur5 if robot == "ur5" else panda
@@ -325,6 +326,7 @@ def _short_run(arm: pdpso.Arm) -> pdpso.SimResult:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_panda_keeps_the_materials_of_its_collada_meshes(panda, tmp_path):
     """Panda's visual meshes are Collada files with Phong effects (white and dark grey parts)
     and no images: each is embedded whole, with no material to override its own."""
@@ -406,6 +408,7 @@ def test_a_moved_results_folder_still_animates(tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------------- browser
+@pytest.mark.slow
 def test_browser_draws_the_arm_and_plays(paper, chromium, tmp_path):
     arm, res = paper
     pages = {
@@ -426,6 +429,7 @@ def test_browser_draws_the_arm_and_plays(paper, chromium, tmp_path):
     assert _changed(shot["playing"], shot["t0"]) > 500
 
 
+@pytest.mark.slow
 def test_browser_draws_a_mesh_arm(ur5, chromium, tmp_path):
     arm, res = ur5
     pages = {
@@ -446,6 +450,7 @@ def _red(img: np.ndarray) -> int:  # the URDF's red, rgba (0.8, 0.1, 0.1)
     return int(((r > 110) & (r - g > 80) & (np.abs(g - b) < 25)).sum())
 
 
+@pytest.mark.slow
 def test_browser_draws_mesh_files_in_their_colours(panda, chromium, tmp_path):
     arm, res = panda
     mixed_urdf, pkgs = _mixed_arm(tmp_path)
@@ -522,6 +527,7 @@ def test_taken_port_range_is_a_clear_error():
             s.close()
 
 
+@pytest.mark.slow
 @PROCFS
 @pytest.mark.parametrize("ending", ["exit", "kill"])
 def test_server_ends_with_its_program(ending):
