@@ -14,7 +14,8 @@ if TYPE_CHECKING:
     from pdpso.optimizers import SearchResult
 
 
-#: how many known names an unknown-name message lists (tune() has 46 options and settings)
+#: how many known names an unknown-name message lists: more than the options of any pdpso
+#: function or value object (so all of them), the first ones of a large robot's frames
 SHOWN_NAMES = 60
 
 

@@ -1,12 +1,13 @@
-"""The checkpoint file of a swarm: its format, its reading, and the problem it records.
+"""The checkpoint file of a search: its format, its reading, and the problem it records.
 
-A checkpoint is an NPZ archive of the swarm's arrays with a JSON string (``meta``) inside and no
-pickles, written atomically. Its metadata may describe the problem it was written for
+A checkpoint is an NPZ archive of the optimiser's arrays with a JSON string (``meta``) inside and
+no pickles, written atomically. Its metadata may describe the problem it was written for
 (``minimize(problem=...)``) with a SHA-256 fingerprint; a resume under another problem is
 refused naming the first field that differs. Every way a file can be unreadable — missing, a
 folder, empty, truncated, corrupt, another format — is a one-line
-:class:`~pdpso.exceptions.CheckpointError` naming it. What the arrays must hold is
-:mod:`pdpso.pso`'s business (it restores the swarm from them).
+:class:`~pdpso.exceptions.CheckpointError` naming it. What the arrays must hold is each
+optimiser's business (:meth:`~pdpso.optimizers.base.Population.restore` reads them back); the
+driver (:mod:`pdpso.optimizers.driver`) writes and checks the rest.
 """
 
 from __future__ import annotations

@@ -158,11 +158,10 @@ def minimize(
         problem: what ``f`` computes, as a JSON-ready mapping (nested dicts, lists, strings,
             numbers, booleans, None), for example the settings of a simulation ``f`` runs. The
             optimiser does not read it: it is stored in the checkpoint's metadata with its
-            :func:`~pdpso.optimizers.checkpoint.problem_fingerprint`, and a resume compares it with
-            the
-            checkpoint's, so that a run is never continued under another problem. A resume
-            with a problem refuses a checkpoint that records none (written without
-            ``problem``, or by an older pdpso) and the other way round. None: nothing beyond
+            :func:`~pdpso.optimizers.checkpoint.problem_fingerprint`, and a resume compares it
+            with the checkpoint's, so that a run is never continued under another problem. A
+            resume with a problem refuses a checkpoint that records none (written without
+            ``problem``) and the other way round. None: nothing beyond
             the settings and ``bounds`` is checked.
 
     Returns:

@@ -57,7 +57,8 @@ _UNCLAMPED_INITIAL_SPEED = 0.1
 class PSOConfig:
     """Settings of a particle swarm run; validated on construction.
 
-    :meth:`paper` gives the settings of the paper's search (and of pdpso before 0.2);
+    The defaults did best on the guide's test functions; :meth:`paper` gives the paper's
+    search, which did better on its tuning problems and is ``tune``'s default;
     :meth:`constriction` the Clerc–Kennedy swarm.
 
     Attributes:
@@ -150,8 +151,8 @@ class PSOConfig:
     def paper(cls, **changes: Any) -> PSOConfig:
         """The paper's search: 50 particles × 300 iterations, c1 = 1.5, c2 = 0.75, inertia
         0.9 → 0.4, velocity clamp 0.5 of the range, velocities flipped at a wall
-        (``boundary="reflect"``): what the reproduction uses and what ``PSOConfig()`` was
-        before the guide's optimiser table. ``changes`` override fields (``seed=0``)."""
+        (``boundary="reflect"``): what the reproduction and ``tune`` use by default.
+        ``changes`` override fields (``seed=0``)."""
         paper = dict(
             n_particles=50,
             iterations=300,

@@ -9,9 +9,9 @@ per moving object.
 
 :func:`export_html` needs no server: a recording window keeps the meshcat commands in order and
 writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
-the animation) are gzip-compressed and inflated by the browser (``DecompressionStream``): the UR5's
-Collada meshes are 6.7 MB of text and 2.1 MB compressed. :func:`show` drives a meshcat server in a
-child process that pdpso owns (:class:`MeshcatServer`) and stops it when done.
+the animation) are gzip-compressed and inflated by the browser (``DecompressionStream``), which
+shrinks mesh text about threefold (sizes in ``docs/design.md``). :func:`show` drives a meshcat
+server in a child process that pdpso owns (:class:`MeshcatServer`) and stops it when done.
 
 meshcat 0.3 cannot move the camera's orbit centre, so the whole scene (arm, grid, axes) is shifted
 to put the centre of the motion at the origin the camera orbits.
@@ -118,8 +118,7 @@ def arm_for_result(
 
     The arm is described by ``spec`` or else ``result.info["arm"]``: a mapping with ``"robot"``
     (a :data:`pdpso.model.ROBOTS` name) or ``"urdf"`` (a file; relative paths are taken from
-    ``base``),
-    and the other fields of :meth:`pdpso.Arm.describe` (rebuilt by
+    ``base``), and the other fields of :meth:`pdpso.Arm.describe` (rebuilt by
     :meth:`pdpso.Arm.from_description`, variants included). With no description, a 2-joint
     result is taken to be the paper's arm. :meth:`~pdpso.Arm.describe` records absolute paths,
     so a results folder can be moved or copied; a URDF that moved itself is given by ``urdf``.

@@ -508,7 +508,7 @@ def export_html(
 ) -> Path:
     """Write a self-contained HTML page that plays the run in real time (no server needed).
 
-    The page embeds meshcat's viewer script (0.85 MB), the arm's geometry and the animation;
+    The page embeds meshcat's viewer script, the arm's geometry and the animation;
     it opens offline in any recent browser (it uses ``DecompressionStream``). The viewer's
     "Open Controls" panel has play/pause/reset, a time slider and a playback-speed factor.
 
@@ -528,8 +528,8 @@ def export_html(
         traces: draw the tool frame's desired (green) and actual (blue) paths as lines.
         geometry: draw the arm's ``"visual"`` or ``"collision"`` geometry.
         ghost_geometry: geometry of the ghost; ``"auto"`` takes the collision meshes when the
-            visual geometry is mesh files (the big visual meshes are sent once, for the arm; the
-            UR5's collision triangles are 0.1 MB, its visual ones 1.7 MB), else ``geometry``.
+            visual geometry is mesh files (the big visual meshes are sent once, for the arm; an
+            arm's collision meshes are usually much smaller), else ``geometry``.
         at: open paused at this time of the run [s] (for stills) instead of playing from the start.
         loop: repeat the animation forever; otherwise it stops on its last frame.
 
