@@ -143,6 +143,7 @@ def test_gradient_matches_finite_differences(case, ur5):
     assert_close_to(result.vector(("kp", "kd", "ki")), central, 1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ki", [0.0, 300.0])
 def test_saturated_gradient_is_the_smooth_piece_derivative(ki):
     """Clipping makes the discrete cost piecewise smooth, with a kink wherever a stage's torque
