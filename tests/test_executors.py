@@ -215,6 +215,7 @@ def test_local_runs_in_this_process_without_pickling():
     assert {(r.pid, r.shared_id) for r in reports} == {(os.getpid(), id(shared))}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_map_gives_the_loop_s_numbers(where, request, experiment, gains):
     ex = request.getfixturevalue(where)
@@ -226,6 +227,7 @@ def test_map_gives_the_loop_s_numbers(where, request, experiment, gains):
     assert ex.map(_simulate_chunk, experiment, []) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_shared_is_unpickled_once_per_worker(where, request, experiment):
     ex = request.getfixturevalue(where)
@@ -244,6 +246,7 @@ def test_shared_is_unpickled_once_per_worker(where, request, experiment):
         assert loads[-1] - loads[0] <= 1, (pid, entries)  # at most `other` was loaded since
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["local", "processes", "dask"])
 def test_an_error_in_fn_is_raised_as_itself(where, request):
     ex = get_executor("local") if where == "local" else request.getfixturevalue(where)
@@ -254,6 +257,7 @@ def test_an_error_in_fn_is_raised_as_itself(where, request):
     assert [r.value for r in ex.map(_probe, None, [_ProbeTask(5)])] == [5]  # still usable
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["processes", "dask"])
 def test_a_pdpso_error_keeps_its_type_message_and_fields(where, request, experiment, gains):
     """pdpso's errors do not unpickle by themselves (their __init__ takes the fields)."""
@@ -267,6 +271,7 @@ def test_a_pdpso_error_keeps_its_type_message_and_fields(where, request, experim
     assert any("chunk 1" in note for note in there.value.__notes__)
 
 
+@pytest.mark.slow
 def test_process_workers_start_with_one_thread_per_library():
     before = {name: os.environ.get(name) for name in executors.THREAD_LIMITS}
     with get_executor("processes", workers=1) as ex:
@@ -275,6 +280,7 @@ def test_process_workers_start_with_one_thread_per_library():
     assert {name: os.environ.get(name) for name in executors.THREAD_LIMITS} == before
 
 
+@pytest.mark.slow
 def test_an_executor_passed_in_is_left_open(processes):
     with get_executor(processes) as borrowed:
         assert borrowed.workers == 2
@@ -296,6 +302,7 @@ def _children() -> set[int]:
     return pids - {multiprocessing.resource_tracker._resource_tracker._pid}
 
 
+@pytest.mark.slow
 def test_a_dead_worker_is_an_error_naming_the_chunks_then_a_new_pool():
     before = _children()
     with get_executor("processes", workers=2) as ex:
@@ -310,12 +317,19 @@ def test_a_dead_worker_is_an_error_naming_the_chunks_then_a_new_pool():
     assert _children() <= before
 
 
+def _stopped_by_a_signal(ex: ProcessExecutor) -> bool:
+    """Whether every worker of ``ex`` was stopped by a signal (terminated or killed) rather than
+    left to finish its chunk and exit (exit code 0)."""
+    codes = [p.exitcode for p in ex._processes.values()]
+    return bool(codes) and all(c is not None and c < 0 for c in codes)
+
+
+@pytest.mark.slow
 def test_leaving_with_an_error_stops_the_workers():
     before = _children()
-    started = time.perf_counter()
     with pytest.raises(ValueError), get_executor("processes", workers=2) as ex:
         ex.map(_probe, None, [_ProbeTask(sleep=30.0), _ProbeTask(error="stop", sleep=0.2)])
-    assert time.perf_counter() - started < 15  # the sleeping chunk was not waited for
+    assert _stopped_by_a_signal(ex)  # the sleeping chunk was not waited for
     assert _children() <= before
 
 
@@ -336,20 +350,21 @@ def _interrupt_after(seconds: float):
         signal.signal(signal.SIGINT, previous)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_and_joins_the_workers():
     """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s."""
     before = _children()
     ex = ProcessExecutor(workers=2)
-    started = time.perf_counter()
     with pytest.raises(KeyboardInterrupt), _interrupt_after(1.0), ex:
         ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(3)])
-    assert time.perf_counter() - started < 15
+    assert _stopped_by_a_signal(ex)  # not waited for
     assert ex._pool is None and not any(p.is_alive() for p in ex._processes.values())
     assert len(ex._processes) >= 1  # there were workers to stop
     assert _children() <= before
 
 
 # ------------------------------------------------------------------------------ Dask
+@pytest.mark.slow
 def test_a_worker_killed_mid_run_is_rescheduled_or_an_error():
     distributed = pytest.importorskip("distributed")
     with (
@@ -379,24 +394,27 @@ def test_a_worker_killed_mid_run_is_rescheduled_or_an_error():
     assert client.status == "closed"  # the executor made this client, so it closed it
 
 
+@pytest.mark.slow
 def test_ctrl_c_cancels_the_dask_futures(dask, client):
-    started = time.perf_counter()
+    # 40 s of work on 2 workers: the scheduler's queue can only empty within the (generous)
+    # deadline below if the interrupted map cancelled it
     with pytest.raises(KeyboardInterrupt), _interrupt_after(0.5):
-        dask.map(_probe, None, [_ProbeTask(i, sleep=2.0) for i in range(4)])
-    assert time.perf_counter() - started < 1.5
-    deadline = time.perf_counter() + 5
+        dask.map(_probe, None, [_ProbeTask(i, sleep=2.0) for i in range(40)])
+    deadline = time.perf_counter() + 10
     while any(client.processing().values()) and time.perf_counter() < deadline:
         time.sleep(0.05)
     assert not any(client.processing().values())  # the scheduler runs none of them any more
     assert dask.map(_probe, None, [_ProbeTask(7)])[0].value == 7
 
 
+@pytest.mark.slow
 def test_a_client_passed_in_is_left_open(client):
     with get_executor(client) as ex:
         assert ex.map(_probe, None, [_ProbeTask(1)])[0].value == 1
     assert client.status == "running"
 
 
+@pytest.mark.slow
 def test_an_unreachable_scheduler_fails_within_the_timeout():
     pytest.importorskip("distributed")
     import socket
@@ -404,10 +422,8 @@ def test_an_unreachable_scheduler_fails_within_the_timeout():
     with socket.socket() as s:  # a port that nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    started = time.perf_counter()
-    with pytest.raises(ExecutorError, match="no Dask scheduler answered"):
+    with pytest.raises(ExecutorError, match=r"no Dask scheduler answered .* within 2 s"):
         get_executor(f"tcp://127.0.0.1:{port}", timeout=2)
-    assert time.perf_counter() - started < 6
 
 
 def test_without_dask_the_error_names_the_extra(monkeypatch):

@@ -18,6 +18,8 @@ import pdpso
 from pdpso.exceptions import ConfigError
 from pdpso.sim import Sampling, Solver
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def pendulum(tmp_path_factory) -> pdpso.Arm:

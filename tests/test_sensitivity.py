@@ -125,6 +125,7 @@ def _fd_cases(ur5):
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "case",
     [
@@ -143,6 +144,7 @@ def test_gradient_matches_finite_differences(case, ur5):
     assert_close_to(result.vector(("kp", "kd", "ki")), central, 1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ki", [0.0, 300.0])
 def test_saturated_gradient_is_the_smooth_piece_derivative(ki):
     """Clipping makes the discrete cost piecewise smooth, with a kink wherever a stage's torque
@@ -167,6 +169,7 @@ def tune_cost(exp: Experiment, kp, kd, ki=0.0, criterion="rms", effort_weight=0.
     return float(fn.of(run)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("case", "options"),
     [
