@@ -332,8 +332,9 @@ DAMAGES: dict[str, tuple[Callable[[Path], None], str]] = {
         "its metadata is not JSON",
     ),
     "wrong format version": (
-        edited(set_meta("format", "pdpso.pso.checkpoint/99")),
-        "has format 'pdpso.pso.checkpoint/99'; this pdpso reads 'pdpso.pso.checkpoint/1'",
+        edited(set_meta("format", "pdpso.pso.checkpoint/1")),
+        "was written in format 'pdpso.pso.checkpoint/1', by another pdpso; this one reads "
+        "'pdpso.checkpoint/2'",
     ),
     "position outside the bounds": (
         edited(put("positions", (2, 1), 7.5)),

@@ -15,6 +15,9 @@ import pdpso
 PACKAGE = Path(pdpso.__file__).resolve().parent
 #: the largest module, in lines
 MAX_LINES = 600
+#: the longest module docstring, in lines: what a module holds and why (measurements and past
+#: runs belong in docs/design.md or the guide's Performance section)
+MAX_DOCSTRING = 40
 #: the most names the top level exports
 MAX_TOP_LEVEL = 25
 #: each subpackage's rank in the data flow: a module may import only from its own rank or lower
@@ -133,6 +136,12 @@ def test_no_import_cycle():
 def test_modules_are_short(module: str):
     lines = len(MODULES[module].read_text().splitlines())
     assert lines <= MAX_LINES, f"{module}: {lines} lines"
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_module_docstrings_are_short(module: str):
+    doc = ast.get_docstring(ast.parse(MODULES[module].read_text()), clean=False) or ""
+    assert len(doc.splitlines()) <= MAX_DOCSTRING, f"{module}: {len(doc.splitlines())} lines"
 
 
 def test_top_level_is_small_and_complete():

@@ -28,9 +28,8 @@ from numpy.typing import NDArray
 from pdpso.exceptions import CheckpointError, ConfigError
 from pdpso.files import atomic_write
 
-# Format 1 stores the problem (optional, added later) in its JSON metadata: an older file without
-# it has the same layout, so the version did not change.
-FORMAT = "pdpso.pso.checkpoint/1"
+#: the checkpoint's format: its JSON metadata records the method, its settings and the problem
+FORMAT = "pdpso.checkpoint/2"
 
 
 # What a damaged or foreign file makes np.load / zipfile raise (found by overwriting bytes).
@@ -101,11 +100,12 @@ def read(path: Path) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
     if not isinstance(meta, dict):
         raise damaged(path, "its metadata is not a JSON object")
     if meta.get("format") is None:
-        raise CheckpointError(path, f"{path} records no format: not a pdpso.pso checkpoint")
+        raise CheckpointError(path, f"{path} records no format: not a pdpso checkpoint")
     if meta["format"] != FORMAT:
         raise CheckpointError(
             path,
-            f"checkpoint {path} has format {meta['format']!r}; this pdpso reads {FORMAT!r}",
+            f"checkpoint {path} was written in format {meta['format']!r}, by another pdpso; "
+            f"this one reads {FORMAT!r}: start a new run",
         )
     return arrays, meta
 
@@ -210,7 +210,7 @@ def check_problem(path: Path, meta: dict[str, Any], problem: dict[str, Any] | No
         raise CheckpointError(
             path,
             f"checkpoint {path} does not record the problem it was written for (minimize() "
-            "without problem=, or an older pdpso), so it cannot be checked against this one; "
+            "without problem=), so it cannot be checked against this one; "
             "start a new run instead",
         )
     if saved is None:

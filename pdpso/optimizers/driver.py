@@ -421,7 +421,9 @@ class _Run:
         arrays, meta = checkpoint_file.read(path)
         check_problem(path, meta, problem)
         cfg = self.cfg
-        saved_method = meta.get("method", "pso")  # files from before there were other methods
+        saved_method = meta.get("method")
+        if not isinstance(saved_method, str):
+            raise damaged(path, "it records no method ('method')")
         refuse_difference(path, "another method", {"method": saved_method}, {"method": cfg.method})
         config = meta.get("config")
         if not isinstance(config, dict):

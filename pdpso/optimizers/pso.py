@@ -189,10 +189,7 @@ class PSOConfig:
                 ``ftol``, ``max_evaluations``, ``time_limit``), which a resumed run may change;
                 False gives the fields a checkpoint must match.
         """
-        settings = settings_dict(self, stopping=stopping)
-        if settings["variant"] == "inertia":  # checkpoints from before the variants stay valid
-            del settings["variant"]
-        return settings
+        return settings_dict(self, stopping=stopping)
 
     def inertia_at(self, update: int) -> float:
         """Inertia weight of velocity update number ``update`` (1 … ``iterations - 1``)."""

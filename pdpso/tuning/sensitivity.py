@@ -1,90 +1,22 @@
 """The tuning cost of one gain set and its exact gradient in the gains: :func:`cost_gradient`.
 
-Forward sensitivity analysis. With θ = (Kp, Kd, Ki) (3n gains) and the closed loop's state x
-(q, q̇ and the error integral z = ∫e dt), the sensitivities S = ∂x/∂θ (3n columns per state
-row) obey the variational equation Ṡ = ∂f/∂x · S + ∂f/∂θ, whose Jacobians come from Pinocchio's
-analytical derivatives: ``computeRNEADerivatives`` of the controller's model at (q, q̇, a) gives
-∂τ/∂q, ∂τ/∂q̇ and M̂ for the computed-torque law τ = M̂(q)(q̈_d + Kp e + Kd ė + Ki z) + n̂(q, q̇)
-(e = q_d − q, ė = q̇_d − q̇), and ``computeABADerivatives`` of the plant at (q, q̇, τ − τ_load)
-gives ∂q̈/∂q, ∂q̈/∂q̇ and M⁻¹ = ∂q̈/∂τ. The loop is the simulator's (:class:`pdpso.simulate`'s
-``ClosedLoop``): plant and model may differ, disturbances and friction act on the plant only,
-the actuators saturate at the experiment's torque limit, a continuous PID integrates
-conditionally (a clipped joint stops integrating), a sampled controller holds its torque over
-each period (computed from the measurement at the period's start, possibly noisy, filtered and
-delayed) and integrates by forward Euler.
+Forward sensitivities: with θ = (Kp, Kd, Ki) and the closed loop's state x (q, q̇ and the error
+integral), S = ∂x/∂θ obeys Ṡ = ∂f/∂x · S + ∂f/∂θ, whose Jacobians come from Pinocchio's
+``computeRNEADerivatives`` (the controller's model, for the computed-torque law) and
+``computeABADerivatives`` (the plant). The loop is the simulator's: model and plant may differ,
+loads act on the plant only, actuators saturate, a sampled controller holds its torque over a
+period. State and sensitivities are integrated together by fixed-step RK4 on the output grid
+(every step ends on a grid point and a sampling instant), so the gradient is that of the
+discrete cost returned — the experiment's cost with ``integrator="rk4"`` — to rounding.
 
-Discretisation: the state and its sensitivities are integrated together by classic fixed-step
-RK4, h = dt / m, m the fewest steps per grid interval with h <= ``max_step``, so every step
-ends on the output grid and, under sampled control (a period is a multiple of dt), on every
-sampling instant. RK4 applied to the variational equation is the derivative of the RK4 map
-itself, so the gradient is that of the discrete cost that is returned, to rounding — what a
-quasi-Newton line search needs — and not an approximation of the continuous cost's. The discrete
-cost is the experiment's cost with ``integrator="rk4"`` and m substeps: the simulator's own RK4
-gives it to about 1e-13.
-
-The default step (``max_step=None``) is dt / ``experiment.solver.substeps`` — dt itself, 1 ms, for a
-default experiment — and, for ``"ise"`` under sampled control, at most a quarter of the period
-(:data:`ISE_STEPS_PER_PERIOD`). Its cost against the one :func:`pdpso.tune` evaluates (the
-experiment's own integrator, adaptive by default), relative, as measured:
-
-- the paper's arm and step task at Table 1's gains: 5.7e-8 (``"rms"``), 1.1e-8 (``"ise"``),
-  5.5e-8 (``"rms"``, effort weight 1e-3); against an rtol 1e-10 run 3e-9, 2e-9, 1.8e-8 (most
-  of the difference is the adaptive integrator's);
-- UR5's default task from 0.02 rad off it, Kp = 400 /s², Kd = 40 /s: 7.5e-9 (``"rms"``),
-  1.3e-8 (``"ise"``, effort weight 1e-3) continuous; 2e-12 at 500 Hz (with Ki = 50 /s³);
-- UR5's default task at 500 Hz: 3.5e-9 (``"rms"``), 1.2e-6 (``"ise"``; 1.9e-5 at 2 steps a
-  period, 7.5e-8 at 8).
-
-Where a fixed step resolves the loop less well the discrete cost errs more (its gradient is
-still exact; a smaller ``max_step`` narrows the error, about linearly): saturation under
-continuous control (kinks inside steps; the paper's arm at torque_limit 150: 4.5e-6 PD, 1.6e-5
-PID, against an rtol 1e-11 run) and Coulomb friction (a tanh over 0.01 rad/s; 2.7e-6 on the
-paper's arm with 1 N·m).
-
-Cost: the :class:`~pdpso.tuning.cost.Cost`'s definitions, by its own code: ``"rms"`` (the
-paper's RMS error on the grid t_k = k · dt, k = 1 … N, summed over joints) or ``"ise"`` (∫e² dt,
-carried as an RK4 state), plus ``effort_weight`` · Σ_j RMS(τ_j) with RMS(τ_j) = sqrt(∫τ_j² dt / T).
-``"iae"`` and ``"itae"`` are refused: |e| has a kink wherever the error crosses zero, so their
-discrete cost has a kink at every gain set where a stage's error does. The limits are no part of
-it: the cost is the unpenalised tracking cost (:class:`~pdpso.tuning.cost.Cost` with
-``constraints="off"``), and a gain set's feasibility (position and velocity limits, the
-saturated time, the gain and phase margins) is for :func:`pdpso.simulate` and the cost to judge.
-A diverged run (a non-finite state, or one beyond ``experiment.solver.bound``) costs inf with NaN
-gradients; so does, under continuous control, a gain set whose error dynamics RK4 cannot follow
-stably at step h (:func:`pdpso.sim.stability.rk4_instability`: its discrete cost would be the
-scheme's, not the loop's).
-
-What the gradient means where the cost is only piecewise smooth:
-
-- Saturation: a clipped torque component has zero derivative in the gains, and a clipped joint
-  of a PID does not integrate. The gradient is that of the smooth piece the gains lie on (the
-  stages, or sampling instants, at which each component is clipped held fixed); at a kink,
-  where a component sits exactly on its limit, it is one of the one-sided derivatives. The
-  pieces are narrow: a kink wherever one stage's torque crosses its limit (on the paper's arm
-  at torque_limit 150, a relative change of 1e-5 in a gain crosses kinks, 1e-7 does not), each
-  a small change of slope. :attr:`CostGradient.saturated` says whether any component was
-  clipped.
-- Sampled control: the sampling instants are fixed (they do not depend on the gains), so
-  zero-order hold, latency, the velocity filter and additive encoder noise make a discrete map
-  that is smooth in the gains: sampling itself puts no kinks in the cost.
-- RMS: sqrt(Σ_k e_j²) is not differentiable where a joint's error is zero at every grid point
-  (and RMS(τ_j) where its torque is zero throughout); there its term's gradient is set to 0, a
-  subgradient.
-
-Refused (a :class:`~pdpso.ConfigError` naming the feature): encoder quantisation
-(``encoder_resolution``: a rounded position is piecewise constant in the gains, so the cost
-jumps); a load that is not a :class:`~pdpso.sim.SineDisturbance` or a :class:`~pdpso.sim.Friction`
-(of those exact classes: a callable's derivative in q and q̇ is unknown); a batch of initial
-states. :func:`check_supported` refuses the same without running anything (a caller can check
-before a search). The experiment's ``integrator``, ``rtol``, ``atol``, ``error_control`` and
-``max_step`` are not used (the step is :func:`cost_gradient`'s ``max_step``); its ``substeps``
-gives the default.
-
-Pinocchio's derivative algorithms are serial (Pinocchio 4.1 has no thread setting for them, and
-only its ``*InParallel`` functions, which this module does not call, open OpenMP regions). One
-call takes about 40 µs per RK4 stage: the paper's 5 s step at 1 ms about 0.8 s, UR5's 7.76 s
-default task about 1.5 s continuous and 0.6 s at 500 Hz (the held torque needs no RNEA per
-stage).
+The cost is the unpenalised :class:`~pdpso.tuning.cost.Cost` (``"rms"`` or ``"ise"``, plus the
+effort term); feasibility is for the search to judge. ``"iae"``/``"itae"`` (a kink at every
+zero crossing), encoder quantisation (a piecewise-constant cost), loads other than
+:class:`~pdpso.sim.SineDisturbance` and :class:`~pdpso.sim.Friction`, and a batch of initial
+states are refused (:func:`check_supported` says so before a run). Where the cost is only
+piecewise smooth (saturation, RMS of a zero error) the gradient is that of the piece the gains
+lie on. docs/design.md ("Tuning") gives the measured agreement with :func:`pdpso.tune`'s cost
+and the speed.
 """
 
 from __future__ import annotations

@@ -107,8 +107,7 @@ def _choices(s: Summary) -> list[str]:
     """The table of what the paper leaves open and what this run chose."""
     st, tun = s["settings"], s["tuning"]
     bounds, pso = st["tuning_bounds"], st["pso"]
-    # summaries before the Experiment object keep the solver settings at the config's top level
-    tc, acc = tun["config"].get("solver", tun["config"]), st["accurate"]
+    tc, acc = tun["config"]["solver"], st["accurate"]
     return [
         "## What the paper leaves open, and what we chose",
         "",
