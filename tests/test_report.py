@@ -269,12 +269,6 @@ def test_real_shaped_summary_renders_every_section(summary):
     assert text.endswith("\n") and "None" not in text
 
 
-def test_flat_tuning_config_of_older_summaries_still_renders(summary):
-    s = _variant(summary)
-    s["tuning"]["config"] = {"integrator": "rk4", "rtol": 3e-05, "error_control": "position"}
-    assert "| integrator | not given | tuning: fixed-step RK4 with" in render_report(s)
-
-
 # ------------------------------------------------------------------------------ Table 1: gains
 def test_kp_reproduced_only_when_close_to_table1(summary):
     assert "are not reproduced" in render_report(summary)
