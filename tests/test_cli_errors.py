@@ -69,7 +69,7 @@ CASES = [
         "reference.kind",
         id="ref-kind-list",
     ),
-    toml('[controller]\nkind = ["lqr"]\n', "controller.kind", id="ctrl-kind-list"),
+    toml('[controller]\nlaw = ["lqr"]\n', "controller.law", id="ctrl-law-list"),
     toml(
         '[arm]\nlocked_joints = { joint1 = "x" }\n',
         "arm.locked_joints",
@@ -211,7 +211,7 @@ CASES = [
     tune_toml('[tuning]\nsharing = "both"\n', "tuning.sharing", id="sharing"),
     tune_toml('[tuning]\nterms = "p"\n', "tuning.terms", id="terms"),
     toml('[reference]\nkind = "square"\n', "reference.kind", id="square"),
-    toml('[controller]\nkind = "lqr"\n', "controller.kind", id="lqr"),
+    toml('[controller]\nlaw = "lqr"\n', "controller.law", id="lqr"),
     toml('[simulation]\ntorque_limit = "max"\n', "simulation.torque_limit", id="limit-str"),
     # ---- π strings
     toml('[reference]\nkind = "sine"\nomega = "pi/0"\n', "reference.omega", id="pi-over-0"),

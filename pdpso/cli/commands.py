@@ -75,8 +75,8 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
         put("reference", "kind", args.kind, "--reference")
     for key in config.REFERENCE_FIELDS:  # the file-only fields stay None
         put("reference", key, getattr(args, key, None), option_of(key))
-    for key, attr in (("kind", "controller_kind"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
-        put("controller", key, getattr(args, attr, None), option_of(attr.removesuffix("_kind")))
+    for key, attr in (("law", "controller_law"), ("kp", "kp"), ("kd", "kd"), ("ki", "ki")):
+        put("controller", key, getattr(args, attr, None), option_of(attr.removesuffix("_law")))
     for key in SIMULATION_FIELDS:
         put("simulation", key, getattr(args, key, None), option_of(key))
     for option, key in SAMPLING_OPTIONS.items():

@@ -5,7 +5,7 @@ experiment's tables are exactly those of :meth:`pdpso.Experiment.to_dict` (``[ar
 ``[plant]``, ``[reference]``, ``[simulation]``, ``[sampling]``, ``[solver]``, ``[disturbance]``,
 ``[friction]``, and an optional top-level ``format = "pdpso.experiment/2"``: a file of another
 format is refused, naming it), so the ``"experiment"`` entry of any ``summary.json`` is a valid
-file too; the rest belong to the command: ``[controller]`` (``kind``, ``kp``, ``kd``, ``ki``,
+file too; the rest belong to the command: ``[controller]`` (``law``, ``kp``, ``kd``, ``ki``,
 ``torque_limit``), ``[tuning]`` (the fields of :class:`pdpso.SearchSpace` and
 :class:`pdpso.Cost` by name, ``"none"`` for a margin's None, plus ``early_stopping`` and
 ``polish``) and ``[pso]`` (:class:`pdpso.PSOConfig`'s fields over
@@ -40,7 +40,7 @@ from pdpso.tuning.space import SearchSpace
 
 #: the command's own tables and their fields (the experiment's tables are checked by Experiment)
 COMMAND_SECTIONS: dict[str, tuple[str, ...]] = {
-    "controller": ("kind", "kp", "kd", "ki", "torque_limit"),
+    "controller": ("law", "kp", "kd", "ki", "torque_limit"),
     "tuning": (
         *(f.name for f in fields(SearchSpace)),
         *(f.name for f in fields(Cost)),
@@ -261,8 +261,8 @@ def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:
             a simulation will), so that a wrong width names the field.
     """
     body = cfg.get("controller", {})
-    kind = body.get("kind", "computed_torque")
-    choice(_where(cfg, "controller", "kind"), kind, tuple(CONTROLLERS))
+    law = body.get("law", "computed_torque")
+    choice(_where(cfg, "controller", "law"), law, tuple(CONTROLLERS))
     gains = {
         k: numbers(body.get(k, v), _where(cfg, "controller", k)) for k, v in DEFAULT_GAINS.items()
     }
@@ -270,7 +270,7 @@ def build_controller(cfg: dict, arm: Arm | None = None) -> Controller:
     if limit is not None and limit != "urdf":
         limit = numbers(limit, _where(cfg, "controller", "torque_limit"))
     try:
-        ctrl = CONTROLLERS[kind](**gains, torque_limit=limit)
+        ctrl = CONTROLLERS[law](**gains, torque_limit=limit)
         if arm is not None:
             ctrl.bind(arm)
     except ConfigError as e:

@@ -123,7 +123,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     hidden = not controller
     g.add_argument(
         "--controller",
-        dest="controller_kind",
+        dest="controller_law",
         choices=sorted(config.CONTROLLERS),
         help=argparse.SUPPRESS if hidden else "control law (default computed_torque)",
     )

@@ -154,7 +154,7 @@ class Controller(ABC):
         return _batch_of(self.kp, self.kd, self.ki)
 
     #: the control law's name in experiment files and summaries
-    kind: str = ""
+    law: str = ""
 
     def bind(
         self, arm: Arm, batch: int | None = None, actuator_limit: Array | None = None
@@ -187,10 +187,10 @@ class Controller(ABC):
         return out
 
     def to_dict(self) -> dict:
-        """JSON-ready description: kind, gains and the controller's own torque limit."""
+        """JSON-ready description: the law, its gains and the controller's own torque limit."""
         limit = self.torque_limit
         return {
-            "kind": self.kind,
+            "law": self.law,
             "kp": self.kp.tolist(),
             "kd": self.kd.tolist(),
             "ki": self.ki.tolist(),
@@ -238,7 +238,7 @@ class ComputedTorque(_ModelBased):
             a scalar or (n,).
     """
 
-    kind = "computed_torque"
+    law = "computed_torque"
 
     def _bound_class(self):
         return _BoundComputedTorque
@@ -270,7 +270,7 @@ class PDGravity(_ModelBased):
             a scalar or (n,).
     """
 
-    kind = "pd_gravity"
+    law = "pd_gravity"
 
     def _bound_class(self):
         return _BoundPDGravity
@@ -302,7 +302,7 @@ class IndependentPID(Controller):
             a scalar or (n,).
     """
 
-    kind = "independent_pid"
+    law = "independent_pid"
 
     def _bound_class(self):
         return _BoundIndependentPID

@@ -54,23 +54,23 @@ def rk4_instability(
 
     Args:
         exp: the experiment (its ``dt``, ``solver.substeps``, initial state, plant).
-        controller: the controller (its ``kind`` and ``model``).
+        controller: the controller (its ``law`` and ``model``).
         ctrl: the controller bound to the batch (gains (B, n)).
 
     Returns:
         A list of B reasons (None for an item RK4 can integrate), or None when the controller is
-        of a kind this check does not know or the plant's inertia at q0 is singular (the
+        of a law this check does not know or the plant's inertia at q0 is singular (the
         integrator then flags the non-finite accelerations).
     """
-    kind = getattr(controller, "kind", "")
-    if kind not in ("computed_torque", "pd_gravity", "independent_pid"):
+    law = getattr(controller, "law", "")
+    if law not in ("computed_torque", "pd_gravity", "independent_pid"):
         return None
     h = exp.dt / exp.solver.substeps
     kp, kd, ki = ctrl.kp, ctrl.kd, ctrl.ki
     B, n = kp.shape
     pid = ctrl.n_integral > 0
     plant = exp.true_plant
-    if kind == "computed_torque" and getattr(ctrl, "nominal", None) is plant:
+    if law == "computed_torque" and getattr(ctrl, "nominal", None) is plant:
         if pid:  # roots of s³ + Kd s² + Kp s + Ki per joint: the companion matrix
             comp = np.zeros((B, n, 3, 3))
             comp[..., 0, 0], comp[..., 0, 1], comp[..., 0, 2] = -kd, -kp, -ki
@@ -84,7 +84,7 @@ def rk4_instability(
         lam = lam.reshape(B, -1)
     else:
         try:
-            lam, joint = _linearised_modes(exp, ctrl, kind, pid)
+            lam, joint = _linearised_modes(exp, ctrl, law, pid)
         except np.linalg.LinAlgError:  # a singular or non-finite M: ABA fails first, and says so
             return None
     growth = np.abs(_rk4_factor(h * lam))
@@ -141,7 +141,7 @@ def _rk4_substeps(dt: float, lam: Array, t_final: float) -> int:
 
 
 def _linearised_modes(
-    exp: Experiment, ctrl: BoundController, kind: str, pid: bool
+    exp: Experiment, ctrl: BoundController, law: str, pid: bool
 ) -> tuple[Array, Array]:
     """Eigenvalues λ (B, 2n or 3n) of the linearised error dynamics at q0, and the joint that
     dominates each mode's position part (B, 2n or 3n)."""
@@ -149,7 +149,7 @@ def _linearised_modes(
     B, n = kp.shape
     q0 = exp.initial_q
     inertia = exp.true_plant.mass_matrix(q0)  # (n, n) or (B, n, n)
-    if kind == "computed_torque":
+    if law == "computed_torque":
         gain_map = np.linalg.solve(inertia, ctrl.nominal.mass_matrix(q0))  # type: ignore[attr-defined]
     else:
         gain_map = np.linalg.inv(inertia)
