@@ -4,6 +4,7 @@ short modules, a small top level that imports nothing heavy, and no compatibilit
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -142,6 +143,21 @@ def test_modules_are_short(module: str):
 def test_module_docstrings_are_short(module: str):
     doc = ast.get_docstring(ast.parse(MODULES[module].read_text()), clean=False) or ""
     assert len(doc.splitlines()) <= MAX_DOCSTRING, f"{module}: {len(doc.splitlines())} lines"
+
+
+def test_readme_layout_names_every_module():
+    """README's Layout section is the module map: it names every module of the tree."""
+    readme = (PACKAGE.parent / "README.md").read_text()
+    layout = readme[readme.index("## Layout") :]
+    named = set(re.findall(r"`([a-z_]+)/?`", layout))
+    missing = sorted(
+        name
+        for name in MODULES
+        if name != "pdpso"
+        and name.rsplit(".", 1)[-1] not in named | {"__main__"}
+        and "findings." not in name
+    )
+    assert not missing, f"README's Layout does not name {missing}"
 
 
 def test_top_level_is_small_and_complete():
