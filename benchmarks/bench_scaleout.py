@@ -27,7 +27,7 @@ from bench_robots import replay
 
 import pdpso
 from pdpso.model.arm import Arm
-from pdpso.tuning import batch as robust
+from pdpso.tuning.batch import Batch, run_chunk
 from pdpso.tuning.executors import get_executor
 
 FULL = dict(particles=50, scenarios=20, iterations=3)
@@ -79,13 +79,13 @@ def counted(exp, scenarios, pso) -> tuple[pdpso.TuningResult, list[tuple]]:
     return result, calls
 
 
-def chunk_overhead(executor, batch: robust.Batch, chunks: int = 20, repeat: int = 3) -> float:
+def chunk_overhead(executor, batch: Batch, chunks: int = 20, repeat: int = 3) -> float:
     """Seconds per chunk of a map over empty chunks (after a first map that ships ``batch``)."""
-    executor.map(robust.run_chunk, batch, [[] for _ in range(chunks)])
+    executor.map(run_chunk, batch, [[] for _ in range(chunks)])
     best = np.inf
     for _ in range(repeat):
         start = time.perf_counter()
-        executor.map(robust.run_chunk, batch, [[] for _ in range(chunks)])
+        executor.map(run_chunk, batch, [[] for _ in range(chunks)])
         best = min(best, time.perf_counter() - start)
     return best / chunks
 
@@ -107,7 +107,7 @@ def main() -> None:
     print(f"{'local (1 process)':>22} {base:>11.2f} {1.0:>9.2f} {'-':>9}")
     from dask.distributed import Client, LocalCluster
 
-    batch = robust.Batch(tuple(scenarios.experiments()), pdpso.Cost())
+    batch = Batch(tuple(scenarios.experiments()), pdpso.Cost())
     overheads = {}
 
     def measure(label: str, spec) -> None:

@@ -11,7 +11,7 @@ from pdpso import Cost, RunOptions, SearchSpace
 from pdpso.exceptions import CheckpointError, ConfigError
 from pdpso.paper import TUNING_BOUNDS, tuning_experiment
 from pdpso.paper.cases import ROBUST_SCENARIOS
-from pdpso.tuning import batch as robust
+from pdpso.tuning.batch import Batch, chunked, evaluate
 from pdpso.tuning.cost import AGGREGATES, Aggregate
 from pdpso.tuning.executors import LocalExecutor, ProcessExecutor, get_executor
 from pdpso.tuning.scenarios import Scenarios
@@ -87,10 +87,10 @@ def test_aggregate_options_are_checked():
 def test_chunks_cover_every_item_once():
     for p, s, c in ((5, 3, 4), (7, 1, 3), (2, 5, 20), (50, 20, 4)):
         seen = []
-        for chunk in robust.chunked(p, s, c):
+        for chunk in chunked(p, s, c):
             seen += [(sc, i) for sc, rows in chunk for i in range(p)[rows]]
         assert sorted(seen) == [(sc, i) for sc in range(s) for i in range(p)]
-        assert len(robust.chunked(p, s, c)) == min(c, p * s)
+        assert len(chunked(p, s, c)) == min(c, p * s)
 
 
 # ------------------------------------------------------------------------------ the search
@@ -155,8 +155,8 @@ def test_robust_gains_beat_nominal_ones_on_held_out_scenarios():
     found = pdpso.tune(exp, SPACE, Cost(aggregate="cvar"), cfg, scenarios=training)
     held_out = Scenarios(exp, n=100, **ROBUST_SCENARIOS, seed=2)
     both = {k: np.stack([found.gains[k], found.robust.nominal_gains[k]]) for k in found.gains}
-    batch = robust.Batch(tuple(held_out.experiments()), Cost())
-    costs, _ = robust.evaluate(get_executor("local"), batch, both)
+    batch = Batch(tuple(held_out.experiments()), Cost())
+    costs, _ = evaluate(get_executor("local"), batch, both)
     assert np.all(np.isfinite(costs))
     assert costs[0].max() < costs[1].max()
 
@@ -174,15 +174,15 @@ class _Cut(LocalExecutor):
 
 def test_costs_do_not_depend_on_the_chunking(exp, scenarios):
     """Chunks that cut scenarios into particle slices give the very same costs and stops."""
-    batch = robust.Batch(tuple(scenarios.experiments()), Cost())
+    batch = Batch(tuple(scenarios.experiments()), Cost())
     rng = np.random.default_rng(4)
     gains = {"kp": rng.uniform(1, 1000, (7, 2)), "kd": rng.uniform(1, 100, (7, 2))}
     gains["ki"] = np.zeros((7, 2))
     thresholds = np.full(7, 0.35)  # a scenario run stops once its own cost reaches 0.35
-    whole, stopped = robust.evaluate(get_executor("local"), batch, gains, thresholds)
+    whole, stopped = evaluate(get_executor("local"), batch, gains, thresholds)
     assert 0 < stopped < whole.size
     for workers in (2, 3, 5):
-        cut, cut_stopped = robust.evaluate(_Cut(workers), batch, gains, thresholds)
+        cut, cut_stopped = evaluate(_Cut(workers), batch, gains, thresholds)
         np.testing.assert_array_equal(cut, whole)
         assert cut_stopped == stopped
 

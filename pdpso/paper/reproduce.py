@@ -47,7 +47,7 @@ from pdpso.sim.controllers import ComputedTorque, GainSet
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.result import SimResult
 from pdpso.sim.simulator import simulate
-from pdpso.tuning import batch as robust
+from pdpso.tuning.batch import Batch, evaluate, statistics
 from pdpso.tuning.cost import Cost
 from pdpso.tuning.executors import get_executor
 from pdpso.tuning.result import TuningResult, versions
@@ -359,9 +359,9 @@ def _robustness(
     held_out = Scenarios(exp, **ROBUST_SCENARIOS, **ROBUST_HOLDOUT)
     every = [*gain_sets, robust_set]
     ctrl = _gains(every)
-    costs, _ = robust.evaluate(
+    costs, _ = evaluate(
         get_executor("local"),
-        robust.Batch(tuple(held_out.experiments()), Cost()),
+        Batch(tuple(held_out.experiments()), Cost()),
         {"kp": ctrl.kp, "kd": ctrl.kd, "ki": ctrl.ki},
     )
     rows = {}
@@ -370,7 +370,7 @@ def _robustness(
             "kp": g.kp,
             "kd": g.kd,
             "ki": g.ki,
-            **robust.statistics(c, ROBUST_AGGREGATE["alpha"]),
+            **statistics(c, ROBUST_AGGREGATE["alpha"]),
             "diverged": int(np.sum(~np.isfinite(c))),
         }
     return {
