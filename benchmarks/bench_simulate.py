@@ -86,16 +86,8 @@ def main() -> None:
     print("\n== memory: a 10 000-item batch keeps running costs only (record=False) ==")
     kp, kd = random_gains(10_000, seed=2)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    wall, big = timed(
-        pdpso.simulate,
-        arm,
-        pdpso.ComputedTorque(kp, kd),
-        STEP,
-        0.5,
-        dt=DT,
-        record=False,
-        solver=ADAPTIVE,
-    )
+    big_exp = pdpso.Experiment(arm=arm, reference=STEP, t_final=0.5, dt=DT, solver=ADAPTIVE)
+    wall, big = timed(pdpso.simulate, big_exp, pdpso.ComputedTorque(kp, kd), record=False)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
         f"10 000 items, 0.5 s: {wall:.2f} s, peak resident memory {peak:.0f} MB "
