@@ -185,11 +185,15 @@ def test_import_pdpso_loads_nothing_heavy():
     code = f"import sys, pdpso; print(','.join(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+    # a run's names load Pinocchio, but not the drawing, cluster, URDF-building or optimiser
+    # packages a run may not use
+    later = ("matplotlib", "meshcat", "dask", "yourdfpy", "cmaes", "scipy.optimize", "scipy.stats")
     code = (
-        "import sys, pdpso; pdpso.Arm; print('pinocchio' in sys.modules, 'meshcat' in sys.modules)"
+        "import sys, pdpso; pdpso.Experiment, pdpso.simulate, pdpso.tune; "
+        f"print('pinocchio' in sys.modules, [m for m in {later!r} if m in sys.modules])"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["True", "False"]
+    assert out.stdout.strip() == "True []"
 
 
 SHIM_WORDS = ("older form", "older version", "legacy", "backward compat", "deprecated alias")

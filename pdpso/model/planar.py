@@ -12,12 +12,15 @@ from __future__ import annotations
 import inspect
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
+
+if TYPE_CHECKING:
+    import yourdfpy
 
 _LINK_RGBA = (0.55, 0.60, 0.68, 1.0)
 _MASS_RGBA = (0.85, 0.35, 0.15, 1.0)
@@ -115,6 +118,8 @@ def planar_arm(
         if position_limit is None
         else float(_positive_vector("position_limit", position_limit, 1)[0])
     )
+
+    import yourdfpy  # it loads trimesh and networkx: only when an arm is built
 
     link_mat = yourdfpy.Material(name="link", color=yourdfpy.Color(rgba=np.array(_LINK_RGBA)))
     mass_mat = yourdfpy.Material(name="mass", color=yourdfpy.Color(rgba=np.array(_MASS_RGBA)))

@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from cmaes import CMA
 from numpy.typing import NDArray
 
 from pdpso.checks import strict_keywords
@@ -125,6 +124,8 @@ class CMAESConfig:
                 attrs[key] = arrays[f"cma.{key}"]
             random = meta["cma_random"]
             state = ("MT19937", arrays["cma.rng_key"], *random)
+            from cmaes import CMA  # cmaes (and scipy.stats) load when CMA-ES runs
+
             cma = CMA.__new__(CMA)
             cma.__setstate__(attrs)
             # cmaes pickles the covariance's upper triangle only; the full matrix (symmetric
@@ -175,6 +176,8 @@ class Strategy:
         mean = self.rng.random(d)
         seed = int(self.rng.integers(2**31 - 1))
         unit = np.stack([np.zeros(d), np.ones(d)], axis=1)
+        from cmaes import CMA
+
         return CMA(
             mean=mean,
             sigma=self.cfg.sigma,

@@ -11,7 +11,6 @@ from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from pdpso.checks import real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
@@ -233,6 +232,8 @@ class Waypoints:
             raise ConfigError("bc_type", "'clamped', 'natural' or 'not-a-knot'", bc_type)
         self.times, self.positions, self.n = t, p, p.shape[1]
         self.bc_type = bc_type
+        from scipy.interpolate import CubicSpline  # scipy loads only for waypoints
+
         self._spline = CubicSpline(t, p, bc_type=bc_type, axis=0)
         self.hold_from = float(t[-1])  # held at the last waypoint from then on
 

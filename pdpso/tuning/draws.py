@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import qmc
 
 from pdpso.checks import integer, real
 from pdpso.exceptions import ConfigError, ShapeError
@@ -50,6 +49,8 @@ def _unit_cube(sampler: str, d: int, n: int, seed: int | np.random.Generator | N
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if d == 0:
         return np.empty((n, 0))
+    from scipy.stats import qmc  # scipy.stats loads when scenarios are drawn
+
     if sampler == "lhs":
         return qmc.LatinHypercube(d, seed=rng).random(n)
     if sampler == "sobol":

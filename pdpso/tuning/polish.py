@@ -24,14 +24,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.optimize import Bounds, NonlinearConstraint
-from scipy.optimize import minimize as scipy_minimize
 
 from pdpso.checks import strict_keywords
 from pdpso.tuning.margins import phase_margin, spectral_radius
+
+if TYPE_CHECKING:
+    from scipy.optimize import NonlinearConstraint
 
 Array = np.ndarray
 #: refinement iterations at most (each takes one or a few gradient simulations)
@@ -213,6 +214,9 @@ def refine(
     else:
         method, tolerances = "L-BFGS-B", {"ftol": 1e-13, "gtol": 1e-10}
         constraints = []
+    from scipy.optimize import Bounds  # scipy.optimize loads when a polish runs
+    from scipy.optimize import minimize as scipy_minimize
+
     solution = scipy_minimize(
         fun,
         u0,
@@ -285,5 +289,7 @@ def _margin_constraint(
             pm, _ = phase_margin(period, delay, g["kp"], g["kd"], ki)
             out.append((pm - phase - PHASE_SLACK) / phase)
         return np.concatenate(out)
+
+    from scipy.optimize import NonlinearConstraint
 
     return NonlinearConstraint(values, 0.0, np.inf)
