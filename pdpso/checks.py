@@ -6,7 +6,7 @@ import functools
 import inspect
 import math
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, TypeVar, overload
 
 import numpy as np
@@ -125,10 +125,18 @@ def strict_keywords(fn: F, /) -> F: ...
 
 
 @overload
-def strict_keywords(*, options: Iterable[str]) -> Callable[[F], F]: ...
+def strict_keywords(
+    *, options: Iterable[str] | None = None, hints: Mapping[str, str] | None = None
+) -> Callable[[F], F]: ...
 
 
-def strict_keywords(fn: F | None = None, /, *, options: Iterable[str] | None = None) -> Any:
+def strict_keywords(
+    fn: F | None = None,
+    /,
+    *,
+    options: Iterable[str] | None = None,
+    hints: Mapping[str, str] | None = None,
+) -> Any:
     """Make ``fn`` (a function, a method or a class) reject unknown keyword arguments with the
     library's :class:`~pdpso.exceptions.UnknownOptionError`, which lists the keywords it takes.
 
@@ -149,20 +157,22 @@ def strict_keywords(fn: F | None = None, /, *, options: Iterable[str] | None = N
         options: the names that ``fn``'s ``**kwargs`` accepts, besides its named parameters.
             Without it a function with ``**kwargs`` is taken to check its own keywords and is
             returned as it is.
+        hints: for names the function does not take but a user may try, where each belongs
+            instead (``{"bounds": "a field of pdpso.SearchSpace: ..."}``); the error says so.
 
     Returns:
         ``fn`` wrapped (a function) or ``fn`` itself with a checking ``__init__`` (a class); with
         only ``options``, the decorator.
     """
+    extra = None if options is None else tuple(options)
     if fn is None:
-        if options is None:
-            raise TypeError("strict_keywords() needs a function or class, or options=")
-        extra = tuple(options)
-        return lambda f: _strict(f, extra)
-    return _strict(fn, None if options is None else tuple(options))
+        if options is None and hints is None:
+            raise TypeError("strict_keywords() needs a function or class, options= or hints=")
+        return lambda f: _strict(f, extra, dict(hints or {}))
+    return _strict(fn, extra, dict(hints or {}))
 
 
-def _strict(fn: F, options: tuple[str, ...] | None) -> F:
+def _strict(fn: F, options: tuple[str, ...] | None, hints: dict[str, str]) -> F:
     if isinstance(fn, classmethod | staticmethod):
         raise TypeError("apply @strict_keywords below @classmethod/@staticmethod, not above it")
     target = fn.__init__ if isinstance(fn, type) else fn  # type: ignore[misc]
@@ -182,7 +192,7 @@ def _strict(fn: F, options: tuple[str, ...] | None) -> F:
     def check(kwargs: dict[str, Any]) -> None:
         for key in kwargs:
             if key not in known:
-                raise UnknownOptionError(label, key, known)
+                raise UnknownOptionError(label, key, known, hints.get(key))
 
     if isinstance(fn, type):
         original = fn.__init__  # type: ignore[misc]

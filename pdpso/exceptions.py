@@ -73,10 +73,25 @@ class UnknownNameError(PdpsoError, KeyError):
 
 
 class UnknownOptionError(UnknownNameError, TypeError):
-    """A function or class was given a keyword argument it does not take."""
+    """A function or class was given a keyword argument it does not take.
 
-    def __init__(self, function: str, name: str, known: list[str] | tuple[str, ...]) -> None:
+    Attributes:
+        hint: where the option belongs instead (e.g. a field of a value object), or None.
+    """
+
+    def __init__(
+        self,
+        function: str,
+        name: str,
+        known: list[str] | tuple[str, ...],
+        hint: str | None = None,
+    ) -> None:
+        self.hint = hint
         super().__init__(f"option of {function}()", name, known)
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return text if self.hint is None else f"{text}; {self.hint}"
 
 
 class ZieglerNicholsError(PdpsoError, RuntimeError):

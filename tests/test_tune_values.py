@@ -162,3 +162,21 @@ def test_a_summary_of_an_earlier_format_is_refused(tmp_path: Path, capsys):
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "--from" in lines[0]
     assert "'pdpso.summary/1'" in lines[0] and "earlier pdpso" in lines[0]
+
+
+def test_a_setting_given_flat_says_where_it_belongs():
+    """A new user's flat keyword is refused, and the error names the value object it goes in."""
+    exp = tuning_experiment()
+    cases = {
+        "bounds": "pdpso.SearchSpace(bounds=...)",
+        "gain_margin": "cost=pdpso.Cost(gain_margin=...)",
+        "checkpoint": "run=pdpso.RunOptions(checkpoint=...)",
+        "t_final": "experiment.replace(t_final=...)",
+        "integrator": "experiment.replace(solver=experiment.solver.replace(integrator=...))",
+    }
+    for key, where in cases.items():
+        with pytest.raises(UnknownOptionError) as info:
+            pdpso.tune(exp, **{key: 1})
+        assert info.value.name == key and where in str(info.value)
+    with pytest.raises(UnknownOptionError, match=r"sampling=experiment\.sampling\.replace"):
+        pdpso.simulate(exp, pdpso.ComputedTorque(1.0, 1.0), rate=500.0)

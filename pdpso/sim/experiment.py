@@ -449,6 +449,22 @@ class Experiment:
         )
 
 
+def setting_hints() -> dict[str, str]:
+    """Where each setting of a run lives, for the error of a function given one as a keyword:
+    ``t_final`` is a field of :class:`Experiment`, ``rate`` of its :class:`Sampling`, ..."""
+    hints = {
+        f.name: f"{f.name} is a field of the pdpso.Experiment: experiment.replace({f.name}=...)"
+        for f in dataclasses.fields(Experiment)
+    }
+    for table, cls in (("sampling", Sampling), ("solver", Solver)):
+        for f in dataclasses.fields(cls):
+            hints[f.name] = (
+                f"{f.name} is a field of the experiment's {table} (pdpso.sim.{cls.__name__}): "
+                f"experiment.replace({table}=experiment.{table}.replace({f.name}=...))"
+            )
+    return hints
+
+
 def _check_format(d: Mapping[str, Any], where: str) -> None:
     """Refuse a dict of another layout than :data:`FORMAT`, naming the version that wrote it."""
     version = d.get("format")

@@ -21,7 +21,7 @@ from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.sim import integrators
 from pdpso.sim.controllers import BoundController, Controller
 from pdpso.sim.costs import EarlyStop, RunningCost
-from pdpso.sim.experiment import Experiment
+from pdpso.sim.experiment import Experiment, setting_hints
 from pdpso.sim.limits import LimitTracker, limits_info
 from pdpso.sim.metrics import INTEGRALS
 from pdpso.sim.result import SimResult
@@ -208,7 +208,7 @@ class ClosedLoop:
         return self.cost.should_stop(rows, integ)
 
 
-@strict_keywords
+@strict_keywords(hints=setting_hints())
 def simulate(
     experiment: Experiment,
     controller: Controller,

@@ -16,6 +16,7 @@ is refused, and so is a checkpoint of an earlier format; Ctrl-C raises
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 from pathlib import Path
@@ -30,7 +31,7 @@ from pdpso.optimizers import checkpoint as checkpoints
 from pdpso.optimizers.checkpoint import problem_fingerprint
 from pdpso.optimizers.driver import resolve
 from pdpso.sim.controllers import ComputedTorque
-from pdpso.sim.experiment import Experiment
+from pdpso.sim.experiment import Experiment, setting_hints
 from pdpso.sim.simulator import simulate
 from pdpso.tuning import batch as batches
 from pdpso.tuning.batch import Batch, RobustReport
@@ -50,7 +51,21 @@ Array = np.ndarray
 TUNING_FORMAT = "pdpso.tuning.problem/2"
 
 
-@strict_keywords
+def _hints() -> dict[str, str]:
+    """Where a setting given to :func:`tune` as a keyword belongs: the experiment or one of
+    tune's value objects."""
+    hints = setting_hints()
+    for cls, call in (
+        (SearchSpace, "tune(experiment, pdpso.SearchSpace({}=...))"),
+        (Cost, "tune(experiment, cost=pdpso.Cost({}=...))"),
+        (RunOptions, "tune(experiment, run=pdpso.RunOptions({}=...))"),
+    ):
+        for f in dataclasses.fields(cls):
+            hints[f.name] = f"{f.name} is a field of pdpso.{cls.__name__}: " + call.format(f.name)
+    return hints
+
+
+@strict_keywords(hints=_hints())
 def tune(
     experiment: Experiment,
     space: SearchSpace | None = None,
