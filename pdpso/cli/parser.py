@@ -10,6 +10,7 @@ from pdpso.cli import config
 from pdpso.cli.commands import EXIT_USAGE, cmd_animate, cmd_reproduce, cmd_robots, cmd_simulate
 from pdpso.cli.tuning import cmd_tune
 from pdpso.exceptions import PdpsoError
+from pdpso.sim.limits import MAX_SATURATION
 
 
 class _Parser(argparse.ArgumentParser):
@@ -307,7 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(penalty, default) or only saturates (off)",
     )
     g.add_argument(
-        "--max-saturation", type=float, help="feasible saturated fraction of time (default 0.01)"
+        "--max-saturation",
+        type=float,
+        help=f"feasible saturated fraction of time (default {MAX_SATURATION:g})",
     )
     g.add_argument(
         "--gain-margin",

@@ -37,6 +37,9 @@ Array = np.ndarray
 #: |τ| at or above this fraction of the limit counts as saturated (float round-off of a clip)
 SATURATED = 1.0 - 1e-9
 MEASURES = ("effort", "saturated", "velocity", "excursion")
+#: the largest fraction of the time an actuator may saturate in a feasible run (the default of
+#: :meth:`LimitReport.within` and of the tuning cost's ``max_saturation``)
+MAX_SATURATION = 0.01
 
 
 def limits_info(lower: Array, upper: Array, velocity: Array, effort: Array | None) -> dict:
@@ -122,7 +125,7 @@ class LimitReport:
     units: list[str]
     ranges: Array | None = None
 
-    def within(self, max_saturation: float = 0.01) -> Array:
+    def within(self, max_saturation: float = MAX_SATURATION) -> Array:
         """Items (B,) that stayed inside every position and velocity limit and saturated at
         most ``max_saturation`` of the time on every joint (NaN saturation counts as within)."""
         sat = np.nan_to_num(self.saturated, nan=0.0)
@@ -132,7 +135,7 @@ class LimitReport:
             & (sat <= max_saturation).all(-1)
         )
 
-    def violation(self, max_saturation: float = 0.01) -> Array:
+    def violation(self, max_saturation: float = MAX_SATURATION) -> Array:
         """How far each item (B,) is from :meth:`within`: Σ_j excursion_j / range_j +
         max(0, velocity_j − 1) + max(0, saturated_j − max_saturation) (0 when within)."""
         r = np.ones(self.excursion.shape[-1]) if self.ranges is None else self.ranges

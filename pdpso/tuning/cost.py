@@ -33,6 +33,7 @@ import numpy as np
 from pdpso.checks import choice, real, strict_keywords
 from pdpso.exceptions import ConfigError
 from pdpso.sim.experiment import Experiment
+from pdpso.sim.limits import MAX_SATURATION
 from pdpso.tuning.margins import GAIN_MARGIN, PHASE_MARGIN
 
 Array = np.ndarray
@@ -139,7 +140,7 @@ class Cost:
     criterion: str = "rms"
     effort_weight: float = 0.0
     constraints: str = "penalty"
-    max_saturation: float = 0.01
+    max_saturation: float = MAX_SATURATION
     gain_margin: float | None = GAIN_MARGIN
     phase_margin: float | None = PHASE_MARGIN
     aggregate: str = "mean"
