@@ -26,6 +26,7 @@ RANKS = {
     "exceptions": 0,
     "checks": 0,
     "files": 0,
+    "values": 0,
     "model": 1,
     "optimizers": 1,
     "sim": 2,

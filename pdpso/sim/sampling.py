@@ -11,10 +11,11 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from pdpso.checks import integer, numbers, positive, strict_keywords
 from pdpso.exceptions import ConfigError, UnknownOptionError
+from pdpso.values import Settings
 
 #: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
 #: default low-pass cutoff), at most a fifth of the control rate
@@ -23,7 +24,7 @@ VELOCITY_CUTOFF = 100.0
 
 @strict_keywords
 @dataclass(frozen=True, repr=False)
-class Sampling:
+class Sampling(Settings):
     """The controller's sampling and sensing (the defaults: the arm's rate, no delay, true state).
 
     Attributes:
@@ -50,6 +51,8 @@ class Sampling:
         velocity_cutoff: that velocity filter's cutoff [Hz], below half the control rate; None:
             :data:`VELOCITY_CUTOFF` or a fifth of the rate, whichever is lower.
     """
+
+    label: ClassVar[str] = "sampling"
 
     rate: float | str | None = "arm"
     delay: int = 0
@@ -103,22 +106,6 @@ class Sampling:
         if self.velocity_cutoff is not None:
             return self.velocity_cutoff
         return min(VELOCITY_CUTOFF, rate / 5)
-
-    def __repr__(self) -> str:
-        changed = [
-            f"{f.name}={getattr(self, f.name)!r}"
-            for f in dataclasses.fields(self)
-            if getattr(self, f.name) != f.default
-        ]
-        return f"Sampling({', '.join(changed)})"
-
-    def replace(self, **changes: Any) -> Sampling:
-        """A copy with some fields changed, validated like a new one.
-
-        Raises:
-            UnknownOptionError: a name that is not a field.
-        """
-        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON types (``rate=None`` as ``"continuous"``: a file has no null)."""

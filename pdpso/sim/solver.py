@@ -13,11 +13,12 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from pdpso.checks import choice, integer, numbers, positive, strict_keywords
 from pdpso.exceptions import ConfigError, UnknownOptionError
 from pdpso.sim.tableaus import TABLEAUS, tableau
+from pdpso.values import Settings
 
 #: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
 INTEGRATORS = ("rk4", "adaptive", *TABLEAUS)
@@ -30,7 +31,7 @@ KINK_RTOL = 3e-6
 
 @strict_keywords
 @dataclass(frozen=True, repr=False)
-class Solver:
+class Solver(Settings):
     """The integrator and its settings.
 
     Attributes:
@@ -47,6 +48,8 @@ class Solver:
         substeps: RK4 steps per grid interval, an integer >= 1.
         bound: |q| [rad] or |q̇| [rad/s] beyond this marks an item diverged, > 0 (inf: never).
     """
+
+    label: ClassVar[str] = "solver"
 
     integrator: str = "adaptive"
     rtol: float | None = None
@@ -81,22 +84,6 @@ class Solver:
     def method(self) -> str:
         """The integrator's name in words (``"fixed-step RK4"``, ``"Verner's 7(6) ..."``)."""
         return tableau(self.integrator).title if self.adaptive else "fixed-step RK4"
-
-    def __repr__(self) -> str:
-        changed = [
-            f"{f.name}={getattr(self, f.name)!r}"
-            for f in dataclasses.fields(self)
-            if getattr(self, f.name) != f.default
-        ]
-        return f"Solver({', '.join(changed)})"
-
-    def replace(self, **changes: Any) -> Solver:
-        """A copy with some fields changed, validated like a new one.
-
-        Raises:
-            UnknownOptionError: a name that is not a field.
-        """
-        return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON types (an infinite ``bound`` as ``"inf"``: JSON has no inf)."""

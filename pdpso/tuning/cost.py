@@ -24,9 +24,8 @@ checked in closed form before anything is simulated (:mod:`pdpso.tuning.margins`
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from pdpso.exceptions import ConfigError
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.limits import MAX_SATURATION
 from pdpso.tuning.margins import GAIN_MARGIN, PHASE_MARGIN
+from pdpso.values import Settings
 
 Array = np.ndarray
 
@@ -103,7 +103,7 @@ class Aggregate:
 
 @strict_keywords
 @dataclass(frozen=True)
-class Cost:
+class Cost(Settings):
     """What a gain set costs in :func:`pdpso.tune`.
 
     cost = Σ_j criterion_j + effort_weight · Σ_j RMS(τ_j), where RMS(τ_j) = sqrt(∫τ_j² dt / T),
@@ -136,6 +136,8 @@ class Cost:
         alpha: the CVaR level, 0 <= alpha < 1 (``aggregate="cvar"``: the mean of the worst
             ⌈(1 − alpha) S⌉ costs).
     """
+
+    label: ClassVar[str] = "cost"
 
     criterion: str = "rms"
     effort_weight: float = 0.0
@@ -216,23 +218,3 @@ class Cost:
     def violation(self, result) -> Array:
         """How far each item's run (B,) is from the limits (0: feasible; see the module)."""
         return np.nan_to_num(result.limits().violation(self.max_saturation), nan=0.0)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The fields as JSON types."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    @classmethod
-    @strict_keywords
-    def from_dict(cls, d: Mapping[str, Any]) -> Cost:
-        """The cost of a :meth:`to_dict` dict (a missing field: its default).
-
-        Args:
-            d: some of the fields, by name.
-
-        Raises:
-            UnknownOptionError: a key that is no field, naming it.
-            ConfigError: a bad value, naming its field.
-        """
-        if not isinstance(d, Mapping):
-            raise ConfigError("cost", "a mapping of Cost's fields", d)
-        return cls(**d)  # an unknown key: UnknownOptionError, from strict_keywords

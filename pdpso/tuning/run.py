@@ -12,19 +12,20 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from pdpso.checks import flag, integer, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
+from pdpso.values import Settings
 
 Array = np.ndarray
 
 
 @strict_keywords
 @dataclass(frozen=True)
-class RunOptions:
+class RunOptions(Settings):
     """How :func:`pdpso.tune` runs.
 
     Attributes:
@@ -45,6 +46,8 @@ class RunOptions:
             ``{"kp", "kd"[, "ki"]}``, each a number or one per joint; None: found by a nominal
             search with the same settings (1/S of the robust search's work).
     """
+
+    label: ClassVar[str] = "run"
 
     checkpoint: str | os.PathLike[str] | None = None
     checkpoint_every: int = 10
@@ -95,22 +98,6 @@ class RunOptions:
             if gains is None
             else {k: list(v) if isinstance(v, tuple) else v for k, v in gains.items()},
         }
-
-    @classmethod
-    @strict_keywords
-    def from_dict(cls, d: Mapping[str, Any]) -> RunOptions:
-        """The options of a :meth:`to_dict` dict (a missing field: its default).
-
-        Args:
-            d: some of the fields, by name.
-
-        Raises:
-            UnknownOptionError: a key that is no field, naming it.
-            ConfigError: a bad value, naming its field.
-        """
-        if not isinstance(d, Mapping):
-            raise ConfigError("run", "a mapping of RunOptions' fields", d)
-        return cls(**d)  # an unknown key: UnknownOptionError, from strict_keywords
 
     @property
     def checkpoint_path(self) -> Path | None:

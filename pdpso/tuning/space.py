@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from pdpso.checks import choice, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.sim.experiment import Experiment
 from pdpso.tuning.margins import GAIN_MARGIN, stable_bandwidth
+from pdpso.values import Settings
 
 Array = np.ndarray
 GAIN_NAMES = ("kp", "kd", "ki")
@@ -41,7 +42,7 @@ _ZETA_GRID = np.linspace(*ZETA_RANGE, 35)
 
 @strict_keywords
 @dataclass(frozen=True)
-class SearchSpace:
+class SearchSpace(Settings):
     """What :func:`pdpso.tune` searches.
 
     Attributes:
@@ -54,6 +55,8 @@ class SearchSpace:
             joints, per joint for more.
         terms: ``"pd"`` or ``"pid"``: which gains of the law are searched (Ki = 0 for PD).
     """
+
+    label: ClassVar[str] = "space"
 
     bounds: Mapping[str, Any] | None = None
     sharing: str | None = None
@@ -95,22 +98,6 @@ class SearchSpace:
         if self.bounds is not None:
             bounds = {k: np.asarray(v, dtype=float).tolist() for k, v in self.bounds.items()}
         return {"terms": self.terms, "sharing": self.sharing, "bounds": bounds}
-
-    @classmethod
-    @strict_keywords
-    def from_dict(cls, d: Mapping[str, Any]) -> SearchSpace:
-        """The space of a :meth:`to_dict` dict (a missing field: its default).
-
-        Args:
-            d: some of the fields, by name.
-
-        Raises:
-            UnknownOptionError: a key that is no field, naming it.
-            ConfigError: a bad value, naming its field.
-        """
-        if not isinstance(d, Mapping):
-            raise ConfigError("space", "a mapping of SearchSpace's fields", d)
-        return cls(**d)  # an unknown key: UnknownOptionError, from strict_keywords
 
 
 def _checked_bounds(bounds: Any, terms: str) -> dict[str, tuple]:

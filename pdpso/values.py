@@ -1,0 +1,56 @@
+"""The base of pdpso's settings objects (:class:`Settings`): frozen dataclasses that derive
+variants with :meth:`~Settings.replace` and round-trip through plain dicts, so that checkpoints,
+summaries and TOML tables are made from them rather than re-listed."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, ClassVar, Self
+
+from pdpso.checks import strict_keywords
+from pdpso.exceptions import ConfigError
+
+
+class Settings:
+    """Mixin of a frozen settings dataclass: ``replace``, ``to_dict``, ``from_dict`` and (with
+    ``repr=False`` on the dataclass) a repr of the fields that differ from their defaults."""
+
+    #: the name a bad :meth:`from_dict` argument is reported under (``"cost"``, ``"run"``)
+    label: ClassVar[str] = "settings"
+
+    def replace(self, **changes: Any) -> Self:
+        """A copy with some fields changed, validated like a new one.
+
+        Raises:
+            UnknownOptionError: a name that is not a field.
+        """
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields by name (each class states what it writes differently)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+
+    @classmethod
+    @strict_keywords
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The settings of a :meth:`to_dict` dict (a missing field: its default).
+
+        Args:
+            d: some of the fields, by name.
+
+        Raises:
+            UnknownOptionError: a key that is no field, naming it.
+            ConfigError: a bad value, naming its field.
+        """
+        if not isinstance(d, Mapping):
+            raise ConfigError(cls.label, f"a mapping of {cls.__name__}'s fields", d)
+        return cls(**d)  # an unknown key: UnknownOptionError, from the class's strict_keywords
+
+    def __repr__(self) -> str:
+        changed = [
+            f"{f.name}={getattr(self, f.name)!r}"
+            for f in dataclasses.fields(self)  # type: ignore[arg-type]
+            if getattr(self, f.name) != f.default
+        ]
+        return f"{type(self).__name__}({', '.join(changed)})"
