@@ -9,7 +9,10 @@ from collections.abc import Mapping
 from typing import Any, ClassVar, Self
 
 from pdpso.checks import strict_keywords
-from pdpso.exceptions import ConfigError
+from pdpso.exceptions import ConfigError, UnknownOptionError
+
+#: what :meth:`Settings._read` returns for a value that stands for the field's default
+DEFAULT: Any = object()
 
 
 class Settings:
@@ -45,7 +48,22 @@ class Settings:
         """
         if not isinstance(d, Mapping):
             raise ConfigError(cls.label, f"a mapping of {cls.__name__}'s fields", d)
-        return cls(**d)  # an unknown key: UnknownOptionError, from the class's strict_keywords
+        known = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+        kwargs: dict[str, Any] = {}
+        for key, value in d.items():
+            if key not in known:
+                raise UnknownOptionError(f"{cls.__name__}.from_dict", key, known)
+            value = cls._read(key, value)
+            if value is not DEFAULT:
+                kwargs[key] = value
+        return cls(**kwargs)
+
+    @classmethod
+    def _read(cls, key: str, value: Any) -> Any:
+        """A field's value as a file writes it -> the constructor's (:data:`DEFAULT`: leave the
+        field at its default). Here: as it is; a class whose :meth:`to_dict` encodes a value
+        decodes it here."""
+        return value
 
     def __repr__(self) -> str:
         changed = [

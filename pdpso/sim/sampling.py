@@ -9,13 +9,12 @@ control) is checked by the experiment, which also resolves ``rate`` (:attr:`Expe
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from pdpso.checks import integer, numbers, positive, strict_keywords
-from pdpso.exceptions import ConfigError, UnknownOptionError
-from pdpso.values import Settings
+from pdpso.exceptions import ConfigError
+from pdpso.values import DEFAULT, Settings
 
 #: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
 #: default low-pass cutoff), at most a fifth of the control rate
@@ -115,29 +114,17 @@ class Sampling(Settings):
         return d
 
     @classmethod
-    @strict_keywords
-    def from_dict(cls, d: Mapping[str, Any]) -> Sampling:
-        """Rebuild :meth:`to_dict`'s dict (every field optional; numbers may be π strings).
-
-        Raises:
-            UnknownOptionError: a key that is not a field.
-            ConfigError: a bad value, named ``sampling.<field>``.
-        """
-        known = [f.name for f in dataclasses.fields(cls)]
-        kwargs: dict[str, Any] = {}
-        for key, value in d.items():
-            if key not in known:
-                raise UnknownOptionError("Sampling.from_dict", key, known)
-            if value is None:
-                continue
-            if key == "rate" and value in ("arm", "continuous"):
-                kwargs[key] = None if value == "continuous" else value
-            elif key == "rate" and isinstance(value, str):
-                try:
-                    kwargs[key] = numbers(value, "sampling.rate")
-                except ConfigError as e:
-                    expected = "'arm', 'continuous' or a rate > 0 [Hz]"
-                    raise ConfigError("sampling.rate", expected, value) from e
-            else:
-                kwargs[key] = numbers(value, f"sampling.{key}")
-        return cls(**kwargs)
+    def _read(cls, key: str, value: Any) -> Any:
+        """A field of :meth:`to_dict`'s dict (None: the default; numbers may be π strings),
+        named ``sampling.<field>`` on error."""
+        if value is None:
+            return DEFAULT
+        if key == "rate" and value in ("arm", "continuous"):
+            return None if value == "continuous" else value
+        if key == "rate" and isinstance(value, str):
+            try:
+                return numbers(value, "sampling.rate")
+            except ConfigError as e:
+                expected = "'arm', 'continuous' or a rate > 0 [Hz]"
+                raise ConfigError("sampling.rate", expected, value) from e
+        return numbers(value, f"sampling.{key}")

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from pdpso.checks import choice, integer, numbers, positive, strict_keywords
-from pdpso.exceptions import ConfigError, UnknownOptionError
+from pdpso.exceptions import ConfigError
 from pdpso.sim.tableaus import TABLEAUS, tableau
-from pdpso.values import Settings
+from pdpso.values import DEFAULT, Settings
 
 #: integrator names: fixed-step RK4, and the adaptive pairs ("adaptive" is Verner 7(6))
 INTEGRATORS = ("rk4", "adaptive", *TABLEAUS)
@@ -93,25 +92,13 @@ class Solver(Settings):
         return d
 
     @classmethod
-    @strict_keywords
-    def from_dict(cls, d: Mapping[str, Any]) -> Solver:
-        """Rebuild :meth:`to_dict`'s dict (every field optional; numbers may be π strings).
-
-        Raises:
-            UnknownOptionError: a key that is not a field.
-            ConfigError: a bad value, named ``solver.<field>``.
-        """
-        known = [f.name for f in dataclasses.fields(cls)]
-        kwargs: dict[str, Any] = {}
-        for key, value in d.items():
-            if key not in known:
-                raise UnknownOptionError("Solver.from_dict", key, known)
-            if value is None:
-                continue
-            if key in ("integrator", "error_control"):
-                if not isinstance(value, str):
-                    raise ConfigError(f"solver.{key}", "a string", value)
-                kwargs[key] = value
-            else:
-                kwargs[key] = numbers(value, f"solver.{key}")
-        return cls(**kwargs)
+    def _read(cls, key: str, value: Any) -> Any:
+        """A field of :meth:`to_dict`'s dict (None: the default; numbers may be π strings),
+        named ``solver.<field>`` on error."""
+        if value is None:
+            return DEFAULT
+        if key in ("integrator", "error_control"):
+            if not isinstance(value, str):
+                raise ConfigError(f"solver.{key}", "a string", value)
+            return value
+        return numbers(value, f"solver.{key}")
