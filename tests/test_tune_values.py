@@ -14,6 +14,7 @@ from pdpso import Cost, RunOptions, SearchSpace
 from pdpso.cli import main
 from pdpso.exceptions import CheckpointError, ConfigError, UnknownOptionError
 from pdpso.optimizers import checkpoint as checkpoints
+from pdpso.optimizers.checkpoint import problem_fingerprint
 from pdpso.paper.reproduce import TUNING_BOUNDS, tuning_experiment
 from pdpso.tuning.tuner import TUNING_FORMAT
 
@@ -144,15 +145,15 @@ def test_a_checkpoint_of_an_earlier_format_is_refused(tmp_path: Path):
     pdpso.tune(exp, space, optimizer=cfg, run=RunOptions(checkpoint=path, checkpoint_every=1))
     arrays, meta = checkpoints.read(path)
     assert meta["problem"]["format"] == TUNING_FORMAT
-    problem = {k: v for k, v in meta["problem"].items() if k != "format"}  # as format 1 was
-    meta = {**meta, "problem": problem, "problem_fingerprint": None}
+    problem = {**meta["problem"], "format": "pdpso.tuning.problem/1"}
+    meta = {**meta, "problem": problem, "problem_fingerprint": problem_fingerprint(problem)}
     checkpoints.write(path, arrays, {k: v for k, v in meta.items() if k != "format"})
     with pytest.raises(CheckpointError) as info:
         pdpso.tune(exp, space, optimizer=cfg, run=RunOptions(resume=path))
     message = str(info.value)
     assert len(message.splitlines()) == 1
     assert "'pdpso.tuning.problem/1'" in message and str(path) in message
-    assert "earlier pdpso" in message
+    assert "another pdpso" in message
 
 
 def test_a_summary_of_an_earlier_format_is_refused(tmp_path: Path, capsys):

@@ -202,8 +202,8 @@ def check_problem(path: Path, meta: dict[str, Any], problem: dict[str, Any] | No
 
     Raises:
         CheckpointError: it records no problem while one is given, records one while none is
-            given, its problem does not match its fingerprint, or the problems differ (naming
-            the first field that does).
+            given, its problem does not match its fingerprint, is of another ``"format"`` than
+            the given one's, or the problems differ (naming the first field that does).
     """
     saved = meta.get("problem")
     if saved is None and problem is not None:
@@ -218,6 +218,13 @@ def check_problem(path: Path, meta: dict[str, Any], problem: dict[str, Any] | No
     fingerprint = meta.get("problem_fingerprint")
     if not isinstance(saved, dict) or fingerprint != problem_fingerprint(saved):
         raise damaged(path, "its problem does not match its fingerprint")
+    if problem is not None and saved.get("format") != problem.get("format"):
+        # a problem description that says its format is compared as a whole only within one
+        raise CheckpointError(
+            path,
+            f"checkpoint {path} holds a problem of format {saved.get('format')!r}, written by "
+            f"another pdpso; this one resumes {problem.get('format')!r}: start a new run",
+        )
     if problem is None:
         raise CheckpointError(
             path,

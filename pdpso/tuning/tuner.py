@@ -25,9 +25,8 @@ from typing import Any
 import numpy as np
 
 from pdpso.checks import flag, jsonable, strict_keywords
-from pdpso.exceptions import CheckpointError, ConfigError, SearchInterrupted, TuningInterrupted
+from pdpso.exceptions import ConfigError, SearchInterrupted, TuningInterrupted
 from pdpso.optimizers import METHODS, Optimizer, PSOConfig, SearchResult, minimize
-from pdpso.optimizers import checkpoint as checkpoints
 from pdpso.optimizers.checkpoint import problem_fingerprint
 from pdpso.optimizers.driver import resolve
 from pdpso.sim.controllers import ComputedTorque
@@ -152,8 +151,6 @@ def tune(
                 "scenarios", "scenarios built around the experiment tuned on", "another experiment"
             )
     problem = tuning_problem(exp, space, cost, search, scenarios, run.early_stopping)
-    if run.resume is not None:
-        refuse_earlier_format(Path(run.resume))
     batch = Batch((exp,) if scenarios is None else tuple(scenarios.experiments()), cost)
     combine = cost.combine
     counters = {"stopped": 0, "simulations": 0}
@@ -317,22 +314,6 @@ def tuning_problem(
             "early_stopping": early_stopping,
         }
     )
-
-
-def refuse_earlier_format(path: Path) -> None:
-    """Refuse, in one line, a tuning checkpoint whose problem is of another format than
-    :data:`TUNING_FORMAT` (a damaged or missing file is refused by the checkpoint reader)."""
-    _, meta = checkpoints.read(path)
-    problem = meta.get("problem")
-    if not isinstance(problem, dict):
-        return  # the driver refuses a checkpoint that records no problem
-    found = problem.get("format", "pdpso.tuning.problem/1")
-    if found != TUNING_FORMAT:
-        raise CheckpointError(
-            path,
-            f"checkpoint {path} holds a tuning problem of format {found!r}, written by an earlier "
-            f"pdpso; this pdpso resumes {TUNING_FORMAT!r} only: start a new run",
-        )
 
 
 def _given(name: str, value: Any, kind: type) -> Any:
