@@ -85,12 +85,26 @@ def number(value: Any, where: str) -> float:
     raise ConfigError(where, "a number (or a string like '5*pi')", value)
 
 
+def floats(name: str, value: Any, expected: str = "numbers", *, ndmin: int = 0) -> np.ndarray:
+    """A new float array of ``value``, or a :class:`ConfigError` naming ``name``: a text, a
+    bool, None or anything numpy cannot read as numbers is refused, not converted (``"20"``
+    or ``True`` is no gain). Finiteness and shape are the caller's to check."""
+    if value is None or isinstance(value, str | bytes | bool | np.bool_):
+        raise ConfigError(name, expected, value)
+    try:
+        kind = np.asarray(value).dtype.kind
+        if kind not in "iufO":  # texts, bools, dates, complex numbers
+            raise ConfigError(name, expected, value)
+        return np.array(value, dtype=float, ndmin=ndmin)
+    except (TypeError, ValueError, OverflowError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(name, expected, value) from e
+
+
 def pose(name: str, value: Any, n: int) -> np.ndarray:
     """A copy of ``value`` as n finite joint positions [rad or m], shape (n,)."""
-    try:
-        q = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, f"{n} finite joint positions [rad or m]", value) from e
+    q = floats(name, value, f"{n} finite joint positions [rad or m]")
     if q.shape != (n,):
         raise ShapeError(name, f"{n} joint positions, shape ({n},)", q.shape)
     if not np.all(np.isfinite(q)):

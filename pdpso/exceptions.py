@@ -7,6 +7,7 @@ exception it resembles, so ``except ValueError`` keeps working for callers that 
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -178,6 +179,30 @@ def _rebuild_checkpoint_error(path: Path, reason: str, kwargs: dict[str, Any]) -
     return CheckpointError(path, reason, **kwargs)
 
 
-def _short(value: Any, limit: int = 120) -> str:
-    text = repr(value)
+#: how long a value's text (an array, a list) may be in a message before it is cut
+SHOWN_VALUE = 120
+#: how long a text (a message of another error, a name) may be; its paths are shortened first
+SHOWN_TEXT = 2000
+#: a path in a text: a run of at least three "/name" parts
+_PATH = re.compile(r"(?:[A-Za-z]:)?(?:/[^/\s'\"():,;]+){3,}/?")
+
+
+def short_paths(text: str, keep: int = 2) -> str:
+    """``text`` with each long path cut to its last ``keep`` parts (``.../folder/arm.urdf``):
+    a message under a deep folder keeps its point, the file name stays."""
+
+    def cut(match: re.Match[str]) -> str:
+        path = match.group(0)
+        parts = path.rstrip("/").split("/")
+        return path if len(parts) <= keep + 2 else ".../" + "/".join(parts[-keep:])
+
+    return _PATH.sub(cut, text)
+
+
+def _short(value: Any) -> str:
+    """A value for a message, cut after :data:`SHOWN_VALUE` characters; a longer text keeps its
+    whole point instead: its paths are shortened, not the problem."""
+    text, limit = repr(value), SHOWN_VALUE
+    if isinstance(value, str | os.PathLike) and len(text) > limit:
+        text, limit = repr(short_paths(str(value))), SHOWN_TEXT
     return text if len(text) <= limit else text[: limit - 3] + "..."

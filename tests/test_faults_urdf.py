@@ -461,6 +461,36 @@ def test_singular_combination_of_joints_is_rejected(tmp_path):
     _rejected(_write(tmp_path, text), "singular", "'s1' (link 'a')", "'s2' (link 'b')")
 
 
+def test_a_huge_mass_is_blamed_on_its_link_not_on_the_joint_it_outweighs(tmp_path):
+    """1e30 kg on link1 of the paper's arm leaves joint2's own inertia (1 kg·m²) below the
+    rounding of M's largest entry: the message names link1, its mass and the ratio."""
+    root = etree.fromstring(PAPER_URDF.read_bytes())
+    root.find("link[@name='link1']/inertial/mass").set("value", "1e30")
+    error = _rejected(
+        _write(tmp_path, etree.tostring(root, encoding="unicode")),
+        "link 'link1' (mass 1e+30 kg) outweighs the rest of the arm",
+        "joint 'joint2' moves 1 kg·m²",
+        "check the <inertial> of link 'link1'",
+    )
+    assert "moves no inertia" not in str(error)
+
+
+def test_a_deep_path_keeps_the_whole_problem_from_the_command_line(tmp_path, capsys):
+    """Under a deep folder the CLI's message shortens the path, never the problem."""
+    from pdpso.cli.main import main
+
+    deep = tmp_path.joinpath(*(c * 40 for c in "abcd"))
+    deep.mkdir(parents=True)
+    root = etree.fromstring(PAPER_URDF.read_bytes())
+    root.find("link[@name='link1']/inertial/mass").set("value", "-1")
+    path = _write(deep, etree.tostring(root, encoding="unicode"))
+    assert main(["simulate", "--urdf", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "link 'link1' <mass value='-1'>: a mass must be >= 0" in err, err
+    assert f".../{'d' * 40}/arm.urdf" in err, err
+
+
 def test_absurd_magnitude_is_rejected_before_it_gives_nan(tmp_path):
     """A centre of mass 3.7e24 m along a joint axis: M stays well conditioned, but the world-frame
     ABA the simulator runs loses every digit (hypothesis found it)."""

@@ -244,7 +244,7 @@ def build_experiment(cfg: dict) -> Experiment:
             body = tables.get(table)
             if isinstance(body, dict) and body.get("urdf") is not None:
                 if Path(str(body["urdf"])) == Path(str(e.path)):
-                    expected = "a URDF file of a fixed-base arm"
+                    expected = "a URDF file pdpso can load"
                     raise ConfigError(f"{where}: {table}.urdf", expected, str(e)) from e
         robot = next((t for t in ("arm", "plant") if (tables.get(t) or {}).get("robot")), None)
         if robot is None:

@@ -81,8 +81,13 @@ def _check_dynamics(model: pin.Model, source: str | Path, q0: np.ndarray, pose: 
             owner[joint.idx_v + k] = j
     diag = np.diag(m)
     scale = max(float(np.abs(diag).max(initial=0.0)), np.finfo(float).tiny)
+    pin.forwardKinematics(model, data, q0)
     for i, value in enumerate(diag):
         if value <= SINGULAR_RTOL * scale:
+            # a joint that moves inertia of its own, lost beside another's huge entry: the
+            # fault is the link that makes that entry huge, not the joint
+            if value > SINGULAR_RTOL * _spread(model, data, owner[i], model.subtrees[owner[i]]):
+                raise _outweighed(model, data, source, pose, owner, diag, i)
             raise _moves_no_inertia(model, source, pose, i, owner[i], value)
     # scaled to entries <= 1 (the test is homogeneous), LAPACK converges even near 1e308
     moments, vectors = np.linalg.eigh(m / scale)
@@ -117,17 +122,46 @@ def _check_dynamics(model: pin.Model, source: str | Path, q0: np.ndarray, pose: 
     # inertia its subtree could have about the joint (all of it at right angles to the axis), a
     # mass on the axis gives rounding noise (1e-33 for 1 kg at 1 m), and the accelerations of
     # any torque are then noise too.
-    pin.forwardKinematics(model, data, q0)
     for i, value in enumerate(diag):
-        j = owner[i]
-        origin = data.oMi[j].translation
-        spread = 0.0
-        for k in model.subtrees[j]:
-            body = model.inertias[k]
-            arm = data.oMi[k].act(body.lever) - origin
-            spread += body.mass * float(arm @ arm) + float(np.trace(body.inertia))
-        if value <= SINGULAR_RTOL * spread:
-            raise _moves_no_inertia(model, source, pose, i, j, value)
+        if value <= SINGULAR_RTOL * _spread(model, data, owner[i], model.subtrees[owner[i]]):
+            raise _moves_no_inertia(model, source, pose, i, owner[i], value)
+
+
+def _spread(model: pin.Model, data: pin.Data, joint: int, bodies: Sequence[int]) -> float:
+    """The inertia the bodies (joint ids) could have about joint ``joint`` (all of it at right
+    angles to the axis) [kg·m²], at the pose of ``data``'s kinematics."""
+    origin = data.oMi[joint].translation
+    spread = 0.0
+    for k in bodies:
+        inertia = model.inertias[k]
+        arm = data.oMi[k].act(inertia.lever) - origin
+        spread += inertia.mass * float(arm @ arm) + float(np.trace(inertia.inertia))
+    return spread
+
+
+def _outweighed(
+    model: pin.Model,
+    data: pin.Data,
+    source: str | Path,
+    pose: str,
+    owner: list[int],
+    diag: np.ndarray,
+    i: int,
+) -> URDFError:
+    """The error of a joint whose entry M[i, i] is lost beside the largest entry: it names the
+    link that holds most of the largest entry's inertia."""
+    top = int(np.argmax(diag))
+    j = owner[top]
+    alone = {k: _spread(model, data, j, [k]) for k in model.subtrees[j]}
+    heavy = max(alone, key=lambda k: alone[k])
+    named = " and ".join(f"link {name!r}" for name in _links_of(model, heavy))
+    return URDFError(
+        source,
+        f"{named} (mass {model.inertias[heavy].mass:.3g} kg) outweighs the rest of the arm: at "
+        f"{pose} joint {model.names[owner[i]]!r} moves {diag[i]:.3g} kg·m² (M[{i},{i}]) beside "
+        f"the {diag[top]:.3g} of joint {model.names[j]!r}, a ratio below {SINGULAR_RTOL:g} that "
+        f"rounding loses; check the <inertial> of {named}",
+    )
 
 
 def _moves_no_inertia(
@@ -144,21 +178,27 @@ def _moves_no_inertia(
 
 def _moved_links(model: pin.Model, joint: int, singular: bool) -> str:
     """What is wrong with the links a joint moves (its child link first), for a message."""
-    subtree = set(model.subtrees[joint])
-    links = [_child_link(model, joint)]
-    for frame in model.frames:
-        if frame.parentJoint in subtree and frame.type == pin.FrameType.BODY:
-            if str(frame.name) not in links:
-                links.append(str(frame.name))
-    named = " and ".join(f"link {name!r}" for name in links)
+    links = [name for k in model.subtrees[joint] for name in _links_of(model, k)]
+    named = " and ".join(f"link {name!r}" for name in dict.fromkeys(links))
     if not singular:
         return f"the links it moves, {named}, have an impossible inertia among them"
     # Pinocchio sums the links fixed to a joint into the joint's body: that sum tells apart
     # links without any inertia from links whose mass lies on the joint axis
-    body = [model.inertias[k] for k in subtree]
+    body = [model.inertias[k] for k in model.subtrees[joint]]
     if all(b.mass == 0 and not np.any(b.inertia) for b in body):
         return f"the links it moves, {named}, carry no inertia"
     return f"the links it moves, {named}, have all their mass on the joint axis"
+
+
+def _links_of(model: pin.Model, joint: int) -> list[str]:
+    """The links fixed to a joint (whose inertias Pinocchio sums into its body), its child link
+    first."""
+    links = [_child_link(model, joint)]
+    for frame in model.frames:
+        if frame.parentJoint == joint and frame.type == pin.FrameType.BODY:
+            if str(frame.name) not in links:
+                links.append(str(frame.name))
+    return links
 
 
 def _child_link(model: pin.Model, joint: int) -> str:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdpso.checks import strict_keywords
+from pdpso.checks import floats, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model.arm import Arm
 
@@ -23,7 +23,7 @@ Array = np.ndarray
 
 def gain_array(name: str, value, n: int, batch: int | None = None) -> Array:
     """Validate a gain: scalar, (n,) or (B, n); finite and >= 0. Returns a read-only array."""
-    arr = np.asarray(value, dtype=float)
+    arr = floats(name, value, "gains: a number, (n,) or (B, n) numbers")
     if arr.ndim > 2 or (arr.ndim >= 1 and arr.shape[-1] not in (1, n)):
         raise ShapeError(name, f"a scalar, ({n},) or (B, {n})", arr.shape)
     if arr.ndim == 2 and batch is not None and arr.shape[0] not in (1, batch):
@@ -67,11 +67,7 @@ class BoundController(ABC):
                 raise ConfigError("torque_limit", "None, 'urdf', a scalar or (n,) [N·m]", limit)
             limit = arm.effort_limits
         if limit is not None:
-            try:
-                lim = np.asarray(limit, dtype=float)
-            except (TypeError, ValueError) as e:
-                expected = "None, 'urdf', a scalar or (n,) [N·m]"
-                raise ConfigError("torque_limit", expected, limit) from e
+            lim = floats("torque_limit", limit, "None, 'urdf', a scalar or (n,) [N·m]")
             if lim.ndim > 1 or lim.size not in (1, n):
                 raise ShapeError("torque_limit", f"a number or {n} limits [N·m]", lim.shape)
             lim = np.broadcast_to(lim, (n,)).copy()

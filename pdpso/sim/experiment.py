@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from pdpso.checks import choice, flag, jsonable, numbers, positive, strict_keywords
+from pdpso.checks import choice, flag, floats, jsonable, numbers, positive, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
 from pdpso.model.arm import Arm
 from pdpso.sim.limits import check_reference
@@ -522,10 +522,7 @@ def _same(a: Any, b: Any) -> bool:
 def _state(name: str, value: Any, n: int) -> Array | None:
     if value is None:
         return None
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError(name, f"numbers, shape ({n},) or (B, {n})", value) from e
+    arr = floats(name, value, f"numbers, shape ({n},) or (B, {n})")
     if arr.ndim not in (1, 2) or arr.shape[-1] != n:
         raise ShapeError(name, f"shape ({n},) or (B, {n})", arr.shape)
     if not np.all(np.isfinite(arr)):
@@ -542,10 +539,7 @@ def _torque_limit(value: Any, n: int) -> Any:
         if value != "urdf":
             raise ConfigError("torque_limit", "None, 'urdf', a number or one per joint", value)
         return value
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as e:
-        raise ConfigError("torque_limit", "None, 'urdf', a number or one per joint", value) from e
+    arr = floats("torque_limit", value, "None, 'urdf', a number or one per joint")
     if arr.ndim > 1 or arr.size not in (1, n):
         raise ShapeError("torque_limit", f"a number or {n} limits [N·m]", arr.shape)
     if np.any(np.isnan(arr)) or np.any(arr <= 0):

@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from pdpso.checks import numbers, strict_keywords
+from pdpso.checks import floats, numbers, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -26,7 +26,7 @@ class Load(Protocol):
 
 
 def _vector(name: str, value, allow_zero: bool = True) -> Array:
-    arr = np.array(value, dtype=float, ndmin=1)  # a copy: the caller's array stays theirs
+    arr = floats(name, value, ndmin=1)  # a copy: the caller's array stays theirs
     if arr.ndim != 1:
         raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
     if not np.all(np.isfinite(arr)) or (not allow_zero and np.any(arr <= 0)):

@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from pdpso.checks import real, strict_keywords
+from pdpso.checks import floats, real, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 
 Array = np.ndarray
@@ -39,7 +39,7 @@ class Reference(Protocol):
 
 
 def _vector(name: str, value: Sequence[float] | float, n: int | None = None) -> Array:
-    arr = np.array(value, dtype=float, ndmin=1)  # a copy: the caller's array stays theirs
+    arr = floats(name, value, ndmin=1)  # a copy: the caller's array stays theirs
     if arr.ndim != 1:
         raise ShapeError(name, "a scalar or a 1-D sequence", arr.shape)
     if n is not None:
@@ -216,8 +216,8 @@ class Waypoints:
     """
 
     def __init__(self, times, positions, bc_type: str = "clamped"):
-        t = np.array(times, dtype=float)
-        p = np.array(positions, dtype=float)
+        t = floats("times", times)
+        p = floats("positions", positions)
         if t.ndim != 1 or t.size < 2:
             raise ShapeError("times", "at least 2 times, shape (K,)", t.shape)
         if p.ndim == 1:
@@ -437,10 +437,7 @@ class Moves:
     """
 
     def __init__(self, poses, durations=1.0, dwell=0.0, t_start: float = 0.0):
-        try:
-            p = np.array(poses, dtype=float)  # a copy: the caller's array stays theirs
-        except (TypeError, ValueError) as e:  # ragged rows, or not numbers
-            raise ConfigError("poses", "(K+1, n) numbers", poses) from e
+        p = floats("poses", poses, "(K+1, n) numbers")  # a copy: the caller's stays theirs
         if p.ndim == 1:
             p = p[:, None]
         if p.ndim != 2 or p.shape[0] < 2:
