@@ -157,6 +157,17 @@ def test_sampled_delayed_loop_on_two_joints_matches(arm):
     np.testing.assert_allclose(got.q[0], want, rtol=0, atol=1e-7)
 
 
+def test_the_torque_held_over_the_last_period_is_recorded_at_t_final(arm):
+    """No sample is taken at t_final: the grid's last torque is the one held since the last
+    sampling instant (not 0, which pulled every real-arm torque figure to 0 and biased RMS τ)."""
+    ref = pdpso.sim.Sine(amplitude=[0.4, 0.6], omega=[2.0, 3.0], offset=[0.1, -0.3])
+    exp = pdpso.Experiment(arm=arm, reference=ref, t_final=0.3, sampling=Sampling(rate=100))
+    res = pdpso.simulate(exp, pdpso.ComputedTorque([[300.0, 500.0]] * 2, [[25.0, 35.0]] * 2))
+    held = res.tau[:, -11:]  # t = 0.29 ... 0.30 s: the period of the last sample, and t_final
+    assert np.all(np.abs(held[:, 0]) > 1.0)
+    np.testing.assert_array_equal(held, np.broadcast_to(held[:, :1], held.shape))
+
+
 # ---------------------------------------------------------------------------- 2. check_limits
 def ur5_quintic(joint: int, end: float, duration: float = 2.0) -> pdpso.sim.Quintic:
     target = np.zeros(6)

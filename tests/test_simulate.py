@@ -567,8 +567,9 @@ def test_sampled_control_is_piecewise_constant(arm, integrator):
     for j in range(n_periods):
         block = tau[j * ratio : (j + 1) * ratio]
         np.testing.assert_array_equal(block, np.broadcast_to(block[0], block.shape))
-    jumps = np.abs(np.diff(tau[: n_periods * ratio + 1], axis=0)).max(axis=1)
+    jumps = np.abs(np.diff(tau[: n_periods * ratio], axis=0)).max(axis=1)
     assert np.all(jumps[ratio - 1 :: ratio] > 0)  # it changes at every sampling instant
+    np.testing.assert_array_equal(tau[-1], tau[-2])  # no sample at t_final: still the held one
     # the held value is the control law evaluated at the sampling instant
     idx = np.arange(0, n_periods * ratio, ratio)
     ts = res.t[idx]

@@ -11,6 +11,7 @@ is flagged diverged with the reason, rather than returned as a plausible, wrong 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 
@@ -368,8 +369,13 @@ def _fill_series(res: SimResult, system: ClosedLoop, t: Array, ratio, ends: Arra
     res.v_des = np.broadcast_to(vd, (B, T, n)).copy()
     flat = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, T, n)).reshape(B * T, n))  # noqa: E731
     if ratio is not None:
-        idx = np.minimum(np.arange(T) // ratio, system.tau_samples.shape[1] - 1)
-        tau = system.tau_samples[:, idx]
+        # each grid time shows the torque held from the last sampling instant at or before it;
+        # at t_final that is the torque held over the last period (a sample taken at t_final
+        # would act only after the run)
+        before_end = math.ceil((T - 1) / ratio - 1e-9)  # the sampling instants before t_final
+        last = np.clip(system.samples - 1, 0, before_end - 1)[:, None]
+        idx = np.minimum(np.arange(T)[None, :] // ratio, last)
+        tau = np.take_along_axis(system.tau_samples, idx[:, :, None], axis=1)
     else:
         rows = np.repeat(np.arange(B), T)
         z = flat(series[system.z_block]) if system.z_block is not None else None
