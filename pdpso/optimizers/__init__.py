@@ -13,6 +13,7 @@ from pdpso.optimizers.base import (
     SearchHistory,
     SearchResult,
     StopReason,
+    UserState,
 )
 from pdpso.optimizers.cmaes import CMAESConfig
 from pdpso.optimizers.de import DEConfig
@@ -34,5 +35,6 @@ __all__ = [
     "SearchResult",
     "StopReason",
     "Topology",
+    "UserState",
     "minimize",
 ]

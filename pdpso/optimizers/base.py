@@ -80,6 +80,27 @@ class Population(Protocol):
 
 
 @runtime_checkable
+class UserState(Protocol):
+    """State a caller of :func:`~pdpso.optimizers.minimize` keeps beside the search (say,
+    counters its objective updates), saved in checkpoints and restored on resume with the
+    search's own, so that it covers the whole run however often the run was resumed.
+
+    The driver takes :meth:`state` at the end of every completed iteration, so what a
+    checkpoint holds is the caller's state at that iteration even if an interrupt lands while
+    the objective is updating it.
+    """
+
+    def state(self) -> dict[str, Any]:
+        """The state now, JSON-ready (dicts, lists, strings, numbers, booleans, None)."""
+        ...
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Take back a state :meth:`state` gave; raise ValueError, TypeError or KeyError if it
+        is not one (the driver names the checkpoint)."""
+        ...
+
+
+@runtime_checkable
 class Optimizer(Protocol):
     """An optimiser's settings (see the module); a frozen, validated dataclass.
 

@@ -28,8 +28,9 @@ from numpy.typing import NDArray
 from pdpso.exceptions import CheckpointError, ConfigError
 from pdpso.files import atomic_write
 
-#: the checkpoint's format: its JSON metadata records the method, its settings and the problem
-FORMAT = "pdpso.checkpoint/2"
+#: the checkpoint's format: its JSON metadata records the method, its settings, the problem and
+#: the caller's user state (2: before it recorded a user state)
+FORMAT = "pdpso.checkpoint/3"
 
 
 # What a damaged or foreign file makes np.load / zipfile raise (found by overwriting bytes).

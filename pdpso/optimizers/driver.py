@@ -18,6 +18,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,12 +37,14 @@ from pdpso.optimizers.base import (
     SearchHistory,
     SearchResult,
     StopReason,
+    UserState,
     check_array,
     integer,
 )
 from pdpso.optimizers.checkpoint import (
     canonical_problem,
     check_problem,
+    clip,
     damaged,
     from_json,
     is_int,
@@ -113,6 +116,7 @@ def minimize(
     progress: bool = False,
     thresholds: bool = False,
     problem: Mapping[str, Any] | None = None,
+    user_state: UserState | None = None,
 ) -> SearchResult:
     """Minimise ``f`` over the box ``bounds`` with a population-based optimiser.
 
@@ -134,9 +138,10 @@ def minimize(
             :class:`IterationInfo`; returning True stops the run with reason ``"callback"``.
         checkpoint: file to write the optimiser's full state to (NPZ, no pickle) every
             ``checkpoint_every`` iterations, at the end, and when a KeyboardInterrupt stops the
-            run (the state of the last completed iteration; a :class:`SearchInterrupted` is
-            then raised). Written atomically: a temporary file in the same folder, then
-            ``os.replace``. Not a folder.
+            run (a :class:`SearchInterrupted` is then raised). Every write holds the last
+            completed iteration, wherever the interrupt lands, and is atomic (a temporary file
+            in the same folder, then ``os.replace``): an interrupted write leaves the previous
+            file. Not a folder.
         checkpoint_every: iterations between checkpoint writes, >= 1.
         resume: checkpoint file to continue from. The result is bit-for-bit that of an
             uninterrupted run. ``problem``, the method, ``config`` and ``bounds`` must match
@@ -163,6 +168,10 @@ def minimize(
             resume with a problem refuses a checkpoint that records none (written without
             ``problem``) and the other way round. None: nothing beyond
             the settings and ``bounds`` is checked.
+        user_state: state of the caller's own that goes with the run, such as counters ``f``
+            keeps (see :class:`~pdpso.optimizers.base.UserState`): its ``state()`` is taken
+            after every completed iteration and saved with it, and a resume hands the saved one
+            to its ``restore()``, so the caller's counters cover the whole run. None: none.
 
     Returns:
         The best position and cost, the history and the reason for stopping.
@@ -173,8 +182,9 @@ def minimize(
             ``return value of f``).
         CheckpointError: a ``resume`` file that is missing, a folder, damaged (unreadable,
             missing entries, NaN, positions outside the bounds), of an unknown format, or
-            written for another ``problem``, method, ``config`` or ``bounds``; the message
-            names the file and, for a mismatch, the first field that differs with both values.
+            written for another ``problem``, method, ``config`` or ``bounds``, or recording no
+            valid state for ``user_state``; the message names the file and, for a mismatch,
+            the first field that differs with both values.
         SearchInterrupted: a KeyboardInterrupt (Ctrl-C) stopped the run; it carries the
             result up to the last completed iteration.
     """
@@ -195,7 +205,19 @@ def minimize(
         raise ConfigError("checkpoint", "a file path, not a folder", f"{checkpoint} (a folder)")
 
     began = time.perf_counter()
-    run = _Run(f, lo, hi, cfg, thresholds, checkpointing=checkpoint_path is not None)
+    if user_state is not None and not isinstance(user_state, UserState):
+        raise ConfigError(
+            "user_state", "an object with state() and restore(state), or None", user_state
+        )
+    run = _Run(
+        f,
+        lo,
+        hi,
+        cfg,
+        thresholds,
+        checkpointing=checkpoint_path is not None,
+        user_state=user_state,
+    )
     if resume is not None:
         run.load(Path(resume), described)
     else:
@@ -211,41 +233,43 @@ def minimize(
     by_evaluations = cfg.iterations is None
     bar = tqdm(
         total=cfg.max_evaluations if by_evaluations else cfg.iterations,
-        initial=run.n_evaluations if by_evaluations else run.n_iterations,
+        initial=run.done.n_evaluations if by_evaluations else run.done.n_iterations,
         disable=not progress,
         desc=cfg.method,
         unit="eval" if by_evaluations else "it",
     )
 
     def after_iteration(size: int) -> StopReason | None:
-        x, best = run.population.best()
+        done = run.done
         if progress:
             bar.update(size if by_evaluations else 1)
-            bar.set_postfix(best=f"{best:.6g}")
-        if run.n_iterations % checkpoint_every == 0:
+            bar.set_postfix(best=f"{done.cost:.6g}")
+        if done.n_iterations % checkpoint_every == 0:
             save()
         if callback is not None:
-            position = x.copy()
+            position = done.position.copy()
             position.flags.writeable = False
             info = IterationInfo(
-                iteration=run.n_iterations - 1,
-                best_cost=float(best),
+                iteration=done.n_iterations - 1,
+                best_cost=done.cost,
                 best_position=position,
-                n_evaluations=run.n_evaluations,
+                n_evaluations=done.n_evaluations,
                 elapsed=elapsed(),
             )
             if callback(info) is True:
                 return "callback"
         return run.stop_reason(elapsed())
 
-    reason: StopReason | None = None if run.n_iterations == 0 else run.stop_reason(elapsed())
+    reason: StopReason | None = None if run.done.n_iterations == 0 else run.stop_reason(elapsed())
     try:
         while reason is None:
             size = run.step()
             reason = after_iteration(size)
+        save()
     except KeyboardInterrupt as e:
-        # The run's state only ever advances by completed iterations: a consistent snapshot.
-        if run.n_iterations == 0:
+        # Saves and the result read run.done, the last completed iteration, which an iteration
+        # replaces in one assignment at its end: whatever the interrupt cut short is not in it.
+        if run.done.n_iterations == 0:
             raise SearchInterrupted(None) from e
         written = None
         try:
@@ -256,12 +280,41 @@ def minimize(
         raise SearchInterrupted(run.result("interrupted", elapsed()), written) from e
     finally:
         bar.close()
-    save()
     return run.result(reason, elapsed())
 
 
+@dataclass(frozen=True)
+class _Done:
+    """The run after its last completed iteration, made in one piece at the end of the
+    iteration: everything a checkpoint, the stopping rules and an interrupted run's result read.
+
+    The live population and generator run ahead of it inside an iteration, and an interrupt may
+    land anywhere there; this record is only ever replaced as a whole, by the next iteration's.
+
+    Attributes:
+        n_iterations: iterations completed; the history's first ``n_iterations`` entries are
+            theirs.
+        n_evaluations: objective evaluations in them.
+        stall_reference: best cost at the last significant improvement.
+        stall_count: iterations since then.
+        position: the best position, shape (D,) (a copy).
+        cost: its cost.
+        saved: when a checkpoint will be written, copies of what the live objects cannot give
+            back: the method's arrays and JSON state, the generator's state and the user state.
+    """
+
+    n_iterations: int
+    n_evaluations: int
+    stall_reference: float
+    stall_count: int
+    position: NDArray[np.float64]
+    cost: float
+    saved: tuple[dict[str, NDArray[Any]], dict[str, Any], Any, Any] | None
+
+
 class _Run:
-    """The driver's state: the method's population, counters, history and the generator."""
+    """The driver's state: the method's population and the generator (live, inside an
+    iteration), the last completed iteration (:class:`_Done`) and the history."""
 
     def __init__(
         self,
@@ -272,77 +325,87 @@ class _Run:
         thresholds: bool,
         *,
         checkpointing: bool,
+        user_state: UserState | None,
     ) -> None:
         self.f, self.lo, self.hi, self.span, self.cfg = f, lo, hi, hi - lo, cfg
         self.thresholds = thresholds
         self.checkpointing = checkpointing  # whether completed iterations are kept to save
-        self.n_iterations = 0
-        self.n_evaluations = 0
-        self.stall_reference = math.inf  # best cost at the last significant improvement
-        self.stall_count = 0  # iterations since then
+        self.user_state = user_state
         self.elapsed_before = 0.0
+        # Only ever appended to; entries past done.n_iterations belong to no completed iteration.
         self.series: dict[str, list[float]] = {k: [] for k in _HISTORY}
         self.positions: list[NDArray[np.float64]] = []
         self.costs: list[NDArray[np.float64]] = []
         self.population: Population
+        self.done = _Done(0, 0, math.inf, 0, (lo + hi) / 2, math.inf, None)
 
     def begin(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.population = self.cfg.start(self.lo, self.hi, rng)
 
-    def _snapshot(self) -> None:
-        """Copy the state of the iteration just completed: an interrupt inside the next one
-        (after its draws) must save this one. Only when a checkpoint will be written."""
+    def _saved(self) -> tuple[dict[str, NDArray[Any]], dict[str, Any], Any, Any] | None:
+        """Copies of the live state at the end of an iteration, for the checkpoint (None when
+        no checkpoint is written)."""
         if not self.checkpointing:
-            return
+            return None
         arrays, state = self.population.state()
-        self.saved = (
+        user = None if self.user_state is None else self.user_state.state()
+        return (
             {k: np.array(v) for k, v in arrays.items()},
             json.loads(json.dumps(state)),
             to_json(self.rng.bit_generator.state),
+            None if user is None else json.loads(json.dumps(user)),
         )
 
     def step(self) -> int:
-        """Ask, evaluate and tell one population; returns its size."""
+        """Ask, evaluate and tell one population, then commit the iteration; returns its size."""
+        before = self.done
         x, limits = self.population.ask()
         costs = self._evaluate(x, limits)
         self.population.tell(x, costs)
-        self.n_iterations += 1
-        self.n_evaluations += len(x)
-        best = self.population.best()[1]
-        if math.isinf(self.stall_reference):
-            significant = best < self.stall_reference
+        position, best = self.population.best()
+        reference, stalled = before.stall_reference, before.stall_count + 1
+        if math.isinf(reference):
+            significant = best < reference
         else:
-            significant = self.stall_reference - best > self.cfg.ftol * (
-                1.0 + abs(self.stall_reference)
-            )
+            significant = reference - best > self.cfg.ftol * (1.0 + abs(reference))
         if significant:
-            self.stall_reference, self.stall_count = float(best), 0
-        else:
-            self.stall_count += 1
+            reference, stalled = float(best), 0
         kept = self.population.kept_costs()
         deviation = (x - x.mean(axis=0)) / self.span
-        self.series["diversity"].append(float(np.sqrt((deviation**2).mean(axis=1)).mean()))
-        self.series["best"].append(float(best))
-        self.series["mean"].append(float(kept.mean()))
-        self.series["median"].append(float(np.median(kept)))
+        row = {
+            "best": float(best),
+            "mean": float(kept.mean()),
+            "median": float(np.median(kept)),
+            "diversity": float(np.sqrt((deviation**2).mean(axis=1)).mean()),
+        }
+        for name, value in row.items():
+            self.series[name].append(value)
         if self.cfg.record_positions:
             self.positions.append(np.array(x))
             self.costs.append(costs)
-        self._snapshot()
+        self.done = _Done(
+            before.n_iterations + 1,
+            before.n_evaluations + len(x),
+            reference,
+            stalled,
+            np.array(position, dtype=float),
+            float(best),
+            self._saved(),
+        )
         return len(x)
 
     def stop_reason(self, elapsed: float) -> StopReason | None:
-        cfg = self.cfg
-        if cfg.iterations is not None and self.n_iterations >= cfg.iterations:
+        cfg, done = self.cfg, self.done
+        if cfg.iterations is not None and done.n_iterations >= cfg.iterations:
             return "iterations"
-        if cfg.stall_iterations is not None and self.stall_count >= cfg.stall_iterations:
+        if cfg.stall_iterations is not None and done.stall_count >= cfg.stall_iterations:
             return "stall"
         if self.population.converged():
             return "converged"
         if (
             cfg.max_evaluations is not None
-            and self.n_evaluations + self.population.size() > cfg.max_evaluations
+            and done.n_evaluations + self.population.size() > cfg.max_evaluations
         ):
             return "max_evaluations"
         if cfg.time_limit is not None and elapsed >= cfg.time_limit:
@@ -369,50 +432,57 @@ class _Run:
         return np.where(np.isfinite(costs), costs, np.inf)
 
     def history(self) -> SearchHistory:
-        n = self.n_iterations
+        n = self.done.n_iterations
         return SearchHistory(**{k: np.array(v[:n], dtype=float) for k, v in self.series.items()})
 
+    def recorded(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The completed iterations' positions (I, P, D) and costs (I, P)."""
+        n = self.done.n_iterations
+        return np.array(self.positions[:n]), np.array(self.costs[:n])
+
     def result(self, reason: StopReason, wall_time: float) -> SearchResult:
-        x, cost = self.population.best()
-        recorded = self.cfg.record_positions
+        done = self.done
+        positions, costs = self.recorded() if self.cfg.record_positions else (None, None)
         return SearchResult(
-            position=np.array(x, dtype=float),
-            cost=float(cost),
+            position=done.position.copy(),
+            cost=done.cost,
             history=self.history(),
-            n_evaluations=self.n_evaluations,
-            n_iterations=self.n_iterations,
+            n_evaluations=done.n_evaluations,
+            n_iterations=done.n_iterations,
             stop_reason=reason,
             wall_time=wall_time,
-            positions=np.array(self.positions) if recorded else None,
-            costs=np.array(self.costs) if recorded else None,
+            positions=positions,
+            costs=costs,
             method=self.cfg.method,
         )
 
     # --- checkpoints -------------------------------------------------------------------
 
     def save(self, path: Path, elapsed: float, problem: dict[str, Any] | None) -> None:
-        arrays, state, rng_state = self.saved
+        """Write the last completed iteration (nothing of one in progress) to ``path``."""
+        done = self.done
+        arrays, state, rng_state, user = done.saved
         history = self.history()
         arrays = {
             **arrays,
-            "stall_reference": np.array(self.stall_reference),
+            "stall_reference": np.array(done.stall_reference),
             "bounds": np.stack([self.lo, self.hi], axis=1),
             **{f"history_{k}": getattr(history, k) for k in _HISTORY},
         }
         if self.cfg.record_positions:
-            arrays["record_positions"] = np.array(self.positions)
-            arrays["record_costs"] = np.array(self.costs)
+            arrays["record_positions"], arrays["record_costs"] = self.recorded()
         meta = {
             "problem": problem,
             "problem_fingerprint": None if problem is None else problem_fingerprint(problem),
             "method": self.cfg.method,
             "config": self.cfg.to_dict(),
-            "n_iterations": self.n_iterations,
-            "n_evaluations": self.n_evaluations,
-            "stall_count": self.stall_count,
+            "n_iterations": done.n_iterations,
+            "n_evaluations": done.n_evaluations,
+            "stall_count": done.stall_count,
             "elapsed": elapsed,
             "rng_state": rng_state,
             "state": state,
+            "user_state": user,
         }
         checkpoint_file.write(path, arrays, meta)
 
@@ -482,13 +552,27 @@ class _Run:
             )
             self.positions = list(recorded)
             self.costs = list(check_array(path, arrays, "record_costs", (n, p), costs=True))
+        if self.user_state is not None:
+            user = meta.get("user_state")
+            if not isinstance(user, dict):
+                raise damaged(path, "it records no user state ('user_state') to restore")
+            try:
+                self.user_state.restore(user)
+            except (KeyError, TypeError, ValueError) as e:
+                raise damaged(path, f"its user state is not valid ({clip(str(e))})") from e
         self.rng = generator
-        self._snapshot()
-        self.n_iterations, self.n_evaluations = n, evaluations
-        self.stall_reference = float(arrays["stall_reference"])
-        self.stall_count = stall_count
         self.elapsed_before = float(elapsed)
         self.series = {k: [float(v) for v in a] for k, a in series.items()}
+        position, cost = self.population.best()
+        self.done = _Done(
+            n,
+            evaluations,
+            float(arrays["stall_reference"]),
+            stall_count,
+            np.array(position, dtype=float),
+            float(cost),
+            self._saved(),
+        )
 
 
 _HISTORY = ("best", "mean", "median", "diversity")
