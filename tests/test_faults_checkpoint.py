@@ -180,25 +180,48 @@ def test_field_values_are_reported_with_the_error(exp, written, no_simulation) -
     )
 
 
-def test_same_problem_resumes_bit_identically(exp, tmp_path: Path) -> None:
-    straight = tune(exp, BOUNDS, pso=replace(PSO, iterations=6))
+def without_timing(result: pdpso.TuningResult) -> dict[str, Any]:
+    """A tuning summary without its wall times and the checkpoint paths it was run with."""
+    summary = result.to_dict()
+    summary["timings"] = summary["search"]["wall_time"] = None
+    summary["config"]["run"].update(checkpoint=None, resume=None)
+    return summary
+
+
+def case1(arm: pdpso.Arm) -> pdpso.Experiment:
+    """The paper's case 1 over 1 s: about half its simulations stop early."""
+    sine = pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])
+    return pdpso.Experiment(arm=arm, reference=sine, t_final=1.0, q0=[0.5, 0], v0=[0.1, 0.1])
+
+
+def test_same_problem_resumes_to_the_same_summary(arm, tmp_path: Path, monkeypatch) -> None:
+    """Interrupted inside the 4th iteration, after its simulations were counted: the resumed
+    run's summary, its count of early-stopped simulations included, is the uninterrupted one's."""
+    pso = replace(PSO, iterations=6)
+    straight = tune(case1(arm), BOUNDS, pso=pso)
+    assert straight.early_stopped > 0
     path = tmp_path / "swarm.npz"
+    swarm = importlib.import_module("pdpso.optimizers.pso").Swarm
+    told = {"n": 0}
+    real_tell = swarm.tell
+
+    def tell(self: Any, x: np.ndarray, costs: np.ndarray) -> None:
+        told["n"] += 1
+        if told["n"] == 4:
+            raise KeyboardInterrupt
+        real_tell(self, x, costs)
+
+    monkeypatch.setattr(swarm, "tell", tell)
     with pytest.raises(TuningInterrupted) as err:
-        tune(exp, BOUNDS, pso=replace(PSO, iterations=6), checkpoint=path, callback=stop_at(2))
+        tune(case1(arm), BOUNDS, pso=pso, checkpoint=path)
     assert err.value.checkpoint == path and err.value.n_iterations == 3
+    monkeypatch.undo()
     # The same problem rebuilt from scratch (a fresh arm, equal bounds as a list) is accepted.
-    same = pdpso.Experiment(
-        arm=pdpso.paper_arm(), reference=pdpso.sim.Step([1.0, 1.0]), t_final=0.2
-    )
     bounds = {"kd": [1.0, 100.0], "kp": [1.0, 1000.0]}
-    resumed = tune(same, bounds, pso=replace(PSO, iterations=6), resume=path)
+    resumed = tune(case1(pdpso.paper_arm()), bounds, pso=pso, resume=path)
     assert resumed.search.n_iterations == 6
-    assert resumed.cost == straight.cost
-    np.testing.assert_array_equal(resumed.search.position, straight.search.position)
-    for name in ("best", "mean", "median", "diversity"):
-        np.testing.assert_array_equal(
-            getattr(resumed.search.history, name), getattr(straight.search.history, name)
-        )
+    assert without_timing(resumed) == without_timing(straight)
+    assert resumed.early_stopped == straight.early_stopped
 
 
 def test_stopping_fields_may_change_on_resume(exp, written, tmp_path: Path) -> None:
@@ -272,6 +295,49 @@ def test_minimize_compares_its_problem_argument(tmp_path: Path) -> None:
         minimize(sphere, [(-1, 1)] * 2, cfg, problem=["not", "a", "mapping"])  # type: ignore[arg-type]
 
 
+class Calls:
+    """A caller's own state for ``minimize(user_state=...)``: how often the objective ran."""
+
+    def __init__(self) -> None:
+        self.n = 0
+
+    def counting(self, x: np.ndarray) -> np.ndarray:
+        self.n += 1
+        return sphere(x)
+
+    def state(self) -> dict[str, Any]:
+        return {"n": self.n}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        if not isinstance(state["n"], int):
+            raise ValueError(f"n is {state['n']!r}, expected an integer")
+        self.n = state["n"]
+
+
+def test_minimize_carries_the_user_state(tmp_path: Path) -> None:
+    cfg, box, path = (
+        PSOConfig(n_particles=5, iterations=6, seed=1),
+        [(-1, 1)] * 2,
+        tmp_path / "run.npz",
+    )
+    whole = Calls()
+    minimize(whole.counting, box, cfg, user_state=whole)
+    first = Calls()
+    with pytest.raises(SearchInterrupted):
+        minimize(first.counting, box, cfg, checkpoint=path, user_state=first, callback=stop_at(2))
+    second = Calls()
+    minimize(second.counting, box, cfg, resume=path, user_state=second)
+    assert second.n == whole.n == 6 and first.n == 3
+    rewrite(path, lambda arrays, meta: meta.update(user_state={"n": "three"}))
+    with pytest.raises(CheckpointError, match=r"user state is not valid \(n is 'three'"):
+        minimize(sphere, box, cfg, resume=path, user_state=Calls())
+    minimize(sphere, box, cfg, checkpoint=path)  # records no user state
+    with pytest.raises(CheckpointError, match=r"records no user state \('user_state'\)"):
+        minimize(sphere, box, cfg, resume=path, user_state=Calls())
+    with pytest.raises(ConfigError, match=r"^user_state: expected an object with state\(\)"):
+        minimize(sphere, box, cfg, user_state={"n": 0})  # type: ignore[arg-type]
+
+
 # --- damaged files ------------------------------------------------------------------------
 
 
@@ -334,7 +400,11 @@ DAMAGES: dict[str, tuple[Callable[[Path], None], str]] = {
     "wrong format version": (
         edited(set_meta("format", "pdpso.pso.checkpoint/1")),
         "was written in format 'pdpso.pso.checkpoint/1', by another pdpso; this one reads "
-        "'pdpso.checkpoint/2'",
+        "'pdpso.checkpoint/3'",
+    ),
+    "the format before the user state": (
+        edited(set_meta("format", "pdpso.checkpoint/2")),
+        "was written in format 'pdpso.checkpoint/2', by another pdpso",
     ),
     "position outside the bounds": (
         edited(put("positions", (2, 1), 7.5)),

@@ -153,7 +153,7 @@ def tune(
     problem = tuning_problem(exp, space, cost, search, scenarios, run.early_stopping)
     batch = Batch((exp,) if scenarios is None else tuple(scenarios.experiments()), cost)
     combine = cost.combine
-    counters = {"stopped": 0, "simulations": 0}
+    counts = _Counts()
     n_scenarios = len(batch.experiments)
 
     started = time.perf_counter()
@@ -180,8 +180,7 @@ def tune(
                 limits = combine.scenario_threshold(pbest[simulated], n_scenarios)
             chosen = {k: v[simulated] for k, v in gains.items()}
             costs, stopped = batches.evaluate(ex, batch, chosen, limits)
-            counters["stopped"] += stopped
-            counters["simulations"] += costs.size
+            counts.early_stopped += stopped
             out[simulated] = combine(costs)
             return out
 
@@ -197,6 +196,7 @@ def tune(
                 progress=run.progress,
                 thresholds=run.early_stopping,
                 problem=problem,
+                user_state=counts,
             )
         except SearchInterrupted as e:
             raise _interrupted(layout, e.result, e.checkpoint) from e
@@ -267,10 +267,31 @@ def tune(
             "final_simulation": time.perf_counter() - started,
             "per_iteration": search_time / max(found.n_iterations, 1),
         },
-        early_stopped=counters["stopped"],
+        early_stopped=counts.early_stopped,
         robust=report,
         polish=polished,
     )
+
+
+class _Counts:
+    """The tuning run's own counters: a :class:`~pdpso.optimizers.base.UserState`, so that a
+    checkpoint carries them and a resumed run counts the whole run.
+
+    Attributes:
+        early_stopped: simulations stopped early because they could not win.
+    """
+
+    def __init__(self) -> None:
+        self.early_stopped = 0
+
+    def state(self) -> dict[str, Any]:
+        return {"early_stopped": self.early_stopped}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        value = state["early_stopped"]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"early_stopped is {value!r}, expected an integer >= 0")
+        self.early_stopped = value
 
 
 def tuning_problem(
