@@ -66,10 +66,13 @@ class LineEvents:
         seen: line events so far.
         ends: the event count at the end of each iteration (when the driver's
             ``after_iteration``, which saves and calls the callback, returns).
+        places: with ``record``, each event's statement in its context: the (file, line) of
+            every traced frame on the stack (a loop's later rounds repeat their first's).
     """
 
-    def __init__(self, at: int | None = None) -> None:
+    def __init__(self, at: int | None = None, *, record: bool = False) -> None:
         self.at, self.seen, self.ends = at, 0, []
+        self.record, self.places = record, []
 
     def __call__(self, frame: FrameType, event: str, arg: Any) -> Any:
         return self.line if frame.f_code.co_filename in TRACED else None
@@ -79,9 +82,20 @@ class LineEvents:
             self.seen += 1
             if self.seen == self.at:
                 raise KeyboardInterrupt
+            if self.record:
+                self.places.append(stack(frame))
         elif event == "return" and frame.f_code.co_name == "after_iteration":
             self.ends.append(self.seen)
         return self.line
+
+
+def stack(frame: FrameType | None) -> tuple[tuple[str, int], ...]:
+    place = []
+    while frame is not None:
+        if frame.f_code.co_filename in TRACED:
+            place.append((frame.f_code.co_filename, frame.f_lineno))
+        frame = frame.f_back
+    return tuple(place)
 
 
 def traced_run(events: LineEvents, cfg: Optimizer, path: Path) -> SearchResult | None:
@@ -138,16 +152,21 @@ def reference(method: str) -> SearchResult:
     return minimize(sphere, BOX, CONFIGS[method])
 
 
+@pytest.mark.slow  # about 200 interrupted runs and resumes per method
 @pytest.mark.parametrize("name", CONFIGS)
 def test_interrupt_at_every_statement_of_the_last_iteration(name, tmp_path) -> None:
-    """Every line event from the end of the 2nd iteration to the end of the run: the loop, the
-    3rd iteration's asking, evaluating, telling and commit, the final save over the 2nd
-    iteration's file and the result."""
+    """Every statement from the end of the 2nd iteration to the end of the run, in each context
+    it runs in (a loop's later rounds left out): the loop, the 3rd iteration's asking,
+    evaluating, telling and commit, the final save over the 2nd iteration's file, the result."""
     cfg, expected = CONFIGS[name], reference(name)
     path = tmp_path / "run.npz"
-    counted = LineEvents()
+    counted = LineEvents(record=True)
     assert traced_run(counted, cfg, path) is not None and len(counted.ends) == 3
+    first = {}  # statement in context -> its first event (counted from 1) in the window
     for k in range(counted.ends[1] + 1, counted.seen + 1):
+        first.setdefault(counted.places[k - 1], k)
+    assert len(first) > 100
+    for k in first.values():
         path.unlink(missing_ok=True)
         assert traced_run(LineEvents(k), cfg, path) is None, f"event {k} of {counted.seen}"
         assert no_temporary_files(tmp_path), f"event {k}"

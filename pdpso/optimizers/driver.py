@@ -204,11 +204,12 @@ def minimize(
     if checkpoint_path is not None and checkpoint_path.is_dir():
         raise ConfigError("checkpoint", "a file path, not a folder", f"{checkpoint} (a folder)")
 
-    began = time.perf_counter()
     if user_state is not None and not isinstance(user_state, UserState):
         raise ConfigError(
             "user_state", "an object with state() and restore(state), or None", user_state
         )
+
+    began = time.perf_counter()
     run = _Run(
         f,
         lo,
@@ -285,11 +286,9 @@ def minimize(
 
 @dataclass(frozen=True)
 class _Done:
-    """The run after its last completed iteration, made in one piece at the end of the
-    iteration: everything a checkpoint, the stopping rules and an interrupted run's result read.
-
-    The live population and generator run ahead of it inside an iteration, and an interrupt may
-    land anywhere there; this record is only ever replaced as a whole, by the next iteration's.
+    """The run after its last completed iteration, what saves, the stopping rules and an
+    interrupted run's result read. The live population and generator run ahead of it inside an
+    iteration, where an interrupt may land anywhere; it is only replaced whole, by the next.
 
     Attributes:
         n_iterations: iterations completed; the history's first ``n_iterations`` entries are
