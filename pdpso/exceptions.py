@@ -43,6 +43,16 @@ class ShapeError(ConfigError):
     """An array argument has the wrong shape."""
 
 
+class MemoryCapError(ConfigError, MemoryError):
+    """A setting would make a run allocate more memory than its cap (see :mod:`pdpso.memory`).
+    A :class:`ConfigError` whose message names the setting, the cap and the memory needed, in
+    full (``got`` is that text, not a value's repr)."""
+
+    def __init__(self, name: str, expected: str, got: str) -> None:
+        super().__init__(name, expected, got)
+        self.args = (f"{name}: expected {expected}, got {got}",)
+
+
 class URDFError(PdpsoError, ValueError):
     """A URDF file is missing, malformed or cannot be loaded.
 

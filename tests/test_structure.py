@@ -27,6 +27,7 @@ RANKS = {
     "checks": 0,
     "files": 0,
     "values": 0,
+    "memory": 0,
     "model": 1,
     "optimizers": 1,
     "sim": 2,

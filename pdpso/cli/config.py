@@ -27,13 +27,14 @@ from pathlib import Path
 from typing import Any
 
 from pdpso.checks import choice, flag, numbers
-from pdpso.exceptions import ConfigError, PdpsoError, URDFError
+from pdpso.exceptions import ConfigError, MemoryCapError, PdpsoError, URDFError
 from pdpso.model.arm import Arm
 from pdpso.optimizers import PSOConfig
 from pdpso.sim.controllers import ComputedTorque, Controller, IndependentPID, PDGravity
 from pdpso.sim.experiment import SECTIONS as EXPERIMENT_SECTIONS
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.references import KINDS
+from pdpso.sim.sizes import check_memory
 from pdpso.tuning.cost import Cost
 from pdpso.tuning.run import RunOptions
 from pdpso.tuning.space import SearchSpace
@@ -345,9 +346,15 @@ def tuning_table(cfg: dict, experiment: Experiment | None = None) -> TuningTable
 PSO_REALS = ("c1", "c2", "inertia", "velocity_clamp", "ftol", "time_limit")
 
 
-def pso_config(cfg: dict) -> PSOConfig:
+def pso_config(cfg: dict, experiment: Experiment | None = None) -> PSOConfig:
     """The [pso] table as a :class:`PSOConfig`: its fields over :meth:`PSOConfig.paper`'s,
-    ``tune``'s default search."""
+    ``tune``'s default search.
+
+    Args:
+        cfg: the configuration.
+        experiment: when given, a batch of the whole swarm on it is also checked against the
+            memory cap (as :func:`pdpso.tune` will), so that a too large swarm names the field.
+    """
     body = dict(cfg.get("pso", {}))
     for key, value in body.items():
         if isinstance(value, list):
@@ -355,6 +362,14 @@ def pso_config(cfg: dict) -> PSOConfig:
         elif isinstance(value, str) and key in PSO_REALS:
             body[key] = numbers(value, _where(cfg, "pso", key))
     try:
-        return PSOConfig.paper(**body)
+        pso = PSOConfig.paper(**body)
     except ConfigError as e:
         raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e
+    if experiment is not None:
+        try:
+            check_memory(experiment, pso.n_particles, record=False, batch_setting="n_particles")
+        except MemoryCapError as e:
+            if e.name != "n_particles":
+                raise
+            raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e
+    return pso

@@ -42,7 +42,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
         table = config.tuning_table(cfg, exp)
-        pso = config.pso_config(cfg)
+        pso = config.pso_config(cfg, exp)
     optimizer = _optimizer(args, cfg, pso)
     scenarios = _scenarios(args, exp)
     spec = _executor_spec(args)

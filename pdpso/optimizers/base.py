@@ -29,6 +29,7 @@ from typing import Any, ClassVar, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from pdpso import memory
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
 
@@ -259,6 +260,36 @@ def check_stopping(config: Any, population: int | None = None) -> None:
         raise ConfigError(
             "iterations", "a number of iterations, or a max_evaluations budget", "neither"
         )
+
+
+#: (P, D) arrays a population's step holds at its peak: positions, velocities, personal bests,
+#: the random draws and the terms of an update, the positions asked and the confined ones
+POPULATION_ARRAYS = 12
+
+
+def check_population(config: Any, setting: str, p: int, d: int = 1) -> None:
+    """Refuse a population whose arrays would not fit in memory (:mod:`pdpso.memory`) before
+    they are allocated: P × D floats per array, and with ``record_positions`` every iteration's
+    positions and costs. Called with ``d=1`` where the box is not known yet (the settings).
+
+    Args:
+        config: the optimiser's settings (its ``record_positions`` and ``iterations``).
+        setting: the field P comes from (``"n_particles"``, ``"population_size"``).
+        p: the population size P.
+        d: the dimensions D.
+
+    Raises:
+        MemoryCapError: naming ``setting``, or ``iterations`` when the recorded positions are
+            the larger part.
+    """
+    population = memory.FLOAT * p * (d * POPULATION_ARRAYS + 2)
+    iterations = config.iterations if config.record_positions else None
+    history = 0.0 if iterations is None else memory.FLOAT * iterations * p * (d + 1)
+    arrays = f"the population ({p} × {d} dimension{'s' if d > 1 else ''})"
+    if history:
+        arrays += f" and its positions over {iterations} iterations (record_positions)"
+    name, value = (setting, p) if population >= history else ("iterations", iterations)
+    memory.check(name, value, population + history, arrays)
 
 
 def integer(name: str, value: Any, minimum: int, *, none: bool = False) -> int | None:

@@ -27,6 +27,7 @@ from pdpso.exceptions import ConfigError
 from pdpso.optimizers.base import (
     DEFAULT_EVALUATIONS,
     check_array,
+    check_population,
     check_stopping,
     fraction,
     integer,
@@ -88,6 +89,8 @@ class CMAESConfig:
             raise ConfigError("popsize_factor", "a number >= 1", self.popsize_factor)
         put("popsize_factor", factor)
         check_stopping(self, 2 if self.population_size is None else self.population_size)
+        if self.population_size is not None:
+            check_population(self, "population_size", self.population_size)
         if self.record_positions and self.restarts:
             raise ConfigError(
                 "record_positions", "False with restarts (generations differ in size)", True
@@ -173,6 +176,8 @@ class Strategy:
 
     def new_start(self, population_size: int | None) -> Any:
         d = len(self.lo)
+        if population_size is not None:  # cmaes's own default, 4 + 3 ln D, is small
+            check_population(self.cfg, "population_size", population_size, d)
         mean = self.rng.random(d)
         seed = int(self.rng.integers(2**31 - 1))
         unit = np.stack([np.zeros(d), np.ones(d)], axis=1)

@@ -25,6 +25,7 @@ from pdpso.exceptions import ConfigError
 from pdpso.optimizers.base import (
     DEFAULT_EVALUATIONS,
     check_array,
+    check_population,
     check_stopping,
     choice,
     fraction,
@@ -95,6 +96,8 @@ class DEConfig:
         put("init", choice("init", self.init, _INITS))
         put("tol", real("tol", self.tol))
         check_stopping(self, 5 if self.population_size is None else self.population_size)
+        if self.population_size is not None:
+            check_population(self, "population_size", self.population_size)
 
     def members(self, d: int) -> int:
         """The population size for D dimensions."""
@@ -110,6 +113,7 @@ class DEConfig:
         self, lo: NDArray[np.float64], hi: NDArray[np.float64], rng: np.random.Generator
     ) -> Evolution:
         """A new population (scipy's initialisation), nothing evaluated yet."""
+        check_population(self, "population_size", self.members(len(lo)), len(lo))
         run = Evolution(self, lo, hi, rng)
         p, d = run.p, len(lo)
         if self.init == "lhs":

@@ -31,6 +31,7 @@ from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
 from pdpso.optimizers.base import (
     check_array,
+    check_population,
     check_stopping,
     choice,
     integer,
@@ -145,6 +146,7 @@ class PSOConfig:
         put("boundary", choice("boundary", self.boundary, _BOUNDARIES))
         put("init", choice("init", self.init, _INITS))
         check_stopping(self, self.n_particles)
+        check_population(self, "n_particles", self.n_particles)
 
     @classmethod
     @strict_keywords
@@ -205,6 +207,7 @@ class PSOConfig:
         self, lo: NDArray[np.float64], hi: NDArray[np.float64], rng: np.random.Generator
     ) -> Swarm:
         """A new swarm: positions and velocities drawn, nothing evaluated yet."""
+        check_population(self, "n_particles", self.n_particles, len(lo))
         swarm = Swarm(self, lo, hi, rng)
         p, d = self.n_particles, len(lo)
         unit = latin_hypercube(rng, p, d) if self.init == "lhs" else rng.random((p, d))

@@ -27,6 +27,7 @@ import numpy as np
 
 from pdpso.checks import choice, flag, jsonable, numbers, positive, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
+from pdpso.memory import ENV
 from pdpso.model.arm import Arm
 from pdpso.sim.limits import check_reference
 from pdpso.sim.loads import (
@@ -46,6 +47,7 @@ from pdpso.sim.references import (
     reference_to_dict,
 )
 from pdpso.sim.sampling import Sampling
+from pdpso.sim.sizes import DEFAULT_DT, check_grid
 from pdpso.sim.solver import KINK_RTOL, RTOL, Solver
 from pdpso.sim.tasks import default_task
 
@@ -132,7 +134,7 @@ class Experiment:
     arm: Arm
     reference: Any = None
     t_final: float | None = None
-    dt: float = 1e-3
+    dt: float = DEFAULT_DT
     q0: Any = None
     v0: Any = None
     plant: Arm | None = None
@@ -156,12 +158,17 @@ class Experiment:
                 raise ShapeError(
                     "plant", f"an arm with joints {self.arm.joint_names}", self.plant.joint_names
                 )
+        if not isinstance(self.sampling, Sampling):
+            raise ConfigError("sampling", "a pdpso.sim.Sampling", type(self.sampling).__name__)
+        if not isinstance(self.solver, Solver):
+            raise ConfigError("solver", "a pdpso.sim.Solver", type(self.solver).__name__)
         ref = default_task(self.arm) if self.reference is None else self.reference
         put("reference", as_reference(ref, n))
         put("dt", positive("dt", self.dt))
         if self.t_final is None:
             put("t_final", float(getattr(self.reference, "t_end", DEFAULT_T_FINAL)))
         put("t_final", positive("t_final", self.t_final))
+        check_grid(self.t_final, self.dt, n, self.sampling)
         n_samples = round(self.t_final / self.dt)
         if n_samples < 1 or abs(n_samples * self.dt - self.t_final) > 1e-9 * self.t_final:
             raise ConfigError("t_final", f"a multiple of dt = {self.dt}", self.t_final)
@@ -184,10 +191,6 @@ class Experiment:
         put("torque_limit", _torque_limit(self.torque_limit, n))
         put("urdf_friction", flag("urdf_friction", self.urdf_friction))
         choice("check_limits", self.check_limits, LIMIT_CHECKS)
-        if not isinstance(self.sampling, Sampling):
-            raise ConfigError("sampling", "a pdpso.sim.Sampling", type(self.sampling).__name__)
-        if not isinstance(self.solver, Solver):
-            raise ConfigError("solver", "a pdpso.sim.Solver", type(self.solver).__name__)
         put("_rate", self._resolved_rate())
         put("_initial", (d_q, d_v))
         put("_n_samples", n_samples)
@@ -424,11 +427,11 @@ class Experiment:
             kwargs.update(_simulation(_table(d, "simulation", where), at("simulation")))
             return cls(**kwargs)
         except ConfigError as e:
-            if e.name.startswith(where):
+            if e.name.startswith(where) or e.name == ENV:
                 raise
             table = "simulation" if e.name in SIMULATION_FIELDS else e.name.split(".")[0]
             name = e.name if e.name.startswith(table) else f"{table}.{e.name}"
-            raise ConfigError(f"{where}: {name}", e.expected, e.got) from e
+            raise type(e)(f"{where}: {name}", e.expected, e.got) from e
 
     def fingerprint(self) -> str:
         """A SHA-256 of the canonical :meth:`to_dict` (guards checkpoints against another

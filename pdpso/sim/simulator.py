@@ -25,6 +25,7 @@ from pdpso.sim.experiment import Experiment, setting_hints
 from pdpso.sim.limits import LimitTracker, limits_info
 from pdpso.sim.metrics import INTEGRALS
 from pdpso.sim.result import SimResult
+from pdpso.sim.sizes import check_memory
 from pdpso.sim.stability import rk4_instability
 
 Array = np.ndarray
@@ -274,6 +275,7 @@ def simulate(
     if early_stop is not None:
         thresholds = np.broadcast_to(np.asarray(early_stop.thresholds, dtype=float), (B,))
         early_stop = EarlyStop(early_stop.cost, thresholds.copy())
+    check_memory(exp, B, record=record, n_integrals=len(integrals))
     bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
     system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
     y0 = np.zeros((system.n_blocks, B, n))

@@ -19,14 +19,17 @@ from __future__ import annotations
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from pdpso.checks import strict_keywords
+from pdpso.optimizers import DEConfig, PSOConfig
 from pdpso.sim.controllers import ComputedTorque
 from pdpso.sim.costs import EarlyStop
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.simulator import simulate
+from pdpso.sim.sizes import check_memory as check_simulation
 from pdpso.tuning.cost import AGGREGATES, Aggregate, Cost
 
 Array = np.ndarray
@@ -143,6 +146,36 @@ def evaluate(
             costs[piece.rows, piece.scenario] = c
         stopped += answer.stopped
     return costs, stopped
+
+
+def check_memory(batch: Batch, search: Any, dimensions: int) -> None:
+    """Refuse, before a search starts, a tuning whose simulations would not fit in memory: a
+    batch of the search's whole population on each experiment (as one worker runs it), and
+    the best gains' recorded run at the end.
+
+    Args:
+        batch: the experiments and the cost.
+        search: the optimiser's settings (a population that grows, CMA-ES's, is checked by
+            each simulation as it comes).
+        dimensions: the search space's coordinates D.
+
+    Raises:
+        MemoryCapError: naming the optimiser's population field (``n_particles``,
+            ``population_size``) or the experiment's field.
+    """
+    if isinstance(search, PSOConfig):
+        population, setting = search.n_particles, "n_particles"
+    elif isinstance(search, DEConfig):
+        population, setting = search.members(dimensions), "population_size"
+    else:
+        population, setting = getattr(search, "population_size", None), "population_size"
+    integrals = len(batch.cost.integrals)
+    for exp in batch.experiments:
+        check_simulation(exp, 1, record=True, n_integrals=integrals)
+        if population is not None:
+            check_simulation(
+                exp, population, record=False, n_integrals=integrals, batch_setting=setting
+            )
 
 
 def statistics(costs: Array, alpha: float = 0.9) -> dict[str, float]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from pdpso import memory
 from pdpso.checks import choice, integer, jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.model.arm import Arm
@@ -62,6 +63,9 @@ PARAMETERS = (
 VECTORS = ("payload_offset", "disturbance_phase", "q0_offset")
 #: scenarios when neither ``n`` nor ``points`` is given
 DEFAULT_N = 20
+#: the memory one scenario holds, about: its experiment, a perturbed plant (a Pinocchio model,
+#: measured at 0.2 MB of Python objects for the paper's arm, besides Pinocchio's own) [bytes]
+SCENARIO_BYTES = 1e6
 
 
 @strict_keywords
@@ -204,6 +208,8 @@ class Scenarios:
             put("n", integer("n", self.n, 1))
             if self.points is not None and self.n != count:
                 raise ConfigError("n", f"None or len(points) = {count}", self.n)
+        arrays = f"{self.n} scenarios' experiments and plants ({memory.size(SCENARIO_BYTES)} each)"
+        memory.check("n", self.n, self.n * SCENARIO_BYTES, arrays)
         put("_samples", self.points if self.points is not None else self._draw())
         put("_plants", {})
 

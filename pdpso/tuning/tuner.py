@@ -152,6 +152,7 @@ def tune(
             )
     problem = tuning_problem(exp, space, cost, search, scenarios, run.early_stopping)
     batch = Batch((exp,) if scenarios is None else tuple(scenarios.experiments()), cost)
+    batches.check_memory(batch, search, len(box))
     combine = cost.combine
     counters = {"stopped": 0, "simulations": 0}
     n_scenarios = len(batch.experiments)
