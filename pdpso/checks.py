@@ -40,12 +40,21 @@ def real(name: str, value: Any, expected: str = "a finite number") -> float:
 
 
 def integer(name: str, value: Any, minimum: int) -> int:
-    """``value`` as an int >= ``minimum`` (a bool or a float with a fraction is refused)."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer | float):
+    """``value`` as an int >= ``minimum``; a bool, a float (even ``2.0``) or a string such as
+    ``"20"`` is refused rather than converted."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
         raise ConfigError(name, f"an integer >= {minimum}", value)
-    if int(value) != value or value < minimum:
+    if value < minimum:
         raise ConfigError(name, f"an integer >= {minimum}", value)
     return int(value)
+
+
+def text(name: str, value: Any, what: str = "a name") -> str:
+    """``value`` as a non-empty string (not only spaces): a robot, frame, joint or file name.
+    An empty name would otherwise stand for a default (the paper's arm, the current folder)."""
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(name, f"{what}, a non-empty string", value)
+    return value
 
 
 def flag(name: str, value: Any) -> bool:

@@ -13,6 +13,9 @@ from pdpso.exceptions import ConfigError, UnknownOptionError
 
 #: what :meth:`Settings._read` returns for a value that stands for the field's default
 DEFAULT: Any = object()
+#: the annotations of integer fields (counts, seeds): :meth:`Settings.from_dict` hands their
+#: values to the constructor as they are, which refuses anything but an integer
+COUNTS = ("int", "int | None")
 
 
 class Settings:
@@ -37,7 +40,9 @@ class Settings:
     @classmethod
     @strict_keywords
     def from_dict(cls, d: Mapping[str, Any]) -> Self:
-        """The settings of a :meth:`to_dict` dict (a missing field: its default).
+        """The settings of a :meth:`to_dict` dict (a missing field: its default). An integer
+        field's value goes to the constructor as it is (a string or a float is refused there);
+        the others are decoded by :meth:`_read`.
 
         Args:
             d: some of the fields, by name.
@@ -48,11 +53,15 @@ class Settings:
         """
         if not isinstance(d, Mapping):
             raise ConfigError(cls.label, f"a mapping of {cls.__name__}'s fields", d)
-        known = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+        types = {f.name: f.type for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        known = list(types)
         kwargs: dict[str, Any] = {}
         for key, value in d.items():
             if key not in known:
                 raise UnknownOptionError(f"{cls.__name__}.from_dict", key, known)
+            if types[key] in COUNTS and value is not None:
+                kwargs[key] = value  # a count as written: "20" or 2.5 is refused, not decoded
+                continue
             value = cls._read(key, value)
             if value is not DEFAULT:
                 kwargs[key] = value

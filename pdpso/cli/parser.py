@@ -20,6 +20,20 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"pdpso: error: {message} (see `{self.prog} --help`)\n")
 
 
+def _name(text: str) -> str:
+    """A robot, joint or scheduler name: not empty (``--robot ""`` would stand for the default)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a name, got {text!r}")
+    return text
+
+
+def _path(text: str) -> Path:
+    """A file or folder: not empty (``Path("")`` is the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a file or folder name, got {text!r}")
+    return Path(text)
+
+
 def _floats(text: str) -> list[float]:
     """'0.5,0' or '5*pi' -> list of floats (π strings allowed)."""
     try:
@@ -73,7 +87,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g = p.add_argument_group("experiment file")
     g.add_argument(
         "--config",
-        type=Path,
+        type=_path,
         metavar="TOML",
         help="experiment file (see examples/); options given here override it",
     )
@@ -81,17 +95,18 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         g.add_argument(
             "--from",
             dest="from_summary",
-            type=Path,
+            type=_path,
             metavar="SUMMARY",
             help="re-run the experiment and controller of a saved summary.json "
             "(options given here override it)",
         )
     g = p.add_argument_group("arm")
-    g.add_argument("--robot", help="arm by name (see `pdpso robots`; default: paper)")
-    g.add_argument("--urdf", type=Path, help="arm from a URDF file")
+    g.add_argument("--robot", type=_name, help="arm by name (see `pdpso robots`; default: paper)")
+    g.add_argument("--urdf", type=_path, help="arm from a URDF file")
     g.add_argument(
         "--package-dir",
         action="append",
+        type=_name,
         dest="package_dirs",
         metavar="DIR",
         help="folder for package:// mesh URIs (repeatable)",
@@ -99,6 +114,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument(
         "--lock",
         action="append",
+        type=_name,
         dest="locked_joints",
         metavar="JOINT",
         help="joint to fix at 0 (repeatable)",
@@ -204,7 +220,7 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     )
     g.add_argument("--viscous", type=_floats, help="viscous friction [N·m·s/rad]")
     g.add_argument("--coulomb", type=_floats, help="Coulomb friction [N·m]")
-    p.add_argument("--out", type=Path, help="results folder (default results/<command>)")
+    p.add_argument("--out", type=_path, help="results folder (default results/<command>)")
     _add_overwrite(p, also=None if controller else "--checkpoint file")
     p.add_argument(
         "--strict",
@@ -242,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the paper reproduction: PSO tuning, cases 1 and 2, "
         "figures, summary.json, report.md and animations.",
     )
-    p.add_argument("--out", type=Path, help="results folder (default results/paper)")
+    p.add_argument("--out", type=_path, help="results folder (default results/paper)")
     p.add_argument(
         "--quick", action="store_true", help="fewer PSO iterations (30 instead of 300), same cases"
     )
@@ -355,10 +371,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument(
         "--checkpoint",
-        type=Path,
+        type=_path,
         help="write the swarm state here regularly (a new file, or the --resume file)",
     )
-    g.add_argument("--resume", type=Path, help="continue from a checkpoint file")
+    g.add_argument("--resume", type=_path, help="continue from a checkpoint file")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = p.add_argument_group("robust tuning and scale-out")
     g.add_argument(
@@ -381,7 +397,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--workers", type=int, help="worker processes (default: one per core)")
     g.add_argument(
-        "--scheduler", metavar="ADDRESS", help="a Dask scheduler to run on (tcp://host:8786)"
+        "--scheduler",
+        type=_name,
+        metavar="ADDRESS",
+        help="a Dask scheduler to run on (tcp://host:8786)",
     )
     p.set_defaults(func=cmd_tune)
 
@@ -391,8 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write a self-contained HTML meshcat animation of a "
         "simulation result (a results folder or a result.npz).",
     )
-    p.add_argument("result", type=Path, metavar="RESULTS_DIR|result.npz")
-    p.add_argument("--html", type=Path, help="output file (default next to the result)")
+    p.add_argument("result", type=_path, metavar="RESULTS_DIR|result.npz")
+    p.add_argument("--html", type=_path, help="output file (default next to the result)")
     p.add_argument("--item", type=int, default=0, help="batch item to show (default 0)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --html file")
@@ -402,13 +421,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="play it live in a local meshcat viewer instead (Ctrl-C to stop)",
     )
     p.add_argument(
-        "--urdf", type=Path, help="the arm's URDF, if it moved since the run (default: as recorded)"
+        "--urdf",
+        type=_path,
+        help="the arm's URDF, if it moved since the run (default: as recorded)",
     )
     p.add_argument(
         "--package-dir",
         action="append",
         default=[],
-        type=Path,
+        type=_path,
         dest="package_dirs",
         metavar="DIR",
         help="folder for package:// mesh URIs, searched before the recorded ones (repeatable)",

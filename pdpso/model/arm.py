@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from pdpso.checks import choice, pose, strict_keywords
+from pdpso.checks import choice, pose, strict_keywords, text
 from pdpso.exceptions import ConfigError, UnknownNameError, URDFError
 from pdpso.model.batched import _batched_call, batched_arrays
 from pdpso.model.description import describe, from_description
@@ -134,7 +134,9 @@ class Arm:
         srdf = None if srdf_path is None else _read_srdf(Path(srdf_path))
         self.srdf_path = None if srdf is None else srdf.path
         self._srdf_tool = None if srdf is None else srdf.end_effector
-        self.tool_frame = tool_frame or self._default_tool_frame()
+        if tool_frame is not None:  # "" is no frame, not the default one
+            text("tool_frame", tool_frame, "a frame name")
+        self.tool_frame = self._default_tool_frame() if tool_frame is None else tool_frame
         if not model.existFrame(self.tool_frame):
             known = [f.name for f in model.frames]
             raise UnknownNameError("frame", self.tool_frame, known)
@@ -208,7 +210,7 @@ class Arm:
                 bool, or every joint is locked.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
-        path = Path(path)
+        path = Path(text("path", path, "a URDF file") if isinstance(path, str) else path)
         inertia = choice("inertia", inertia, INERTIA_MODES)
         control_rate = _control_rate(control_rate)
         srdf_path = _srdf_path(path, srdf)

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pdpso.checks import text
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.model.robots import PAPER_ROBOT, _robot_urdf_name
 
@@ -41,6 +42,16 @@ def locked_at_load(arm: Arm) -> dict[str, float]:
     return {k: x for k, x in arm._locked.items() if k not in later}
 
 
+#: the description's fields that name something, and what
+NAMES = {
+    "robot": "a robot name",
+    "urdf": "a URDF file",
+    "srdf": "an SRDF file",
+    "tool_frame": "a frame name",
+    "name": "a name",
+}
+
+
 def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
     """:meth:`Arm.from_description`: ``cls`` loads the arm (``from_urdf``, ``from_robot_data``)."""
     known = (
@@ -61,10 +72,9 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         if key not in (*known, "variants"):
             raise ConfigError(f"{where}.{key}", f"a field among {[*known, 'variants']}", key)
     robot, urdf = d.get("robot"), d.get("urdf")
-    for key in ("robot", "urdf", "srdf", "tool_frame"):
-        value = d.get(key)
-        if value is not None and not isinstance(value, str):
-            raise ConfigError(f"{where}.{key}", "a string", value)
+    for key, what in NAMES.items():
+        if d.get(key) is not None:  # "" names nothing (it would stand for the paper's arm)
+            text(f"{where}.{key}", d[key], what)
     if robot is not None and urdf is not None and Path(urdf).name != _robot_urdf_name(robot):
         # describe() records a named robot's own file; another file is a contradiction
         raise ConfigError(
@@ -74,7 +84,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         )
     dirs = d.get("package_dirs")
     if dirs is not None and (
-        not isinstance(dirs, list | tuple) or not all(isinstance(x, str) for x in dirs)
+        not isinstance(dirs, list | tuple) or not all(isinstance(x, str) and x for x in dirs)
     ):
         raise ConfigError(f"{where}.package_dirs", "a list of folder names", dirs)
     locked = d.get("locked_joints")

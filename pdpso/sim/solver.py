@@ -36,7 +36,7 @@ class Solver(Settings):
     Attributes:
         integrator: ``"adaptive"`` (= ``"vern7"``, Verner's 7(6) pair), ``"dopri5"``
             (Dormand–Prince 5(4)) or ``"rk4"`` (fixed step ``dt / substeps``).
-        rtol: relative tolerance of the adaptive integrator, > 0; None: :data:`RTOL`, or
+        rtol: relative tolerance of the adaptive integrator, in (0, 1); None: :data:`RTOL`, or
             :data:`KINK_RTOL` where continuous control meets a torque limit.
         atol: absolute tolerance of the adaptive integrator, > 0.
         error_control: what the adaptive step control measures: ``"position"`` (positions,
@@ -63,6 +63,8 @@ class Solver(Settings):
         choice("solver.integrator", self.integrator, INTEGRATORS)
         if self.rtol is not None:
             put("rtol", positive("solver.rtol", self.rtol))
+            if self.rtol >= 1:  # a relative error of 100 % controls nothing
+                raise ConfigError("solver.rtol", "a number in (0, 1)", self.rtol)
         put("atol", positive("solver.atol", self.atol))
         if self.error_control is not None:
             choice("solver.error_control", self.error_control, ERROR_CONTROLS)
