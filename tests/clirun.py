@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
+
 from pdpso.cli import main
 
 
@@ -21,3 +24,24 @@ def one_error(capsys, argv: list, *needles: str) -> str:
     for needle in needles:
         assert needle in err[0], err
     return err[0]
+
+
+class _Hang(Exception):
+    pass
+
+
+def _on_alarm(signum, frame):
+    raise _Hang("the run did not finish in time")
+
+
+@contextlib.contextmanager
+def time_limit(seconds: int):
+    """Raise :class:`_Hang` in a run that takes longer than ``seconds`` (a hang would otherwise
+    stall the suite: hypothesis's deadline is checked only when an example returns)."""
+    previous = signal.signal(signal.SIGALRM, _on_alarm)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)

@@ -12,13 +12,12 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import signal
 import tempfile
 import warnings
 from pathlib import Path
 
 import pytest
-from clirun import one_error, run_cli
+from clirun import one_error, run_cli, time_limit
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -289,30 +288,9 @@ def _mutate(text: str, mutations: list[tuple]) -> str:
     return "\n".join(lines) + "\n"
 
 
-class _Hang(Exception):
-    pass
-
-
-def _on_alarm(signum, frame):
-    raise _Hang("the run did not finish in time")
-
-
-@contextlib.contextmanager
-def _time_limit(seconds: int):
-    """Raise :class:`_Hang` in a run that takes longer than ``seconds`` (a hang would otherwise
-    stall the suite: hypothesis's deadline is checked only when an example returns)."""
-    previous = signal.signal(signal.SIGALRM, _on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
-
-
 def test_a_huge_reference_does_not_hang(tmp_path, capsys):
     argv = ["simulate", "--reference", "sine", "--amplitude", "1e200", *TINY, "--out", tmp_path]
-    with _time_limit(5):
+    with time_limit(5):
         status = main([str(a) for a in argv])
     assert status == 0 and "DIVERGED" in capsys.readouterr().out
 
@@ -339,7 +317,7 @@ def test_a_mutated_experiment_file_is_a_clean_exit_or_one_error(base, mutations,
         argv = [command, "--config", str(path), "--out", f"{tmp}/out"]
         argv += (TINY_TUNE if command == "tune" else TINY) + ["--strict"] * strict
         out, err = io.StringIO(), io.StringIO()
-        with _time_limit(20), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        with time_limit(20), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # overflow in a divergence
                 status = main(argv)
