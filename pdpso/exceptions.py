@@ -38,6 +38,18 @@ class ConfigError(PdpsoError, ValueError):
         self.got = got
         super().__init__(f"{name}: expected {expected}, got {_short(got)}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from its data, as raised in a worker process: pickle would call the class with
+        # the message alone, which is not its constructor's signature
+        return (_restore, (type(self), self.args, self.__dict__))
+
+
+def _restore(cls: type[ConfigError], args: tuple[Any, ...], state: dict[str, Any]) -> ConfigError:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class ShapeError(ConfigError):
     """An array argument has the wrong shape."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import pickle
 import re
 import warnings
 
@@ -143,6 +144,15 @@ def test_scenarios_beyond_the_cap_are_refused(cap, arm):
     with pytest.raises(MemoryCapError) as error:
         Scenarios(pdpso.Experiment(arm, t_final=0.01), n=10**4)
     _refused(error, "n")
+
+
+def test_a_refusal_raised_in_a_worker_comes_back_whole(cap, arm):
+    exp = pdpso.Experiment(arm, t_final=5.0)
+    with pytest.raises(MemoryCapError) as error:
+        check_memory(exp, 3000, record=True)
+    back = pickle.loads(pickle.dumps(error.value))  # as a worker process sends it
+    assert type(back) is MemoryCapError and str(back) == str(error.value)
+    assert (back.name, back.expected, back.got) == ("record", error.value.expected, error.value.got)
 
 
 @pytest.mark.parametrize(
