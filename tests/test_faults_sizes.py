@@ -96,9 +96,9 @@ def test_a_delay_buffer_beyond_the_cap_is_refused(cap, arm):
 
 
 def test_a_batch_of_delay_buffers_beyond_the_cap_names_the_delay(cap, arm):
-    exp = pdpso.Experiment(arm, t_final=5.0, sampling=Sampling(rate=1000, delay=4000))
-    with pytest.raises(MemoryCapError) as error:
-        check_memory(exp, 20_000, record=False)
+    exp = pdpso.Experiment(arm, t_final=0.5, sampling=Sampling(rate=1000, delay=100))
+    with pytest.raises(MemoryCapError) as error:  # 700 000 buffers of 101 × 2 floats: 1.1 GB
+        check_memory(exp, 700_000, record=False)
     _refused(error, "sampling.delay")
 
 
@@ -213,6 +213,7 @@ def test_an_experiment_table_refuses_empty_names_and_counts_that_are_no_integers
         lambda: pdpso.PSOConfig(n_particles="20"),
         lambda: pdpso.PSOConfig(iterations=-3),
         lambda: pdpso.PSOConfig(n_particles=True),
+        lambda: pdpso.RunOptions(checkpoint=""),
     ],
 )
 def test_the_api_refuses_them_too(make):

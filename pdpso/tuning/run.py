@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from pdpso.checks import flag, integer, strict_keywords
+from pdpso.checks import flag, integer, strict_keywords, text
 from pdpso.exceptions import ConfigError, ShapeError
 from pdpso.values import Settings
 
@@ -62,6 +62,8 @@ class RunOptions(Settings):
             value = getattr(self, name)
             if value is not None and not isinstance(value, str | os.PathLike):
                 raise ConfigError(name, "a file path or None", value)
+            if isinstance(value, str):  # Path("") is the current folder, not a file
+                text(name, value, "a file path")
         integer("checkpoint_every", self.checkpoint_every, 1)
         flag("progress", self.progress)
         flag("early_stopping", self.early_stopping)
