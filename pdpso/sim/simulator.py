@@ -250,6 +250,10 @@ def simulate(
 
     Raises:
         ConfigError: ``experiment`` is not an Experiment, or a bad option.
+        MemoryCapError: the run's arrays (the grid, the batch's states and delay buffers, the
+            recorded series) would exceed the memory cap (:mod:`pdpso.memory`); it names the
+            setting (``batch``, ``record``, ``dt``, ``t_final``, ``sampling.delay``) and the
+            memory needed, before anything is allocated.
         UnknownOptionError: an unknown keyword.
     """
     started = time.perf_counter()

@@ -123,6 +123,9 @@ def tune(
             an earlier format or of another problem (a
             :class:`~pdpso.exceptions.CheckpointError` naming the file and, for another problem,
             the first field that differs, with both values).
+        MemoryCapError: a batch of the whole population, or the best gains' recorded run,
+            would exceed the memory cap (:mod:`pdpso.memory`); refused before the search,
+            naming the setting (``n_particles``, ``population_size``, ``dt``, ...).
         TuningInterrupted: Ctrl-C (a KeyboardInterrupt) during the search or the final
             simulation; it carries the best gains so far (None if no iteration completed),
             their cost, the completed iterations and the checkpoint written, if any.
