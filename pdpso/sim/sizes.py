@@ -24,6 +24,14 @@ if TYPE_CHECKING:
 DEFAULT_DT = 1e-3
 #: float arrays per joint an experiment holds over its grid: q_d, q̇_d, q̈_d and the noise
 GRID_ARRAYS = 4
+#: copies of one item's state an integration holds at once (Verner 7(6)'s ten stages and
+#: their end, the step's start and end values, the dense output's), and (n, n) matrices per
+#: item the dynamics hold
+STATE_COPIES = 24
+INERTIA_COPIES = 4
+#: arrays (B, N + 1, n) a recorded run holds at its peak: the states (q, q̇, a PID's ∫e), q_d,
+#: q̇_d, τ, the load torque and the flat copies the torques are recomputed from
+RECORDED_ARRAYS = 12
 
 
 def grid_setting(t_final: float, dt: float) -> tuple[str, float]:
@@ -46,16 +54,6 @@ def check_grid(t_final: float, dt: float, n: int, sampling: Sampling) -> None:
     memory.check(name, value, memory.FLOAT * samples * (1 + GRID_ARRAYS * n), arrays)
     buffer = f"the delay buffer ({sampling.delay} + 1 samples × {n} joints)"
     memory.check("sampling.delay", sampling.delay, memory.FLOAT * (sampling.delay + 1) * n, buffer)
-
-
-#: copies of one item's state an integration holds at once (Verner 7(6)'s ten stages and
-#: their end, the step's start and end values, the dense output's), and (n, n) matrices per
-#: item the dynamics hold
-STATE_COPIES = 24
-INERTIA_COPIES = 4
-#: arrays (B, N + 1, n) a recorded run holds at its peak: the states (q, q̇, a PID's ∫e), q_d,
-#: q̇_d, τ, the load torque and the flat copies the torques are recomputed from
-RECORDED_ARRAYS = 12
 
 
 def check_memory(
