@@ -39,9 +39,31 @@ class ConfigError(PdpsoError, ValueError):
         self.got = got
         super().__init__(f"{name}: expected {expected}, got {_short(got)}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from its data, as raised in a worker process: pickle would call the class with
+        # the message alone, which is not its constructor's signature
+        return (_restore, (type(self), self.args, self.__dict__))
+
+
+def _restore(cls: type[ConfigError], args: tuple[Any, ...], state: dict[str, Any]) -> ConfigError:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class ShapeError(ConfigError):
     """An array argument has the wrong shape."""
+
+
+class MemoryCapError(ConfigError, MemoryError):
+    """A setting would make a run allocate more memory than its cap (see :mod:`pdpso.memory`).
+    A :class:`ConfigError` whose message names the setting, the cap and the memory needed, in
+    full (``got`` is that text, not a value's repr)."""
+
+    def __init__(self, name: str, expected: str, got: str) -> None:
+        super().__init__(name, expected, got)
+        self.args = (f"{name}: expected {expected}, got {got}",)
 
 
 class URDFError(PdpsoError, ValueError):

@@ -26,6 +26,7 @@ from pdpso.sim.experiment import Experiment, setting_hints
 from pdpso.sim.limits import LimitTracker, limits_info
 from pdpso.sim.metrics import INTEGRALS
 from pdpso.sim.result import SimResult
+from pdpso.sim.sizes import check_memory
 from pdpso.sim.stability import rk4_instability
 
 Array = np.ndarray
@@ -250,6 +251,10 @@ def simulate(
 
     Raises:
         ConfigError: ``experiment`` is not an Experiment, or a bad option.
+        MemoryCapError: the run's arrays (the grid, the batch's states and delay buffers, the
+            recorded series) would exceed the memory cap (:mod:`pdpso.memory`); it names the
+            setting (``batch``, ``record``, ``dt``, ``t_final``, ``sampling.delay``) and the
+            memory needed, before anything is allocated.
         UnknownOptionError: an unknown keyword.
     """
     started = time.perf_counter()
@@ -275,6 +280,7 @@ def simulate(
     if early_stop is not None:
         thresholds = np.broadcast_to(np.asarray(early_stop.thresholds, dtype=float), (B,))
         early_stop = EarlyStop(early_stop.cost, thresholds.copy())
+    check_memory(exp, B, record=record, n_integrals=len(integrals))
     bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
     system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
     y0 = np.zeros((system.n_blocks, B, n))
