@@ -98,6 +98,15 @@ class ZieglerNicholsError(PdpsoError, RuntimeError):
     """The Ziegler–Nichols ultimate-gain experiment has no ultimate gain for this loop."""
 
 
+class PdpsoWarning(UserWarning):
+    """Root of pdpso's warnings: the call went on, and here is what the caller should know."""
+
+
+class URDFWarning(PdpsoWarning):
+    """A URDF loads, though not exactly as written: an inertia no body has (loaded as it is or
+    balanced), a ``<mimic>`` on a fixed joint (ignored), a floating base bolted in place."""
+
+
 class TuningInterrupted(KeyboardInterrupt):
     """Ctrl-C stopped a tuning run; the best gains found so far come with it.
 

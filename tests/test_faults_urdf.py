@@ -21,7 +21,7 @@ from lxml import etree
 
 import pdpso
 from pdpso import Arm, ConfigError, PdpsoError
-from pdpso.exceptions import URDFError
+from pdpso.exceptions import URDFError, URDFWarning
 from pdpso.model.inertia import balanced_inertia, inertia_problem
 from pdpso.model.robots import PAPER_URDF, robot_data_share
 
@@ -124,9 +124,9 @@ def test_the_good_arm_loads(tmp_path):
 )
 def test_non_numbers_and_negative_mass_are_rejected(tmp_path, field, value, fragments):
     path = _arm_file(tmp_path, **{field: value})
-    _rejected(path, *fragments)
-    # not a question of plausibility: "warn" does not let them through either
-    _rejected(path, *fragments, inertia="warn")
+    _rejected(path, *fragments)  # the default, "warn"
+    # not a question of plausibility: no mode lets them through
+    _rejected(path, *fragments, inertia="balance")
 
 
 _IMPOSSIBLE = [
@@ -139,18 +139,23 @@ _IMPOSSIBLE = [
 
 
 @pytest.mark.parametrize(("fields", "fragment"), _IMPOSSIBLE)
-def test_impossible_inertia_is_an_error(tmp_path, fields, fragment):
-    err = _rejected(_arm_file(tmp_path, **fields), "link 'l1' <inertia>", fragment)
+def test_impossible_inertia_is_an_error_with_strict(tmp_path, fields, fragment):
+    path = _arm_file(tmp_path, **fields)
+    err = _rejected(path, "link 'l1' <inertia>", fragment, inertia="strict")
+    assert "inertia='strict' refuses it" in err.problem
     assert "inertia='warn'" in err.problem  # the message says how to load it anyway
     assert "inertia='balance'" in err.problem
 
 
 @pytest.mark.parametrize(("fields", "fragment"), _IMPOSSIBLE[:3])
-def test_impossible_inertia_warns_and_loads_with_warn(tmp_path, fields, fragment):
+def test_impossible_inertia_warns_and_loads_by_default(tmp_path, fields, fragment):
     path = _arm_file(tmp_path, **fields)
-    with pytest.warns(UserWarning, match="link 'l1' <inertia>") as record:
-        arm = Arm.from_urdf(path, inertia="warn")
+    with pytest.warns(URDFWarning, match="link 'l1' <inertia>") as record:
+        arm = Arm.from_urdf(path)
+    assert len(record) == 1  # one warning for the one link
     assert fragment in str(record[0].message) and str(path) in str(record[0].message)
+    assert "the link moves" in str(record[0].message)
+    assert "inertia='strict' refuses it" in str(record[0].message)
     assert record[0].filename == __file__  # points at the caller, not into pdpso
     assert arm.inertia == "warn" and arm.describe()["inertia"] == "warn"
     # "as it is": the impossible moments reach the model unchanged
@@ -185,7 +190,7 @@ def test_balance_reports_old_and_new_moments(tmp_path):
     )
     np.testing.assert_allclose(np.diag(arm.model.inertias[1].inertia), [0.2, 0.2, 0.4])
     # the error names the link and offers both ways out
-    err = _rejected(path, "link 'l1' <inertia>", "triangle inequality")
+    err = _rejected(path, "link 'l1' <inertia>", "triangle inequality", inertia="strict")
     assert "inertia='balance'" in err.problem
 
 
@@ -221,15 +226,40 @@ def test_balance_loads_a_massless_inertia_as_it_is(tmp_path):
 def test_warn_still_needs_a_positive_definite_mass_matrix(tmp_path):
     """A negative moment about the joint axis makes M(0) negative: an error even with "warn"."""
     path = _arm_file(tmp_path, izz="-5")
-    with pytest.warns(UserWarning, match="negative moment of inertia izz"):
-        _rejected(path, "joint 'j1' has negative inertia", "link 'l1'", inertia="warn")
+    with pytest.warns(URDFWarning, match="negative moment of inertia izz"):
+        _rejected(path, "joint 'j1' has negative inertia", "link 'l1'")
+
+
+# l2 turns about x (j2) and with l1 about z (j1): M[0, 0] = 1 + iyy sin² q2 + izz cos² q2, which
+# is 1.5 at q = 0 (the neutral and home pose) and < 0 for |q2| > 0.89 rad, inside j2's limits
+_REACHABLE_DEFECT = """<robot name="defect"><link name="base"/>
+  <link name="l1"><inertial><mass value="1"/>
+    <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
+  <link name="l2"><inertial><mass value="1"/>
+    <inertia ixx="0.5" ixy="0" ixz="0" iyy="-2" iyz="0" izz="0.5"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit effort="10" velocity="3" lower="-1" upper="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><axis xyz="1 0 0"/>
+    <limit effort="10" velocity="3" lower="-2" upper="2"/></joint>
+</robot>
+"""
+
+
+def test_warn_checks_the_mass_matrix_within_the_limits(tmp_path):
+    """A defect that leaves M(q) positive definite at the neutral and home poses but not at every
+    reachable one is refused too: with defects on moving links, poses within the limits are
+    checked."""
+    path = _write(tmp_path, _REACHABLE_DEFECT)
+    with pytest.warns(URDFWarning, match="negative moment of inertia iyy"):
+        err = _rejected(path, "drawn within the joint limits", "inertia defects")
+    assert "links 'l2' have" in err.problem
 
 
 def test_unknown_inertia_mode(tmp_path):
     with pytest.raises(
-        ConfigError, match="inertia: expected 'error' or 'warn' or 'balance', got 'maybe'"
+        ConfigError, match="inertia: expected 'warn' or 'strict' or 'balance', got 'error'"
     ):
-        Arm.from_urdf(_arm_file(tmp_path), inertia="maybe")
+        Arm.from_urdf(_arm_file(tmp_path), inertia="error")
 
 
 @pytest.mark.parametrize(
@@ -298,7 +328,7 @@ def test_triangle_inequality_uses_principal_moments():
         ({"velocity": "inf"}, ("<limit velocity='inf'>",)),
         ({"xyz": "0 0 nan"}, ("joint 'j1'", "<origin xyz='0 0 nan'>")),
         ({"rpy": "0 inf 0"}, ("joint 'j1'", "<origin rpy='0 inf 0'>")),
-        ({"type": "floating"}, ("joint 'j1' is floating", "fixed base")),
+        ({"type": "floating"}, ("root joint 'j1' is floating", "pdpso tunes fixed-base arms")),
         ({"type": "hinge"}, ("joint 'j1' has type 'hinge'",)),
     ],
 )
@@ -525,6 +555,16 @@ def test_mimic_joint_is_locked_with_a_warning(tmp_path):
         assert Arm.from_description(arm.describe()).joint_names == ["j1", "j3"]
 
 
+def test_mimic_on_a_fixed_joint_is_ignored_with_a_warning(tmp_path):
+    """A fixed joint cannot follow anything (Talos's grippers have such <mimic>s): dropped."""
+    text = _MIMIC.format(leader="j1").replace('name="j2" type="revolute"', 'name="j2" type="fixed"')
+    path = _write(tmp_path, text)
+    with pytest.warns(URDFWarning, match="fixed joints 'j2' have a <mimic>") as record:
+        arm = Arm.from_urdf(path)
+    assert len(record) == 1 and record[0].filename == __file__
+    assert arm.joint_names == ["j1", "j3"] and arm.locked_joints == {}
+
+
 @pytest.mark.parametrize("leader", ["ghost", "j2", ""])
 def test_mimic_of_no_other_moving_joint_is_rejected(tmp_path, leader):
     _rejected(_write(tmp_path, _MIMIC.format(leader=leader)), "joint 'j2' <mimic joint=")
@@ -549,7 +589,7 @@ def test_shipped_robot_loads_without_warning(name):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         arm = Arm.from_robot_data(name)
-    assert arm.inertia == "error"
+    assert arm.inertia == "warn"
     eigenvalues = np.linalg.eigvalsh(arm.mass_matrix(np.zeros(arm.nq)))
     assert np.all(eigenvalues > 0)
     for j in range(1, arm.model.njoints):
@@ -559,13 +599,13 @@ def test_shipped_robot_loads_without_warning(name):
 
 def test_inertia_mode_round_trips_through_the_description(tmp_path):
     path = _arm_file(tmp_path, izz="0.5")  # 0.5 > 0.1 + 0.2
-    with pytest.warns(UserWarning):
+    with pytest.warns(URDFWarning):
         arm = Arm.from_urdf(path, inertia="warn")
     d = arm.describe()
-    with pytest.warns(UserWarning):
+    with pytest.warns(URDFWarning):
         assert Arm.from_description(d).describe() == d
     with pytest.raises(URDFError, match="triangle"):
-        Arm.from_description({**d, "inertia": "error"})
+        Arm.from_description({**d, "inertia": "strict"})
     with pytest.raises(ConfigError, match=r"arm\.inertia"):
         Arm.from_description({**d, "inertia": "maybe"})
 
@@ -649,9 +689,9 @@ def _check_outcome(path: Path, inertia: str, seed: int) -> str:
             if isinstance(e, URDFError):
                 assert str(e).startswith(f"{path}: "), str(e)
             arm = None
-    for w in caught:  # only "warn" warns, and only about the file's inertias
-        assert inertia == "warn" and w.category is UserWarning, str(w.message)
-        assert str(w.message).startswith(f"{path}: link "), str(w.message)
+    for w in caught:  # only "warn" warns, and only about the file
+        assert inertia == "warn" and w.category is URDFWarning, str(w.message)
+        assert str(w.message).startswith(f"{path}: "), str(w.message)
     if arm is None:
         return "rejected"
     zero = np.zeros(arm.nq)
@@ -693,7 +733,7 @@ def mutation_dir(tmp_path_factory) -> Path:
 def test_mutated_urdf_loads_soundly_or_fails_cleanly(mutation_dir, base, mutations, cut, seed):
     path = mutation_dir / "mutated.urdf"
     path.write_bytes(_mutate(_bases()[base], mutations, cut))
-    for inertia in ("error", "warn"):
+    for inertia in ("strict", "warn"):
         # --hypothesis-show-statistics shows the mix; both outcomes are common
         event(f"inertia={inertia}: {_check_outcome(path, inertia, seed)}")
 
@@ -703,4 +743,4 @@ def test_unmutated_bases_load(mutation_dir):
     for name, xml in _bases().items():
         path = mutation_dir / f"{name}.urdf"
         path.write_bytes(_mutate(xml, [], None))
-        assert _check_outcome(path, "error", 0) == "loaded", name
+        assert _check_outcome(path, "strict", 0) == "loaded", name

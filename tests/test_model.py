@@ -12,6 +12,7 @@ measured from the horizontal and gravity g = 9.81 m/s² in the arm's plane:
 from __future__ import annotations
 
 import importlib.metadata
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,7 @@ import pytest
 
 import pdpso
 from pdpso import Arm, ConfigError, PdpsoError
-from pdpso.exceptions import ShapeError, UnknownNameError, URDFError
+from pdpso.exceptions import ShapeError, UnknownNameError, URDFError, URDFWarning
 
 G0 = 9.81
 TOL = 1e-9
@@ -258,10 +259,52 @@ def test_joint_naming_unknown_link(tmp_path):
     _check_urdf_error(path, "ghost")
 
 
-def test_floating_joint(tmp_path):
-    path = tmp_path / "floating.urdf"
-    path.write_text(_TWO_LINKS.format(type="floating", child="l1"))
-    _check_urdf_error(path, "floating")
+_FLOATING = """<robot name="drone"><link name="world"/>
+  <link name="body"><inertial><mass value="1"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <link name="rotor"><inertial><origin xyz="0.2 0 0"/><mass value="0.1"/>
+    <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="{base}" type="{type}"><parent link="world"/><child link="body"/></joint>
+  <joint name="spin" type="{spin}"><parent link="body"/><child link="rotor"/><axis xyz="0 0 1"/>
+    <limit effort="1" velocity="1" lower="-1" upper="1"/></joint>
+</robot>"""
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar"])
+def test_a_floating_root_joint_is_refused_or_bolted(tmp_path, kind):
+    """A root joint marked floating (or planar) is a floating base: refused with how to bolt it;
+    with fixed_base=True it becomes fixed, with a warning, and the arm is the rest."""
+    path = tmp_path / "drone.urdf"
+    path.write_text(_FLOATING.format(base="free", type=kind, spin="revolute"))
+    with pytest.raises(URDFError) as err:
+        Arm.from_urdf(path)
+    assert f"its root joint 'free' is {kind}" in err.value.problem
+    assert "pdpso tunes fixed-base arms" in err.value.problem
+    assert "fixed_base=True" in err.value.problem
+    with pytest.warns(URDFWarning, match="bolted at its root link 'body'") as record:
+        arm = Arm.from_urdf(path, fixed_base=True)
+    assert len(record) == 1 and record[0].filename == __file__
+    assert arm.joint_names == ["spin"] and arm.fixed_base
+    assert arm.describe()["fixed_base"] is True
+
+
+def test_a_floating_joint_inside_the_chain_is_refused(tmp_path):
+    path = tmp_path / "inner.urdf"
+    path.write_text(_FLOATING.format(base="mount", type="revolute", spin="floating"))
+    for fixed_base in (False, True):
+        with pytest.raises(URDFError, match="joint 'spin' is floating inside the chain"):
+            Arm.from_urdf(path, fixed_base=fixed_base)
+
+
+def test_fixed_base_leaves_a_fixed_arm_alone(tmp_path):
+    """No joint to world is no evidence of a floating base: the arm loads, no warning either way."""
+    path = tmp_path / "ok.urdf"
+    path.write_text(_TWO_LINKS.format(type="revolute", child="l1"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert Arm.from_urdf(path, fixed_base=True).nq == Arm.from_urdf(path).nq == 1
+    with pytest.raises(ConfigError, match="fixed_base"):
+        Arm.from_urdf(path, fixed_base="yes")
 
 
 def test_valid_minimal_urdf_loads(tmp_path):

@@ -70,6 +70,8 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
     dirs = args.package_dirs and [str(Path(d).resolve()) for d in args.package_dirs]
     put("arm", "package_dirs", dirs, "--package-dir")
     put("arm", "locked_joints", args.locked_joints, "--lock")
+    put("arm", "inertia", args.arm_inertia, "--arm-inertia")
+    put("arm", "fixed_base", args.fixed_base, "--fixed-base")
     if args.kind is not None:
         cfg["reference"] = {}
         put("reference", "kind", args.kind, "--reference")

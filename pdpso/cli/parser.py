@@ -10,6 +10,7 @@ from pdpso.cli import config
 from pdpso.cli.commands import EXIT_USAGE, cmd_animate, cmd_reproduce, cmd_robots, cmd_simulate
 from pdpso.cli.tuning import cmd_tune
 from pdpso.exceptions import PdpsoError
+from pdpso.model.inertia import INERTIA_MODES
 from pdpso.sim.limits import MAX_SATURATION
 
 
@@ -102,6 +103,19 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
         dest="locked_joints",
         metavar="JOINT",
         help="joint to fix at 0 (repeatable)",
+    )
+    # [arm] inertia; "--inertia" is the swarm's inertia weight
+    g.add_argument(
+        "--arm-inertia",
+        choices=INERTIA_MODES,
+        help="an inertia no body has: warn and load it (default), strict: refuse it, "
+        "balance: load the nearest possible one",
+    )
+    g.add_argument(
+        "--fixed-base",
+        action="store_true",
+        default=None,
+        help="load a floating-base robot (legged, humanoid) bolted at its root link",
     )
     g = p.add_argument_group("reference")
     g.add_argument(

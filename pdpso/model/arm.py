@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from pdpso.checks import choice, pose, strict_keywords
+from pdpso.checks import choice, flag, pose, strict_keywords
 from pdpso.exceptions import ConfigError, UnknownNameError, URDFError
 from pdpso.model.batched import _batched_call, batched_arrays
 from pdpso.model.description import describe, from_description
@@ -66,9 +66,10 @@ class Arm:
         control_rate: the rate the real controller samples at [Hz], None for continuous control
             (the paper's case); see :data:`ROBOTS`. Informational: an
             :class:`~pdpso.Experiment` samples at its own ``control_rate``.
-        inertia: how the URDF's impossible inertias were treated at load time, ``"error"``,
-            ``"warn"`` or ``"balance"`` (see :meth:`from_urdf`), None for a model not loaded
-            from a URDF; :meth:`describe` records it.
+        inertia: how the URDF's impossible inertias were treated at load time, ``"warn"``,
+            ``"strict"`` or ``"balance"`` (see :meth:`from_urdf`), None for a model not loaded
+            from a URDF; :meth:`describe` records it, and ``fixed_base`` (whether a floating
+            base was bolted at its root) too.
     """
 
     def __init__(
@@ -143,6 +144,7 @@ class Arm:
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
         self.inertia: str | None = None  # from_urdf sets what it was asked for
+        self.fixed_base = False
         self._variants: tuple[dict, ...] = ()  # perturbed()/with_locked() since loading, in order
         self._data = model.createData()
 
@@ -157,16 +159,18 @@ class Arm:
         *,
         tool_frame: str | None = None,
         name: str | None = None,
-        inertia: str = "error",
+        inertia: str = "warn",
+        fixed_base: bool = False,
         control_rate: float | None = DEFAULT_CONTROL_RATE,
         srdf: str | Path | bool = True,
     ) -> Arm:
         """Load an arm from a URDF file.
 
         The file is checked before Pinocchio reads it (:func:`~pdpso.model.urdf.validate_urdf`
-        lists the rules: finite numbers, one tree, possible inertias, non-zero axes, ordered limits)
-        and the model after: its mass matrix at the neutral pose and at the home pose must be
-        positive definite and its forward dynamics there numerically sound.
+        lists the rules: finite numbers, one tree, a fixed base, non-zero axes, ordered limits,
+        inertia defects) and the model after: its mass matrix at the neutral and home poses (and,
+        with inertia defects on moving links, at poses drawn within the limits) must be positive
+        definite and its forward dynamics there numerically sound.
 
         Continuous joints become revolute joints without position limits (one angle each, not
         Pinocchio's (cos, sin) pair). Mimic joints are locked, with a ``UserWarning`` naming
@@ -185,13 +189,16 @@ class Arm:
                 between it and the root, the later frame on a tie) whose name has none of
                 :data:`GRIPPER_WORDS`.
             name: display name; default the URDF's robot name.
-            inertia: a physically impossible inertia (negative moment, not positive
-                semi-definite, triangle inequality broken, mass 0 with a non-zero inertia) is an
-                error (``"error"``), or a ``UserWarning`` naming the link, loaded as it is
-                (``"warn"``), or a ``UserWarning`` naming the link and its old and new principal
-                moments, replaced by the nearest possible inertia (``"balance"``, see
-                :func:`pdpso.model.inertia.balanced_inertia`). Either way the mass matrix must be
-                positive definite.
+            inertia: an inertia no body has (mass 0 with a non-zero inertia, a negative
+                moment, not positive semi-definite, triangle inequality broken) is loaded as it
+                is with a :class:`~pdpso.exceptions.URDFWarning` naming the link and defect
+                (``"warn"``), refused (``"strict"``), or replaced by the nearest possible inertia
+                with a warning giving the old and new principal moments (``"balance"``). In every
+                mode the mass matrix must be positive definite.
+            fixed_base: True: a floating-base robot (one of example-robot-data's legged,
+                humanoid or flying robots, or a URDF whose root joint is ``floating`` or
+                ``planar``) loads as an arm bolted at its root link, with a warning; False: it
+                is refused.
             control_rate: the rate the real controller samples at [Hz], finite and > 0; None:
                 continuous control. Recorded as :attr:`control_rate`.
             srdf: the SRDF file giving the home pose and the default tool frame; True: the file
@@ -199,20 +206,21 @@ class Arm:
                 the URDF's folder or in the URDF's folder, if there is one; False: none.
 
         Raises:
-            URDFError: the file (or the SRDF) is missing, malformed, not a fixed-base arm, has a
-                non-finite, impossible or inconsistent value (the message names the link or
-                joint and the value), or a joint that moves no mass at the neutral or home pose
-                (the message names the joint and the links it moves).
-            ConfigError: ``inertia`` is not one of ``"error"``, ``"warn"``, ``"balance"``,
+            URDFError: the file (or the SRDF) is missing, malformed, a floating-base robot, has
+                a non-finite or inconsistent value (the message names the link or joint and the
+                value), or a joint that moves no mass (the message names the joint, the links it
+                moves and the pose).
+            ConfigError: ``inertia`` is not one of ``"warn"``, ``"strict"``, ``"balance"``,
                 ``control_rate`` is not a finite rate > 0 nor None, ``srdf`` is not a path or a
                 bool, or every joint is locked.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
         path = Path(path)
         inertia = choice("inertia", inertia, INERTIA_MODES)
+        fixed_base = flag("fixed_base", fixed_base)
         control_rate = _control_rate(control_rate)
         srdf_path = _srdf_path(path, srdf)
-        model, xml, locked = build_model(path, inertia, locked_joints)
+        model, xml, locked = build_model(path, inertia, fixed_base, locked_joints)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
         arm = cls(
@@ -227,26 +235,28 @@ class Arm:
             control_rate=control_rate,
         )
         check_dynamics(model, path, arm.home)
-        arm.inertia = inertia
+        arm.inertia, arm.fixed_base = inertia, fixed_base
         return arm
 
     @classmethod
-    @strict_keywords(options=("locked_joints", "tool_frame", "inertia", "control_rate"))
+    @strict_keywords(
+        options=("locked_joints", "tool_frame", "inertia", "fixed_base", "control_rate")
+    )
     def from_robot_data(cls, name: str, **kwargs) -> Arm:
         """Load an arm by name: ``"paper"`` (the paper's 2-link arm, shipped with pdpso) or one
         shipped by example-robot-data (see :data:`ROBOTS`).
 
         Args:
             name: ``"paper"`` or a :data:`ROBOTS` name (``pdpso robots`` lists them).
-            **kwargs: ``locked_joints``, ``tool_frame``, ``inertia`` and ``control_rate``, as
-                for :meth:`from_urdf`; by default the robot's own locked joints (a gripper's
-                fingers) are fixed and its control rate is the :data:`ROBOTS` table's. Every
-                shipped robot loads with the default ``inertia="error"``.
+            **kwargs: ``locked_joints``, ``tool_frame``, ``inertia``, ``fixed_base`` and
+                ``control_rate``, as for :meth:`from_urdf`; by default the robot's own locked
+                joints (a gripper's fingers) are fixed and its control rate is the
+                :data:`ROBOTS` table's. Every one loads with ``inertia="strict"``.
 
         Raises:
             UnknownNameError: no robot has this name; the message lists those that do.
             UnknownOptionError: a keyword other than ``locked_joints``, ``tool_frame``,
-                ``inertia`` and ``control_rate``.
+                ``inertia``, ``fixed_base`` and ``control_rate``.
         """
         if name == PAPER_ROBOT:
             return paper_arm(**kwargs)
@@ -354,9 +364,9 @@ class Arm:
         """Where the arm came from, JSON-ready, enough for :meth:`from_description` to rebuild it:
         name, robot (a :data:`ROBOTS` name or ``"paper"``, else None), the absolute urdf path,
         package_dirs and srdf path (also for a named robot, for the record), locked joints, tool
-        frame, inertia (``"error"``, ``"warn"`` or ``"balance"``), control rate [Hz] (None:
-        continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
-        Stored in results so that they can be re-run and re-animated."""
+        frame, inertia (``"warn"``, ``"strict"`` or ``"balance"``), fixed_base, control rate
+        [Hz] (None: continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`)
+        applied since. Stored in results so that they can be re-run and re-animated."""
         return describe(self)
 
     @classmethod
@@ -364,16 +374,8 @@ class Arm:
     def from_description(cls, d: Mapping, where: str = "arm") -> Arm:
         """Rebuild an arm from :meth:`describe`'s mapping (or a hand-written one).
 
-        Keys: ``robot`` (a :data:`ROBOTS` name, or ``"paper"``) or ``urdf`` (a file), and
-        optionally ``package_dirs``, ``srdf`` (a file, or None for none; absent: looked for next
-        to the URDF), ``locked_joints`` (names or name → position), ``tool_frame``, ``name``,
-        ``inertia`` (``"error"``, the default, ``"warn"`` or ``"balance"``), ``control_rate``
-        [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF), ``nq`` (checked),
-        ``variants`` (a list of ``{"perturbed": {payload, payload_offset, mass_scale}}`` or
-        ``{"locked": {joint: position}}``, applied in order). With a ``robot`` name, the
-        ``urdf``, ``package_dirs`` and ``srdf`` that :meth:`describe` also records are not read:
-        the name is what rebuilds the arm, wherever the package is installed now (a ``urdf``
-        with another file name than the robot's own is an error).
+        Keys: those :meth:`describe` writes, all but ``robot`` or ``urdf`` optional; see
+        :func:`pdpso.model.description.from_description`.
 
         Args:
             d: the description, a mapping with the keys above.
@@ -564,7 +566,8 @@ def paper_arm(
     locked_joints: Sequence[str] | Mapping[str, float] | None = None,
     tool_frame: str | None = None,
     name: str | None = None,
-    inertia: str = "error",
+    inertia: str = "warn",
+    fixed_base: bool = False,
     control_rate: float | None = None,
 ) -> Arm:
     """The paper's 2-link arm: m1 = m2 = 1 kg point masses at the tips, a1 = a2 = 1 m.
@@ -576,9 +579,9 @@ def paper_arm(
         locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
         tool_frame: end-effector frame; default ``tool``.
         name: display name; default the URDF's robot name.
-        inertia: ``"error"``, ``"warn"`` or ``"balance"``, as for :meth:`Arm.from_urdf` (the
-            arm's point masses pass either way; accepted so that :meth:`Arm.from_robot_data`
-            takes it for every name).
+        inertia: ``"warn"``, ``"strict"`` or ``"balance"``, and
+        fixed_base: as for :meth:`Arm.from_urdf` (the arm is fixed and its point masses pass
+            either way; accepted so that :meth:`Arm.from_robot_data` takes them for every name).
         control_rate: the controller's sampling rate [Hz]; None (default): continuous control,
             the paper's case.
     """
@@ -588,6 +591,7 @@ def paper_arm(
         tool_frame=tool_frame,
         name=name,
         inertia=inertia,
+        fixed_base=fixed_base,
         control_rate=control_rate,
         srdf=False,
     )

@@ -29,6 +29,7 @@ def describe(arm: Arm) -> dict:
         "locked_joints": locked_at_load(arm),
         "tool_frame": arm._source_tool_frame,
         "inertia": arm.inertia,
+        "fixed_base": arm.fixed_base,
         "control_rate": arm.control_rate,
         "nq": arm.nq,
         "variants": [dict(v) for v in arm._variants],
@@ -42,7 +43,19 @@ def locked_at_load(arm: Arm) -> dict[str, float]:
 
 
 def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
-    """:meth:`Arm.from_description`: ``cls`` loads the arm (``from_urdf``, ``from_robot_data``)."""
+    """:meth:`Arm.from_description`: ``cls`` loads the arm (``from_urdf``, ``from_robot_data``).
+
+    Keys: ``robot`` (a :data:`~pdpso.model.ROBOTS` name, or ``"paper"``) or ``urdf`` (a file),
+    and optionally ``package_dirs``, ``srdf`` (a file, or None for none; absent: looked for next
+    to the URDF), ``locked_joints`` (names or name → position), ``tool_frame``, ``name``,
+    ``inertia`` (``"warn"``, the default, ``"strict"`` or ``"balance"``), ``fixed_base`` (default
+    false), ``control_rate`` [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF),
+    ``nq`` (checked), ``variants`` (a list of ``{"perturbed": {payload, payload_offset,
+    mass_scale}}`` or ``{"locked": {joint: position}}``, applied in order). With a ``robot``
+    name, the ``urdf``, ``package_dirs`` and ``srdf`` that :meth:`Arm.describe` also records are
+    not read: the name is what rebuilds the arm, wherever the package is installed now (a
+    ``urdf`` with another file name than the robot's own is an error).
+    """
     known = (
         "name",
         "robot",
@@ -52,6 +65,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         "locked_joints",
         "tool_frame",
         "inertia",
+        "fixed_base",
         "control_rate",
         "nq",
     )
@@ -88,7 +102,8 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
     kwargs = {
         "locked_joints": locked or None,
         "tool_frame": d.get("tool_frame"),
-        "inertia": "error" if d.get("inertia") is None else d["inertia"],
+        "inertia": "warn" if d.get("inertia") is None else d["inertia"],
+        "fixed_base": False if d.get("fixed_base") is None else d["fixed_base"],
     }
     if "control_rate" in d:
         kwargs["control_rate"] = d["control_rate"]

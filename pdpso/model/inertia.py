@@ -4,7 +4,9 @@ A URDF exporter can print an inertia no mass distribution has (a negative moment
 is not positive semi-definite, principal moments that break the triangle inequality); urdfdom
 loads it and the simulation runs a different robot. :func:`inertia_problem` says why one is
 impossible, :func:`balanced_inertia` gives the nearest possible one, and :data:`INERTIA_MODES`
-are what :meth:`pdpso.model.Arm.from_urdf` can do about it.
+are what :meth:`pdpso.model.Arm.from_urdf` can do about it. Such a defect is common in vendor
+URDFs and harmless to the dynamics as long as the mass matrix stays positive definite, which
+:mod:`pdpso.model.dynamics_check` checks; so by default it loads, with a warning.
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ import numpy as np
 
 from pdpso.exceptions import ConfigError
 
-#: what :func:`validate_urdf` does with a physically impossible inertia: raise, warn and load it
-#: as it is, or warn and load the nearest possible one (:func:`balanced_inertia`)
-INERTIA_MODES = ("error", "warn", "balance")
+#: what :func:`~pdpso.model.urdf.validate_urdf` does with a physically impossible inertia: warn
+#: and load it as it is (the default), refuse it, or warn and load the nearest possible one
+#: (:func:`balanced_inertia`)
+INERTIA_MODES = ("warn", "strict", "balance")
 
 #: tolerance of the inertia checks, relative to the sum of the principal moments: URDF exporters
 #: print 6 significant digits or so, and a thin rod's moments (0, I, I) printed that way may miss
@@ -59,6 +62,8 @@ def _inertia_problem(mass: float, mat: np.ndarray) -> str | None:
     peak = float(np.abs(mat).max())
     moments = np.linalg.eigvalsh((mat / peak + mat.T / peak) / 2)
     tol = INERTIA_RTOL * float(np.abs(moments).sum())
+    # a moment within rounding of 0 (anymal's -5.8e-22 beside 3e-6) is shown, and judged, as 0
+    moments = np.where(np.abs(moments) <= tol, 0.0, moments)
     shown = ", ".join(f"{m * peak:.6g}" for m in moments)
     for axis, value in zip(("ixx", "iyy", "izz"), np.diag(mat), strict=True):
         if value / peak < -tol:

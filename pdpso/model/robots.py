@@ -2,7 +2,8 @@
 
 :data:`ROBOTS` names the arms example-robot-data ships (and the paper's arm, shipped with
 pdpso) with the rate their real controllers sample at; :data:`RATED_PAYLOAD` gives the payload
-each is rated for, the upper end of a scenario's ``payload="rated"``. Data only: loading is
+each is rated for, the upper end of a scenario's ``payload="rated"``; :data:`FLOATING_URDFS`
+names example-robot-data's floating-base robots. Data only: loading is
 :meth:`pdpso.model.Arm.from_robot_data`'s.
 """
 
@@ -120,6 +121,57 @@ ROBOTS: dict[str, RobotSpec] = {
         ),
     )
 }
+
+#: The URDFs of example-robot-data that describe floating-base robots (legged robots, humanoids,
+#: flying and mobile robots), as paths below ``share/example-robot-data/robots``. The source is
+#: example-robot-data's own loaders (``python/example_robot_data/robots_loader.py``, ``talos.py``
+#: and ``human.py`` of its sources): these are the files they load with a free-flyer root joint
+#: (``free_flyer = True``), and the other variants of the same robots' descriptions that no loader
+#: names (``romeo_small``, ``talos_reduced_corrected``, ``iris``). Their root link is a base that
+#: moves freely, so :meth:`Arm.from_urdf` refuses them unless ``fixed_base=True`` bolts that base
+#: in place. Left out though the loaders give them a free flyer: ``so100`` and ``so101``, desk arms
+#: that are screwed to a table in use (:data:`ROBOTS` tunes ``so100``).
+FLOATING_URDFS = frozenset(
+    {
+        "a1_description/urdf/a1.urdf",
+        "alexander_description/urdf/alexander_v1.lowerBodyOnly.urdf",
+        "anymal_b_simple_description/robots/anymal.urdf",
+        "anymal_b_simple_description/robots/anymal-kinova.urdf",
+        "anymal_c_simple_description/urdf/anymal.urdf",
+        "b1_description/urdf/b1.urdf",
+        "b1_description/urdf/b1-z1.urdf",
+        "bolt_description/robots/bolt.urdf",
+        "borinot_description/urdf/borinot_flying_arm_2.urdf",
+        "centauro_description/urdf/centauro.urdf",
+        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
+        "g1_description/urdf/g1_29dof_with_hand_rev_1_0.urdf",
+        "go1_description/urdf/go1.urdf",
+        "go2_description/urdf/go2.urdf",
+        "hector_description/robots/quadrotor_base.urdf",
+        "hextilt_description/urdf/hextilt_flying_arm_5.urdf",
+        "human_description/robots/human.urdf",
+        "hyq_description/robots/hyq_no_sensors.urdf",
+        "icub_description/robots/icub.urdf",
+        "icub_description/robots/icub_reduced.urdf",
+        "iris_description/robots/iris.urdf",
+        "iris_description/robots/iris_simple.urdf",
+        "laikago_description/urdf/laikago.urdf",
+        "pr2_description/urdf/pr2.urdf",
+        "quadruped_description/urdf/quadruped.urdf",
+        "romeo_description/urdf/romeo.urdf",
+        "romeo_description/urdf/romeo_laas_small.urdf",
+        "romeo_description/urdf/romeo_small.urdf",
+        "simple_humanoid_description/urdf/simple_humanoid.urdf",
+        "simple_humanoid_description/urdf/simple_humanoid_classical.urdf",
+        "solo_description/robots/solo.urdf",
+        "solo_description/robots/solo12.urdf",
+        "talos_data/robots/talos_full_v2.urdf",
+        "talos_data/robots/talos_full_v2_box.urdf",
+        "talos_data/robots/talos_reduced.urdf",
+        "talos_data/robots/talos_reduced_box.urdf",
+        "talos_data/robots/talos_reduced_corrected.urdf",
+    }
+)
 
 #: the control rate [Hz] of an arm loaded from a user's own URDF, unless told otherwise
 DEFAULT_CONTROL_RATE = 1000.0

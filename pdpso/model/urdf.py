@@ -22,7 +22,8 @@ import numpy as np
 from lxml import etree
 
 from pdpso.checks import choice
-from pdpso.exceptions import URDFError
+from pdpso.exceptions import URDFError, URDFWarning
+from pdpso.model.floating import BASE_TYPES, check_base, known_floating
 from pdpso.model.inertia import INERTIA_MODES, _moments, balanced_inertia, inertia_problem
 
 #: joint types a fixed-base arm can have, and those that move
@@ -62,7 +63,9 @@ _SINGLE_CHILDREN = {
 }
 
 
-def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._ElementTree:
+def validate_urdf(
+    path: str | Path, *, inertia: str = "warn", fixed_base: bool = False
+) -> etree._ElementTree:
     """Parse a URDF file and check everything in it that reaches the dynamics.
 
     The rules:
@@ -70,48 +73,70 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
     - numbers are decimal literals (``1``, ``-0.5``, ``2e-3``) and finite: ``nan``, ``inf``,
       ``1e400``, ``abc`` and empty strings are errors, and a vector has exactly 3 of them;
     - the links form one tree: unique names, no link with two parent joints, no cycle, one root;
-    - a joint is fixed, revolute, continuous or prismatic (floating and planar joints need a
-      floating base); a moving joint's axis is finite and non-zero; a ``<limit>`` has finite
+    - the base is fixed (:mod:`~pdpso.model.floating`): the file is not one of
+      example-robot-data's floating-base robots and its root joint is not ``floating`` or
+      ``planar`` — unless ``fixed_base=True``, which bolts such a base in place, with a warning;
+    - a joint is fixed, revolute, continuous or prismatic; a moving joint's axis is finite and
+      non-zero; a ``<limit>`` has finite
       values, effort and velocity (which URDF requires) ≥ 0 and, for revolute and prismatic
       joints, lower ≤ upper; ``<dynamics>`` damping and friction are finite and ≥ 0; a
       ``<mimic>`` names another moving joint and has a finite multiplier and offset
       (:func:`mimic_joints` lists them; the arm locks them, as Pinocchio's forward dynamics do
-      not support mimic joints);
+      not support mimic joints); a ``<mimic>`` on a fixed joint means nothing and is dropped,
+      with a warning;
     - every ``<origin>`` (joint, inertial, visual, collision) has finite xyz and rpy, and the
       shapes of visuals and collisions have finite sizes ≥ 0 (urdfdom drops a shape it cannot
       read);
     - an ``<inertial>`` has one ``<mass>`` ≥ 0 kg and one ``<inertia>`` with all six entries; a
       link without one is massless, which is normal for frames;
-    - the inertia is physically possible (:func:`~pdpso.model.inertia.inertia_problem`): a zero
-      inertia is a point mass (the paper's arm) and mass 0 with zero inertia is an explicit
-      massless frame (UR's ``tool0``); otherwise the mass is > 0, the matrix is positive
-      semi-definite (a thin rod has one zero principal moment) and each principal moment is at
-      most the sum of the other two (the triangle inequality that every mass distribution
-      meets), both up to :data:`~pdpso.model.inertia.INERTIA_RTOL` of the trace for rounding in
-      the printed values. With ``inertia="warn"`` an impossible inertia is a warning and the
-      file loads as it is; with ``inertia="balance"`` it is a warning and the nearest possible
-      inertia is loaded instead (:func:`~pdpso.model.inertia.balanced_inertia`); everything else
-      stays an error.
+    - an inertia that no body has is a defect (:func:`~pdpso.model.inertia.inertia_problem`:
+      mass 0 with a non-zero inertia, a negative moment, a matrix that is not positive
+      semi-definite, moments that break the triangle inequality, each up to
+      :data:`~pdpso.model.inertia.INERTIA_RTOL` of the trace for rounding in the printed
+      values; a zero inertia is a point mass, and mass 0 with zero inertia a massless frame).
+      Vendor URDFs have them (KUKA's base link, Panda's ``panda_link8``, xArm6's links 2 and 3)
+      and other simulators load them: by default (``inertia="warn"``) each is one
+      :class:`~pdpso.exceptions.URDFWarning` naming the link, the defect and whether the link
+      ever moves (a link fixed to the root never enters the dynamics), and the file loads as it
+      is; ``inertia="strict"`` refuses it; ``inertia="balance"`` loads the nearest possible
+      inertia (:func:`~pdpso.model.inertia.balanced_inertia`) instead. What makes the dynamics
+      impossible — a non-finite number, a negative mass, and (checked on the model,
+      :mod:`~pdpso.model.dynamics_check`) a mass matrix that is not positive definite — is an
+      error in every mode.
 
     The model Pinocchio then builds is checked by
     :func:`~pdpso.model.dynamics_check.check_dynamics`.
 
     Args:
         path: the URDF file.
-        inertia: ``"error"`` raises on a physically impossible inertia; ``"warn"`` issues a
-            ``UserWarning`` naming the file, link and reason, and accepts it; ``"balance"``
-            issues a ``UserWarning`` naming the link and its old and new principal moments, and
-            replaces the inertia with :func:`balanced_inertia` (mass 0 with a non-zero inertia
-            has no balanced form: it is accepted as it is, with the warning saying so).
+        inertia: what an inertia defect does (:data:`~pdpso.model.inertia.INERTIA_MODES`):
+            ``"warn"`` (default) loads it as it is, with a warning naming the file, link and
+            defect; ``"strict"`` raises; ``"balance"`` warns naming the link and its old and new
+            principal moments, and replaces the inertia with :func:`balanced_inertia` (mass 0
+            with a non-zero inertia has no balanced form: it is loaded as it is, the warning
+            saying so).
+        fixed_base: True: a floating-base description loads bolted at its root link (a root
+            ``floating`` or ``planar`` joint becomes fixed), with a warning; False (default):
+            it is refused.
 
     Returns:
         The parsed document (lxml), comments and processing instructions removed, balanced
-        inertias written into their ``<inertia>`` elements.
+        inertias written into their ``<inertia>`` elements, a bolted base's joint made fixed,
+        ``<mimic>`` elements of fixed joints dropped.
 
     Raises:
-        URDFError: the file is missing, is not XML ("malformed XML: ..."), or breaks a rule.
+        URDFError: the file is missing, is not XML ("malformed XML: ..."), breaks a rule, or
+            describes a floating-base robot (without ``fixed_base``).
         ConfigError: ``inertia`` is not one of :data:`INERTIA_MODES`.
     """
+    return read_urdf(path, inertia, fixed_base)[0]
+
+
+def read_urdf(
+    path: str | Path, inertia: str, fixed_base: bool
+) -> tuple[etree._ElementTree, list[str]]:
+    """:func:`validate_urdf`, and the links with an inertia defect that move (whose defects the
+    mass matrix must be checked for)."""
     choice("inertia", inertia, INERTIA_MODES)
     path = Path(path)
     if not path.is_file():
@@ -126,30 +151,60 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
         raise URDFError(path, f"malformed XML: {e}") from e
     except OSError as e:
         raise URDFError(path, f"cannot read it: {e}") from e
-    _Checker(path, inertia).check(tree.getroot())
-    return tree
+    checker = _Checker(path, inertia, fixed_base)
+    checker.check(tree.getroot())
+    return tree, checker.moving_defects
 
 
 class _Checker:
     """The checks of one file; ``fail`` raises the error naming it."""
 
-    def __init__(self, path: Path, inertia: str) -> None:
+    def __init__(self, path: Path, inertia: str, fixed_base: bool) -> None:
         self.path = path
         self.inertia = inertia
+        self.fixed_base = fixed_base
+        self.root = ""  # the root link, once tree() found it
+        self.still: set[str] = set()  # the links that never move: the root and those fixed to it
+        self.moving_defects: list[str] = []  # links that move and have an inertia defect
+        self.fixed_mimics: list[str] = []  # fixed joints whose <mimic> was dropped
 
     def fail(self, problem: str) -> None:
         raise URDFError(self.path, problem)
 
-    def impossible(
-        self, problem: str, mass: float, matrix: np.ndarray, element: etree._Element
+    def warn(self, problem: str) -> None:
+        warnings.warn(f"{self.path}: {problem}", URDFWarning, stacklevel=caller_level())
+
+    def defect(
+        self, link: str, problem: str, mass: float, matrix: np.ndarray, element: etree._Element
     ) -> None:
-        """A physically impossible inertia: an error, or a warning with ``inertia="warn"`` (and
-        with ``inertia="balance"`` the nearest possible inertia written into ``element``)."""
-        if self.inertia == "error":
-            self.fail(f"{problem} (inertia='warn' or inertia='balance' loads it anyway)")
-        note = "loaded as it is (inertia='warn')"
+        """An inertia no body has: an error with ``inertia="strict"``, else one warning (and with
+        ``inertia="balance"`` the nearest possible inertia written into ``element``)."""
+        problem = f"link {link!r} <inertia>: {problem}"
+        still = link in self.still
+        if still:
+            where = (
+                "the link never moves (it is the root link)"
+                if link == self.root
+                else f"the link never moves (it is fixed to the root link {self.root!r})"
+            )
+            effect = f"{where}, so its inertia does not enter the dynamics"
+        else:
+            self.moving_defects.append(link)
+            effect = (
+                "the link moves, and the arm's mass matrix is checked to stay positive definite"
+            )
+        if self.inertia == "strict":
+            since = " as the link never moves" if still else ""
+            self.fail(
+                f"{problem}; inertia='strict' refuses it (the default, inertia='warn', loads it "
+                f"with a warning{since}; inertia='balance' loads the nearest possible inertia)"
+            )
+        note = (
+            f"loaded as it is: {effect} (inertia='strict' refuses it, inertia='balance' loads "
+            "the nearest possible inertia)"
+        )
         if self.inertia == "balance":
-            note = "mass 0 has no balanced form; loaded as it is (inertia='balance')"
+            note = f"mass 0 has no balanced form; loaded as it is: {effect} (inertia='balance')"
             if mass > 0:
                 new = balanced_inertia(matrix)
                 for key, (row, col) in zip(_INERTIA_KEYS, _INERTIA_INDEX, strict=True):
@@ -159,7 +214,7 @@ class _Checker:
                     f"principal moments ({before}) kg·m² replaced by the nearest possible "
                     f"({after}) kg·m² (inertia='balance')"
                 )
-        warnings.warn(f"{self.path}: {problem}; {note}", UserWarning, stacklevel=caller_level())
+        self.warn(f"{problem}; {note}")
 
     # ------------------------------------------------------------------ structure
     def check(self, root: etree._Element) -> None:
@@ -181,6 +236,12 @@ class _Checker:
         for name, joint in joints.items():
             self.joint(name, joint)
             self.mimic(name, joint, joints)
+        if self.fixed_mimics:
+            named = ", ".join(repr(j) for j in self.fixed_mimics)
+            self.warn(
+                f"fixed joints {named} have a <mimic>, which means nothing on a fixed joint; "
+                "ignored"
+            )
         if not any(j.get("type") in MOVING_TYPES for j in joints.values()):
             self.fail("has no revolute, continuous or prismatic joint")
 
@@ -209,9 +270,7 @@ class _Checker:
         parent_link: dict[str, str] = {}  # child link -> that joint's parent link
         for name, joint in joints.items():
             kind = joint.get("type")
-            if kind in ("floating", "planar"):
-                self.fail(f"joint {name!r} is {kind}; pdpso needs a fixed base")
-            if kind not in _JOINT_TYPES:
+            if kind not in (*_JOINT_TYPES, *BASE_TYPES):
                 self.fail(f"joint {name!r} has type {kind!r}, expected one of {_JOINT_TYPES}")
             ends = {}
             for role in ("parent", "child"):
@@ -252,6 +311,41 @@ class _Checker:
                 f"has {len(roots)} root links ({shown}), links that no joint holds; "
                 "a URDF is one tree"
             )
+        self.root = roots[0]
+        self.base(joints, parent_link)
+        children: dict[str, list[str]] = {}
+        for child, parent in parent_link.items():
+            if joints[parent_joint[child]].get("type") == "fixed":
+                children.setdefault(parent, []).append(child)
+        still = [self.root]
+        while still:
+            link = still.pop()
+            self.still.add(link)
+            still.extend(children.get(link, ()))
+
+    def base(self, joints: dict[str, etree._Element], parent_link: dict[str, str]) -> None:
+        """A floating base (:mod:`~pdpso.model.floating`) is refused, or with ``fixed_base``
+        bolted: its root joint made fixed, with a warning."""
+        reason, base = known_floating(self.path), self.root
+        marked = None
+        for name, joint in joints.items():
+            kind = joint.get("type")
+            if kind not in BASE_TYPES:
+                continue
+            child = joint.find("child").get("link")
+            if parent_link[child] != self.root:
+                self.fail(
+                    f"joint {name!r} is {kind} inside the chain (its parent link "
+                    f"{parent_link[child]!r} is not the root link {self.root!r}); pdpso arms "
+                    f"have {', '.join(_JOINT_TYPES)} joints"
+                )
+            if marked is not None:
+                self.fail(f"joints {marked!r} and {name!r} are both {kind}: a robot has one base")
+            marked, reason, base = name, f"its root joint {name!r} is {kind}", child
+            joint.set("type", "fixed")
+        note = check_base(self.path, reason, base, self.fixed_base)
+        if note is not None:
+            warnings.warn(note, URDFWarning, stacklevel=caller_level())
 
     # ------------------------------------------------------------------ values
     def link(self, name: str, link: etree._Element) -> None:
@@ -279,9 +373,7 @@ class _Checker:
         ]
         problem = inertia_problem(mass, matrix)
         if problem is not None:
-            self.impossible(
-                f"{owner} <inertia>: {problem}", mass, np.array(matrix), inertia_element
-            )
+            self.defect(name, problem, mass, np.array(matrix), inertia_element)
 
     def joint(self, name: str, joint: etree._Element) -> None:
         owner = f"joint {name!r}"
@@ -318,8 +410,10 @@ class _Checker:
             return
         owner = f"joint {name!r}"
         leader = mimic.get("joint")
-        if joint.get("type") not in MOVING_TYPES:
-            self.fail(f"{owner} is {joint.get('type')} and cannot <mimic> another joint")
+        if joint.get("type") == "fixed":  # talos's grippers have some
+            joint.remove(mimic)
+            self.fixed_mimics.append(name)
+            return
         if leader == name or leader not in joints or joints[leader].get("type") not in MOVING_TYPES:
             self.fail(f"{owner} <mimic joint={leader!r}>: expected another moving joint's name")
         self.number(owner, mimic, "multiplier", 1.0)
