@@ -10,12 +10,14 @@ with ``fixed_base=True``, with the warning that they are bolted at the root.
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import re
 import warnings
 from functools import cache
 from pathlib import Path
 
 import pytest
+from clirun import one_error, run_cli
 
 import pdpso
 from pdpso.exceptions import PdpsoError, URDFWarning
@@ -115,3 +117,16 @@ def test_fixed_base_loads_a_floating_robot_with_a_warning(name):
 
 if __name__ == "__main__":
     print(outcome_table())
+
+
+@pytest.mark.slow
+def test_the_command_line_bolts_a_floating_robot_with_fixed_base(capsys, tmp_path):
+    argv = ["simulate", "--urdf", _robots() / "solo_description/robots/solo12.urdf"]
+    argv += ["--t-final", "0.05", "--no-figures", "--out"]
+    one_error(capsys, [*argv, tmp_path / "refused"], "--urdf (arm.urdf)")
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        status, err, _ = run_cli(capsys, *argv, tmp_path / "bolted", "--fixed-base")
+    assert status == 0, err
+    summary = json.loads((tmp_path / "bolted" / "summary.json").read_text())
+    assert summary["experiment"]["arm"]["fixed_base"] is True

@@ -9,12 +9,14 @@ them, naming the link.
 
 from __future__ import annotations
 
+import json
 import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from clirun import one_error, run_cli
 
 import pdpso
 from pdpso.exceptions import URDFError, URDFWarning
@@ -94,3 +96,19 @@ def test_balance_repairs_the_moving_links():
     q = warned.home
     change = np.abs(balanced.mass_matrix(q) - warned.mass_matrix(q)).max()
     assert 0 < change < 1e-2 * np.abs(warned.mass_matrix(q)).max()
+
+
+def test_the_command_line_loads_warns_and_refuses(capsys, tmp_path):
+    """``pdpso simulate`` loads a vendor URDF by default, its warnings naming the links;
+    ``--arm-inertia strict`` refuses it; the summary records the mode."""
+    argv = ["simulate", "--urdf", VENDOR / "xarm6.urdf", "--t-final", "0.05", "--no-figures"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status, err, _ = run_cli(capsys, *argv, "--out", tmp_path / "warn")
+    shown = err + [str(w.message) for w in caught]  # however the CLI prints warnings
+    assert status == 0, err
+    for link in DEFECTS["xarm6.urdf"]:
+        assert any(f"link '{link}' <inertia>" in line for line in shown), shown
+    summary = json.loads((tmp_path / "warn" / "summary.json").read_text())
+    assert summary["experiment"]["arm"]["inertia"] == "warn"
+    one_error(capsys, [*argv, "--arm-inertia", "strict", "--out", tmp_path / "strict"], "link2")
