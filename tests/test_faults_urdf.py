@@ -307,6 +307,14 @@ def test_inertia_problem(mass, inertia, expected):
     assert problem is None if expected is None else expected in problem
 
 
+def test_a_moment_within_rounding_of_zero_counts_as_zero():
+    """anymal's base: moments (-5.8e-22, -1.8e-23, 3e-6) are a disc's (0, 0, I) -- impossible
+    for the triangle inequality, not for a negative moment, and shown as 0."""
+    problem = inertia_problem(1.0, np.diag([-5.8e-22, -1.8e-23, 3e-6]))
+    assert "principal moments (0, 0, 3e-06) kg·m² violate the triangle inequality" in problem
+    assert inertia_problem(1.0, np.diag([-1e-12, 1.0, 1.0])) is None  # a rod, printed rounded
+
+
 def test_triangle_inequality_uses_principal_moments():
     """A rotated box passes: the check does not read the diagonal as principal moments."""
     rot = np.array([[np.cos(0.7), -np.sin(0.7), 0], [np.sin(0.7), np.cos(0.7), 0], [0, 0, 1]])

@@ -42,7 +42,7 @@ def outcome(path: Path, **kwargs) -> str:
         if "a floating-base robot" in text:
             return "refused: floating base"
         # the first clause, without the numbers of a pose
-        return "refused: " + re.sub(r" \(q = \[.*?\]\)", "", text.split(";")[0])
+        return "refused: `" + re.sub(r" \(q = \[.*?\]\)", "", text.split(";")[0]) + "`"
     kinds = []
     for w in caught:
         text = str(w.message)
@@ -51,7 +51,7 @@ def outcome(path: Path, **kwargs) -> str:
         elif "mimic joints locked" in text:
             kinds.append("mimic joints locked")
         elif "have a <mimic>" in text:
-            kinds.append("<mimic> on fixed joints ignored")
+            kinds.append("`<mimic>` on fixed joints ignored")
         else:
             kinds.append(text.removeprefix(f"{path}: "))
     if not kinds:

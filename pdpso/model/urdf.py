@@ -6,8 +6,10 @@ appears twice, and the run "succeeds" with a different robot. :func:`validate_ur
 with lxml and checks everything that reaches the dynamics (its docstring lists the rules; the
 inertias are checked by :mod:`pdpso.model.inertia`, the model built from the file by
 :mod:`pdpso.model.dynamics_check`). A failure is a :class:`~pdpso.exceptions.URDFError` of one
-line that names the file, the link or joint, the element and the value. :func:`mimic_joints`
-lists the ``<mimic>`` joints, which the arm locks.
+line that names the file, the link or joint, the element and the value; what loads but not as
+written (an inertia defect, a floating base bolted in place) is a
+:class:`~pdpso.exceptions.URDFWarning`. :func:`mimic_joints` lists the ``<mimic>`` joints, which
+the arm locks.
 """
 
 from __future__ import annotations
@@ -317,11 +319,11 @@ class _Checker:
         for child, parent in parent_link.items():
             if joints[parent_joint[child]].get("type") == "fixed":
                 children.setdefault(parent, []).append(child)
-        still = [self.root]
-        while still:
-            link = still.pop()
+        stack = [self.root]
+        while stack:
+            link = stack.pop()
             self.still.add(link)
-            still.extend(children.get(link, ()))
+            stack.extend(children.get(link, ()))
 
     def base(self, joints: dict[str, etree._Element], parent_link: dict[str, str]) -> None:
         """A floating base (:mod:`~pdpso.model.floating`) is refused, or with ``fixed_base``
