@@ -75,9 +75,10 @@ def test_strict_refuses_a_vendor_urdf_naming_the_link(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DEFECTS))
-def test_vendor_arm_simulates_and_tunes(name):
+def test_vendor_arm_simulates_tunes_and_animates(name, tmp_path):
     """The default experiment (task, limits, sampled control at 1 kHz, URDF friction) runs,
-    and a tiny tuning budget finds gains that track."""
+    a tiny tuning budget finds finite gains, and the tuned run animates (without meshes: the
+    traces)."""
     arm, _ = load(name, locked_joints=["panda_finger_joint1"] if "panda" in name else None)
     exp = pdpso.Experiment(arm=arm, t_final=0.1)
     ctrl = pdpso.ComputedTorque(kp=100.0, kd=20.0)
@@ -86,6 +87,8 @@ def test_vendor_arm_simulates_and_tunes(name):
     tuned = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=4, iterations=2, seed=0))
     assert np.isfinite(tuned.cost)
     assert np.all(np.isfinite(tuned.simulation.q))
+    html = pdpso.viz.export_html(arm, tuned.simulation, tmp_path / "tuned.html")
+    assert html.stat().st_size > 0
 
 
 def test_balance_repairs_the_moving_links():
