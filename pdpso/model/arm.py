@@ -579,9 +579,9 @@ def paper_arm(
         locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]).
         tool_frame: end-effector frame; default ``tool``.
         name: display name; default the URDF's robot name.
-        inertia: ``"warn"``, ``"strict"`` or ``"balance"``, and
-        fixed_base: as for :meth:`Arm.from_urdf` (the arm is fixed and its point masses pass
-            either way; accepted so that :meth:`Arm.from_robot_data` takes them for every name).
+        inertia: ``"warn"``, ``"strict"`` or ``"balance"``, as for :meth:`Arm.from_urdf`.
+        fixed_base: as for :meth:`Arm.from_urdf`. The arm is fixed and its point masses pass
+            in every mode; both are accepted so that :meth:`Arm.from_robot_data` takes them.
         control_rate: the controller's sampling rate [Hz]; None (default): continuous control,
             the paper's case.
     """
