@@ -123,7 +123,8 @@ if __name__ == "__main__":
 def test_the_command_line_bolts_a_floating_robot_with_fixed_base(capsys, tmp_path):
     argv = ["simulate", "--urdf", _robots() / "solo_description/robots/solo12.urdf"]
     argv += ["--t-final", "0.05", "--no-figures", "--out"]
-    one_error(capsys, [*argv, tmp_path / "refused"], "--urdf (arm.urdf)")
+    refused = [*argv, tmp_path / "refused"]
+    one_error(capsys, refused, "--urdf (arm.urdf)", "pdpso tunes fixed-base arms", "--fixed-base")
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         status, err, _ = run_cli(capsys, *argv, tmp_path / "bolted", "--fixed-base")
