@@ -63,13 +63,19 @@ def _config(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.robot is not None or args.urdf is not None:
         cfg["arm"] = {k: v for k, v in (cfg.get("arm") or {}).items() if k not in ("robot", "urdf")}
-        for key in ("package_dirs", "nq", "srdf", "control_rate"):  # the other arm's
+        for key in ("package_dirs", "nq", "srdf", "control_rate", "xacro_args", "expanded_urdf"):
             cfg["arm"].pop(key, None)
     put("arm", "robot", args.robot, "--robot")
     put("arm", "urdf", None if args.urdf is None else str(args.urdf.resolve()), "--urdf")
     dirs = args.package_dirs and [str(Path(d).resolve()) for d in args.package_dirs]
     put("arm", "package_dirs", dirs, "--package-dir")
-    put("arm", "locked_joints", args.locked_joints, "--lock")
+    put("arm", "locked_joints", args.locked_joints and dict(args.locked_joints), "--lock")
+    if args.xacro_args:  # on top of the file's; another expansion than a recorded one
+        table = cfg.setdefault("arm", {})
+        table.pop("expanded_urdf", None)
+        earlier = table.get("xacro_args")
+        given = {**(earlier if isinstance(earlier, dict) else {}), **dict(args.xacro_args)}
+        put("arm", "xacro_args", given, "--xacro-arg")
     if args.kind is not None:
         cfg["reference"] = {}
         put("reference", "kind", args.kind, "--reference")

@@ -69,6 +69,25 @@ def _pair(text: str) -> list[float]:
     return values
 
 
+def _lock(text: str) -> tuple[str, float]:
+    """``--lock``: 'JOINT' (at 0) or 'JOINT=POSITION' (a number as for :func:`_floats`)."""
+    name, sep, value = text.partition("=")
+    try:
+        if name.strip():
+            return name.strip(), number(value.strip(), "value") if sep else 0.0
+    except PdpsoError:
+        pass
+    raise argparse.ArgumentTypeError(f"expected JOINT or JOINT=POSITION, got {text!r}")
+
+
+def _xacro_arg(text: str) -> tuple[str, str]:
+    """``--xacro-arg``: 'NAME=VALUE' (VALUE as text, as xacro takes it)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), value
+
+
 def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g = p.add_argument_group("experiment file")
     g.add_argument(
@@ -99,9 +118,18 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument(
         "--lock",
         action="append",
+        type=_lock,
         dest="locked_joints",
-        metavar="JOINT",
-        help="joint to fix at 0 (repeatable)",
+        metavar="JOINT[=POSITION]",
+        help="joint to fix, at POSITION [rad or m] within its limits (default 0; repeatable)",
+    )
+    g.add_argument(
+        "--xacro-arg",
+        action="append",
+        type=_xacro_arg,
+        dest="xacro_args",
+        metavar="NAME=VALUE",
+        help="argument of a xacro --urdf file (repeatable; given, the file is expanded as xacro)",
     )
     g = p.add_argument_group("reference")
     g.add_argument(

@@ -45,6 +45,7 @@ from pdpso.model.robots import (
 )
 from pdpso.model.srdf import _home, _read_srdf, _srdf_path
 from pdpso.model.variants import perturbed_model
+from pdpso.model.xacro import Expansion
 
 Array = np.ndarray
 
@@ -143,6 +144,7 @@ class Arm:
         self.robot: str | None = None  # the example-robot-data name, when loaded by name
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
         self.inertia: str | None = None  # from_urdf sets what it was asked for
+        self._xacro: Expansion | None = None  # from_urdf sets it for a xacro file
         self._variants: tuple[dict, ...] = ()  # perturbed()/with_locked() since loading, in order
         self._data = model.createData()
 
@@ -160,8 +162,9 @@ class Arm:
         inertia: str = "error",
         control_rate: float | None = DEFAULT_CONTROL_RATE,
         srdf: str | Path | bool = True,
+        xacro_args: Mapping[str, Any] | None = None,
     ) -> Arm:
-        """Load an arm from a URDF file.
+        """Load an arm from a URDF file (or a xacro file, expanded first).
 
         The file is checked before Pinocchio reads it (:func:`~pdpso.model.urdf.validate_urdf`
         lists the rules: finite numbers, one tree, possible inertias, non-zero axes, ordered limits)
@@ -175,11 +178,12 @@ class Arm:
         would be independent degrees of freedom. Locking one yourself silences the warning.
 
         Args:
-            path: the URDF file.
-            package_dirs: folders for resolving ``package://`` mesh URIs (visualisation only);
-                default: the file's folder and its parents.
-            locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]);
-                at least one joint must stay free.
+            path: the URDF file, or a xacro file (its name ends in ``.xacro`` or its root
+                declares ``xmlns:xacro``; see :mod:`pdpso.model.xacro`).
+            package_dirs: folders for resolving ``package://`` mesh URIs (visualisation) and
+                xacro's ``$(find pkg)``; default: the file's folder and its parents.
+            locked_joints: joints to fix (names, fixed at 0, or a mapping name → position [rad
+                or m], within the joint's limits); at least one joint must stay free.
             tool_frame: end-effector frame; default: the SRDF's ``<end_effector parent_link>``,
                 else ``tool`` if it exists, else the deepest frame of the chain (most joints
                 between it and the root, the later frame on a tie) whose name has none of
@@ -197,24 +201,28 @@ class Arm:
             srdf: the SRDF file giving the home pose and the default tool frame; True: the file
                 named like the URDF (``arm.urdf`` → ``arm.srdf``) in a ``srdf/`` folder beside
                 the URDF's folder or in the URDF's folder, if there is one; False: none.
+            xacro_args: values of the xacro file's ``<xacro:arg>`` arguments, name → value;
+                given, the file is expanded as xacro whatever its name.
 
         Raises:
             URDFError: the file (or the SRDF) is missing, malformed, not a fixed-base arm, has a
                 non-finite, impossible or inconsistent value (the message names the link or
                 joint and the value), or a joint that moves no mass at the neutral or home pose
-                (the message names the joint and the links it moves).
+                (the message names the joint and the links it moves), or xacro fails on it.
             ConfigError: ``inertia`` is not one of ``"error"``, ``"warn"``, ``"balance"``,
                 ``control_rate`` is not a finite rate > 0 nor None, ``srdf`` is not a path or a
-                bool, or every joint is locked.
+                bool, every joint is locked or one outside its limits, or a xacro argument is
+                not one the file has.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
         path = Path(path)
         inertia = choice("inertia", inertia, INERTIA_MODES)
         control_rate = _control_rate(control_rate)
         srdf_path = _srdf_path(path, srdf)
-        model, xml, locked = build_model(path, inertia, locked_joints)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
+        dirs = [str(d) for d in package_dirs]
+        model, xml, locked, expansion = build_model(path, inertia, locked_joints, xacro_args, dirs)
         arm = cls(
             model,
             name=name,
@@ -227,7 +235,7 @@ class Arm:
             control_rate=control_rate,
         )
         check_dynamics(model, path, arm.home)
-        arm.inertia = inertia
+        arm.inertia, arm._xacro = inertia, expansion
         return arm
 
     @classmethod
@@ -355,7 +363,8 @@ class Arm:
         name, robot (a :data:`ROBOTS` name or ``"paper"``, else None), the absolute urdf path,
         package_dirs and srdf path (also for a named robot, for the record), locked joints, tool
         frame, inertia (``"error"``, ``"warn"`` or ``"balance"``), control rate [Hz] (None:
-        continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
+        continuous), the xacro arguments and the URDF text they expanded to (None for a plain
+        URDF), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`) applied since.
         Stored in results so that they can be re-run and re-animated."""
         return describe(self)
 
@@ -368,7 +377,9 @@ class Arm:
         optionally ``package_dirs``, ``srdf`` (a file, or None for none; absent: looked for next
         to the URDF), ``locked_joints`` (names or name → position), ``tool_frame``, ``name``,
         ``inertia`` (``"error"``, the default, ``"warn"`` or ``"balance"``), ``control_rate``
-        [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF), ``nq`` (checked),
+        [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF), ``xacro_args``
+        (given: the file is expanded as xacro), ``expanded_urdf`` (the text the xacro file
+        expanded to when recorded; checked), ``nq`` (checked),
         ``variants`` (a list of ``{"perturbed": {payload, payload_offset, mass_scale}}`` or
         ``{"locked": {joint: position}}``, applied in order). With a ``robot`` name, the
         ``urdf``, ``package_dirs`` and ``srdf`` that :meth:`describe` also records are not read:
@@ -527,7 +538,8 @@ class Arm:
 
         Raises:
             UnknownNameError: a joint that this arm does not have.
-            ConfigError: every joint would be locked.
+            ConfigError: every joint would be locked, or a position is outside its joint's
+                limits.
         """
         locked = _locked_mapping(joints)
         arm = copy.copy(self)
@@ -547,15 +559,8 @@ class Arm:
     # ------------------------------------------------------------------ geometry
     def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
         """The arm's visual or collision geometry, meshes resolved through ``package_dirs``."""
-        kinds = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
-        if kind not in kinds:
-            raise UnknownNameError("geometry kind", kind, list(kinds))
-        if self._urdf_xml is None:
-            raise URDFError(self.name, "this arm was not loaded from a URDF; it has no geometry")
         source = self.urdf_path or self.name
-        return build_geometry(
-            self._urdf_xml, kind, kinds[kind], self.package_dirs, self._locked, source
-        )
+        return build_geometry(self._urdf_xml, kind, self.package_dirs, self._locked, source)
 
 
 @strict_keywords

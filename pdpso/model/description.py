@@ -30,6 +30,8 @@ def describe(arm: Arm) -> dict:
         "tool_frame": arm._source_tool_frame,
         "inertia": arm.inertia,
         "control_rate": arm.control_rate,
+        "xacro_args": None if arm._xacro is None else dict(arm._xacro.args),
+        "expanded_urdf": None if arm._xacro is None else arm._xacro.text,
         "nq": arm.nq,
         "variants": [dict(v) for v in arm._variants],
     }
@@ -53,6 +55,8 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         "tool_frame",
         "inertia",
         "control_rate",
+        "xacro_args",
+        "expanded_urdf",
         "nq",
     )
     if not isinstance(d, Mapping):
@@ -96,7 +100,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         if robot is None and urdf is not None:
             srdf = d.get("srdf", True)
             kwargs["srdf"] = False if srdf is None else srdf
-            arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
+            arm = cls.from_urdf(urdf, package_dirs=dirs, xacro_args=d.get("xacro_args"), **kwargs)
         else:
             if not kwargs["locked_joints"]:
                 kwargs.pop("locked_joints")
@@ -110,6 +114,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         raise ConfigError(
             f"{where}.{field.get(e.kind, e.kind)}", f"a {e.kind} among {shown}{more}", e.name
         ) from e
+    _check_expansion(arm, d.get("expanded_urdf"), where)
     if d.get("name") is not None:
         arm.name = str(d["name"])
     variants = d.get("variants") or []
@@ -136,3 +141,20 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
     if d.get("nq") is not None and d["nq"] != arm.nq:
         raise ConfigError(f"{where}.nq", f"{arm.nq} (the loaded arm's)", d["nq"])
     return arm
+
+
+def _check_expansion(arm: Arm, recorded: str | None, where: str) -> None:
+    """A recorded xacro expansion is the text the file expands to now."""
+    if recorded is None:
+        return
+    if not isinstance(recorded, str):
+        raise ConfigError(
+            f"{where}.expanded_urdf", "the URDF text a xacro file expanded to", recorded
+        )
+    if arm._xacro is None or arm._xacro.text != recorded:
+        raise ConfigError(
+            f"{where}.expanded_urdf",
+            "the text the xacro file expands to now, as recorded (the file, a file it includes "
+            "or an argument changed since)",
+            "another text",
+        )

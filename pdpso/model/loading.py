@@ -1,5 +1,8 @@
 """Pinocchio loading: the model and the geometry built from a validated URDF's XML.
 
+A xacro file is expanded first (:mod:`~pdpso.model.xacro`); a plain URDF that fails to load
+and looks like xacro says how to have it expanded.
+
 Pinocchio reads the XML that :func:`~pdpso.model.urdf.validate_urdf` checked, changed where
 pdpso reads a URDF differently: continuous joints become revolute joints without limits (one
 angle each, not Pinocchio's (cos, sin) pair) and joint axes are scaled to unit length. Locked
@@ -12,22 +15,40 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from pdpso.exceptions import URDFError
+from pdpso.exceptions import UnknownNameError, URDFError
 from pdpso.model.locking import _check_locked, _locked_mapping, _locked_q, _mimic_locks, _reduce
 from pdpso.model.urdf import MOVING_TYPES, validate_urdf
+from pdpso.model.xacro import Expansion, expand_xacro, is_xacro, unexpanded_hint, xacro_arguments
 
 
 def build_model(
-    path: Path, inertia: str, locked_joints: Sequence[str] | Mapping[str, float] | None
-) -> tuple[pin.Model, str, dict[str, float]]:
+    path: Path,
+    inertia: str,
+    locked_joints: Sequence[str] | Mapping[str, float] | None,
+    xacro_args: Mapping[str, Any] | None,
+    package_dirs: Sequence[str],
+) -> tuple[pin.Model, str, dict[str, float], Expansion | None]:
     """The model of a URDF file as :meth:`Arm.from_urdf` loads it, the XML Pinocchio built it
-    from, and the joints locked in it (the mimic joints too), name → position."""
-    tree = validate_urdf(path, inertia=inertia)
+    from, the joints locked in it (the mimic joints too), name → position, and the xacro
+    expansion it was read from (None for a plain URDF)."""
+    args = xacro_arguments(xacro_args)
+    expansion = None
+    if args is not None or is_xacro(path):
+        expansion = Expansion(args or {}, expand_xacro(path, args or {}, package_dirs))
+    text = None if expansion is None else expansion.text
+    try:
+        tree = validate_urdf(path, inertia=inertia, text=text)
+    except URDFError as e:
+        hint = None if expansion is not None else unexpanded_hint(path)
+        if hint is None:
+            raise
+        raise URDFError(path, f"{e.problem}; {hint}") from e
     xml = _pinocchio_xml(tree)
     try:
         full = pin.buildModelFromXML(xml)
@@ -37,23 +58,27 @@ def build_model(
     _check_locked(full, locked)  # named against the URDF's joints, before the mimic locks
     locked = {**_mimic_locks(tree, locked, path), **locked}
     model = _reduce(full, locked)
-    return model, xml, locked
+    return model, xml, locked, expansion
 
 
 def build_geometry(
-    xml: str,
+    xml: str | None,
     kind: str,
-    geometry_type: pin.GeometryType,
     package_dirs: Sequence[str],
     locked: Mapping[str, float],
     source: str | Path,
 ) -> pin.GeometryModel:
-    """The visual or collision geometry (``kind``, ``geometry_type``) of the URDF ``xml``,
-    reduced by the ``locked`` joints as the model was, meshes resolved through ``package_dirs``;
-    ``source`` names the arm in errors."""
+    """The ``"visual"`` or ``"collision"`` geometry (``kind``) of the URDF ``xml`` (None: the
+    arm was not loaded from a URDF), reduced by the ``locked`` joints as the model was, meshes
+    resolved through ``package_dirs``; ``source`` names the arm in errors."""
+    kinds = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
+    if kind not in kinds:
+        raise UnknownNameError("geometry kind", kind, list(kinds))
+    if xml is None:
+        raise URDFError(source, "this arm was not loaded from a URDF; it has no geometry")
     full = pin.buildModelFromXML(xml)
     try:
-        geom = pin.buildGeomFromUrdfString(full, xml, geometry_type, package_dirs=package_dirs)
+        geom = pin.buildGeomFromUrdfString(full, xml, kinds[kind], package_dirs=package_dirs)
     except (RuntimeError, ValueError) as e:
         raise URDFError(source, f"cannot load {kind} geometry: {e}") from e
     if locked:

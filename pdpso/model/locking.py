@@ -2,7 +2,8 @@
 that must be fixed because Pinocchio's forward dynamics (ABA) do not support them.
 
 A locked joint leaves the model (``pinocchio.buildReducedModel``); the others keep their
-order. Names are checked against the full model, before the reduction.
+order. Names, and positions against the joints' limits, are checked against the full model,
+before the reduction.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from lxml import etree
 
 from pdpso.checks import number
 from pdpso.exceptions import ConfigError, UnknownNameError
+from pdpso.model.joints import JOINT_UNITS, _joint_kind, _position_limits
 from pdpso.model.urdf import caller_level, mimic_joints
 
 Array = np.ndarray
@@ -40,11 +42,24 @@ def _locked_q(full: pin.Model, locked: Mapping[str, float]) -> Array:
 
 
 def _check_locked(full: pin.Model, locked: Mapping[str, float]) -> None:
-    """Every locked joint exists and at least one joint stays free."""
+    """Every locked joint exists, is locked within its position limits, and at least one joint
+    stays free."""
     known = [str(n) for n in list(full.names)[1:]]
-    for name in locked:
+    lower, upper = _position_limits(full)
+    for name, value in locked.items():
         if name not in known:
             raise UnknownNameError("joint", name, known)
+        j = full.getJointId(name)
+        i = full.joints[j].idx_q
+        if not lower[i] <= value <= upper[i]:
+            kind = _joint_kind(full, j)
+            unit = "" if kind is None else f" {JOINT_UNITS[kind].position}"
+            limits = f"[{lower[i]:g}, {upper[i]:g}]{unit}"
+            raise ConfigError(
+                f"locked_joints[{name!r}]",
+                f"a position within the limits of joint {name!r}, {limits}",
+                value,
+            )
     if not set(known) - set(locked):
         # A model without joints has nq = 0; the simulator would divide by it.
         raise ConfigError("locked_joints", "at least one joint left free", sorted(locked))

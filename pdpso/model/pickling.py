@@ -42,6 +42,7 @@ def arm_state(arm: Arm) -> dict[str, Any]:
         "home": dict(zip(arm.joint_names, arm._home.tolist(), strict=True)),
         "control_rate": arm.control_rate,
         "inertia": arm.inertia,
+        "xacro": arm._xacro,
         "num_threads": arm.num_threads,
         "reference_configurations": {str(e.key()): np.array(e.data()) for e in refs},
         "pinocchio": pin.__version__,
@@ -75,7 +76,7 @@ def rebuild_arm(cls: type[Arm], state: dict[str, Any]) -> Arm:
     )
     arm.srdf_path = None if state["srdf_path"] is None else Path(state["srdf_path"])
     arm._srdf_tool, arm._source_tool_frame = srdf_tool, state["source_tool_frame"]
-    arm.robot, arm.inertia = state["robot"], state["inertia"]
+    arm.robot, arm.inertia, arm._xacro = state["robot"], state["inertia"], state["xacro"]
     for variant in state["variants"]:
         ((kind, args),) = variant.items()
         arm = arm.perturbed(**args) if kind == "perturbed" else arm.with_locked(args)

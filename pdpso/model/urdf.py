@@ -62,7 +62,9 @@ _SINGLE_CHILDREN = {
 }
 
 
-def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._ElementTree:
+def validate_urdf(
+    path: str | Path, *, inertia: str = "error", text: str | None = None
+) -> etree._ElementTree:
     """Parse a URDF file and check everything in it that reaches the dynamics.
 
     The rules:
@@ -103,6 +105,8 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
             issues a ``UserWarning`` naming the link and its old and new principal moments, and
             replaces the inertia with :func:`balanced_inertia` (mass 0 with a non-zero inertia
             has no balanced form: it is accepted as it is, with the warning saying so).
+        text: the file's XML when it was read already (a xacro file's expansion,
+            :func:`~pdpso.model.xacro.expand_xacro`); None: read from ``path``.
 
     Returns:
         The parsed document (lxml), comments and processing instructions removed, balanced
@@ -114,14 +118,17 @@ def validate_urdf(path: str | Path, *, inertia: str = "error") -> etree._Element
     """
     choice("inertia", inertia, INERTIA_MODES)
     path = Path(path)
-    if not path.is_file():
+    if text is None and not path.is_file():
         raise URDFError(path, "no such file")
     # No entities, no network: a URDF needs neither, and both let a file reach outside itself.
     parser = etree.XMLParser(
         resolve_entities=False, no_network=True, remove_comments=True, remove_pis=True
     )
     try:
-        tree = etree.parse(str(path), parser)
+        if text is None:
+            tree = etree.parse(str(path), parser)
+        else:
+            tree = etree.ElementTree(etree.fromstring(text.encode(), parser))
     except etree.XMLSyntaxError as e:
         raise URDFError(path, f"malformed XML: {e}") from e
     except OSError as e:
