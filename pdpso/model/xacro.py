@@ -9,7 +9,8 @@ not asked), and :func:`unexpanded_hint` names what in a file loaded as plain URD
 xacro. The expanded text is what the arm records (:meth:`pdpso.Arm.describe`).
 
 The ``xacro`` package keeps its state in module globals: an expansion holds a lock, and what it
-sets there (the ``find`` resolver, the arguments, the verbosity) is restored when it ends.
+sets there (the ``find`` resolver, the arguments, the verbosity) is restored when it ends. It
+prints its warnings: ``sys.stderr`` is redirected while it runs, and they come as one warning.
 """
 
 from __future__ import annotations
