@@ -60,7 +60,8 @@ def test_the_expansion_is_recorded_and_rebuilds_the_arm(tmp_path):
         Arm.from_description({**d, "xacro_args": {"L": "0.5"}})
     with pytest.raises(ConfigError, match=r"arm\.xacro_args: expected none without a urdf"):
         Arm.from_description({"robot": "paper", "xacro_args": {"L": "0.4"}})
-    plain = Arm.from_urdf(Path(__file__).parents[1] / "urdf" / "two_link_arm.urdf")
+    # a URDF that xacro wrote keeps xmlns:xacro but uses none of it: not expanded
+    plain = Arm.from_robot_data("ur5")
     assert plain.describe()["xacro_args"] is None and plain.describe()["expanded_urdf"] is None
 
 

@@ -178,8 +178,8 @@ class Arm:
         would be independent degrees of freedom. Locking one yourself silences the warning.
 
         Args:
-            path: the URDF file, or a xacro file (its name ends in ``.xacro`` or its root
-                declares ``xmlns:xacro``; see :mod:`pdpso.model.xacro`).
+            path: the URDF file, or a xacro file (its name ends in ``.xacro``, or its root
+                declares and uses ``xmlns:xacro``; see :mod:`pdpso.model.xacro`).
             package_dirs: folders for resolving ``package://`` mesh URIs (visualisation) and
                 xacro's ``$(find pkg)``; default: the file's folder and its parents.
             locked_joints: joints to fix (names, fixed at 0, or a mapping name → position [rad

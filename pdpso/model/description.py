@@ -76,7 +76,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
             "either robot or urdf (or urdf the robot's own file)",
             (robot, urdf),
         )
-    if d.get("xacro_args") is not None and (robot is not None or urdf is None):
+    if d.get("xacro_args") and (robot is not None or urdf is None):
         raise ConfigError(f"{where}.xacro_args", "none without a urdf file", d["xacro_args"])
     dirs = d.get("package_dirs")
     if dirs is not None and (

@@ -72,16 +72,23 @@ def xacro_arguments(args: Mapping[str, Any] | None) -> dict[str, str] | None:
 
 
 def is_xacro(path: Path) -> bool:
-    """Whether a file is xacro: its name ends in ``.xacro`` or its root element declares the
-    xacro namespace (``xmlns:xacro``); False for a file that cannot be read as XML."""
+    """Whether a file is xacro: its name ends in ``.xacro``, or its root element declares the
+    xacro namespace (``xmlns:xacro``) and it uses it (a xacro element, or ``${...}`` or
+    ``$(...)`` in an attribute). A URDF that xacro wrote keeps the declaration and is not
+    xacro (example-robot-data's UR arms); a file that is not XML is not either."""
     if path.name.endswith(".xacro"):
         return True
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
     try:
-        with path.open("rb") as f:  # the root element is enough
-            for _, root in etree.iterparse(f, events=("start",), resolve_entities=False):
-                return any(uri.rstrip("/").endswith("xacro") for uri in root.nsmap.values())
+        root = etree.parse(str(path), parser).getroot()
     except (etree.XMLSyntaxError, OSError):
-        pass
+        return False
+    spaces = [f"{{{uri}}}" for uri in root.nsmap.values() if uri.rstrip("/").endswith("xacro")]
+    for element in root.iter() if spaces else ():
+        if isinstance(element.tag, str) and element.tag.startswith(tuple(spaces)):
+            return True
+        if any("${" in v or "$(" in v for v in element.attrib.values()):
+            return True
     return False
 
 
