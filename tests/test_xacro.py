@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import pickle
 import shutil
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -69,11 +70,22 @@ def test_find_uses_the_package_folders_and_is_restored(tmp_path):
     before = (substitution_args._eval_find, substitution_args._eval_dict["find"])
     arm = Arm.from_urdf(ARM, package_dirs=[DATA])  # DATA/armparts holds tool.xacro
     assert arm.tool_frame == "tool"
+    # the same folders resolve the package://armparts mesh that tool.xacro draws the tool with
+    (tip,) = arm.geometry_model("visual").geometryObjects
+    assert Path(tip.meshPath).resolve() == DATA / "armparts" / "meshes" / "tip.stl"
     with pytest.raises(URDFError) as info:
         Arm.from_urdf(ARM, package_dirs=[tmp_path])
     message = str(info.value)
     assert "$(find armparts)" in message and str(tmp_path) in message and "\n" not in message
     assert (substitution_args._eval_find, substitution_args._eval_dict["find"]) == before
+
+
+def test_expansions_in_threads_keep_their_own_arguments():
+    lengths = [0.2, 0.3, 0.4, 0.5] * 2
+    with ThreadPoolExecutor(4) as pool:
+        arms = list(pool.map(lambda L: Arm.from_urdf(ARM, xacro_args={"L": L}), lengths))
+    tips = [arm.frame_positions([0.0, 0.0])[0] for arm in arms]
+    np.testing.assert_allclose(tips, 2 * np.array(lengths), atol=1e-12)
 
 
 @pytest.mark.parametrize(
