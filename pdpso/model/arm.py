@@ -45,6 +45,7 @@ from pdpso.model.robots import (
 )
 from pdpso.model.srdf import _home, _read_srdf, _srdf_path
 from pdpso.model.variants import perturbed_model
+from pdpso.model.xacro import Expansion
 
 Array = np.ndarray
 
@@ -147,6 +148,7 @@ class Arm:
         self._source_tool_frame = tool_frame  # as asked at load time (describe() records it)
         self.inertia: str | None = None  # from_urdf sets what it was asked for
         self.fixed_base = False
+        self._xacro: Expansion | None = None  # from_urdf sets it for a xacro file
         self._variants: tuple[dict, ...] = ()  # perturbed()/with_locked() since loading, in order
         self._data = model.createData()
 
@@ -165,8 +167,9 @@ class Arm:
         fixed_base: bool = False,
         control_rate: float | None = DEFAULT_CONTROL_RATE,
         srdf: str | Path | bool = True,
+        xacro_args: Mapping[str, Any] | None = None,
     ) -> Arm:
-        """Load an arm from a URDF file.
+        """Load an arm from a URDF file (or a xacro file, expanded first).
 
         The file is checked before Pinocchio reads it (:func:`~pdpso.model.urdf.validate_urdf`
         lists the rules: finite numbers, one tree, a fixed base, non-zero axes, ordered limits,
@@ -181,11 +184,12 @@ class Arm:
         would be independent degrees of freedom. Locking one yourself silences the warning.
 
         Args:
-            path: the URDF file.
-            package_dirs: folders for resolving ``package://`` mesh URIs (visualisation only);
-                default: the file's folder and its parents.
-            locked_joints: joints to fix (names, fixed at 0, or a mapping name → angle [rad]);
-                at least one joint must stay free.
+            path: the URDF file, or a xacro file (its name ends in ``.xacro``, or its root
+                declares and uses ``xmlns:xacro``; see :mod:`pdpso.model.xacro`).
+            package_dirs: folders for resolving ``package://`` mesh URIs (visualisation) and
+                xacro's ``$(find pkg)``; default: the file's folder and its parents.
+            locked_joints: joints to fix (names, fixed at 0, or a mapping name → position [rad
+                or m], within the joint's limits); at least one joint must stay free.
             tool_frame: end-effector frame; default: the SRDF's ``<end_effector parent_link>``,
                 else ``tool`` if it exists, else the deepest frame of the chain (most joints
                 between it and the root, the later frame on a tie) whose name has none of
@@ -206,15 +210,18 @@ class Arm:
             srdf: the SRDF file giving the home pose and the default tool frame; True: the file
                 named like the URDF (``arm.urdf`` → ``arm.srdf``) in a ``srdf/`` folder beside
                 the URDF's folder or in the URDF's folder, if there is one; False: none.
+            xacro_args: values of the xacro file's ``<xacro:arg>`` arguments, name → value;
+                given, the file is expanded as xacro whatever its name.
 
         Raises:
             URDFError: the file (or the SRDF) is missing, malformed, a floating-base robot, has
                 a non-finite or inconsistent value (the message names the link or joint and the
                 value), or a joint that moves no mass (the message names the joint, the links it
-                moves and the pose).
+                moves and the pose), or xacro fails on it.
             ConfigError: ``inertia`` is not one of ``"warn"``, ``"strict"``, ``"balance"``,
                 ``control_rate`` is not a finite rate > 0 nor None, ``srdf`` is not a path or a
-                bool, or every joint is locked.
+                bool, every joint is locked or one outside its limits, or a xacro argument is
+                not one the file has.
             UnknownNameError: a locked joint or the tool frame does not exist.
         """
         path = Path(text("path", path, "a URDF file") if isinstance(path, str) else path)
@@ -222,9 +229,12 @@ class Arm:
         fixed_base = flag("fixed_base", fixed_base)
         control_rate = _control_rate(control_rate)
         srdf_path = _srdf_path(path, srdf)
-        model, xml, locked = build_model(path, inertia, fixed_base, locked_joints)
         if package_dirs is None:
             package_dirs = [str(p) for p in path.resolve().parents[:4]]
+        dirs = [str(d) for d in package_dirs]
+        model, xml, locked, expansion = build_model(
+            path, inertia, fixed_base, locked_joints, xacro_args, dirs
+        )
         arm = cls(
             model,
             name=name,
@@ -237,7 +247,7 @@ class Arm:
             control_rate=control_rate,
         )
         check_dynamics(model, path, arm.home)
-        arm.inertia, arm.fixed_base = inertia, fixed_base
+        arm.inertia, arm.fixed_base, arm._xacro = inertia, fixed_base, expansion
         return arm
 
     @classmethod
@@ -367,7 +377,8 @@ class Arm:
         name, robot (a :data:`ROBOTS` name or ``"paper"``, else None), the absolute urdf path,
         package_dirs and srdf path (also for a named robot, for the record), locked joints, tool
         frame, inertia (``"warn"``, ``"strict"`` or ``"balance"``), fixed_base, control rate
-        [Hz] (None: continuous), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`)
+        [Hz] (None: continuous), the xacro arguments and the URDF text they expanded to (None
+        for a plain URDF), nq, and the variants (:meth:`perturbed`, :meth:`with_locked`)
         applied since. Stored in results so that they can be re-run and re-animated."""
         return describe(self)
 
@@ -520,7 +531,8 @@ class Arm:
 
         Raises:
             UnknownNameError: a joint that this arm does not have.
-            ConfigError: every joint would be locked.
+            ConfigError: every joint would be locked, or a position is outside its joint's
+                limits.
         """
         locked = _locked_mapping(joints)
         arm = copy.copy(self)
@@ -540,15 +552,8 @@ class Arm:
     # ------------------------------------------------------------------ geometry
     def geometry_model(self, kind: str = "visual") -> pin.GeometryModel:
         """The arm's visual or collision geometry, meshes resolved through ``package_dirs``."""
-        kinds = {"visual": pin.GeometryType.VISUAL, "collision": pin.GeometryType.COLLISION}
-        if kind not in kinds:
-            raise UnknownNameError("geometry kind", kind, list(kinds))
-        if self._urdf_xml is None:
-            raise URDFError(self.name, "this arm was not loaded from a URDF; it has no geometry")
         source = self.urdf_path or self.name
-        return build_geometry(
-            self._urdf_xml, kind, kinds[kind], self.package_dirs, self._locked, source
-        )
+        return build_geometry(self._urdf_xml, kind, self.package_dirs, self._locked, source)
 
 
 @strict_keywords

@@ -32,6 +32,8 @@ def describe(arm: Arm) -> dict:
         "inertia": arm.inertia,
         "fixed_base": arm.fixed_base,
         "control_rate": arm.control_rate,
+        "xacro_args": None if arm._xacro is None else dict(arm._xacro.args),
+        "expanded_urdf": None if arm._xacro is None else arm._xacro.text,
         "nq": arm.nq,
         "variants": [dict(v) for v in arm._variants],
     }
@@ -78,6 +80,8 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         "inertia",
         "fixed_base",
         "control_rate",
+        "xacro_args",
+        "expanded_urdf",
         "nq",
     )
     if not isinstance(d, Mapping):
@@ -96,6 +100,8 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
             "either robot or urdf (or urdf the robot's own file)",
             (robot, urdf),
         )
+    if d.get("xacro_args") and (robot is not None or urdf is None):
+        raise ConfigError(f"{where}.xacro_args", "none without a urdf file", d["xacro_args"])
     dirs = d.get("package_dirs")
     if dirs is not None and (
         not isinstance(dirs, list | tuple) or not all(isinstance(x, str) and x for x in dirs)
@@ -121,7 +127,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         if robot is None and urdf is not None:
             srdf = d.get("srdf", True)
             kwargs["srdf"] = False if srdf is None else srdf
-            arm = cls.from_urdf(urdf, package_dirs=dirs, **kwargs)
+            arm = cls.from_urdf(urdf, package_dirs=dirs, xacro_args=d.get("xacro_args"), **kwargs)
         else:
             if not kwargs["locked_joints"]:
                 kwargs.pop("locked_joints")
@@ -135,6 +141,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         raise ConfigError(
             f"{where}.{field.get(e.kind, e.kind)}", f"a {e.kind} among {shown}{more}", e.name
         ) from e
+    _check_expansion(arm, d.get("expanded_urdf"), where)
     if d.get("name") is not None:
         arm.name = str(d["name"])
     variants = d.get("variants") or []
@@ -161,3 +168,20 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
     if d.get("nq") is not None and d["nq"] != arm.nq:
         raise ConfigError(f"{where}.nq", f"{arm.nq} (the loaded arm's)", d["nq"])
     return arm
+
+
+def _check_expansion(arm: Arm, recorded: str | None, where: str) -> None:
+    """A recorded xacro expansion is the text the file expands to now."""
+    if recorded is None:
+        return
+    if not isinstance(recorded, str):
+        raise ConfigError(
+            f"{where}.expanded_urdf", "the URDF text a xacro file expanded to", recorded
+        )
+    if arm._xacro is None or arm._xacro.text != recorded:
+        raise ConfigError(
+            f"{where}.expanded_urdf",
+            "the text the xacro file expands to now, as recorded (the file, a file it includes "
+            "or an argument changed since)",
+            "another text",
+        )

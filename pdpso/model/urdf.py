@@ -66,7 +66,11 @@ _SINGLE_CHILDREN = {
 
 
 def validate_urdf(
-    path: str | Path, *, inertia: str = "warn", fixed_base: bool = False
+    path: str | Path,
+    *,
+    inertia: str = "warn",
+    fixed_base: bool = False,
+    text: str | None = None,
 ) -> etree._ElementTree:
     """Parse a URDF file and check everything in it that reaches the dynamics.
 
@@ -120,6 +124,8 @@ def validate_urdf(
         fixed_base: True: a floating-base description loads bolted at its root link (a root
             ``floating`` or ``planar`` joint becomes fixed), with a warning; False (default):
             it is refused.
+        text: the file's XML when it was read already (a xacro file's expansion,
+            :func:`~pdpso.model.xacro.expand_xacro`); None: read from ``path``.
 
     Returns:
         The parsed document (lxml), comments and processing instructions removed, balanced
@@ -131,24 +137,27 @@ def validate_urdf(
             describes a floating-base robot (without ``fixed_base``).
         ConfigError: ``inertia`` is not one of :data:`INERTIA_MODES`.
     """
-    return read_urdf(path, inertia, fixed_base)[0]
+    return read_urdf(path, inertia, fixed_base, text)[0]
 
 
 def read_urdf(
-    path: str | Path, inertia: str, fixed_base: bool
+    path: str | Path, inertia: str, fixed_base: bool, text: str | None = None
 ) -> tuple[etree._ElementTree, list[str]]:
     """:func:`validate_urdf`, and the links with an inertia defect that move (whose defects the
     mass matrix must be checked for)."""
     choice("inertia", inertia, INERTIA_MODES)
     path = Path(path)
-    if not path.is_file():
+    if text is None and not path.is_file():
         raise URDFError(path, "no such file")
     # No entities, no network: a URDF needs neither, and both let a file reach outside itself.
     parser = etree.XMLParser(
         resolve_entities=False, no_network=True, remove_comments=True, remove_pis=True
     )
     try:
-        tree = etree.parse(str(path), parser)
+        if text is None:
+            tree = etree.parse(str(path), parser)
+        else:
+            tree = etree.ElementTree(etree.fromstring(text.encode(), parser))
     except etree.XMLSyntaxError as e:
         raise URDFError(path, f"malformed XML: {e}") from e
     except OSError as e:
