@@ -78,11 +78,27 @@ def test_optimizer_arguments_are_checked(step):
     with pytest.raises(ConfigError, match="polish"):
         scenarios = pdpso.Scenarios(step, n=2)
         pdpso.tune(step, SPACE, scenarios=scenarios, polish=True)
-    # a method name is that method's defaults; None and "pso" are the paper's swarm
+    # a method name is that method's defaults; None and "pso" are PSOConfig()
     from pdpso.tuning.tuner import _search_settings
 
-    assert _search_settings(None) == _search_settings("pso") == pdpso.PSOConfig.paper()
+    assert _search_settings(None) == _search_settings("pso") == pdpso.PSOConfig()
     assert _search_settings("de") == pdpso.DEConfig()
+
+
+def test_the_command_line_swarm_is_the_api_s_default_with_its_fields_set():
+    """One set of search defaults: --particles 20 --iterations 20 --seed 0 is
+    PSOConfig(n_particles=20, iterations=20, seed=0), not the paper's swarm (walls flip
+    velocities) with those fields, which found no feasible gain set for Panda at that budget."""
+    from pdpso.cli import config
+    from pdpso.cli.parser import build_parser
+    from pdpso.cli.tuning import _tune_config
+
+    args = build_parser().parse_args(
+        ["tune", "--particles", "20", "--iterations", "20", "--seed", "0"]
+    )
+    pso = config.pso_config(_tune_config(args))
+    assert pso == pdpso.PSOConfig(n_particles=20, iterations=20, seed=0)
+    assert pso != pdpso.PSOConfig.paper(n_particles=20, iterations=20, seed=0)
 
 
 SMALL = ["--t-final", "1", "--no-figures", "--seed", "0", "--no-progress"]

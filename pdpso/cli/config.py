@@ -8,8 +8,8 @@ format is refused, naming it), so the ``"experiment"`` entry of any ``summary.js
 file too; the rest belong to the command: ``[controller]`` (``law``, ``kp``, ``kd``, ``ki``,
 ``torque_limit``), ``[tuning]`` (the fields of :class:`pdpso.SearchSpace` and
 :class:`pdpso.Cost` by name, ``"none"`` for a margin's None, plus ``early_stopping`` and
-``polish``) and ``[pso]`` (:class:`pdpso.PSOConfig`'s fields over
-:meth:`~pdpso.PSOConfig.paper`'s). The guide's Command line section lists every field. Numbers
+``polish``) and ``[pso]`` (the fields of :class:`pdpso.PSOConfig`, over its defaults: the
+search :func:`pdpso.tune` runs by default). The guide's Command line section lists every field. Numbers
 may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
 
 A table or field that no command knows is an error. One that belongs to another command or to
@@ -347,8 +347,8 @@ PSO_REALS = ("c1", "c2", "inertia", "velocity_clamp", "ftol", "time_limit")
 
 
 def pso_config(cfg: dict, experiment: Experiment | None = None) -> PSOConfig:
-    """The [pso] table as a :class:`PSOConfig`: its fields over :meth:`PSOConfig.paper`'s,
-    ``tune``'s default search.
+    """The [pso] table as a :class:`PSOConfig`: its fields over the defaults, the search
+    :func:`pdpso.tune` runs by default (one search for the API and the command line).
 
     Args:
         cfg: the configuration.
@@ -362,7 +362,7 @@ def pso_config(cfg: dict, experiment: Experiment | None = None) -> PSOConfig:
         elif isinstance(value, str) and key in PSO_REALS:
             body[key] = numbers(value, _where(cfg, "pso", key))
     try:
-        pso = PSOConfig.paper(**body)
+        pso = PSOConfig(**body)
     except ConfigError as e:
         raise type(e)(_where(cfg, "pso", e.name), e.expected, e.got) from e
     if experiment is not None:

@@ -58,9 +58,9 @@ _UNCLAMPED_INITIAL_SPEED = 0.1
 class PSOConfig:
     """Settings of a particle swarm run; validated on construction.
 
-    The defaults did best on the guide's test functions; :meth:`paper` gives the paper's
-    search, which did better on its tuning problems and is ``tune``'s default;
-    :meth:`constriction` the Clerc–Kennedy swarm.
+    The defaults did best on the guide's test functions and are ``tune``'s default search (the
+    API's and the command line's); :meth:`paper` gives the paper's search, which the
+    reproduction runs; :meth:`constriction` the Clerc–Kennedy swarm.
 
     Attributes:
         n_particles: swarm size P, at least 2. Paper: 50.
@@ -153,7 +153,7 @@ class PSOConfig:
     def paper(cls, **changes: Any) -> PSOConfig:
         """The paper's search: 50 particles × 300 iterations, c1 = 1.5, c2 = 0.75, inertia
         0.9 → 0.4, velocity clamp 0.5 of the range, velocities flipped at a wall
-        (``boundary="reflect"``): what the reproduction and ``tune`` use by default.
+        (``boundary="reflect"``): what the reproduction runs.
         ``changes`` override fields (``seed=0``)."""
         paper = dict(
             n_particles=50,

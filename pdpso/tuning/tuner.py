@@ -93,10 +93,10 @@ def tune(
             paper's eqs. (17)–(18), with the limits, a 6 dB gain margin and a 45° phase margin).
         optimizer: the global search: a :class:`~pdpso.PSOConfig`, :class:`~pdpso.CMAESConfig`
             or :class:`~pdpso.DEConfig` (or a user's :class:`~pdpso.optimizers.base.Optimizer`),
-            or a method name (``"pso"``: :meth:`PSOConfig.paper() <pdpso.PSOConfig.paper>`;
-            ``"cmaes"``, ``"de"``: their defaults). None: ``PSOConfig.paper()`` (50 particles ×
-            300 iterations, c1 = 1.5, c2 = 0.75, inertia 0.9 → 0.4, velocities flipped at a
-            wall).
+            or a method name (``"pso"``, ``"cmaes"``, ``"de"``: their defaults). None:
+            ``PSOConfig()`` (50 particles × 300 iterations, c1 = 1.5, c2 = 0.75, inertia
+            0.9 → 0.4, positions mirrored at a wall), the same search the command line's swarm
+            options change fields of; the paper's reproduction runs ``PSOConfig.paper()``.
         scenarios: tune for robustness: every gain set runs on each of the scenarios' perturbed
             plants (the controller keeping the nominal model) in one batch of P × S items, its
             cost the cost's ``aggregate`` of its S costs; :attr:`TuningResult.robust` compares
@@ -353,7 +353,7 @@ def _given(name: str, value: Any, kind: type) -> Any:
 def _search_settings(optimizer: Any) -> Optimizer:
     """The optimiser settings ``tune(optimizer=)`` asks for."""
     if optimizer is None or (isinstance(optimizer, str) and optimizer == "pso"):
-        return PSOConfig.paper()
+        return PSOConfig()
     if isinstance(optimizer, str):
         if optimizer not in METHODS:
             raise ConfigError(
