@@ -6,6 +6,7 @@ exception it resembles, so ``except ValueError`` keeps working for callers that 
 
 from __future__ import annotations
 
+import errno
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +38,32 @@ class ConfigError(PdpsoError, ValueError):
         self.expected = expected
         self.got = got
         super().__init__(f"{name}: expected {expected}, got {_short(got)}")
+
+
+class OutputError(PdpsoError, OSError):
+    """A file could not be written, moved or removed: a full disk, a quota, an I/O error.
+
+    An ``OSError`` (with its ``errno``, ``strerror`` and ``filename``) whose one-line message
+    names the file and says what the system said; nothing earlier was replaced by a half file.
+
+    Attributes:
+        path: the file.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], error: OSError) -> None:
+        super().__init__(error.errno, error.strerror or str(error), str(path))
+        self.path = Path(path)
+
+    def __str__(self) -> str:
+        code = "" if self.errno is None else f" [{errno.errorcode.get(self.errno, self.errno)}]"
+        return f"{self.path}: cannot be written: {self.strerror}{code}"
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_rebuild_output_error, (self.path, self.errno, self.strerror))
+
+
+def _rebuild_output_error(path: Path, code: int | None, text: str) -> OutputError:
+    return OutputError(path, OSError(code, text))
 
 
 class ShapeError(ConfigError):

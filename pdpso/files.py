@@ -1,22 +1,35 @@
-"""Files a user keeps: written atomically, checked before the work starts.
+"""Files a user keeps: written atomically, a run committed whole, checked before the work.
 
 Every output pdpso writes (NPZ results and checkpoints, JSON summaries, PNG figures, HTML
 animations, Markdown reports) goes through :func:`atomic_write`: the content is written to a
 temporary file in the same folder, flushed to disk, and renamed over the target in one step, so a
-crash or a SIGKILL leaves either the old file or the new one, never a truncated mix.
+crash or a SIGKILL leaves either the old file or the new one, never a truncated mix. An error
+while writing (a full disk) is an :class:`~pdpso.exceptions.OutputError` naming the file.
+
+A run that writes a results folder does so through :func:`staged_run`: one run per folder at a
+time (a lock file, :data:`LOCK_NAME`), its files written into a staging folder inside it and moved
+into place only when the run has finished (:func:`staged_run` states the guarantee).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import fcntl
 import fnmatch
+import json
 import os
+import shutil
+import signal
+import socket
 import tempfile
+import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
-from pdpso.exceptions import ConfigError
+from pdpso.exceptions import ConfigError, OutputError
 
 
 @contextlib.contextmanager
@@ -29,6 +42,7 @@ def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO]:
 
     Raises:
         ConfigError: the folder does not exist or cannot be written (naming ``path``).
+        OutputError: writing, flushing or renaming failed (a full disk; naming ``path``).
     """
     path = Path(path)
     if path.is_dir():
@@ -43,9 +57,11 @@ def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO]:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(e, OSError) and not isinstance(e, OutputError):
+            raise OutputError(path, e) from e  # a full disk, an I/O error: one line
         raise
 
 
@@ -127,12 +143,12 @@ def results_folder(
     """Make ``folder``, check that it can be written, and find another run's files in it.
 
     A results folder holds one run: a folder holding another run's files (:func:`run_files`) is
-    refused unless ``overwrite``; the caller removes them (:func:`clear_run`) once every other
-    check has passed, so a refused run leaves the old one whole.
+    refused unless ``overwrite``; :func:`staged_run` replaces them when the new run has
+    finished, so a refused, failed or interrupted run leaves the old one whole.
 
     Args:
         folder: the results folder.
-        overwrite: accept a folder holding another run (its files are returned for removal).
+        overwrite: accept a folder holding another run (its files are returned).
         what: the argument or option named in errors.
 
     Returns:
@@ -156,18 +172,259 @@ def results_folder(
     return out, old
 
 
-def clear_run(out: Path, old: list[Path], what: str = "--overwrite") -> None:
-    """Remove another run's files from ``out`` (``--overwrite``), and the temporary files of
-    its interrupted writes; an emptied ``figures/`` goes too."""
-    stale = [*old, *_matching(out, RUN_FILES, temporary=True)]
-    figures = out / "figures"
-    if figures.is_dir():
-        stale += _matching(figures, RUN_FIGURES, temporary=True)
-    for path in stale:
+#: the lock file of a results folder in use: JSON naming the run that holds it
+LOCK_NAME = ".pdpso.lock"
+#: a run's staging folder inside its results folder is this and the run's process id
+STAGING_PREFIX = ".pdpso-staging-"
+#: in a staging folder: the moves of a commit under way, for the next run to finish
+JOURNAL_NAME = ".pdpso-commit.json"
+
+
+@dataclasses.dataclass
+class Stage:
+    """A run under way in a results folder (:func:`staged_run`).
+
+    Attributes:
+        out: the results folder.
+        folder: where the run writes its files (inside ``out``, moved into it at the end).
+        kept: where an unfinished run's partial output was kept (``out/interrupted-<time>/``
+            or ``out/failed-<time>/``), or None (it finished, or wrote nothing).
+    """
+
+    out: Path
+    folder: Path
+    kept: Path | None = None
+
+
+@contextlib.contextmanager
+def staged_run(
+    folder: str | Path, *, overwrite: bool = False, what: str = "--out", command: str = "run"
+) -> Iterator[Stage]:
+    """A run into the results folder ``folder``: locked, staged, committed whole at the end.
+
+    Before the body runs, ``folder`` is made and checked writable, locked (:data:`LOCK_NAME`:
+    a second run into it is refused, naming the first; a lock left by a dead process is
+    taken over), a commit a killed run left half done is finished, and another run's files
+    are refused unless ``overwrite`` (:func:`results_folder`). The body writes into
+    ``stage.folder``. When it ends normally the files are committed: the earlier run's files
+    that the new run does not write are removed, then each new file is renamed over its place
+    (``summary.json`` last), with Ctrl-C held back. Until the commit starts ``folder`` holds
+    the earlier run unchanged; each rename is atomic; a process killed during the commit (a
+    few renames) leaves a journal that the next run into ``folder`` completes before anything
+    else. When the body raises, nothing in ``folder`` changes: the partial output moves to
+    ``folder/interrupted-<time>/`` (Ctrl-C) or ``folder/failed-<time>/`` (``stage.kept``, and
+    a note on the exception), or is removed if there is none. The lock goes on every exit.
+
+    Args:
+        folder: the results folder.
+        overwrite: replace another run's files in it (at the commit, not before).
+        what: the argument or option named in errors (``"--out"``).
+        command: what is running, recorded in the lock file (``"tune"``).
+
+    Raises:
+        ConfigError: ``folder`` cannot be made or written, another run is writing into it, or
+            it holds another run's files and ``overwrite`` is False.
+        OutputError: a staging folder or a commit step failed (naming the file).
+    """
+    out = check_writable(folder, what)
+    with _locked(out, what, command):
+        for stale in sorted(out.glob(f"{STAGING_PREFIX}*")):
+            _finish_or_drop(stale, out)
+        results_folder(out, overwrite=overwrite, what=what)
+        stage = Stage(out, out / f"{STAGING_PREFIX}{os.getpid()}")
+        with _naming(stage.folder):
+            stage.folder.mkdir()
         try:
-            path.unlink(missing_ok=True)
+            yield stage
+            with _interrupts_held():
+                _commit(stage.folder, out, overwrite, what)
+        except BaseException as e:
+            interrupted = isinstance(e, KeyboardInterrupt)
+            if (stage.folder / JOURNAL_NAME).exists():  # a commit step failed: finish it later
+                e.add_note(f"the next run into {out} completes the move of {stage.folder}")
+            elif stage.folder.is_dir():
+                stage.kept = _keep(stage.folder, out, "interrupted" if interrupted else "failed")
+                if stage.kept is not None:
+                    e.add_note(f"its partial output is in {stage.kept}")
+            elif interrupted:  # held back until the commit was done
+                e.add_note(f"the run had finished: its files are in {out}")
+            raise
+
+
+@contextlib.contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """An OSError in the block (a file-system step on ``path``) becomes an OutputError."""
+    try:
+        yield
+    except OutputError:
+        raise
+    except OSError as e:
+        raise OutputError(path, e) from e
+
+
+@contextlib.contextmanager
+def _locked(out: Path, what: str, command: str) -> Iterator[None]:
+    """Hold ``out``'s lock file while the block runs: ``flock`` on a file that is still the one
+    at the path (two starts cannot both win), with the owner's process, host, command and start
+    time in it for the error another run gets."""
+    path = out / LOCK_NAME
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as e:
-            expected = "files that can be removed"
-            raise ConfigError(what, expected, f"{path} ({e.strerror})") from e
+            raise ConfigError(
+                what, "a folder where a lock file can be made", f"{path} ({e.strerror})"
+            ) from e
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = _owner(path)
+            if _dead(owner) and _same_file(fd, path):
+                path.unlink(missing_ok=True)  # held by a dead run's orphaned children
+                os.close(fd)
+                continue
+            os.close(fd)
+            shown = (
+                "an unknown process"
+                if owner is None
+                else (
+                    f"pdpso {owner.get('command')} (pid {owner.get('pid')} on {owner.get('host')}, "
+                    f"since {owner.get('started')})"
+                )
+            )
+            raise ConfigError(
+                what, "a folder no other pdpso run is writing into", f"{out} in use by {shown}"
+            ) from None
+        if _same_file(fd, path):
+            break
+        os.close(fd)  # the holder removed it as we opened it: take the new one
+    try:
+        owner = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "command": command,
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        }
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps(owner).encode())
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        os.close(fd)
+
+
+def _owner(path: Path) -> dict | None:
+    """The run named in a lock file (None when unreadable or not yet written)."""
+    try:
+        owner = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return owner if isinstance(owner, dict) else None
+
+
+def _dead(owner: dict | None) -> bool:
+    """Whether a lock's owner is a process of this host that is no longer running."""
+    if owner is None or owner.get("host") != socket.gethostname():
+        return False
+    pid = owner.get("pid")
+    if not isinstance(pid, int) or pid <= 0 or pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # another user's process
+        return False
+    return False
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        return os.path.samestat(os.fstat(fd), os.stat(path))
+    except FileNotFoundError:
+        return False
+
+
+@contextlib.contextmanager
+def _interrupts_held() -> Iterator[None]:
+    """Hold Ctrl-C back while the block runs (in the main thread); raise it afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught and callable(previous):
+        previous(*caught[0])
+
+
+def _staged_files(staging: Path) -> list[str]:
+    """The files a run wrote into its staging folder, relative to it, ``summary.json`` last."""
+    names = [
+        p.relative_to(staging).as_posix()
+        for p in staging.rglob("*")
+        if p.is_file() and p.name != JOURNAL_NAME
+    ]
+    return sorted(names, key=lambda n: (n == "summary.json", n))
+
+
+def _commit(staging: Path, out: Path, overwrite: bool, what: str) -> None:
+    """Move a finished run's files from ``staging`` into ``out`` (see :func:`staged_run`)."""
+    new = _staged_files(staging)
+    # again: something that does not lock may have written meanwhile
+    _, old = results_folder(out, overwrite=overwrite, what=what)
+    old += _matching(out, RUN_FILES, temporary=True)
+    if (out / "figures").is_dir():
+        old += _matching(out / "figures", RUN_FIGURES, temporary=True)
+    gone = [n for n in (p.relative_to(out).as_posix() for p in old) if n not in new]
+    journal = {"remove": gone, "move": new}
+    atomic_write(staging / JOURNAL_NAME, json.dumps(journal))
+    _apply(staging, out, journal)
+
+
+def _apply(staging: Path, out: Path, journal: dict) -> None:
+    """Carry out a commit's journal (again, after a kill: each step is idempotent)."""
+    for name in journal["remove"]:
+        with _naming(out / name):
+            (out / name).unlink(missing_ok=True)
+    for name in journal["move"]:
+        source, target = staging / name, out / name
+        if source.is_file():
+            with _naming(target):
+                target.parent.mkdir(exist_ok=True)
+                os.replace(source, target)
+    figures = out / "figures"
     if figures.is_dir() and not any(figures.iterdir()):
         figures.rmdir()
+    with _naming(staging):
+        shutil.rmtree(staging)
+
+
+def _finish_or_drop(staging: Path, out: Path) -> None:
+    """A staging folder a killed run left: complete its commit, or remove its partial output."""
+    try:
+        journal = json.loads((staging / JOURNAL_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        with _naming(staging):
+            shutil.rmtree(staging)
+        return
+    _apply(staging, out, journal)
+
+
+def _keep(staging: Path, out: Path, why: str) -> Path | None:
+    """Move an unfinished run's staging folder to ``out/<why>-<time>/`` (None if empty)."""
+    with contextlib.suppress(OSError):
+        if not _staged_files(staging):
+            shutil.rmtree(staging)
+            return None
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        for n in range(1, 100):
+            kept = out / (f"{why}-{stamp}" if n == 1 else f"{why}-{stamp}-{n}")
+            if not kept.exists():
+                staging.rename(kept)
+                return kept
+    return staging

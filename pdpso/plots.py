@@ -20,6 +20,7 @@ torque panels have no reference: ``lines[i]`` is run ``i``.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -330,8 +331,8 @@ def plot_result(result: SimResult | RunView, item: int = 0, *, title: str | None
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     """Write ``fig`` to ``path`` (format from the suffix, PNG by default); returns the path.
 
-    Missing parent folders are created. The file is written atomically
-    (:func:`pdpso.files.atomic_write`): a crash while saving leaves the previous file whole.
+    Missing parent folders are created. The figure is drawn in memory, then written atomically
+    (:func:`pdpso.files.atomic_write`): a crash or a full disk leaves the previous file whole.
 
     Args:
         fig: the figure.
@@ -343,16 +344,16 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
     """
     path = Path(path)
     fmt = path.suffix.removeprefix(".").lower() or "png"
-    formats = fig.canvas.get_supported_filetypes()
-    if fmt not in formats:
+    if fmt not in (formats := fig.canvas.get_supported_filetypes()):
         raise ConfigError("path", f"a file name ending in one of {sorted(formats)}", str(path))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        expected = "a file path whose folder can be created"
-        raise ConfigError("path", expected, f"{path} ({e.strerror})") from e
+        raise ConfigError("path", "a folder that can be made", f"{path} ({e.strerror})") from e
+    image = io.BytesIO()  # matplotlib's PNG writer fails obscurely on a full disk: not here
+    fig.savefig(image, dpi=dpi, format=fmt)
     try:
-        atomic_write(path, lambda fh: fig.savefig(fh, dpi=dpi, format=fmt))
+        atomic_write(path, image.getvalue())
     except ConfigError as e:  # it names the file; the argument is `path`
         raise ConfigError("path", "a writable file path", f"{path} ({e.got})") from e
     return path

@@ -396,8 +396,9 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     monkeypatch.setattr(pdpso, "tune", _interrupted_tune(GAINS))
     out = tmp_path / "out"
     status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--out", out)
-    saved = out / "interrupted.json"
-    assert status == 130
+    (kept,) = out.iterdir()  # the unfinished run's output, beside (never in) a run
+    saved = kept / "interrupted.json"
+    assert status == 130 and kept.name.startswith("interrupted-")
     assert len(err) == 1 and err[0].startswith("pdpso: interrupted after 3 iterations")
     assert "kp = [600. 600.]" in err[0] and "cost 0.125" in err[0]
     assert err[0].endswith(f"written to {saved}")
@@ -406,14 +407,13 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     assert data["experiment"]["simulation"]["t_final"] == 0.01
     assert data["format"] == "pdpso.summary/2"
     assert data["tuning"]["settings"]["optimizer"]["settings"]["n_particles"] == 2
-    assert sorted(p.name for p in out.iterdir()) == ["interrupted.json"]
-    # the gains re-run as they are ...
+    assert sorted(p.name for p in kept.iterdir()) == ["interrupted.json"]
+    # the gains re-run as they are, and the next run into the folder keeps them
     monkeypatch.undo()
-    again = tmp_path / "again"
-    assert run_cli(capsys, "simulate", "--from", saved, "--no-figures", "--out", again)[0] == 0
-    assert _summary(again)["controller"]["kp"] == GAINS["kp"]
-    # ... and are not lost to the next run by surprise
-    one_error(capsys, ["tune", *TINY_TUNE, "--out", out], "--out", "interrupted.json")
+    argv = ["simulate", "--from", saved, "--no-figures", "--out", out]
+    assert run_cli(capsys, *argv)[0] == 0
+    assert _summary(out)["controller"]["kp"] == GAINS["kp"]
+    assert saved.is_file()
 
 
 @pytest.mark.slow
@@ -444,8 +444,9 @@ def test_ctrl_c_during_a_real_search(tmp_path):
     last = (seen + rest).decode().strip().splitlines()[-1]
     assert proc.returncode == 130, last
     assert last.startswith("pdpso: interrupted after ") and "best kp = [" in last, last
-    assert last.endswith(f"written to {out / 'interrupted.json'}")
-    data = json.loads((out / "interrupted.json").read_text(encoding="utf-8"))
+    (saved,) = out.glob("interrupted-*/interrupted.json")
+    assert last.endswith(f"written to {saved}")
+    data = json.loads(saved.read_text(encoding="utf-8"))
     assert data["tuning"]["n_iterations"] >= 1 and len(data["tuning"]["gains"]["kp"]) == 2
 
 
@@ -456,7 +457,7 @@ def test_ctrl_c_with_a_checkpoint_says_how_to_resume(tmp_path, capsys, monkeypat
     status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--checkpoint", ck, "--out", out)
     assert status == 130 and len(err) == 1
     assert "kd = [40. 40.]" in err[0] and err[0].endswith(f"continue with --resume {ck}")
-    assert not (out / "interrupted.json").exists()
+    assert not out.exists() or not list(out.iterdir())
 
 
 def test_ctrl_c_before_the_first_iteration(tmp_path, capsys, monkeypatch):

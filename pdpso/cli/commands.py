@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fnmatch
 import json
 import os
 import sys
@@ -18,7 +19,14 @@ import numpy as np
 from pdpso.checks import integer, jsonable
 from pdpso.cli import config
 from pdpso.exceptions import ConfigError
-from pdpso.files import atomic_write, check_writable, clear_run, results_folder
+from pdpso.files import (
+    RUN_FIGURES,
+    RUN_FILES,
+    atomic_write,
+    check_writable,
+    results_folder,
+    staged_run,
+)
 from pdpso.sim.experiment import SIMULATION_FIELDS
 from pdpso.sim.solver import Solver
 
@@ -174,16 +182,21 @@ def _drop_unused(cfg: dict[str, Any], command: str, strict: bool) -> None:
         item.drop(cfg)
 
 
-def _results_folder(args: argparse.Namespace, command: str) -> tuple[Path, list[Path]]:
-    """The results folder (``--out``, default ``results/<command>``), made and checked writable,
-    and the files of another run in it (see :func:`pdpso.files.results_folder`)."""
-    out = Path("results") / command if args.out is None else args.out
-    return results_folder(out, overwrite=args.overwrite, what="--out")
+def _out(args: argparse.Namespace, command: str) -> Path:
+    """The results folder: ``--out``, default ``results/<command>``."""
+    return Path("results") / command if args.out is None else args.out
 
 
-def _check_checkpoint(args: argparse.Namespace) -> None:
+def _staged(args: argparse.Namespace, command: str) -> Any:
+    """The results folder, locked and staged for this run (:func:`pdpso.files.staged_run`)."""
+    out = _out(args, command)
+    return staged_run(out, overwrite=args.overwrite, what="--out", command=command)
+
+
+def _check_checkpoint(args: argparse.Namespace, out: Path) -> None:
     """``--resume`` names an existing file; ``--checkpoint`` a file path in a writable folder,
-    new unless it is the file resumed from or ``--overwrite`` is given."""
+    new unless it is the file resumed from or ``--overwrite`` is given, and not a file the run
+    writes into ``out``."""
     resume, checkpoint = args.resume, args.checkpoint
     if resume is not None:
         if resume.is_dir():
@@ -195,6 +208,7 @@ def _check_checkpoint(args: argparse.Namespace) -> None:
         return
     if checkpoint.is_dir():
         raise ConfigError("--checkpoint", "a file path, not a folder", str(checkpoint))
+    _not_an_output(checkpoint, out)
     check_writable(checkpoint.parent, "--checkpoint")
     resumed = resume is not None and checkpoint.exists() and os.path.samefile(checkpoint, resume)
     if checkpoint.exists() and not resumed and not args.overwrite:
@@ -202,6 +216,23 @@ def _check_checkpoint(args: argparse.Namespace) -> None:
             "--checkpoint",
             "a new file, the file given to --resume, or --overwrite to replace it",
             f"{checkpoint} (exists)",
+        )
+
+
+def _not_an_output(checkpoint: Path, out: Path) -> None:
+    """Refuse a ``--checkpoint`` path that is (or may become) one of the run's own files."""
+    where = checkpoint.resolve().parent
+    top, figures = out.resolve(), out.resolve() / "figures"
+    name = checkpoint.name
+    outputs = (*RUN_FILES, ".pdpso*")  # and the lock file
+    ours = (where == top and any(fnmatch.fnmatchcase(name, p) for p in outputs)) or (
+        where == figures and any(fnmatch.fnmatchcase(name, p) for p in RUN_FIGURES)
+    )
+    if ours:
+        raise ConfigError(
+            "--checkpoint",
+            f"a file other than the run's outputs in --out ({', '.join(RUN_FILES[:4])}, ...)",
+            str(checkpoint),
         )
 
 
@@ -213,34 +244,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
         ctrl = config.build_controller(cfg, exp.arm)
-    out, old = _results_folder(args, "simulate")
-    clear_run(out, old)
-    res = pdpso.simulate(exp, ctrl)
-    res.save(out / "result.npz")
-    m = res.metrics()
-    arm = exp.arm
-    summary = {
-        "command": "simulate",
-        "arm": arm.describe(),
-        "experiment": exp.to_dict(),
-        "controller": ctrl.to_dict(),
-        "solver": exp.solver_used(),
-        "diverged": res.diverged.tolist(),
-        "divergence_reason": res.divergence_reason,
-        "rms": res.rms().tolist(),
-        "metrics": m.to_dict(),
-        "limits": res.limits().item(0),
-        "info": res.info,
-        "files": {"result": "result.npz"},
-    }
-    if not args.no_figures:
-        from pdpso import plots
+    with _staged(args, "simulate") as stage:
+        res = pdpso.simulate(exp, ctrl)
+        res.save(stage.folder / "result.npz")
+        arm = exp.arm
+        summary = {
+            "command": "simulate",
+            "arm": arm.describe(),
+            "experiment": exp.to_dict(),
+            "controller": ctrl.to_dict(),
+            "solver": exp.solver_used(),
+            "diverged": res.diverged.tolist(),
+            "divergence_reason": res.divergence_reason,
+            "rms": res.rms().tolist(),
+            "metrics": res.metrics().to_dict(),
+            "limits": res.limits().item(0),
+            "info": res.info,
+            "files": {"result": "result.npz"},
+        }
+        if not args.no_figures:
+            from pdpso import plots
 
-        plots.save_figure(
-            plots.plot_result(res, title=f"{arm.name}: {exp.reference!r}"), out / "overview.png"
-        )
-        summary["files"]["figures"] = ["overview.png"]
-    _write_summary(out, summary)
+            title = f"{arm.name}: {exp.reference!r}"
+            plots.save_figure(plots.plot_result(res, title=title), stage.folder / "overview.png")
+            summary["files"]["figures"] = ["overview.png"]
+        _write_summary(stage.folder, summary)
+    out = stage.out
     units = [u.position for u in arm.joint_units]
     if len(set(units)) == 1:
         rms = "[" + ", ".join(f"{x:.4g}" for x in res.rms()[0]) + f"] {units[0]}"
@@ -275,7 +304,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if args.iterations is not None:
             integer("iterations", args.iterations, 1)
         integer("seed", args.seed, 0)
-        out, _ = _results_folder(args, "paper")  # refused here, before anything is imported
+        # refused here, before anything is imported (reproduce locks and stages it)
+        out, _ = results_folder(_out(args, "paper"), overwrite=args.overwrite, what="--out")
         paper.reproduce(
             out,
             overwrite=args.overwrite,

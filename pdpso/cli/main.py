@@ -13,13 +13,17 @@ one line, ``pdpso: warning: ...``; ``--strict`` refuses it instead (exit 2).
 Nothing is overwritten by surprise, and problems are found before the work starts: the results
 folder (``--out``) and the checkpoint's folder are made and checked writable first. A results
 folder that holds another run's files (:data:`pdpso.files.RUN_FILES`) is refused unless
-``--overwrite``, which first removes those files, and only those, so that a folder holds one
-run's files. An
-existing ``--checkpoint`` file (other than the one given to ``--resume``) and an existing
-``--html`` file are refused unless ``--overwrite``. Every file is written atomically
-(:func:`pdpso.files.atomic_write`). Ctrl-C during ``tune`` prints the best gains so far and, without
-a checkpoint, writes them to ``interrupted.json`` in the results folder (``pdpso simulate --from``
-re-runs them).
+``--overwrite``; an existing ``--checkpoint`` (other than the ``--resume`` file) or ``--html``
+file likewise, and a ``--checkpoint`` that is one of the run's own files always. Every file is
+written atomically (:func:`pdpso.files.atomic_write`); a full disk is one line naming the file.
+
+A run is committed, never half-replaced (:func:`pdpso.files.staged_run`): one run per folder at
+a time (a second is refused, naming the first); the run writes into ``OUT/.pdpso-staging-<pid>/``
+and its files are moved into ``OUT`` only when it has finished (with ``--overwrite``, the
+earlier run's files go only then). A run that fails or is interrupted leaves ``OUT`` as it was
+and its partial output in ``OUT/failed-<time>/`` or ``OUT/interrupted-<time>/``, named in its
+line. Ctrl-C during ``tune`` prints the best gains so far and, without a checkpoint, writes them
+to ``interrupted.json`` there (``pdpso simulate --from`` re-runs them); it exits with 130.
 """
 
 from __future__ import annotations
@@ -44,9 +48,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except PdpsoError as e:
-        message = " ".join(str(e).splitlines())  # one line, whatever the message holds
-        print(f"pdpso: error: {message}", file=sys.stderr)
+        print(f"pdpso: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("pdpso: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as e:
+        print(_one_line(e, "pdpso: interrupted"), file=sys.stderr)
         return 130
+
+
+def _one_line(e: BaseException, text: str | None = None) -> str:
+    """``text`` (default: the message) and the exception's notes (where a failed run's partial
+    output went) on one line, whatever they hold."""
+    parts = [str(e) if text is None else text, *getattr(e, "__notes__", ())]
+    return " ".join("; ".join(parts).splitlines())

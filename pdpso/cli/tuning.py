@@ -23,12 +23,12 @@ from pdpso.cli.commands import (
     _drop_unused,
     _limits_row,
     _named_by_options,
-    _results_folder,
+    _out,
+    _staged,
     _write_json,
     _write_summary,
 )
 from pdpso.exceptions import ConfigError, TuningInterrupted
-from pdpso.files import clear_run
 from pdpso.optimizers import Optimizer
 from pdpso.tuning.cost import PENALTY
 from pdpso.tuning.space import GAIN_NAMES, KAPPA_RANGE, NATURAL_NAMES, ZETA_RANGE
@@ -46,59 +46,47 @@ def cmd_tune(args: argparse.Namespace) -> int:
     optimizer = _optimizer(args, cfg, pso)
     scenarios = _scenarios(args, exp)
     spec = _executor_spec(args)
-    out, old = _results_folder(args, "tune")
-    _check_checkpoint(args)
-    clear_run(out, old)
+    _check_checkpoint(args, _out(args, "tune"))
     run = dataclasses.replace(
         table.run, progress=not args.no_progress, checkpoint=args.checkpoint, resume=args.resume
     )
     criterion = cfg["_options"].get("tuning.criterion", "[tuning] criterion")
-    try:
-        with (
-            _named_by_options(
-                {
-                    "resume": "--resume",
-                    "checkpoint": "--checkpoint",
-                    "executor": "--executor/--scheduler",
-                    "polish": "--polish",
-                    "criterion": criterion,
-                }
-            ),
-            _executor(spec) as executor,
-        ):
-            result = pdpso.tune(
-                exp,
-                table.space,
-                table.cost,
-                optimizer,
-                scenarios=scenarios,
-                executor=executor,
-                polish=table.polish,
-                run=run,
-            )
-    except TuningInterrupted as e:
-        _interrupted(out, e, exp.to_dict(), table, optimizer)
-        return EXIT_INTERRUPTED
-    result.simulation.save(out / "result.npz")
-    result.save_gains(out / "gains.json", overwrite=True)  # the folder is this run's
-    summary = {
-        "command": "tune",
-        "arm": exp.arm.describe(),
-        "experiment": exp.to_dict(),
-        "controller": result.controller().to_dict(),
-        "tuning": result.to_dict(),
-        "files": {"result": "result.npz", "gains": "gains.json"},
+    names = {
+        "resume": "--resume",
+        "checkpoint": "--checkpoint",
+        "executor": "--executor/--scheduler",
+        "polish": "--polish",
+        "criterion": criterion,
     }
-    search = result.search
-    if not args.no_figures:
-        from pdpso import plots
-
-        plots.save_figure(plots.cost_curve(search, title=f"{search.method} cost"), out / "cost.png")
-        plots.save_figure(
-            plots.plot_result(result.simulation, title="best gains"), out / "overview.png"
-        )
-        summary["files"]["figures"] = ["cost.png", "overview.png"]
-    _write_summary(out, summary)
+    result = None
+    try:
+        with _staged(args, "tune") as stage:
+            try:
+                with _named_by_options(names), _executor(spec) as executor:
+                    result = pdpso.tune(
+                        exp,
+                        table.space,
+                        table.cost,
+                        optimizer,
+                        scenarios=scenarios,
+                        executor=executor,
+                        polish=table.polish,
+                        run=run,
+                    )
+                _write_tune(stage.folder, result, exp, args.no_figures)
+            except KeyboardInterrupt as e:  # in the search, or after it: keep its best gains
+                if not isinstance(e, TuningInterrupted) and result is None:
+                    raise  # before the search, or in tune() outside it: nothing to keep
+                stopped = e if isinstance(e, TuningInterrupted) else _stopped(result, run)
+                if stopped.gains is not None and stopped.checkpoint is None:
+                    _write_interrupted(stage.folder, stopped, exp.to_dict(), table, optimizer)
+                if stopped is e:
+                    raise
+                raise stopped from e
+    except TuningInterrupted as e:
+        _interrupted(stage.kept, e)
+        return EXIT_INTERRUPTED
+    out, search = stage.out, result.search
     if result.diverged:
         print(
             f"pdpso: error: every gain set diverged ({search.n_evaluations} simulations; "
@@ -230,31 +218,50 @@ def _polish_row(report: Any) -> str:
     )
 
 
-def _interrupted(
-    out: Path,
+def _write_tune(folder: Path, result: Any, exp: Any, no_figures: bool) -> None:
+    """A finished tuning's files: result.npz, gains.json, the figures and summary.json."""
+    result.simulation.save(folder / "result.npz")
+    result.save_gains(folder / "gains.json")
+    summary = {
+        "command": "tune",
+        "arm": exp.arm.describe(),
+        "experiment": exp.to_dict(),
+        "controller": result.controller().to_dict(),
+        "tuning": result.to_dict(),
+        "files": {"result": "result.npz", "gains": "gains.json"},
+    }
+    search = result.search
+    if not no_figures:
+        from pdpso import plots
+
+        plots.save_figure(
+            plots.cost_curve(search, title=f"{search.method} cost"), folder / "cost.png"
+        )
+        plots.save_figure(
+            plots.plot_result(result.simulation, title="best gains"), folder / "overview.png"
+        )
+        summary["files"]["figures"] = ["cost.png", "overview.png"]
+    _write_summary(folder, summary)
+
+
+def _stopped(result: Any, run: Any) -> TuningInterrupted:
+    """What a Ctrl-C after :func:`pdpso.tune` returned stopped: its gains, still unsaved."""
+    gains = {k: v.tolist() for k, v in result.gains.items()}
+    return TuningInterrupted(gains, result.cost, result.search.n_iterations, run.checkpoint_path)
+
+
+def _write_interrupted(
+    folder: Path,
     e: TuningInterrupted,
     experiment: dict[str, Any],
     table: config.TuningTable,
     optimizer: Optimizer,
 ) -> None:
-    """Ctrl-C stopped the search: one line with the best gains so far, which (without a
-    checkpoint to resume from) are also written to ``interrupted.json`` in the results folder."""
-    done = f"pdpso: interrupted after {e.n_iterations} iterations"
-    if e.gains is None:
-        print(f"{done}, before any gains were found", file=sys.stderr)
-        return
+    """``interrupted.json``: the best gains so far, which ``pdpso simulate --from`` re-runs."""
     from pdpso.sim.controllers import ComputedTorque
 
-    shown = "  ".join(
-        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
-    )
-    best = f"{done}; best {shown}  cost {e.cost:.6g}"
-    if e.checkpoint is not None:
-        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
-        return
-    path = out / "interrupted.json"
     _write_json(
-        path,
+        folder / "interrupted.json",
         {
             "format": SUMMARY_FORMAT,
             "command": "tune",
@@ -273,7 +280,25 @@ def _interrupted(
             },
         },
     )
-    print(f"{best}; written to {path}", file=sys.stderr)
+
+
+def _interrupted(kept: Path | None, e: TuningInterrupted) -> None:
+    """Ctrl-C stopped the run: one line with the best gains so far and where they are (the
+    checkpoint to resume from, or ``interrupted.json`` in the kept partial output)."""
+    done = f"pdpso: interrupted after {e.n_iterations} iterations"
+    if e.gains is None:
+        print(f"{done}, before any gains were found", file=sys.stderr)
+        return
+    shown = "  ".join(
+        f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
+    )
+    best = f"{done}; best {shown}  cost {e.cost:.6g}"
+    if e.checkpoint is not None:
+        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
+    elif kept is None:  # a second Ctrl-C stopped the write
+        print(f"{best}; not written", file=sys.stderr)
+    else:
+        print(f"{best}; written to {kept / 'interrupted.json'}", file=sys.stderr)
 
 
 #: the options of ``pdpso tune`` that set a [tuning] field of the same name

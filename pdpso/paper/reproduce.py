@@ -15,7 +15,7 @@ import numpy as np
 
 from pdpso.checks import integer, jsonable, strict_keywords
 from pdpso.exceptions import ConfigError, ZieglerNicholsError
-from pdpso.files import atomic_write, check_writable, clear_run, results_folder
+from pdpso.files import atomic_write, check_writable, staged_run
 from pdpso.model.arm import Arm, paper_arm
 from pdpso.optimizers import PSOConfig
 from pdpso.paper.cases import (
@@ -170,11 +170,12 @@ def reproduce(
     """Reproduce the paper end to end into ``out_dir``; returns the summary (also summary.json).
 
     Args:
-        out_dir: results folder (created, and checked writable before the work starts); every
-            file is written atomically.
-        overwrite: replace the files of an earlier run in ``out_dir`` (removed first, and only
-            pdpso's own: :data:`pdpso.files.RUN_FILES`); without it such a folder is refused
-            before any work.
+        out_dir: results folder (created, checked writable and locked before the work starts:
+            :func:`pdpso.files.staged_run`); the files are written into a staging folder in it
+            and moved into place when the run has finished.
+        overwrite: replace the files of an earlier run in ``out_dir`` (only pdpso's own:
+            :data:`pdpso.files.RUN_FILES`, and only when this run has finished); without it
+            such a folder is refused before any work.
         quick: fewer PSO iterations (:data:`QUICK_ITERATIONS`), same cases.
         seed: PSO seed.
         iterations: override the number of PSO iterations.
@@ -182,13 +183,26 @@ def reproduce(
         animate: write ``animation_case1.html`` and ``animation_case2.html`` (meshcat).
         log: where progress messages go.
     """
-    started = time.perf_counter()
     if iterations is not None:
         iterations = integer("iterations", iterations, 1)
-    out, old = results_folder(out_dir, overwrite=overwrite, what="out_dir")
-    check_writable(out / "figures", "out_dir")
-    clear_run(out, old, what="overwrite")
-    check_writable(out / "figures", "out_dir")  # clear_run removes an emptied figures/
+    with staged_run(out_dir, overwrite=overwrite, what="out_dir", command="reproduce") as stage:
+        summary = _reproduce(stage.folder, quick, seed, iterations, progress, animate, log)
+    out = stage.out
+    log(f"done in {summary['wall_time']:.1f} s: {out / 'summary.json'}, {out / 'report.md'}")
+    return summary
+
+
+def _reproduce(
+    out: Path,
+    quick: bool,
+    seed: int,
+    iterations: int | None,
+    progress: bool,
+    animate: bool,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    """:func:`reproduce`'s work, writing into the staging folder ``out``."""
+    started = time.perf_counter()
     arm = paper_arm()
     default = QUICK_ITERATIONS if quick else PSO_SETTINGS["iterations"]
     n_iter = default if iterations is None else iterations
@@ -323,7 +337,6 @@ def reproduce(
     summary["wall_time"] = time.perf_counter() - started
     atomic_write(out / "summary.json", json.dumps(jsonable(summary), indent=2, allow_nan=False))
     write_report(summary, out / "report.md", figure_prefix="figures/")
-    log(f"done in {summary['wall_time']:.1f} s: {out / 'summary.json'}, {out / 'report.md'}")
     return summary
 
 
