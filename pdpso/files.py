@@ -178,6 +178,8 @@ LOCK_NAME = ".pdpso.lock"
 STAGING_PREFIX = ".pdpso-staging-"
 #: in a staging folder: the moves of a commit under way, for the next run to finish
 JOURNAL_NAME = ".pdpso-commit.json"
+#: in a staging folder: where a commit puts the earlier run's files (removed at its end)
+ASIDE = ".pdpso-earlier"
 
 
 @dataclasses.dataclass
@@ -206,14 +208,16 @@ def staged_run(
     a second run into it is refused, naming the first; a lock left by a dead process is
     taken over), a commit a killed run left half done is finished, and another run's files
     are refused unless ``overwrite`` (:func:`results_folder`). The body writes into
-    ``stage.folder``. When it ends normally the files are committed: the earlier run's files
-    that the new run does not write are removed, then each new file is renamed over its place
-    (``summary.json`` last), with Ctrl-C held back. Until the commit starts ``folder`` holds
-    the earlier run unchanged; each rename is atomic; a process killed during the commit (a
-    few renames) leaves a journal that the next run into ``folder`` completes before anything
-    else. When the body raises, nothing in ``folder`` changes: the partial output moves to
-    ``folder/interrupted-<time>/`` (Ctrl-C) or ``folder/failed-<time>/`` (``stage.kept``, and
-    a note on the exception), or is removed if there is none. The lock goes on every exit.
+    ``stage.folder``. When it ends normally the files are committed, with Ctrl-C held back:
+    the earlier run's files are moved aside (into the staging folder), then each new file is
+    renamed into its place (``summary.json`` last), then the earlier files are deleted. Until
+    the commit starts ``folder`` holds the earlier run unchanged; each rename is atomic; during
+    the commit (a few renames) ``folder`` holds part of one run, never files of two. An error
+    in the commit moves every file back; a process killed in it leaves a journal that the
+    next run into ``folder`` completes before anything else. When the body raises, nothing in
+    ``folder`` changes: the partial output moves to ``folder/interrupted-<time>/`` (Ctrl-C)
+    or ``folder/failed-<time>/`` (``stage.kept``, and a note on the exception), or is removed
+    if there is none. The lock goes on every exit.
 
     Args:
         folder: the results folder.
@@ -367,41 +371,64 @@ def _staged_files(staging: Path) -> list[str]:
     names = [
         p.relative_to(staging).as_posix()
         for p in staging.rglob("*")
-        if p.is_file() and p.name != JOURNAL_NAME
+        if p.is_file() and p.name != JOURNAL_NAME and p.relative_to(staging).parts[0] != ASIDE
     ]
     return sorted(names, key=lambda n: (n == "summary.json", n))
 
 
 def _commit(staging: Path, out: Path, overwrite: bool, what: str) -> None:
-    """Move a finished run's files from ``staging`` into ``out`` (see :func:`staged_run`)."""
+    """Move a finished run's files from ``staging`` into ``out`` (see :func:`staged_run`): the
+    earlier run's files aside into the staging folder, then the new ones in; on an error
+    every file goes back where it was."""
     new = _staged_files(staging)
     # again: something that does not lock may have written meanwhile
     _, old = results_folder(out, overwrite=overwrite, what=what)
     old += _matching(out, RUN_FILES, temporary=True)
     if (out / "figures").is_dir():
         old += _matching(out / "figures", RUN_FIGURES, temporary=True)
-    gone = [n for n in (p.relative_to(out).as_posix() for p in old) if n not in new]
-    journal = {"remove": gone, "move": new}
+    journal = {"old": [p.relative_to(out).as_posix() for p in old], "new": new, "phase": "aside"}
     atomic_write(staging / JOURNAL_NAME, json.dumps(journal))
-    _apply(staging, out, journal)
+    try:
+        _apply(staging, out, journal)
+    except OutputError:
+        with contextlib.suppress(OSError):  # else the journal stays, for the next run
+            _roll_back(staging, out, journal)
+        raise
 
 
 def _apply(staging: Path, out: Path, journal: dict) -> None:
-    """Carry out a commit's journal (again, after a kill: each step is idempotent)."""
-    for name in journal["remove"]:
-        with _naming(out / name):
-            (out / name).unlink(missing_ok=True)
-    for name in journal["move"]:
-        source, target = staging / name, out / name
-        if source.is_file():
-            with _naming(target):
-                target.parent.mkdir(exist_ok=True)
-                os.replace(source, target)
+    """Carry out a commit's journal (again after a kill: every step can be repeated)."""
+    if journal["phase"] == "aside":
+        for name in journal["old"]:
+            _move(out / name, staging / ASIDE / name)
+        journal = {**journal, "phase": "in"}  # every file in ``out`` is now the new run's
+        atomic_write(staging / JOURNAL_NAME, json.dumps(journal))
+    for name in journal["new"]:
+        _move(staging / name, out / name)
     figures = out / "figures"
     if figures.is_dir() and not any(figures.iterdir()):
         figures.rmdir()
     with _naming(staging):
         shutil.rmtree(staging)
+
+
+def _roll_back(staging: Path, out: Path, journal: dict) -> None:
+    """Undo a commit that failed: the new files back into ``staging``, the old ones out."""
+    for name in journal["new"]:
+        if not (staging / name).exists():
+            _move(out / name, staging / name)
+    for name in journal["old"]:
+        _move(staging / ASIDE / name, out / name)
+    shutil.rmtree(staging / ASIDE, ignore_errors=True)
+    (staging / JOURNAL_NAME).unlink()
+
+
+def _move(source: Path, target: Path) -> None:
+    """Rename ``source`` to ``target`` (making its folder) if it is still there."""
+    if source.is_file():
+        with _naming(target):
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(source, target)
 
 
 def _finish_or_drop(staging: Path, out: Path) -> None:

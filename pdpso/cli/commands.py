@@ -8,7 +8,9 @@ import dataclasses
 import fnmatch
 import json
 import os
+import signal
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -193,6 +195,35 @@ def _staged(args: argparse.Namespace, command: str) -> Any:
     return staged_run(out, overwrite=args.overwrite, what="--out", command=command)
 
 
+@contextmanager
+def _interrupts_counted() -> Iterator[list[int]]:
+    """Count the Ctrl-Cs (SIGINT) that come while the block runs, still raising
+    KeyboardInterrupt for each: a library that swallows one (matplotlib's ``except Exception``
+    around an import the interrupt broke) cannot make the run finish as if none came. The
+    block calls :func:`_unless_interrupted` before its results are committed."""
+    seen: list[int] = []
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or not callable(previous):
+        yield seen  # not ours to watch (a thread), or ignored (a background job)
+        return
+
+    def counted(signum: int, frame: Any) -> None:
+        seen.append(signum)
+        previous(signum, frame)
+
+    signal.signal(signal.SIGINT, counted)
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _unless_interrupted(seen: list[int]) -> None:
+    """Raise the KeyboardInterrupt of a Ctrl-C that something swallowed."""
+    if seen:
+        raise KeyboardInterrupt
+
+
 def _check_checkpoint(args: argparse.Namespace, out: Path) -> None:
     """``--resume`` names an existing file; ``--checkpoint`` a file path in a writable folder,
     new unless it is the file resumed from or ``--overwrite`` is given, and not a file the run
@@ -244,7 +275,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with _named_by_options(cfg["_options"]):
         exp = config.build_experiment(cfg)
         ctrl = config.build_controller(cfg, exp.arm)
-    with _staged(args, "simulate") as stage:
+    with _interrupts_counted() as interrupts, _staged(args, "simulate") as stage:
         res = pdpso.simulate(exp, ctrl)
         res.save(stage.folder / "result.npz")
         arm = exp.arm
@@ -269,6 +300,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             plots.save_figure(plots.plot_result(res, title=title), stage.folder / "overview.png")
             summary["files"]["figures"] = ["overview.png"]
         _write_summary(stage.folder, summary)
+        _unless_interrupted(interrupts)
     out = stage.out
     units = [u.position for u in arm.joint_units]
     if len(set(units)) == 1:

@@ -21,10 +21,12 @@ from pdpso.cli.commands import (
     _check_checkpoint,
     _config,
     _drop_unused,
+    _interrupts_counted,
     _limits_row,
     _named_by_options,
     _out,
     _staged,
+    _unless_interrupted,
     _write_json,
     _write_summary,
 )
@@ -60,7 +62,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     }
     result = None
     try:
-        with _staged(args, "tune") as stage:
+        with _interrupts_counted() as interrupts, _staged(args, "tune") as stage:
             try:
                 with _named_by_options(names), _executor(spec) as executor:
                     result = pdpso.tune(
@@ -74,6 +76,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                         run=run,
                     )
                 _write_tune(stage.folder, result, exp, args.no_figures)
+                _unless_interrupted(interrupts)
             except KeyboardInterrupt as e:  # in the search, or after it: keep its best gains
                 if not isinstance(e, TuningInterrupted) and result is None:
                     raise  # before the search, or in tune() outside it: nothing to keep
