@@ -296,9 +296,8 @@ def _locked(out: Path, what: str, command: str) -> Iterator[None]:
                     f"since {owner.get('started')})"
                 )
             )
-            raise ConfigError(
-                what, "a folder no other pdpso run is writing into", f"{out} in use by {shown}"
-            ) from None
+            expected = "a folder no other pdpso run is writing into"
+            raise ConfigError(what, expected, f"in use by {shown}: {out}") from None
         if _same_file(fd, path):
             break
         os.close(fd)  # the holder removed it as we opened it: take the new one
@@ -309,8 +308,9 @@ def _locked(out: Path, what: str, command: str) -> Iterator[None]:
             "command": command,
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         }
-        os.ftruncate(fd, 0)
-        os.write(fd, json.dumps(owner).encode())
+        with _naming(path):
+            os.ftruncate(fd, 0)
+            os.write(fd, json.dumps(owner).encode())
         yield
     finally:
         with contextlib.suppress(OSError):
@@ -400,11 +400,11 @@ def _apply(staging: Path, out: Path, journal: dict) -> None:
     """Carry out a commit's journal (again after a kill: every step can be repeated)."""
     if journal["phase"] == "aside":
         for name in journal["old"]:
-            _move(out / name, staging / ASIDE / name)
+            _move(out / name, staging / ASIDE / name, out / name)
         journal = {**journal, "phase": "in"}  # every file in ``out`` is now the new run's
         atomic_write(staging / JOURNAL_NAME, json.dumps(journal))
     for name in journal["new"]:
-        _move(staging / name, out / name)
+        _move(staging / name, out / name, out / name)
     figures = out / "figures"
     if figures.is_dir() and not any(figures.iterdir()):
         figures.rmdir()
@@ -416,17 +416,18 @@ def _roll_back(staging: Path, out: Path, journal: dict) -> None:
     """Undo a commit that failed: the new files back into ``staging``, the old ones out."""
     for name in journal["new"]:
         if not (staging / name).exists():
-            _move(out / name, staging / name)
+            _move(out / name, staging / name, out / name)
     for name in journal["old"]:
-        _move(staging / ASIDE / name, out / name)
+        _move(staging / ASIDE / name, out / name, out / name)
     shutil.rmtree(staging / ASIDE, ignore_errors=True)
     (staging / JOURNAL_NAME).unlink()
 
 
-def _move(source: Path, target: Path) -> None:
-    """Rename ``source`` to ``target`` (making its folder) if it is still there."""
+def _move(source: Path, target: Path, shown: Path) -> None:
+    """Rename ``source`` to ``target`` (making its folder) if it is still there; an error
+    names ``shown`` (the one in the results folder)."""
     if source.is_file():
-        with _naming(target):
+        with _naming(shown):
             target.parent.mkdir(parents=True, exist_ok=True)
             os.replace(source, target)
 

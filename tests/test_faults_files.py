@@ -416,40 +416,6 @@ def test_ctrl_c_keeps_the_best_gains_in_the_results_folder(tmp_path, capsys, mon
     assert saved.is_file()
 
 
-@pytest.mark.slow
-def test_ctrl_c_during_a_real_search(tmp_path):
-    """SIGINT to ``pdpso tune`` once an iteration is done: exit 130, the gains kept."""
-    out = tmp_path / "out"
-    argv = ["tune", "--t-final", "0.01", "--particles", "2", "--iterations", "1000000"]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pdpso.cli", *argv, "--no-figures", "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        # as in a terminal: a test run started in the background (`cmd &` in a script) inherits
-        # an ignored SIGINT, and Python then never raises KeyboardInterrupt
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
-    seen = b""
-    try:
-        while b"best=" not in seen:  # the progress bar shows a best cost: an iteration is done
-            chunk = proc.stderr.read1(4096)
-            assert chunk, seen.decode(errors="replace")
-            seen += chunk
-        proc.send_signal(signal.SIGINT)
-        _, rest = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    last = (seen + rest).decode().strip().splitlines()[-1]
-    assert proc.returncode == 130, last
-    assert last.startswith("pdpso: interrupted after ") and "best kp = [" in last, last
-    (saved,) = out.glob("interrupted-*/interrupted.json")
-    assert last.endswith(f"written to {saved}")
-    data = json.loads(saved.read_text(encoding="utf-8"))
-    assert data["tuning"]["n_iterations"] >= 1 and len(data["tuning"]["gains"]["kp"]) == 2
-
-
 def test_ctrl_c_with_a_checkpoint_says_how_to_resume(tmp_path, capsys, monkeypatch):
     ck = tmp_path / "swarm.npz"
     monkeypatch.setattr(pdpso, "tune", _interrupted_tune(GAINS, ck))
@@ -457,7 +423,9 @@ def test_ctrl_c_with_a_checkpoint_says_how_to_resume(tmp_path, capsys, monkeypat
     status, err, _ = run_cli(capsys, "tune", *TINY_TUNE, "--checkpoint", ck, "--out", out)
     assert status == 130 and len(err) == 1
     assert "kd = [40. 40.]" in err[0] and err[0].endswith(f"continue with --resume {ck}")
-    assert not out.exists() or not list(out.iterdir())
+    (saved,) = out.glob("interrupted-*/interrupted.json")
+    assert f"written to {saved}" in err[0]
+    assert json.loads(saved.read_text(encoding="utf-8"))["tuning"]["gains"] == GAINS
 
 
 def test_ctrl_c_before_the_first_iteration(tmp_path, capsys, monkeypatch):

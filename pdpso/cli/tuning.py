@@ -81,7 +81,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                 if not isinstance(e, TuningInterrupted) and result is None:
                     raise  # before the search, or in tune() outside it: nothing to keep
                 stopped = e if isinstance(e, TuningInterrupted) else _stopped(result, run)
-                if stopped.gains is not None and stopped.checkpoint is None:
+                if stopped.gains is not None:
                     _write_interrupted(stage.folder, stopped, exp.to_dict(), table, optimizer)
                 if stopped is e:
                     raise
@@ -286,8 +286,8 @@ def _write_interrupted(
 
 
 def _interrupted(kept: Path | None, e: TuningInterrupted) -> None:
-    """Ctrl-C stopped the run: one line with the best gains so far and where they are (the
-    checkpoint to resume from, or ``interrupted.json`` in the kept partial output)."""
+    """Ctrl-C stopped the run: one line with the best gains so far, where they are
+    (``interrupted.json`` in the kept partial output) and the checkpoint to resume from."""
     done = f"pdpso: interrupted after {e.n_iterations} iterations"
     if e.gains is None:
         print(f"{done}, before any gains were found", file=sys.stderr)
@@ -295,13 +295,10 @@ def _interrupted(kept: Path | None, e: TuningInterrupted) -> None:
     shown = "  ".join(
         f"{k} = {np.array2string(np.asarray(v), precision=4)}" for k, v in e.gains.items()
     )
-    best = f"{done}; best {shown}  cost {e.cost:.6g}"
-    if e.checkpoint is not None:
-        print(f"{best}; continue with --resume {e.checkpoint}", file=sys.stderr)
-    elif kept is None:  # a second Ctrl-C stopped the write
-        print(f"{best}; not written", file=sys.stderr)
-    else:
-        print(f"{best}; written to {kept / 'interrupted.json'}", file=sys.stderr)
+    # kept is None when a second Ctrl-C stopped the write
+    written = "not written" if kept is None else f"written to {kept / 'interrupted.json'}"
+    resume = "" if e.checkpoint is None else f"; continue with --resume {e.checkpoint}"
+    print(f"{done}; best {shown}  cost {e.cost:.6g}; {written}{resume}", file=sys.stderr)
 
 
 #: the options of ``pdpso tune`` that set a [tuning] field of the same name
