@@ -220,7 +220,7 @@ def _add_overwrite(p: argparse.ArgumentParser, also: str | None = None) -> None:
         "--overwrite",
         action="store_true",
         help="replace another run's results in --out: its files (summary.json, result.npz, "
-        "figures, animations, report.md) are removed first, other files are kept"
+        "figures, animations, report.md) go only when this run has finished; other files are kept"
         + ("" if also is None else f"; also replace an existing {also}"),
     )
 
