@@ -290,7 +290,7 @@ stage, argv = sys.argv[1], sys.argv[2:]
 
 def say():
     print(stage, flush=True)
-    time.sleep(1.0)
+    time.sleep(10.0 if stage == "write" else 1.0)  # killed in it / Ctrl-C held back in it
 
 
 save, move = SimResult.save, files._move
@@ -306,7 +306,9 @@ sys.exit(main(argv))
 """
 
 
-def _signalled(stage: str, sig: int, argv: list) -> tuple[int, str]:
+def _signalled(stage: str, sig: int, argv: list, meanwhile=None) -> tuple[int, str]:
+    """Run the child, send ``sig`` once it is at ``stage`` (after calling ``meanwhile(pid)``);
+    its exit status and stderr."""
     proc = subprocess.Popen(
         [sys.executable, "-c", CHILD, stage, *map(str, argv)],
         stdout=subprocess.PIPE,
@@ -321,6 +323,8 @@ def _signalled(stage: str, sig: int, argv: list) -> tuple[int, str]:
             chunk = stream.read1(4096)
             assert chunk, (seen + proc.stderr.read()).decode(errors="replace")
             seen += chunk
+        if meanwhile is not None:
+            meanwhile(proc.pid)
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -335,13 +339,18 @@ SEARCH = ["--particles", "2", "--iterations", "1000000", "--no-figures"]
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("stage", "sig"), [("write", signal.SIGKILL), ("search", signal.SIGINT)])
-def test_a_signal_leaves_the_earlier_run(earlier, stage, sig):
+def test_a_signal_leaves_the_earlier_run(earlier, capsys, stage, sig):
     before = _run(earlier)
     extra = (
         SEARCH if stage == "search" else ["--particles", "2", "--iterations", "1", "--no-progress"]
     )
     argv = ["tune", "--t-final", "0.01", "--out", earlier, "--overwrite", *extra]
-    status, err = _signalled(stage, sig, argv)
+
+    def another_run_is_refused(pid: int) -> None:
+        again = ["simulate", *TINY, "--out", earlier, "--overwrite"]
+        one_error(capsys, again, "--out", f"in use by pdpso tune (pid {pid} on ")
+
+    status, err = _signalled(stage, sig, argv, another_run_is_refused)
     assert _run(earlier) == before
     if sig == signal.SIGKILL:
         assert status == -signal.SIGKILL
