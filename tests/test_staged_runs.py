@@ -275,6 +275,51 @@ def test_a_checkpoint_among_the_outputs_is_refused(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def _swallowing(real):
+    """``real``, then a Ctrl-C that something swallows (as matplotlib's ``except`` around an
+    import can): the run goes on as if none came, unless pdpso noticed it."""
+
+    def call(*args, **kwargs):
+        result = real(*args, **kwargs)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)  # the handler runs by here
+        except KeyboardInterrupt:
+            pass
+        return result
+
+    return call
+
+
+def test_a_swallowed_ctrl_c_after_the_search_still_interrupts_tune(earlier, capsys, monkeypatch):
+    import pdpso
+
+    before = _run(earlier)
+    monkeypatch.setattr(pdpso, "tune", _swallowing(pdpso.tune))
+    argv = ["tune", *TINY, "--particles", "2", "--iterations", "1", "--no-progress"]
+    status, err, _ = run_cli(capsys, *argv, "--out", earlier, "--overwrite")
+    assert status == 130 and len(err) == 1 and err[0].startswith("pdpso: interrupted after 1 ")
+    (saved,) = earlier.glob("interrupted-*/interrupted.json")
+    assert err[0].endswith(f"written to {saved}") and _run(earlier) == before
+    assert sorted(p.name for p in saved.parent.iterdir()) == [
+        "gains.json",
+        "interrupted.json",
+        "result.npz",
+        "summary.json",
+    ]
+
+
+def test_a_swallowed_ctrl_c_interrupts_simulate(earlier, capsys, monkeypatch):
+    import pdpso
+
+    before = _run(earlier)
+    monkeypatch.setattr(pdpso, "simulate", _swallowing(pdpso.simulate))
+    status, err, _ = run_cli(capsys, "simulate", *TINY, "--out", earlier, "--overwrite")
+    (kept,) = _kept(earlier)
+    assert status == 130 and err == [f"pdpso: interrupted; its partial output is in {kept}"]
+    assert _run(earlier) == before
+
+
 # --------------------------------------------------------------------- signals, for real
 #: a child running ``pdpso ARGV`` that says ``STAGE`` and waits there: ``write`` (the first
 #: result file), ``commit`` (half of the new files moved in), or ``search`` (the progress bar)
