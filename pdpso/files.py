@@ -288,16 +288,13 @@ def _locked(out: Path, what: str, command: str) -> Iterator[None]:
                 os.close(fd)
                 continue
             os.close(fd)
-            shown = (
-                "an unknown process"
-                if owner is None
-                else (
-                    f"pdpso {owner.get('command')} (pid {owner.get('pid')} on {owner.get('host')}, "
-                    f"since {owner.get('started')})"
-                )
-            )
+            shown = "an unknown process" if owner is None else _described(owner)
             expected = "a folder no other pdpso run is writing into"
             raise ConfigError(what, expected, f"in use by {shown}: {out}") from None
+        except OSError as e:  # a file system without locks
+            os.close(fd)
+            expected = "a folder on a file system with file locks"
+            raise ConfigError(what, expected, f"{path} ({e.strerror})") from e
         if _same_file(fd, path):
             break
         os.close(fd)  # the holder removed it as we opened it: take the new one
@@ -316,6 +313,12 @@ def _locked(out: Path, what: str, command: str) -> Iterator[None]:
         with contextlib.suppress(OSError):
             path.unlink()
         os.close(fd)
+
+
+def _described(owner: dict) -> str:
+    """A lock's owner in words: ``pdpso tune (pid 123 on host, since 2026-...)``."""
+    where = f"pid {owner.get('pid')} on {owner.get('host')}, since {owner.get('started')}"
+    return f"pdpso {owner.get('command')} ({where})"
 
 
 def _owner(path: Path) -> dict | None:

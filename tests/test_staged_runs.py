@@ -87,7 +87,9 @@ def test_two_runs_into_one_folder_exactly_one_runs(tmp_path):
         try:
             with files.staged_run(tmp_path, command="tune") as stage:
                 ran.append(stage)
-                time.sleep(0.3)
+                deadline = time.monotonic() + 30
+                while len(refused) < 3 and time.monotonic() < deadline:
+                    time.sleep(0.01)  # held until every other run has tried (a loaded CPU)
                 (stage.folder / "summary.json").write_text("{}")
         except ConfigError as e:
             refused.append(str(e))
