@@ -250,6 +250,8 @@ def staged_run(
                 stage.kept = _keep(stage.folder, out, "interrupted" if interrupted else "failed")
                 if stage.kept is not None:
                     e.add_note(f"its partial output is in {stage.kept}")
+                elif not interrupted:
+                    e.add_note(f"{out} is unchanged")
             elif interrupted:  # held back until the commit was done
                 e.add_note(f"the run had finished: its files are in {out}")
             raise

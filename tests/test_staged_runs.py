@@ -247,6 +247,31 @@ def test_a_full_disk_names_the_file(tmp_path):
     assert info.value.errno == errno.ENOSPC and not list(tmp_path.iterdir())
 
 
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 256 kB tmpfs (root on Linux only; else the test is skipped)."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)]
+    if not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("mount"):
+        pytest.skip("mounting a tmpfs needs root")
+    if subprocess.run(mount, capture_output=True, timeout=10).returncode != 0:
+        pytest.skip("mounting a tmpfs is not permitted here")
+    yield disk
+    subprocess.run(["umount", str(disk)], capture_output=True, timeout=10)
+
+
+def test_a_real_full_disk_is_one_line_and_the_earlier_run_is_kept(small_disk, capsys):
+    out = small_disk / "out"
+    assert run_cli(capsys, "simulate", *TINY, "--out", out)[0] == 0
+    before = _run(out)
+    argv = ["simulate", "--t-final", "5", "--kp", "500", "--out", out, "--overwrite"]
+    line = one_error(capsys, argv, "No space left on device [ENOSPC]")
+    assert _run(out) == before  # and the line says where the partial output went, if any
+    kept = _kept(out)
+    assert line.endswith(f"its partial output is in {kept[0]}" if kept else f"{out} is unchanged")
+
+
 def test_an_error_in_the_commit_moves_everything_back(earlier, capsys, monkeypatch):
     before = _run(earlier)
     moves = []
