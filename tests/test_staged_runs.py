@@ -27,6 +27,7 @@ import pytest
 from clirun import one_error, run_cli
 
 from pdpso import files
+from pdpso.cli import main
 from pdpso.exceptions import ConfigError, OutputError
 
 TINY = ["--t-final", "0.01", "--no-figures"]
@@ -47,11 +48,20 @@ def _kept(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.name.startswith(UNFINISHED))
 
 
+@pytest.fixture(scope="module")
+def a_run(tmp_path_factory) -> Path:
+    """A results folder holding a simulate run with its figure (made once)."""
+    out = tmp_path_factory.mktemp("run") / "out"
+    argv = ["simulate", "--t-final", "0.01", "--kp", "100", "--out", str(out)]
+    assert main(argv) == 0
+    return out
+
+
 @pytest.fixture
-def earlier(tmp_path, capsys) -> Path:
-    """A results folder holding a simulate run with its figure."""
-    out = tmp_path / "out"
-    assert run_cli(capsys, "simulate", "--t-final", "0.01", "--kp", "100", "--out", out)[0] == 0
+def earlier(a_run, tmp_path, capsys) -> Path:
+    """A copy of :func:`a_run` for a test to run into."""
+    out = shutil.copytree(a_run, tmp_path / "out")
+    capsys.readouterr()
     return out
 
 
@@ -354,6 +364,7 @@ CHILD = r"""
 import os, signal, sys, time
 signal.signal(signal.SIGINT, signal.default_int_handler)
 from pdpso import files
+from pdpso.cli import main
 from pdpso.cli.main import main
 from pdpso.sim.result import SimResult
 
