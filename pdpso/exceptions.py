@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +40,18 @@ class ConfigError(PdpsoError, ValueError):
         self.got = got
         super().__init__(f"{name}: expected {expected}, got {_short(got)}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from its data, as raised in a worker process: pickle would call the class with
+        # the message alone, which is not its constructor's signature
+        return (_restore, (type(self), self.args, self.__dict__))
+
+
+def _restore(cls: type[ConfigError], args: tuple[Any, ...], state: dict[str, Any]) -> ConfigError:
+    error = cls.__new__(cls)
+    error.args = args
+    error.__dict__.update(state)
+    return error
+
 
 class OutputError(PdpsoError, OSError):
     """A file could not be written, moved or removed: a full disk, a quota, an I/O error.
@@ -68,6 +81,16 @@ def _rebuild_output_error(path: Path, code: int | None, text: str) -> OutputErro
 
 class ShapeError(ConfigError):
     """An array argument has the wrong shape."""
+
+
+class MemoryCapError(ConfigError, MemoryError):
+    """A setting would make a run allocate more memory than its cap (see :mod:`pdpso.memory`).
+    A :class:`ConfigError` whose message names the setting, the cap and the memory needed, in
+    full (``got`` is that text, not a value's repr)."""
+
+    def __init__(self, name: str, expected: str, got: str) -> None:
+        super().__init__(name, expected, got)
+        self.args = (f"{name}: expected {expected}, got {got}",)
 
 
 class URDFError(PdpsoError, ValueError):
@@ -123,6 +146,15 @@ class UnknownOptionError(UnknownNameError, TypeError):
 
 class ZieglerNicholsError(PdpsoError, RuntimeError):
     """The Ziegler–Nichols ultimate-gain experiment has no ultimate gain for this loop."""
+
+
+class PdpsoWarning(UserWarning):
+    """Root of pdpso's warnings: the call went on, and here is what the caller should know."""
+
+
+class URDFWarning(PdpsoWarning):
+    """A URDF loads, though not exactly as written: an inertia no body has (loaded as it is or
+    balanced), a ``<mimic>`` on a fixed joint (ignored), a floating base bolted in place."""
 
 
 class TuningInterrupted(KeyboardInterrupt):
@@ -205,6 +237,30 @@ def _rebuild_checkpoint_error(path: Path, reason: str, kwargs: dict[str, Any]) -
     return CheckpointError(path, reason, **kwargs)
 
 
-def _short(value: Any, limit: int = 120) -> str:
-    text = repr(value)
+#: how long a value's text (an array, a list) may be in a message before it is cut
+SHOWN_VALUE = 120
+#: how long a text (a message of another error, a name) may be; its paths are shortened first
+SHOWN_TEXT = 2000
+#: a path in a text: a run of at least three "/name" parts
+_PATH = re.compile(r"(?:[A-Za-z]:)?(?:/[^/\s'\"():,;]+){3,}/?")
+
+
+def short_paths(text: str, keep: int = 2) -> str:
+    """``text`` with each long path cut to its last ``keep`` parts (``.../folder/arm.urdf``):
+    a message under a deep folder keeps its point, the file name stays."""
+
+    def cut(match: re.Match[str]) -> str:
+        path = match.group(0)
+        parts = path.rstrip("/").split("/")
+        return path if len(parts) <= keep + 2 else ".../" + "/".join(parts[-keep:])
+
+    return _PATH.sub(cut, text)
+
+
+def _short(value: Any) -> str:
+    """A value for a message, cut after :data:`SHOWN_VALUE` characters; a longer text keeps its
+    whole point instead: its paths are shortened, not the problem."""
+    text, limit = repr(value), SHOWN_VALUE
+    if isinstance(value, str | os.PathLike) and len(text) > limit:
+        text, limit = repr(short_paths(str(value))), SHOWN_TEXT
     return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pdpso.checks import text
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.model.robots import PAPER_ROBOT, _robot_urdf_name
 
@@ -29,6 +30,7 @@ def describe(arm: Arm) -> dict:
         "locked_joints": locked_at_load(arm),
         "tool_frame": arm._source_tool_frame,
         "inertia": arm.inertia,
+        "fixed_base": arm.fixed_base,
         "control_rate": arm.control_rate,
         "nq": arm.nq,
         "variants": [dict(v) for v in arm._variants],
@@ -41,8 +43,30 @@ def locked_at_load(arm: Arm) -> dict[str, float]:
     return {k: x for k, x in arm._locked.items() if k not in later}
 
 
+#: the description's fields that name something, and what
+NAMES = {
+    "robot": "a robot name",
+    "urdf": "a URDF file",
+    "srdf": "an SRDF file",
+    "tool_frame": "a frame name",
+    "name": "a name",
+}
+
+
 def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
-    """:meth:`Arm.from_description`: ``cls`` loads the arm (``from_urdf``, ``from_robot_data``)."""
+    """:meth:`Arm.from_description`: ``cls`` loads the arm (``from_urdf``, ``from_robot_data``).
+
+    Keys: ``robot`` (a :data:`~pdpso.model.ROBOTS` name, or ``"paper"``) or ``urdf`` (a file),
+    and optionally ``package_dirs``, ``srdf`` (a file, or None for none; absent: looked for next
+    to the URDF), ``locked_joints`` (names or name → position), ``tool_frame``, ``name``,
+    ``inertia`` (``"warn"``, the default, ``"strict"`` or ``"balance"``), ``fixed_base`` (default
+    false), ``control_rate`` [Hz] (None: continuous; absent: the robot's, or 1000 for a URDF),
+    ``nq`` (checked), ``variants`` (a list of ``{"perturbed": {payload, payload_offset,
+    mass_scale}}`` or ``{"locked": {joint: position}}``, applied in order). With a ``robot``
+    name, the ``urdf``, ``package_dirs`` and ``srdf`` that :meth:`Arm.describe` also records are
+    not read: the name is what rebuilds the arm, wherever the package is installed now (a
+    ``urdf`` with another file name than the robot's own is an error).
+    """
     known = (
         "name",
         "robot",
@@ -52,6 +76,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         "locked_joints",
         "tool_frame",
         "inertia",
+        "fixed_base",
         "control_rate",
         "nq",
     )
@@ -61,10 +86,9 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         if key not in (*known, "variants"):
             raise ConfigError(f"{where}.{key}", f"a field among {[*known, 'variants']}", key)
     robot, urdf = d.get("robot"), d.get("urdf")
-    for key in ("robot", "urdf", "srdf", "tool_frame"):
-        value = d.get(key)
-        if value is not None and not isinstance(value, str):
-            raise ConfigError(f"{where}.{key}", "a string", value)
+    for key, what in NAMES.items():
+        if d.get(key) is not None:  # "" names nothing (it would stand for the paper's arm)
+            text(f"{where}.{key}", d[key], what)
     if robot is not None and urdf is not None and Path(urdf).name != _robot_urdf_name(robot):
         # describe() records a named robot's own file; another file is a contradiction
         raise ConfigError(
@@ -74,7 +98,7 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
         )
     dirs = d.get("package_dirs")
     if dirs is not None and (
-        not isinstance(dirs, list | tuple) or not all(isinstance(x, str) for x in dirs)
+        not isinstance(dirs, list | tuple) or not all(isinstance(x, str) and x for x in dirs)
     ):
         raise ConfigError(f"{where}.package_dirs", "a list of folder names", dirs)
     locked = d.get("locked_joints")
@@ -88,7 +112,8 @@ def from_description(cls: type[Arm], d: Mapping, where: str) -> Arm:
     kwargs = {
         "locked_joints": locked or None,
         "tool_frame": d.get("tool_frame"),
-        "inertia": "error" if d.get("inertia") is None else d["inertia"],
+        "inertia": "warn" if d.get("inertia") is None else d["inertia"],
+        "fixed_base": False if d.get("fixed_base") is None else d["fixed_base"],
     }
     if "control_rate" in d:
         kwargs["control_rate"] = d["control_rate"]

@@ -25,7 +25,23 @@ if TYPE_CHECKING:
 
 
 def arm_state(arm: Arm) -> dict[str, Any]:
-    """What :func:`rebuild_arm` needs of an arm loaded from a URDF, as plain data."""
+    """What :func:`rebuild_arm` needs of an arm loaded from a URDF, as plain data: the URDF
+    text Pinocchio built the arm from, the joints locked at load (mimic joints too), the
+    variants applied since, and the values its files gave (home pose, tool frame, paths as
+    strings). Rebuilding reads no file and applies the variants again in order: the same
+    dynamics, bit for bit (checked against a digest of the model).
+
+    Raises:
+        ConfigError: the arm was built from a ``pinocchio.Model``, which has no URDF text.
+    """
+    if arm._urdf_xml is None:
+        raise ConfigError(
+            f"arm {arm.name!r}",
+            "an arm loaded from a URDF (Arm.from_urdf, Arm.from_robot_data, paper_arm) to "
+            "send it to worker processes: they rebuild arms from their URDF text, as no "
+            "Pinocchio object is pickled (or run it with the 'local' executor)",
+            "an arm built from a pinocchio.Model, which has no URDF text",
+        )
     refs = arm.model.referenceConfigurations
     return {
         "urdf_xml": arm._urdf_xml,
@@ -42,6 +58,7 @@ def arm_state(arm: Arm) -> dict[str, Any]:
         "home": dict(zip(arm.joint_names, arm._home.tolist(), strict=True)),
         "control_rate": arm.control_rate,
         "inertia": arm.inertia,
+        "fixed_base": arm.fixed_base,
         "num_threads": arm.num_threads,
         "reference_configurations": {str(e.key()): np.array(e.data()) for e in refs},
         "pinocchio": pin.__version__,
@@ -75,7 +92,7 @@ def rebuild_arm(cls: type[Arm], state: dict[str, Any]) -> Arm:
     )
     arm.srdf_path = None if state["srdf_path"] is None else Path(state["srdf_path"])
     arm._srdf_tool, arm._source_tool_frame = srdf_tool, state["source_tool_frame"]
-    arm.robot, arm.inertia = state["robot"], state["inertia"]
+    arm.robot, arm.inertia, arm.fixed_base = state["robot"], state["inertia"], state["fixed_base"]
     for variant in state["variants"]:
         ((kind, args),) = variant.items()
         arm = arm.perturbed(**args) if kind == "perturbed" else arm.with_locked(args)

@@ -11,6 +11,7 @@ is flagged diverged with the reason, rather than returned as a plausible, wrong 
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 
@@ -25,6 +26,7 @@ from pdpso.sim.experiment import Experiment, setting_hints
 from pdpso.sim.limits import LimitTracker, limits_info
 from pdpso.sim.metrics import INTEGRALS
 from pdpso.sim.result import SimResult
+from pdpso.sim.sizes import check_memory
 from pdpso.sim.stability import rk4_instability
 
 Array = np.ndarray
@@ -249,6 +251,10 @@ def simulate(
 
     Raises:
         ConfigError: ``experiment`` is not an Experiment, or a bad option.
+        MemoryCapError: the run's arrays (the grid, the batch's states and delay buffers, the
+            recorded series) would exceed the memory cap (:mod:`pdpso.memory`); it names the
+            setting (``batch``, ``record``, ``dt``, ``t_final``, ``sampling.delay``) and the
+            memory needed, before anything is allocated.
         UnknownOptionError: an unknown keyword.
     """
     started = time.perf_counter()
@@ -274,6 +280,7 @@ def simulate(
     if early_stop is not None:
         thresholds = np.broadcast_to(np.asarray(early_stop.thresholds, dtype=float), (B,))
         early_stop = EarlyStop(early_stop.cost, thresholds.copy())
+    check_memory(exp, B, record=record, n_integrals=len(integrals))
     bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
     system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
     y0 = np.zeros((system.n_blocks, B, n))
@@ -368,8 +375,13 @@ def _fill_series(res: SimResult, system: ClosedLoop, t: Array, ratio, ends: Arra
     res.v_des = np.broadcast_to(vd, (B, T, n)).copy()
     flat = lambda a: np.ascontiguousarray(np.broadcast_to(a, (B, T, n)).reshape(B * T, n))  # noqa: E731
     if ratio is not None:
-        idx = np.minimum(np.arange(T) // ratio, system.tau_samples.shape[1] - 1)
-        tau = system.tau_samples[:, idx]
+        # each grid time shows the torque held from the last sampling instant at or before it;
+        # at t_final that is the torque held over the last period (a sample taken at t_final
+        # would act only after the run)
+        before_end = math.ceil((T - 1) / ratio - 1e-9)  # the sampling instants before t_final
+        last = np.clip(system.samples - 1, 0, before_end - 1)[:, None]
+        idx = np.minimum(np.arange(T)[None, :] // ratio, last)
+        tau = np.take_along_axis(system.tau_samples, idx[:, :, None], axis=1)
     else:
         rows = np.repeat(np.arange(B), T)
         z = flat(series[system.z_block]) if system.z_block is not None else None
