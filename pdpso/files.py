@@ -287,6 +287,11 @@ def _locked(out: Path, what: str, command: str) -> Iterator[None]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             owner = _owner(path)
+            for _ in range(20):  # a run that has just won writes its name next
+                if owner is not None:
+                    break
+                time.sleep(0.05)
+                owner = _owner(path)
             if _dead(owner) and _same_file(fd, path):
                 path.unlink(missing_ok=True)  # held by a dead run's orphaned children
                 os.close(fd)
