@@ -9,8 +9,8 @@ file too; the rest belong to the command: ``[controller]`` (``law``, ``kp``, ``k
 ``torque_limit``), ``[tuning]`` (the fields of :class:`pdpso.SearchSpace` and
 :class:`pdpso.Cost` by name, ``"none"`` for a margin's None, plus ``early_stopping`` and
 ``polish``) and ``[pso]`` (the fields of :class:`pdpso.PSOConfig`, over its defaults: the
-search :func:`pdpso.tune` runs by default). The guide's Command line section lists every field. Numbers
-may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
+search :func:`pdpso.tune` runs by default). The guide's Command line section lists every
+field. Numbers may be written with π, as strings: ``omega = "5*pi"``, ``phase = [0, "pi/2"]``.
 
 A table or field that no command knows is an error. One that belongs to another command or to
 another kind of reference (``[pso]`` in a ``simulate`` file, ``[controller]`` in a ``tune`` file,
