@@ -32,6 +32,20 @@ from typing import IO
 from pdpso.exceptions import ConfigError, OutputError
 
 
+def umask() -> int:
+    """The process's file mode creation mask, read without changing it (Linux reports it in
+    ``/proc/self/status``; elsewhere it is set and restored at once)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO]:
     """Open a temporary file beside ``path`` for writing; on success it replaces ``path``.
@@ -53,6 +67,7 @@ def atomic_open(path: str | Path, mode: str = "wb") -> Iterator[IO]:
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         except OSError as e:
             raise ConfigError(str(path), "a path in a writable folder", e.strerror) from e
+        os.fchmod(fd, 0o666 & ~umask())  # mkstemp's 0600 is for the name, not the file kept
         with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as fh:
             yield fh
             fh.flush()

@@ -468,3 +468,21 @@ def test_sigint_in_the_commit_is_held_back_until_it_is_done(earlier):
     summary = json.loads((earlier / "summary.json").read_text(encoding="utf-8"))
     assert summary["controller"]["kp"] == [300.0]
     assert sorted(_run(earlier)) == ["result.npz", "summary.json"]
+
+
+@pytest.mark.parametrize(("mask", "mode"), [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_files_are_written_per_the_umask(tmp_path, mask, mode):
+    """Atomic writes go through a temporary file that mkstemp makes 0600; the file kept gets
+    the mode an ordinary write would (0644 under the usual umask), still atomically."""
+    old = os.umask(mask)
+    try:
+        assert files.umask() == mask
+        out = tmp_path / "out"
+        assert main(["simulate", "--t-final", "0.01", "--kp", "100", "--out", str(out)]) == 0
+    finally:
+        os.umask(old)
+    written = [p for p in out.rglob("*") if p.is_file() and ".pdpso" not in p.name]
+    assert {p.name for p in written} >= {"summary.json", "result.npz", "overview.png"}
+    assert {p.name: oct(p.stat().st_mode & 0o777) for p in written} == {
+        p.name: oct(mode) for p in written
+    }
