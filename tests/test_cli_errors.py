@@ -398,3 +398,20 @@ def test_from_a_tune_summary_reruns_the_tuned_gains(tmp_path, capsys):
     t, s = _summary(tuned), _summary(again)
     assert s["rms"] == [t["tuning"]["rms"]]
     assert s["controller"]["kp"] == t["tuning"]["gains"]["kp"]
+
+
+def test_warnings_are_one_line_each(tmp_path, capsys):
+    """The KUKA iiwa URDF's massless base link with an inertia loads with a warning: on the
+    command line it is one ``pdpso: warning:`` line naming the link, not Python's
+    ``file:line: UserWarning`` and a line of source."""
+    import warnings
+
+    vendor = Path(__file__).parent / "data" / "vendor" / "kuka_iiwa.urdf"
+    argv = ["simulate", "--urdf", str(vendor), "--t-final", "0.02", "--no-figures"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        assert main([*argv, "--out", str(tmp_path / "out")]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err and all(line.startswith("pdpso: warning: ") for line in err), err
+    assert any("link 'lbr_iiwa_link_0' <inertia>" in line for line in err), err
+    assert not any("UserWarning" in line or "warnings.warn" in line for line in err), err

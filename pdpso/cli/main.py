@@ -8,7 +8,9 @@ exits with 1, an interrupted run with 130.
 
 A table, field or option that belongs to another command or another kind of reference
 (``[pso]`` given to ``simulate``, ``--kp`` to ``tune``, ``amplitude`` on a step) is dropped with
-one line, ``pdpso: warning: ...``; ``--strict`` refuses it instead (exit 2).
+one line, ``pdpso: warning: ...``; ``--strict`` refuses it instead (exit 2). Every other
+warning (a URDF's inertia defects, a locked mimic joint) is one such line too, not Python's
+``file:line: UserWarning`` with a line of source.
 
 Nothing is overwritten by surprise, and problems are found before the work starts: the results
 folder (``--out``) and the checkpoint's folder are made and checked writable first. A results
@@ -29,7 +31,9 @@ to ``interrupted.json`` there (``pdpso simulate --from`` re-runs them); it exits
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 from pdpso.cli.commands import EXIT_USAGE
 from pdpso.cli.parser import build_parser
@@ -46,13 +50,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as e:  # --help, --version, or a usage error argparse has reported
         return e.code if isinstance(e.code, int) else 0
     try:
-        return args.func(args)
+        with warnings.catch_warnings():  # the showwarning below, for this command only
+            warnings.showwarning = _show_warning
+            return args.func(args)
     except PdpsoError as e:
         print(f"pdpso: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as e:
         print(_one_line(e, "pdpso: interrupted"), file=sys.stderr)
         return 130
+
+
+def _show_warning(message: Warning | str, category: type[Warning], *_: Any, **__: Any) -> None:
+    """A warning as one line, ``pdpso: warning: ...``; another library's (numpy's) says whose
+    kind it is."""
+    text = " ".join(str(message).splitlines())
+    if not issubclass(category, UserWarning):
+        text = f"{category.__name__}: {text}"
+    print(f"pdpso: warning: {text}", file=sys.stderr)
 
 
 def _one_line(e: BaseException, text: str | None = None) -> str:
