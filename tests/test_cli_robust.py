@@ -27,7 +27,10 @@ def test_robust_tuning_writes_the_scenario_comparison(tmp_path, capsys):
         "--no-progress",
     )
     assert status == 0, err
-    assert "over 3 scenarios: robust-tuned mean" in text
+    assert (
+        "over 3 scenarios (costs as the search priced them, penalties included): robust-tuned mean"
+        in text
+    )
     summary = json.loads((out / "summary.json").read_text())
     robust = summary["tuning"]["robust"]
     assert robust["aggregate"] == {"kind": "worst"} and len(robust["scenarios"]) == 3
@@ -116,3 +119,43 @@ def test_a_search_that_finds_nothing_feasible_says_so(tmp_path, capsys):
     # the paper's arm (continuous control, no limits): every gain set is feasible, no such line
     status, _, text = run_cli(capsys, "tune", *SMALL, "--no-progress", "--out", tmp_path / "some")
     assert status == 0 and "infeasible" not in text
+
+
+def test_an_arm_without_a_rated_payload_says_so_and_takes_one(tmp_path, capsys):
+    """A user's URDF has no rated payload: robust tuning says it varies none (a warning line and
+    the summary's notes, naming payload= and --payload), --payload gives one; and the scenario
+    costs are priced as the search's (a gain set short of a margin carries its penalty there
+    too: the robust report's aggregate is the search's best cost)."""
+    from pdpso.model import write_planar_arm
+
+    urdf = write_planar_arm(
+        tmp_path / "arm2.urdf",
+        [1.0, 0.5],
+        [0.8, 0.4],
+        name="arm2",
+        effort_limit=[60.0, 25.0],
+        velocity_limit=2.0,
+        position_limit=2.5,
+    )
+    argv = ["tune", "--urdf", urdf, "--robust", "--scenarios", "2", "--t-final", "0.2"]
+    argv += ["--particles", "4", "--iterations", "2", "--seed", "0", "--no-progress"]
+    status, err, text = run_cli(capsys, *argv, "--no-figures", "--out", tmp_path / "none")
+    assert status == 0, err
+    notes = [line for line in err if "vary no payload" in line]
+    assert len(notes) == 1 and notes[0].startswith("pdpso: warning: "), err
+    assert "'arm2' has no rated payload" in notes[0] and "payload=(lo, hi)" in notes[0]
+    assert "--payload LO,HI" in notes[0]
+    summary = json.loads((tmp_path / "none" / "summary.json").read_text())
+    assert summary["tuning"]["config"]["scenarios"]["notes"] == [
+        notes[0][len("pdpso: warning: ") :]
+    ]
+    robust = summary["tuning"]["robust"]
+    assert robust["cost"] == pytest.approx(summary["tuning"]["cost"], rel=1e-12)
+    assert "penalties included" in text
+    status, err, _ = run_cli(
+        capsys, *argv, "--payload", "0,1.5", "--no-figures", "--out", tmp_path / "some"
+    )
+    assert status == 0 and not any("payload" in line for line in err), err
+    summary = json.loads((tmp_path / "some" / "summary.json").read_text())
+    assert summary["tuning"]["config"]["scenarios"]["notes"] == []
+    assert all(0 <= s["payload"] <= 1.5 for s in summary["tuning"]["robust"]["scenarios"])

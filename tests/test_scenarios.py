@@ -214,8 +214,11 @@ def test_rated_payload_of_an_unknown_arm_is_none(continuous):
     own = pdpso.Arm.from_urdf(continuous.arm.urdf_path)  # the same file, not known by name
     assert own.robot is None
     exp = continuous.replace(arm=own)
-    s = Scenarios(exp, n=3)
+    with pytest.warns(pdpso.exceptions.PdpsoWarning, match="vary no payload: .* payload=") as w:
+        s = Scenarios(exp, n=3)
+    assert len(w) == 1 and s.notes == (str(w[0].message),)
     assert "payload" not in s.ranges and "payload" not in s.samples[0]
+    assert Scenarios(exp, n=3, payload=(0.0, 1.0)).notes == ()
     with pytest.raises(ConfigError, match="no rated payload for None") as e:
         Scenarios(exp, payload_offset=0.1)
     assert e.value.name == "payload_offset"

@@ -426,6 +426,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     g.add_argument("--scenarios", type=int, help="number of scenarios (default 20; --robust)")
     g.add_argument(
+        "--payload",
+        type=_floats,
+        metavar="LO,HI",
+        help="payload range at the tool frame [kg] (default: 0 to the robot's rated payload, "
+        "none for an arm without one; --robust)",
+    )
+    g.add_argument(
         "--aggregate",
         choices=["mean", "worst", "cvar"],
         help="how the scenarios' costs combine (default mean; --robust)",

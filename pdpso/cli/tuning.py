@@ -151,6 +151,7 @@ def _scenarios(args: argparse.Namespace, exp) -> Any:
 
     robust_only = {
         "--scenarios": args.scenarios,
+        "--payload": args.payload,
         "--aggregate": args.aggregate,
         "--alpha": args.alpha,
     }
@@ -159,9 +160,11 @@ def _scenarios(args: argparse.Namespace, exp) -> Any:
         if given:
             raise ConfigError(given[0], "--robust beside it", "no --robust")
         return None
-    with _named_by_options({"n": "--scenarios", "seed": "--seed"}):
+    with _named_by_options({"n": "--scenarios", "seed": "--seed", "payload": "--payload"}):
         seed = 0 if args.seed is None else args.seed
-        return Scenarios(exp, n=20 if args.scenarios is None else args.scenarios, seed=seed)
+        payload = "rated" if args.payload is None else tuple(args.payload)
+        n = 20 if args.scenarios is None else args.scenarios
+        return Scenarios(exp, n=n, payload=payload, seed=seed)
 
 
 def _robust_row(report) -> str:
@@ -173,7 +176,8 @@ def _robust_row(report) -> str:
         return "inf" if x is None else f"{x:.4g}"
 
     return (
-        f"over {len(report.scenarios)} scenarios: robust-tuned mean {show(stats['robust']['mean'])}"
+        f"over {len(report.scenarios)} scenarios (costs as the search priced them, penalties "
+        f"included): robust-tuned mean {show(stats['robust']['mean'])}"
         f", worst {show(stats['robust']['worst'])}; nominal-tuned mean "
         f"{show(stats['nominal']['mean'])}, worst {show(stats['nominal']['worst'])}"
     )

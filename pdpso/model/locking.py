@@ -16,10 +16,10 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from pdpso.checks import number
+from pdpso.checks import caller_level, number
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.model.joints import JOINT_UNITS, _joint_kind, _position_limits
-from pdpso.model.urdf import caller_level, mimic_joints
+from pdpso.model.urdf import mimic_joints
 
 Array = np.ndarray
 

@@ -15,7 +15,6 @@ the arm locks.
 from __future__ import annotations
 
 import re
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from pdpso.checks import choice
+from pdpso.checks import caller_level, choice
 from pdpso.exceptions import URDFError, URDFWarning
 from pdpso.model.floating import BASE_TYPES, check_base, known_floating
 from pdpso.model.inertia import INERTIA_MODES, _moments, balanced_inertia, inertia_problem
@@ -519,15 +518,6 @@ def mimic_joints(tree: etree._ElementTree) -> list[Mimic]:
                 )
             )
     return found
-
-
-def caller_level() -> int:
-    """The ``stacklevel`` that points a warning at the first caller outside pdpso."""
-    package = str(Path(__file__).resolve().parents[1])
-    frame, level = sys._getframe(1), 1
-    while frame is not None and frame.f_code.co_filename.startswith(package):
-        frame, level = frame.f_back, level + 1
-    return level
 
 
 def _owner(element: etree._Element) -> str:

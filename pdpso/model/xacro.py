@@ -28,8 +28,8 @@ from typing import Any
 
 from lxml import etree
 
+from pdpso.checks import caller_level
 from pdpso.exceptions import ConfigError, URDFError
-from pdpso.model.urdf import caller_level
 
 #: how a xacro argument is given on the command line and in hints
 ARG_OPTION = "--xacro-arg NAME=VALUE"

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from pdpso import memory
-from pdpso.checks import choice, integer, jsonable, strict_keywords
-from pdpso.exceptions import ConfigError, ShapeError
+from pdpso.checks import caller_level, choice, integer, jsonable, strict_keywords
+from pdpso.exceptions import ConfigError, PdpsoWarning, ShapeError
 from pdpso.model.arm import Arm
 from pdpso.model.robots import RATED_PAYLOAD
 from pdpso.sim.experiment import FRICTION_RATE, FRICTION_SMOOTHING, Experiment
@@ -195,6 +195,8 @@ class Scenarios:
             robot = self.experiment.true_plant.robot
             why = "payload is None" if self.payload is None else f"no rated payload for {robot!r}"
             raise ConfigError("payload_offset", f"0 without a payload ({why})", self.payload_offset)
+        if self.notes:
+            warnings.warn(self.notes[0], PdpsoWarning, stacklevel=caller_level())
         if self.points is not None:
             if isinstance(self.points, str | Mapping) or not isinstance(self.points, Sequence):
                 raise ConfigError("points", "a list of mappings (one per scenario)", self.points)
@@ -438,6 +440,19 @@ class Scenarios:
         return Friction(viscous=viscous, coulomb=coulomb, smoothing=smoothing)
 
     # ------------------------------------------------------------------ persistence
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """What the scenarios leave out that a user may expect (a summary carries them): with
+        ``payload="rated"`` on an arm without a rated payload, no payload at all."""
+        if self.payload != "rated" or "payload" in self._ranges or self.points is not None:
+            return ()
+        name = self.experiment.true_plant.robot or self.experiment.true_plant.name
+        return (
+            f"the scenarios vary no payload: {name!r} has no rated payload (known for "
+            f"{', '.join(sorted(RATED_PAYLOAD))}); give one as payload=(lo, hi) [kg] "
+            "(--payload LO,HI on the command line)",
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the settings (not the nominal experiment) and the ``samples``.
 
@@ -451,6 +466,7 @@ class Scenarios:
             d["seed"] = None
         d["points"] = None if self.points is None else list(self.points)
         d["samples"] = list(self._samples)
+        d["notes"] = list(self.notes)
         return jsonable(d)
 
     @classmethod
@@ -474,6 +490,7 @@ class Scenarios:
             ConfigError: an unknown key or a bad value; the message names ``where.key``.
         """
         known = [f.name for f in fields(cls) if f.name != "experiment"]
+        d = {k: v for k, v in d.items() if k != "notes"} if isinstance(d, Mapping) else d
         if not isinstance(d, Mapping):
             raise ConfigError(where, f"a mapping with keys among {[*known, 'samples']}", d)
         for key in d:

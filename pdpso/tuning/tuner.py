@@ -167,16 +167,10 @@ def tune(
             gains = layout.split(x)
             out = np.empty(x.shape[0])
             simulated = np.ones(x.shape[0], bool)
-            if margin is not None or phase is not None:
-                short = margin_violation(
-                    exp.control_period,
-                    exp.sampling.delay,
-                    **gains,
-                    margin=1.0 if margin is None else margin,
-                    phase=phase,
-                )
-                simulated = short == 0
-                out[~simulated] = PENALTY * (1.0 + short[~simulated])
+            penalty = _margin_penalty(exp, margin, phase, gains)
+            if penalty is not None:
+                simulated = penalty == 0
+                out[~simulated] = penalty[~simulated]
             if not simulated.any():
                 return out
             limits = None
@@ -239,7 +233,7 @@ def tune(
                 if nominal is None:
                     quiet = RunOptions(progress=run.progress, early_stopping=run.early_stopping)
                     nominal = tune(exp, space, cost, search, executor=ex, run=quiet).gains
-                report = _robust_report(scenarios, cost, best, nominal, ex, batch)
+                report = _robust_report(scenarios, cost, best, nominal, ex, batch, exp)
         except KeyboardInterrupt as e:
             # The search is complete (and its last checkpoint written): keep its answer.
             raise _interrupted(layout, found, run.checkpoint_path) from e
@@ -363,6 +357,23 @@ def _search_settings(optimizer: Any) -> Optimizer:
     return resolve(None, optimizer, name="optimizer")
 
 
+def _margin_penalty(
+    exp: Experiment, margin: float | None, phase: float | None, gains: dict[str, Array]
+) -> Array | None:
+    """The cost (P,) of gain sets short of the sampled loop's gain or phase margin
+    (:data:`PENALTY` · (1 + shortfall); 0 where they keep both), None without margins."""
+    if margin is None and phase is None:
+        return None
+    short = margin_violation(
+        exp.control_period,
+        exp.sampling.delay,
+        **gains,
+        margin=1.0 if margin is None else margin,
+        phase=phase,
+    )
+    return np.where(short > 0, PENALTY * (1.0 + short), 0.0)
+
+
 def _robust_report(
     scenarios: Scenarios,
     cost: Cost,
@@ -370,10 +381,17 @@ def _robust_report(
     nominal: dict[str, Array],
     ex: Any,
     batch: Batch,
+    exp: Experiment,
 ) -> RobustReport:
-    """The best gains beside the nominal-tuned ones, on every scenario (no early stopping)."""
+    """The best gains beside the nominal-tuned ones, on every scenario (no early stopping),
+    each cost priced as the search priced it: a gain set short of a margin costs its penalty
+    on every scenario, as it did unsimulated in the search (the margins are the nominal
+    loop's)."""
     both = {k: np.stack([best[k], nominal[k]]) for k in GAIN_NAMES}
     costs, _ = batches.evaluate(ex, batch, both)
+    penalty = _margin_penalty(exp, *cost.margins(exp), both)
+    if penalty is not None:
+        costs = np.where(penalty[:, None] > 0, penalty[:, None], costs)
     return RobustReport(
         scenarios=scenarios.samples,
         aggregate=cost.combine,
