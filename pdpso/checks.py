@@ -43,6 +43,8 @@ def integer(name: str, value: Any, minimum: int) -> int:
     """``value`` as an int >= ``minimum`` (a bool or a float with a fraction is refused)."""
     if isinstance(value, bool) or not isinstance(value, int | np.integer | float):
         raise ConfigError(name, f"an integer >= {minimum}", value)
+    if isinstance(value, float) and not math.isfinite(value):  # int() would raise its own
+        raise ConfigError(name, f"an integer >= {minimum}", value)
     if int(value) != value or value < minimum:
         raise ConfigError(name, f"an integer >= {minimum}", value)
     return int(value)

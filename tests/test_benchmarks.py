@@ -19,6 +19,7 @@ SMALL_RUNS = {
     "bench_tune.py": ["--iterations", "3", "--loop-particles", "1", "--pyswarms-iterations", "1"],
     "bench_robots.py": ["--quick", "--robots", "ur5", "--repeat", "1"],
     "bench_scaleout.py": ["--quick"],
+    "bench_margins.py": ["--quick"],
 }
 
 

@@ -19,6 +19,11 @@ from pdpso.values import DEFAULT, Settings
 #: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
 #: default low-pass cutoff), at most a fifth of the control rate
 VELOCITY_CUTOFF = 100.0
+#: the longest latency accepted [periods]. With d periods of latency the loop that keeps a gain
+#: margin of 2 has a natural frequency below about 0.46 / ((d + 1/2) T) (ζ = 0.7): at 1000
+#: periods of 1 ms, 0.46 rad/s — no position loop of a joint — while the simulator would hold
+#: (d + 1) pending torques per batch item and joint
+MAX_DELAY = 1000
 
 
 @strict_keywords
@@ -34,7 +39,7 @@ class Sampling(Settings):
         delay: latency of the sampled controller [periods], an integer >= 0: the torque
             computed at sampling instant k is applied from instant k + delay (the torque
             computed at t = 0 is applied until then, as if the controller had been running).
-            Needs sampled control.
+            Needs sampled control; at most :data:`MAX_DELAY`.
         encoder_resolution: position quantisation of the controller's measurements [rad or m];
             its velocity is then a first-order low-pass filtered finite difference of the
             quantised positions (cutoff ``velocity_cutoff``), as on hardware. None: the
@@ -68,6 +73,9 @@ class Sampling(Settings):
         elif self.rate is not None:
             put("rate", positive("sampling.rate", self.rate))
         put("delay", integer("sampling.delay", self.delay, 0))
+        if self.delay > MAX_DELAY:
+            expected = f"a latency of at most {MAX_DELAY} periods (an integer)"
+            raise ConfigError("sampling.delay", expected, self.delay)
         put("noise_seed", integer("sampling.noise_seed", self.noise_seed, 0))
         for name in ("encoder_resolution", "encoder_noise", "velocity_cutoff"):
             if getattr(self, name) is not None:

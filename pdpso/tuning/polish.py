@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pdpso.checks import strict_keywords
-from pdpso.tuning.margins import phase_margin, spectral_radius
+from pdpso.tuning.margins import gain_margin, phase_margin
 
 if TYPE_CHECKING:
     from scipy.optimize import NonlinearConstraint
@@ -40,7 +40,7 @@ MAX_ITERATIONS = 60
 #: halvings of the step back towards the start when the polished point is not better
 BACKTRACKS = 3
 #: the margins are kept with this much to spare, so the verification's strict test holds
-RADIUS_SLACK = 1e-9
+GAIN_SLACK = 1e-9  # (relative)
 PHASE_SLACK = 1e-6  # [deg]
 
 
@@ -280,11 +280,8 @@ def _margin_constraint(
         ki = g["ki"] if np.any(g["ki"] != 0) else None
         out = []
         if margin is not None:
-            m = margin
-            rho = spectral_radius(
-                period, delay, m * g["kp"], m * g["kd"], None if ki is None else m * ki
-            )
-            out.append(1.0 - RADIUS_SLACK - rho)
+            gm = gain_margin(period, delay, g["kp"], g["kd"], ki)
+            out.append((gm - margin) / margin - GAIN_SLACK)
         if phase is not None:
             pm, _ = phase_margin(period, delay, g["kp"], g["kd"], ki)
             out.append((pm - phase - PHASE_SLACK) / phase)

@@ -233,7 +233,7 @@ def default_bounds(
         return {k: CONTINUOUS_BOUNDS[k] for k in names}
     period, delay = experiment.control_period, experiment.sampling.delay
     margin = 1.0 if gain_margin is None else gain_margin
-    w = BOX_MARGIN * max(stable_bandwidth(period, delay, z, margin) for z in _ZETA_GRID)
+    w = BOX_MARGIN * float(np.max(stable_bandwidth(period, delay, _ZETA_GRID, margin)))
     box = {"omega": (1.0, float(w)), "zeta": ZETA_RANGE}
     if terms == "pid":
         box["kappa"] = KAPPA_RANGE
