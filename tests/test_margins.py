@@ -193,11 +193,18 @@ def test_margin_violation_is_zero_exactly_when_double_gains_are_stable():
     np.testing.assert_allclose(short, np.where(gm < 2, (2 - gm) / 2 + 1e-9, 0).sum(axis=1))
 
 
-def test_a_delay_beyond_the_bound_is_refused_naming_it(capsys):
+def test_a_delay_beyond_the_bounds_is_refused_naming_it(capsys, ur5):
+    """At most MAX_DELAY periods (at construction) and MAX_LATENCY = 0.25 s at the resolved
+    rate (by the experiment when the rate is the arm's)."""
     assert Sampling(delay=MAX_DELAY).delay == MAX_DELAY
     for value in (MAX_DELAY + 1, 1e9, float("inf")):
         with pytest.raises(ConfigError, match=r"^sampling\.delay: expected"):
             Sampling(delay=value)
+    with pytest.raises(ConfigError, match=r"^sampling\.delay: .* 0\.25 s \(125 periods\)"):
+        Sampling(rate=500.0, delay=126)
+    assert pdpso.Experiment(arm=ur5, sampling=Sampling(delay=125)).sampling.delay == 125
+    with pytest.raises(ConfigError, match=r"^sampling\.delay: .* at 500 Hz, got 250"):
+        pdpso.Experiment(arm=ur5, sampling=Sampling(delay=250))
     one_error(capsys, ["tune", "--delay-samples", "1000000000"], "--delay-samples", "1000")
 
 

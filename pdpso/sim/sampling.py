@@ -19,11 +19,13 @@ from pdpso.values import DEFAULT, Settings
 #: the encoder's velocity filter cutoff [Hz] when ``velocity_cutoff`` is None (libfranka's
 #: default low-pass cutoff), at most a fifth of the control rate
 VELOCITY_CUTOFF = 100.0
-#: the longest latency accepted [periods]. With d periods of latency the loop that keeps a gain
-#: margin of 2 has a natural frequency below about 0.46 / ((d + 1/2) T) (ζ = 0.7): at 1000
-#: periods of 1 ms, 0.46 rad/s — no position loop of a joint — while the simulator would hold
-#: (d + 1) pending torques per batch item and joint
+#: the longest latency accepted [periods], whatever the rate: the simulator holds d + 1 pending
+#: torques per batch item and joint
 MAX_DELAY = 1000
+#: the longest latency accepted [s] at the resolved rate. With τ = (d + 1/2) T of latency the
+#: loops that keep a gain margin of 2 have natural frequencies below about 0.5 / τ: at 0.25 s,
+#: 2 rad/s — no joint position loop, and near the default search box's lower end (1 rad/s)
+MAX_LATENCY = 0.25
 
 
 @strict_keywords
@@ -39,7 +41,8 @@ class Sampling(Settings):
         delay: latency of the sampled controller [periods], an integer >= 0: the torque
             computed at sampling instant k is applied from instant k + delay (the torque
             computed at t = 0 is applied until then, as if the controller had been running).
-            Needs sampled control; at most :data:`MAX_DELAY`.
+            Needs sampled control; at most :data:`MAX_DELAY` periods and :data:`MAX_LATENCY`
+            seconds.
         encoder_resolution: position quantisation of the controller's measurements [rad or m];
             its velocity is then a first-order low-pass filtered finite difference of the
             quantised positions (cutoff ``velocity_cutoff``), as on hardware. None: the
@@ -74,8 +77,7 @@ class Sampling(Settings):
             put("rate", positive("sampling.rate", self.rate))
         put("delay", integer("sampling.delay", self.delay, 0))
         if self.delay > MAX_DELAY:
-            expected = f"a latency of at most {MAX_DELAY} periods (an integer)"
-            raise ConfigError("sampling.delay", expected, self.delay)
+            raise ConfigError("sampling.delay", f"at most {MAX_DELAY} periods", self.delay)
         put("noise_seed", integer("sampling.noise_seed", self.noise_seed, 0))
         for name in ("encoder_resolution", "encoder_noise", "velocity_cutoff"):
             if getattr(self, name) is not None:
@@ -87,14 +89,18 @@ class Sampling(Settings):
         """Check the settings against the resolved rate [Hz] (None: continuous control).
 
         Raises:
-            ConfigError: a delay or an encoder under continuous control, or a velocity cutoff
-                at or above half the rate; the message names ``sampling.<field>``.
+            ConfigError: a delay or an encoder under continuous control, a delay over
+                :data:`MAX_LATENCY`, or a velocity cutoff at or above half the rate; the
+                message names ``sampling.<field>``.
         """
         for name in ("delay", "encoder_resolution", "encoder_noise"):
             if getattr(self, name) not in (None, 0) and rate is None:
                 raise ConfigError(
                     f"sampling.{name}", "sampled control (a sampling rate)", getattr(self, name)
                 )
+        if rate is not None and self.delay > MAX_LATENCY * rate:
+            expected = f"a latency of at most {MAX_LATENCY:g} s ({int(MAX_LATENCY * rate)} periods)"
+            raise ConfigError("sampling.delay", f"{expected} at {rate:g} Hz", self.delay)
         cutoff = self.velocity_cutoff
         if cutoff is not None and rate is not None and cutoff >= rate / 2:
             raise ConfigError(

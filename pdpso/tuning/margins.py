@@ -38,10 +38,10 @@ GAIN_MARGIN = 2.0
 PHASE_MARGIN = 45.0
 #: the violation of a loop exactly on its stability limit (a pole on |z| = 1 is not stable)
 MARGINAL = 1e-9
-#: halvings of the bracket in :func:`gain_margin` (its relative precision is about 2^−50)
-BISECTIONS = 50
+#: halvings of the bracket in :func:`gain_margin` (its relative precision is about 2^−40)
+BISECTIONS = 40
 #: Newton steps that polish each crossover found from the polynomial in y
-NEWTON_STEPS = 3
+NEWTON_STEPS = 2
 
 
 class _Loop:
@@ -53,6 +53,7 @@ class _Loop:
         self.s = coefficients.shape[-1]
         self.zeros = _roots(coefficients)  # N's roots, for its continuous phase
         self.y = _magnitude(coefficients)  # |N(e^{jθ})|² as a polynomial in y = 1 − cos θ
+        self.end = np.round(self.phase(np.full((len(coefficients), 1), np.pi))[:, 0] / np.pi)
 
     def take(self, rows: Array) -> _Loop:
         return _Loop(self.delay, self.c[rows])
@@ -106,8 +107,7 @@ class _Loop:
         turns = np.round(self.phase(np.where(present, theta, np.pi)) / (2 * np.pi))
         total = 2 * np.sum(np.where(present, sign * turns, 0.0), axis=-1)
         above = present.sum(axis=-1) % 2 == 0  # |mL(−1)| > 1
-        end = np.round(self.phase(np.full((len(self.c), 1), np.pi))[:, 0] / np.pi)
-        total = total + np.where(above, end, 0.0)
+        total = total + np.where(above, self.end, 0.0)  # arg L(−1) / π
         return (total != 0) | ~(self.c.sum(axis=-1) > 0)
 
 
@@ -127,8 +127,8 @@ def _roots(c: Array) -> Array:
 
 def _polyval(c: Array, z: Array) -> Array:
     """Σ c_k z^k with c (..., k + 1) ascending, z (...,) broadcasting against c[..., 0]."""
-    out = np.zeros(np.broadcast_shapes(c.shape[:-1], z.shape), dtype=complex)
-    for k in range(c.shape[-1] - 1, -1, -1):
+    out = c[..., -1] + 0j
+    for k in range(c.shape[-1] - 2, -1, -1):
         out = out * z + c[..., k]
     return out
 
