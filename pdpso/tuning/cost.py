@@ -120,10 +120,11 @@ class Cost(Settings):
             ``"off"`` (the limits only saturate; no margins).
         max_saturation: the largest feasible fraction of time an actuator saturates, in [0, 1].
         gain_margin: under sampled control, with ``constraints="penalty"``: a gain set whose
-            sampled loop (zero-order hold, the experiment's latency, an exact model) would lose
-            stability with every gain multiplied by this factor (>= 1) is infeasible, costs
-            :data:`PENALTY` · (1 + Σ_j (ρ_j − 1)) over the joints whose loop at those gains has
-            spectral radius ρ_j >= 1 (plus any phase-margin shortfall) and is not simulated.
+            sampled loop (zero-order hold, the experiment's latency, an exact model) is not
+            stable with its gains and with every gain multiplied by this factor (>= 1) is
+            infeasible, costs :data:`PENALTY` · (1 + Σ_j (margin − g_j) / margin) over the
+            joints short of it, g_j their :func:`~pdpso.tuning.margins.gain_margin` (plus any
+            phase-margin shortfall), and is not simulated.
             2 (6 dB) keeps the gains stable on a plant of half the modelled inertia. None: the
             loop only has to be stable in simulation.
         phase_margin: under sampled control, with ``constraints="penalty"``: the phase margin
