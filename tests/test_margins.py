@@ -208,13 +208,24 @@ def test_a_delay_beyond_the_bounds_is_refused_naming_it(capsys, ur5):
     one_error(capsys, ["tune", "--delay-samples", "1000000000"], "--delay-samples", "1000")
 
 
-def test_a_long_delay_tunes_like_a_short_one():
+def test_a_long_delay_tunes_like_a_short_one(monkeypatch):
     """Delay 100 at 500 Hz: the box and the margins follow the delay (ω_m (d + ½) T is about
-    0.5, as for one period); bench_margins.py times it against delay 1."""
+    0.5, as for one period), and no eigenvalue problem the tune solves is larger than the
+    3 × 3 of a PID's crossovers (the companion matrix would be 303 × 303); bench_margins.py
+    times it against delay 1."""
+    sizes = []
+    eigvals = np.linalg.eigvals
+
+    def recorded(a):
+        sizes.append(np.shape(a)[-1])
+        return eigvals(a)
+
+    monkeypatch.setattr(np.linalg, "eigvals", recorded)
     arm = pdpso.paper_arm()
     exp = pdpso.Experiment(arm=arm, t_final=0.3, sampling=Sampling(rate=500.0, delay=100))
     cfg = pdpso.PSOConfig(n_particles=8, iterations=3, seed=0)
-    result = pdpso.tune(exp, optimizer=cfg)
+    result = pdpso.tune(exp, pdpso.SearchSpace(terms="pid"), optimizer=cfg)
+    assert sizes and max(sizes) <= 3
     top = result.config["space"]["bounds"]["omega"][1]
     one = pdpso.tuning.default_bounds(exp.replace(sampling=Sampling(rate=500.0, delay=1)))
     assert top * 100.5 == pytest.approx(one["omega"][1] * 1.5, rel=0.2)
