@@ -30,9 +30,12 @@ to ``interrupted.json`` there (``pdpso simulate --from`` re-runs them); it exits
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from pdpso.cli.commands import EXIT_USAGE
@@ -50,8 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as e:  # --help, --version, or a usage error argparse has reported
         return e.code if isinstance(e.code, int) else 0
     try:
-        with warnings.catch_warnings():  # the showwarning below, for this command only
-            warnings.showwarning = _show_warning
+        with _terminate_as_interrupt(), warnings.catch_warnings():
+            warnings.showwarning = _show_warning  # for this command only
             return args.func(args)
     except PdpsoError as e:
         print(f"pdpso: error: {_one_line(e)}", file=sys.stderr)
@@ -75,3 +78,19 @@ def _one_line(e: BaseException, text: str | None = None) -> str:
     output went) on one line, whatever they hold."""
     parts = [str(e) if text is None else text, *getattr(e, "__notes__", ())]
     return " ".join("; ".join(parts).splitlines())
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (``kill``, a job scheduler, a container that stops) ends a command as Ctrl-C does,
+    so its ``with`` blocks stop the workers and remove their temporary files (an ignored
+    SIGTERM stays ignored)."""
+    main_thread = threading.current_thread() is threading.main_thread()
+    if not main_thread or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)

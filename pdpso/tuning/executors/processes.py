@@ -10,15 +10,29 @@ with :data:`THREAD_LIMITS` at 1 in their environment, so the libraries read it a
 which the parent handles by stopping them. The shared object's pickle goes through a temporary
 file that each worker reads once. Spawned workers import the main script as a module: a script
 that uses them must guard its work with ``if __name__ == "__main__":``.
+
+No worker outlives the parent, whatever signal ends it: on Linux the kernel signals the workers
+as the parent dies (``prctl(PR_SET_PDEATHSIG)``), and everywhere a thread of each worker checks
+every :data:`_WATCH_PERIOD` seconds that its parent is alive; an orphaned worker removes the
+temporary folder and exits (and with the workers, multiprocessing's resource tracker, which lives
+as long as a process holds its pipe). The folder is named after the parent's PID and host, so
+that one left by a run that nothing could clean up (all its processes killed at once) is removed
+by the next executor that makes one.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
+import multiprocessing
 import os
 import shutil
 import signal
+import socket
+import sys
 import tempfile
+import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -41,6 +55,21 @@ THREAD_LIMITS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 #: seconds a terminated worker process gets to exit before it is killed
 _TERMINATE_GRACE = 5.0
+
+#: the start of the temporary folders' names, ``pdpso-shared-<pid>@<host>-<random>``
+_FOLDER_PREFIX = "pdpso-shared-"
+
+#: seconds between a worker's checks that its parent is alive
+_WATCH_PERIOD = 0.5
+
+#: the signal Linux sends a worker when its parent dies (not SIGTERM, which the pool sends to
+#: stop workers and which keeps its default action)
+_PARENT_DEATH = signal.SIGUSR1
+
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+#: the exit status of a worker that found its parent dead
+_ORPHANED = 3
 
 
 @strict_keywords
@@ -79,7 +108,10 @@ class ProcessExecutor(Executor):
         try:
             if self._pool is None:
                 self._pool = cf.ProcessPoolExecutor(
-                    self._workers, mp_context=_WorkerContext(), initializer=_init_worker
+                    self._workers,
+                    mp_context=_WorkerContext(),
+                    initializer=_init_worker,
+                    initargs=(os.getpid(), str(path.parent)),
                 )
                 self._processes = self._pool._processes
             futures = [self._pool.submit(_process_task, fn, key, str(path), c) for c in chunks]
@@ -96,7 +128,7 @@ class ProcessExecutor(Executor):
             self._files.move_to_end(key)
             return key, self._files[key]
         if self._folder is None:
-            self._folder = Path(tempfile.mkdtemp(prefix="pdpso-shared-"))
+            self._folder = _new_folder()
         path = self._folder / f"{key}.pickle"
         partial = path.with_suffix(".partial")
         partial.write_bytes(data)
@@ -138,6 +170,12 @@ class ProcessExecutor(Executor):
         pool, self._pool = self._pool, None
         try:
             if pool is not None:
+                manager = pool._executor_manager_thread
+                # The pending chunks leave the pool's books before their workers die: the pool's
+                # thread fails every future it holds when a worker dies, and one cancelled by
+                # map (pending, not yet sent) would make it raise InvalidStateError instead.
+                # This wakes that thread, which drops them before it looks at the workers.
+                pool.shutdown(wait=False, cancel_futures=True)
                 processes = list(self._processes.values())
                 for p in processes:
                     p.terminate()
@@ -146,7 +184,8 @@ class ProcessExecutor(Executor):
                     if p.is_alive():
                         p.kill()
                         p.join()
-                pool.shutdown(wait=True, cancel_futures=True)
+                if manager is not None:
+                    manager.join()
         finally:
             self._remove_files()
 
@@ -171,10 +210,18 @@ class _WorkerProcess(SpawnProcess):
 
     Set in the environment the child starts with: OpenMP reads it when the library loads, which
     is before any code of ours runs there (unpickling the worker's function imports pdpso).
+
+    Attributes:
+        started_by_main_thread: whether the parent's main thread started it (Linux's
+            parent-death signal comes when the thread that started a process ends).
     """
+
+    started_by_main_thread = False
 
     @staticmethod
     def _Popen(process_obj: Any) -> Any:
+        # travels to the child with the process object
+        process_obj.started_by_main_thread = threading.current_thread() is threading.main_thread()
         with _environment(dict.fromkeys(THREAD_LIMITS, "1")):
             return SpawnProcess._Popen(process_obj)
 
@@ -198,9 +245,53 @@ def _environment(values: dict[str, str]) -> Iterator[None]:
                 os.environ[name] = value
 
 
-def _init_worker() -> None:
+def _new_folder() -> Path:
+    """A new temporary folder for this process's pickles; first the folders left by dead
+    processes of this host are removed."""
+    host = socket.gethostname()
+    for old in Path(tempfile.gettempdir()).glob(f"{_FOLDER_PREFIX}*@*"):
+        pid, _, rest = old.name.removeprefix(_FOLDER_PREFIX).partition("@")
+        if rest.rpartition("-")[0] == host and pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(old, ignore_errors=True)
+    return Path(tempfile.mkdtemp(prefix=f"{_FOLDER_PREFIX}{os.getpid()}@{host}-"))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process: alive
+        return True
+    return True
+
+
+def _init_worker(parent: int, folder: str) -> None:
+    """Set a worker up: Ctrl-C ignored, and its end when ``parent`` (a PID) dies.
+
+    Args:
+        parent: the PID of the process that owns the pool.
+        folder: the pool's temporary folder, which an orphaned worker removes.
+    """
     # Ctrl-C reaches the whole process group; the parent handles it and stops the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def if_orphaned(*_: Any) -> None:
+        if os.getppid() != parent:  # the parent died and this process was handed to another
+            shutil.rmtree(folder, ignore_errors=True)
+            os._exit(_ORPHANED)
+
+    if sys.platform == "linux" and multiprocessing.current_process().started_by_main_thread:
+        signal.signal(_PARENT_DEATH, if_orphaned)
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, _PARENT_DEATH)
+    if_orphaned()  # the parent died before the signal was asked for
+    threading.Thread(target=_watch, args=(if_orphaned,), name="pdpso-parent", daemon=True).start()
+
+
+def _watch(if_orphaned: Callable[[], None]) -> None:
+    while True:
+        if_orphaned()
+        time.sleep(_WATCH_PERIOD)
 
 
 def _process_task(fn: Callable[[Any, Any], Any], key: str, path: str, chunk: Any) -> Any:
