@@ -8,6 +8,7 @@ The process and Dask tests start real workers: a pool of 2 spawned processes and
 from __future__ import annotations
 
 import copy
+import http.server
 import io
 import multiprocessing
 import multiprocessing.resource_tracker
@@ -15,6 +16,7 @@ import os
 import pickle
 import shutil
 import signal
+import socket
 import sys
 import threading
 import time
@@ -417,13 +419,62 @@ def test_a_client_passed_in_is_left_open(client):
 @pytest.mark.slow
 def test_an_unreachable_scheduler_fails_within_the_timeout():
     pytest.importorskip("distributed")
-    import socket
-
     with socket.socket() as s:  # a port that nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with pytest.raises(ExecutorError, match=r"no Dask scheduler answered .* within 2 s"):
         get_executor(f"tcp://127.0.0.1:{port}", timeout=2)
+
+
+class _QuietHandler(http.server.BaseHTTPRequestHandler):
+    def log_message(self, *args) -> None:
+        pass
+
+
+@contextmanager
+def _http_server():
+    """The address of a web server on this machine (a port where a scheduler is not)."""
+    with http.server.ThreadingHTTPServer(("127.0.0.1", 0), _QuietHandler) as server:
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        try:
+            yield f"tcp://127.0.0.1:{server.server_address[1]}"
+        finally:
+            server.shutdown()
+
+
+@contextmanager
+def _silent_socket():
+    """The address of a socket that accepts connections and never answers."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()  # the kernel accepts; nothing reads or writes
+        yield f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+@pytest.mark.parametrize("listener", [_http_server, _silent_socket], ids=["http", "silent"])
+def test_something_else_on_the_port_fails_within_the_timeout(listener):
+    """Dask's own timeout does not cover its handshake: without pdpso's deadline these wait for
+    ever."""
+    pytest.importorskip("distributed")
+    outcome: list[BaseException] = []
+
+    def connect() -> None:
+        try:
+            get_executor(address, timeout=1)
+        except BaseException as e:
+            outcome.append(e)
+
+    with listener() as address:
+        thread = threading.Thread(target=connect, daemon=True)
+        thread.start()
+        thread.join(60)  # a guard for the test run, far beyond the deadline
+        assert not thread.is_alive(), f"get_executor({address!r}) did not return"
+    [error] = outcome
+    assert isinstance(error, ExecutorError)
+    text = str(error)
+    assert f"no Dask scheduler answered at {address} within 1 s" in text
+    assert "\n" not in text
 
 
 def test_without_dask_the_error_names_the_extra(monkeypatch):

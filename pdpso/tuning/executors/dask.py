@@ -2,17 +2,20 @@
 
 The executor takes a ``dask.distributed.Client`` (used as it is and left open: it is the
 caller's) or a scheduler address (``"tcp://host:8786"``; the client made for it is closed on
-exit). Dask's nanny starts its workers with the same one-thread settings as the process pool's.
-A worker lost mid-run has its chunks rescheduled on the others, up to
-``distributed.scheduler.allowed-failures`` (3) times per chunk; after that the map fails with
-:class:`~pdpso.tuning.executors.base.ExecutorError`. The shared object's pickle is the result of
-one task, which each worker fetches once (and which the scheduler computes again if the workers
-holding it die).
+exit). Connecting to an address has one deadline, ``timeout``, whatever listens there: Dask's own
+timeout does not cover the handshake, so a port where something else answers (a web server, a
+socket that accepts and stays silent) would wait for ever. Dask's nanny starts its workers with
+the same one-thread settings as the process pool's. A worker lost mid-run has its chunks
+rescheduled on the others, up to ``distributed.scheduler.allowed-failures`` (3) times per chunk;
+after that the map fails with :class:`~pdpso.tuning.executors.base.ExecutorError`. The shared
+object's pickle is the result of one task, which each worker fetches once (and which the
+scheduler computes again if the workers holding it die).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import functools
 import sys
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Sequence
@@ -54,12 +57,7 @@ class DaskExecutor(Executor):
         timeout = _timeout(timeout)
         wanted = None if workers is None else _worker_count(workers, 1)
         if isinstance(client, str):
-            try:
-                client = distributed.Client(client, timeout=timeout, set_as_default=False)
-            except (OSError, TimeoutError) as e:
-                raise ExecutorError(
-                    "dask", f"no Dask scheduler answered at {client} within {timeout:g} s ({e})"
-                ) from e
+            client = _connect(client, timeout)
             self._owned = True
         else:
             self._owned = False
@@ -144,6 +142,43 @@ def _distributed() -> Any:
     except ImportError as e:
         raise MissingDependencyError("dask.distributed", "dask", "the Dask executor") from e
     return distributed
+
+
+def _connect(address: str, timeout: float) -> Any:
+    """A client of the scheduler at ``address``, connected within ``timeout`` seconds in all."""
+    try:
+        return _client_class()(address, deadline=timeout)
+    except (OSError, TimeoutError) as e:
+        if isinstance(e, TimeoutError) or not str(e):  # the deadline, not one of Dask's errors
+            why = "nothing answered there, or not as a Dask scheduler does"
+        else:  # a refused connection, an unknown host
+            why = str(e)
+        raise ExecutorError(
+            "dask", f"no Dask scheduler answered at {address} within {timeout:g} s ({why})"
+        ) from e
+
+
+@functools.cache
+def _client_class() -> type:
+    distributed = _distributed()
+
+    class DeadlineClient(distributed.Client):
+        """A client whose start, handshake included, ends within ``deadline`` seconds (Dask
+        waits for the handshake's answer without a timeout); one that does not start is
+        closed."""
+
+        def __init__(self, address: str, *, deadline: float) -> None:
+            self.deadline = deadline
+            super().__init__(address, timeout=deadline, set_as_default=False)
+
+        def start(self, **kwargs: Any) -> None:
+            try:
+                super().start(callback_timeout=self.deadline, **kwargs)
+            except BaseException:
+                self.close()
+                raise
+
+    return DeadlineClient
 
 
 def _is_dask_client(spec: Any) -> bool:
