@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import subprocess
+import sys
 
 from pdpso.cli import main
 
@@ -45,3 +47,28 @@ def time_limit(seconds: int):
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
+
+
+def start_tune(argv: list, **popen) -> tuple[subprocess.Popen, bytes]:
+    """``pdpso tune argv...`` in a subprocess, once an iteration is done (its progress bar shows
+    a best cost), and the stderr it printed so far; SIGINT raises KeyboardInterrupt there."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pdpso.cli", "tune", *(str(a) for a in argv)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        # as in a terminal: a test run started in the background (`cmd &` in a script) inherits
+        # an ignored SIGINT, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        **popen,
+    )
+    seen = b""
+    try:
+        while b"best=" not in seen:
+            chunk = proc.stderr.read1(4096)
+            assert chunk, seen.decode(errors="replace")
+            seen += chunk
+    except BaseException:
+        proc.kill()
+        proc.communicate()
+        raise
+    return proc, seen
