@@ -17,11 +17,14 @@ import pickle
 import shutil
 import signal
 import socket
+import subprocess
 import sys
+import tempfile
 import threading
 import time
 import warnings
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -353,16 +356,82 @@ def _interrupt_after(seconds: float):
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_and_joins_the_workers():
-    """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s."""
+def test_ctrl_c_stops_and_joins_the_workers(monkeypatch):
+    """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s; some
+    are still pending (2 run, 1 waits in the pool's queue): the pool's thread must not fail on
+    them as their workers die (it raised InvalidStateError on the futures map had cancelled)."""
+    failed: list = []
+    monkeypatch.setattr(threading, "excepthook", failed.append)
     before = _children()
     ex = ProcessExecutor(workers=2)
     with pytest.raises(KeyboardInterrupt), _interrupt_after(1.0), ex:
-        ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(3)])
+        ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(6)])
+    assert not failed, [f.exc_value for f in failed]
     assert _stopped_by_a_signal(ex)  # not waited for
     assert ex._pool is None and not any(p.is_alive() for p in ex._processes.values())
     assert len(ex._processes) >= 1  # there were workers to stop
     assert _children() <= before
+
+
+def test_a_folder_left_by_a_dead_process_is_removed_by_the_next(tmp_path, monkeypatch):
+    """A killed run's folder (all its processes killed at once: nothing could remove it)."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    done = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        text=True,
+        capture_output=True,
+        check=True,
+    )
+    host = socket.gethostname()
+    dead = tmp_path / f"pdpso-shared-{done.stdout.strip()}@{host}-abc"
+    alive = tmp_path / f"pdpso-shared-{os.getpid()}@{host}-def"
+    elsewhere = tmp_path / f"pdpso-shared-{done.stdout.strip()}@not-{host}-ghi"
+    for folder in (dead, alive, elsewhere):
+        folder.mkdir()
+    ex = ProcessExecutor(workers=1)
+    _, path = ex._publish(None)  # makes this executor's folder, as a map does first
+    assert path.parent.name.startswith(f"pdpso-shared-{os.getpid()}@{host}-")
+    assert not dead.exists() and alive.is_dir() and elsewhere.is_dir()
+    ex.close()
+    assert not path.parent.exists()
+
+
+ORPHAN = """
+import os, sys, time
+from pdpso.tuning.executors.processes import _init_worker
+parent, folder = os.getpid(), sys.argv[1]
+ready, tell = os.pipe()
+child = os.fork()
+if child:  # the parent: dies once its child watches it
+    os.read(ready, 1)
+    print(child, flush=True)
+    os._exit(0)
+_init_worker(parent, folder)  # not a pool's process: no parent-death signal, the watch only
+os.write(tell, b"w")
+time.sleep(60)
+"""
+
+
+@pytest.mark.slow
+def test_an_orphaned_worker_removes_the_folder_and_exits(tmp_path):
+    """The watch that ends a worker whose parent died (the parent-death signal's fallback)."""
+    folder = tmp_path / "pdpso-shared-x"
+    folder.mkdir()
+    done = subprocess.run(
+        [sys.executable, "-c", ORPHAN, str(folder)],
+        text=True,
+        capture_output=True,
+        check=True,
+        timeout=60,
+    )
+    child = int(done.stdout)
+    deadline = time.monotonic() + 10
+    while folder.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not folder.exists(), done.stderr
+    while Path(f"/proc/{child}").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not Path(f"/proc/{child}").exists() or "Z" in Path(f"/proc/{child}/stat").read_text()
 
 
 # ------------------------------------------------------------------------------ Dask

@@ -281,7 +281,10 @@ def _init_worker(parent: int, folder: str) -> None:
             shutil.rmtree(folder, ignore_errors=True)
             os._exit(_ORPHANED)
 
-    if sys.platform == "linux" and multiprocessing.current_process().started_by_main_thread:
+    started_by_main_thread = getattr(
+        multiprocessing.current_process(), "started_by_main_thread", False
+    )
+    if sys.platform == "linux" and started_by_main_thread:
         signal.signal(_PARENT_DEATH, if_orphaned)
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, _PARENT_DEATH)
     if_orphaned()  # the parent died before the signal was asked for
