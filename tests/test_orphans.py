@@ -98,7 +98,8 @@ def test_an_interrupted_run_on_processes_stops_cleanly(tmp_path, sig):
     options = ["--executor", "processes", "--workers", "2"]
     status, err, left = _signalled_run(tmp_path, options, sig)
     assert status == 130, err
-    assert _messages(err)[-1].startswith("pdpso: interrupted after "), err
+    [line] = _messages(err)  # and nothing else
+    assert line.startswith("pdpso: interrupted after "), err
     _check_clean(tmp_path, err, left)
     assert (tmp_path / "out" / "interrupted.json").is_file()
 
