@@ -62,10 +62,6 @@ _FOLDER_PREFIX = "pdpso-shared-"
 #: seconds between a worker's checks that its parent is alive
 _WATCH_PERIOD = 0.5
 
-#: the signal Linux sends a worker when its parent dies (not SIGTERM, which the pool sends to
-#: stop workers and which keeps its default action)
-_PARENT_DEATH = signal.SIGUSR1
-
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 #: the exit status of a worker that found its parent dead
@@ -285,8 +281,9 @@ def _init_worker(parent: int, folder: str) -> None:
         multiprocessing.current_process(), "started_by_main_thread", False
     )
     if sys.platform == "linux" and started_by_main_thread:
-        signal.signal(_PARENT_DEATH, if_orphaned)
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, _PARENT_DEATH)
+        # SIGUSR1, not SIGTERM: the pool stops its workers with SIGTERM, which keeps its default
+        signal.signal(signal.SIGUSR1, if_orphaned)
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGUSR1)
     if_orphaned()  # the parent died before the signal was asked for
     threading.Thread(target=_watch, args=(if_orphaned,), name="pdpso-parent", daemon=True).start()
 
