@@ -101,7 +101,8 @@ def test_an_interrupted_run_on_processes_stops_cleanly(tmp_path, sig):
     [line] = _messages(err)  # and nothing else
     assert line.startswith("pdpso: interrupted after "), err
     _check_clean(tmp_path, err, left)
-    assert (tmp_path / "out" / "interrupted.json").is_file()
+    assert Path(line.rpartition(" written to ")[2]).name == "interrupted.json", line
+    assert Path(line.rpartition(" written to ")[2]).is_file(), line  # the best gains are kept
 
 
 @pytest.mark.slow
