@@ -61,13 +61,15 @@ def _alive(pids: set[int]) -> set[int]:
 
 def _signalled_run(tmp_path: Path, options: list[str], sig: int) -> tuple[int, str, set[int]]:
     """(exit status, stderr, the processes alive 5 s after it ended) of ``pdpso tune options``,
-    sent ``sig`` once an iteration is done; it runs with TMPDIR at ``tmp_path / "tmp"``."""
+    sent ``sig`` once an iteration is done; it runs with TMPDIR at ``tmp_path / "tmp"``. With
+    worker processes, checks that they and the resource tracker were there to be signalled."""
     (tmp_path / "tmp").mkdir()
     env = dict(os.environ, TMPDIR=str(tmp_path / "tmp"))
     proc, seen = start_tune([*TUNE, *options, "--out", tmp_path / "out"], env=env)
     children: set[int] = set()
     try:
         children = _descendants(proc.pid)
+        assert "processes" not in options or len(children) >= 3, children  # 2 workers, tracker
         proc.send_signal(sig)
         _, rest = proc.communicate(timeout=60)  # also waits for the workers, which share stderr
         deadline = time.monotonic() + 5.0
