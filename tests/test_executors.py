@@ -8,6 +8,7 @@ The process and Dask tests start real workers: a pool of 2 spawned processes and
 from __future__ import annotations
 
 import copy
+import http.server
 import io
 import multiprocessing
 import multiprocessing.resource_tracker
@@ -15,11 +16,15 @@ import os
 import pickle
 import shutil
 import signal
+import socket
+import subprocess
 import sys
+import tempfile
 import threading
 import time
 import warnings
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -351,16 +356,82 @@ def _interrupt_after(seconds: float):
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_and_joins_the_workers():
-    """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s."""
+def test_ctrl_c_stops_and_joins_the_workers(monkeypatch):
+    """A real SIGINT to this (the main) thread while map waits for chunks that sleep 30 s; some
+    are still pending (2 run, 1 waits in the pool's queue): the pool's thread must not fail on
+    them as their workers die (it raised InvalidStateError on the futures map had cancelled)."""
+    failed: list = []
+    monkeypatch.setattr(threading, "excepthook", failed.append)
     before = _children()
     ex = ProcessExecutor(workers=2)
     with pytest.raises(KeyboardInterrupt), _interrupt_after(1.0), ex:
-        ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(3)])
+        ex.map(_probe, None, [_ProbeTask(i, sleep=30.0) for i in range(6)])
+    assert not failed, [f.exc_value for f in failed]
     assert _stopped_by_a_signal(ex)  # not waited for
     assert ex._pool is None and not any(p.is_alive() for p in ex._processes.values())
     assert len(ex._processes) >= 1  # there were workers to stop
     assert _children() <= before
+
+
+def test_a_folder_left_by_a_dead_process_is_removed_by_the_next(tmp_path, monkeypatch):
+    """A killed run's folder (all its processes killed at once: nothing could remove it)."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    done = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        text=True,
+        capture_output=True,
+        check=True,
+    )
+    host = socket.gethostname()
+    dead = tmp_path / f"pdpso-shared-{done.stdout.strip()}@{host}-abc"
+    alive = tmp_path / f"pdpso-shared-{os.getpid()}@{host}-def"
+    elsewhere = tmp_path / f"pdpso-shared-{done.stdout.strip()}@not-{host}-ghi"
+    for folder in (dead, alive, elsewhere):
+        folder.mkdir()
+    ex = ProcessExecutor(workers=1)
+    _, path = ex._publish(None)  # makes this executor's folder, as a map does first
+    assert path.parent.name.startswith(f"pdpso-shared-{os.getpid()}@{host}-")
+    assert not dead.exists() and alive.is_dir() and elsewhere.is_dir()
+    ex.close()
+    assert not path.parent.exists()
+
+
+ORPHAN = """
+import os, sys, time
+from pdpso.tuning.executors.processes import _init_worker
+parent, folder = os.getpid(), sys.argv[1]
+ready, tell = os.pipe()
+child = os.fork()
+if child:  # the parent: dies once its child watches it
+    os.read(ready, 1)
+    print(child, flush=True)
+    os._exit(0)
+_init_worker(parent, folder)  # not a pool's process: no parent-death signal, the watch only
+os.write(tell, b"w")
+time.sleep(60)
+"""
+
+
+@pytest.mark.slow
+def test_an_orphaned_worker_removes_the_folder_and_exits(tmp_path):
+    """The watch that ends a worker whose parent died (the parent-death signal's fallback)."""
+    folder = tmp_path / "pdpso-shared-x"
+    folder.mkdir()
+    done = subprocess.run(
+        [sys.executable, "-c", ORPHAN, str(folder)],
+        text=True,
+        capture_output=True,
+        check=True,
+        timeout=60,
+    )
+    child = int(done.stdout)
+    deadline = time.monotonic() + 10
+    while folder.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not folder.exists(), done.stderr
+    while Path(f"/proc/{child}").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not Path(f"/proc/{child}").exists() or "Z" in Path(f"/proc/{child}/stat").read_text()
 
 
 # ------------------------------------------------------------------------------ Dask
@@ -417,13 +488,62 @@ def test_a_client_passed_in_is_left_open(client):
 @pytest.mark.slow
 def test_an_unreachable_scheduler_fails_within_the_timeout():
     pytest.importorskip("distributed")
-    import socket
-
     with socket.socket() as s:  # a port that nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     with pytest.raises(ExecutorError, match=r"no Dask scheduler answered .* within 2 s"):
         get_executor(f"tcp://127.0.0.1:{port}", timeout=2)
+
+
+class _QuietHandler(http.server.BaseHTTPRequestHandler):
+    def log_message(self, *args) -> None:
+        pass
+
+
+@contextmanager
+def _http_server():
+    """The address of a web server on this machine (a port where a scheduler is not)."""
+    with http.server.ThreadingHTTPServer(("127.0.0.1", 0), _QuietHandler) as server:
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        try:
+            yield f"tcp://127.0.0.1:{server.server_address[1]}"
+        finally:
+            server.shutdown()
+
+
+@contextmanager
+def _silent_socket():
+    """The address of a socket that accepts connections and never answers."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()  # the kernel accepts; nothing reads or writes
+        yield f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+@pytest.mark.parametrize("listener", [_http_server, _silent_socket], ids=["http", "silent"])
+def test_something_else_on_the_port_fails_within_the_timeout(listener):
+    """Dask's own timeout does not cover its handshake: without pdpso's deadline these wait for
+    ever."""
+    pytest.importorskip("distributed")
+    outcome: list[BaseException] = []
+
+    def connect() -> None:
+        try:
+            get_executor(address, timeout=1)
+        except BaseException as e:
+            outcome.append(e)
+
+    with listener() as address:
+        thread = threading.Thread(target=connect, daemon=True)
+        thread.start()
+        thread.join(60)  # a guard for the test run, far beyond the deadline
+        assert not thread.is_alive(), f"get_executor({address!r}) did not return"
+    [error] = outcome
+    assert isinstance(error, ExecutorError)
+    text = str(error)
+    assert f"no Dask scheduler answered at {address} within 1 s" in text
+    assert "\n" not in text
 
 
 def test_without_dask_the_error_names_the_extra(monkeypatch):
