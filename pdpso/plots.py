@@ -2,7 +2,7 @@
 
 Every function returns a :class:`matplotlib.figure.Figure` drawn on its own Agg canvas: pyplot is
 never imported, no window opens, no global style or backend is changed, and a figure is freed
-when the caller drops it. :func:`save_figure` writes one to disk.
+when the caller drops it; a notebook shows it inline. :func:`save_figure` writes one to disk.
 
 Several runs can be overlaid. Wherever a function takes ``runs`` it accepts:
 
@@ -32,6 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pdpso.checks import strict_keywords
+from pdpso.display import figure_png
 from pdpso.exceptions import ConfigError, UnknownNameError
 from pdpso.files import atomic_write
 from pdpso.optimizers import SearchHistory, SearchResult
@@ -369,12 +370,8 @@ _CASE_FIGURES = {
               (16, "error", 0), (17, "error", 1), (19, "torque", 0), (20, "torque", 1)),
 }  # fmt: skip
 _CASE_TITLES = {"case1": "Case 1", "case2": "Case 2 (with disturbance)"}
-_WORDS = {
-    "position": "position tracking",
-    "velocity": "velocity tracking",
-    "error": "position error",
-    "torque": "control torque",
-}
+_WORDS = {"position": "position tracking", "velocity": "velocity tracking",
+          "error": "position error", "torque": "control torque"}  # fmt: skip
 
 
 @strict_keywords
@@ -453,9 +450,12 @@ def paper_figures(
 # --- helpers -------------------------------------------------------------------------------
 
 
+class _Figure(Figure):  # on its own Agg canvas: no pyplot, registry or backend switch
+    _repr_png_ = figure_png  # so a notebook shows it by itself
+
+
 def _figure(rows: int, sharex: bool = True) -> tuple[Figure, list[Axes]]:
-    # A Figure on its own Agg canvas: no pyplot, no global figure registry, no backend switch.
-    fig = Figure(figsize=(_WIDTH, 1.3 + _PANEL_HEIGHT * rows), layout="constrained")
+    fig = _Figure(figsize=(_WIDTH, 1.3 + _PANEL_HEIGHT * rows), layout="constrained")
     FigureCanvasAgg(fig)
     axes = list(np.atleast_1d(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0]))
     for ax in axes:

@@ -25,6 +25,7 @@ MAX_TOP_LEVEL = 25
 RANKS = {
     "exceptions": 0,
     "checks": 0,
+    "display": 0,
     "files": 0,
     "values": 0,
     "memory": 0,

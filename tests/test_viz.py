@@ -23,6 +23,7 @@ import meshcat
 import numpy as np
 import pytest
 import umsgpack
+from browser import find_chromium, orange, screenshots
 
 import pdpso
 from pdpso import viz
@@ -30,25 +31,12 @@ from pdpso.cli import main as cli_main
 from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
 from pdpso.model.robots import PAPER_URDF, robot_data_share
 from pdpso.sim import Sampling
-from pdpso.viz import scene
+from pdpso.viz import page, scene
 
 PROCFS = pytest.mark.skipif(
     not Path("/proc/self/stat").is_file(), reason="process checks read Linux's /proc"
 )
 CASE1 = pdpso.sim.Sine(amplitude=[1, 1], omega=[1, 1], phase=[0, np.pi / 2])  # q_d = [sin t, cos t]
-BROWSER_TIMEOUT = 90  # [s] per Chromium launch
-CHROMIUM_FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-    # WebGL on the CPU; explicit, as Chromium deprecates falling back to it silently.
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-    "--window-size=800,600",
-]
 
 
 # ---------------------------------------------------------------------------------- fixtures
@@ -145,23 +133,17 @@ def _mixed_arm(root: Path) -> tuple[Path, Path]:
     return urdf, root / "pkgs"
 
 
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    return find_chromium()
+
+
 def _cli(capsys, *argv) -> tuple[int, str, str]:
     """(exit status, stdout, stderr) of ``pdpso argv...`` run in-process; never a traceback."""
     status = cli_main([str(a) for a in argv])
     out, err = capsys.readouterr()
     assert "Traceback" not in out + err
     return status, out, err
-
-
-@pytest.fixture(scope="module")
-def chromium() -> str:
-    pytest.importorskip("PIL", reason="the browser tests read screenshots with Pillow")
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if found := shutil.which(name):
-            return found
-    if Path("/usr/bin/chromium").is_file():
-        return "/usr/bin/chromium"
-    pytest.skip("no Chromium found (apt-get install chromium): browser tests need it")
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -174,8 +156,11 @@ def _commands(html: Path) -> list[dict]:
     return out
 
 
-def _f32(ext: umsgpack.Ext) -> np.ndarray:
-    return np.frombuffer(ext.data, dtype=np.float32)
+def _f32(values: umsgpack.Ext | list) -> np.ndarray:
+    """A track's times or values: flat Float32 arrays, or a list (visibility)."""
+    if isinstance(values, list):
+        return np.array(values)
+    return np.frombuffer(values.data, dtype=np.float32)
 
 
 def _animation(html: Path) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
@@ -207,42 +192,9 @@ def _gone(pid: int) -> bool:
         return True
 
 
-def _screenshots(chromium: str, pages: dict[str, tuple[Path, int]], tmp: Path) -> dict:
-    """Render pages {name: (html, virtual time budget [ms])} in parallel; name -> RGB (H, W, 3)."""
-    from PIL import Image
-
-    procs = {}
-    for name, (html, budget) in pages.items():
-        png = tmp / f"{name}.png"
-        profile = tmp / f"profile-{name}"
-        args = [
-            chromium,
-            *CHROMIUM_FLAGS,
-            f"--user-data-dir={profile}",
-            f"--virtual-time-budget={budget}",
-            f"--screenshot={png}",
-            html.as_uri(),
-        ]
-        procs[name] = (
-            png,
-            subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT),
-        )
-    shots = {}
-    for name, (png, proc) in procs.items():
-        try:
-            log, _ = proc.communicate(timeout=BROWSER_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
-            pytest.fail(f"Chromium took more than {BROWSER_TIMEOUT} s on {name}")
-        assert png.is_file(), f"no screenshot of {name}: {log.decode(errors='replace')[-2000:]}"
-        shots[name] = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    return shots
-
-
 def _blank(arm, res, path: Path) -> Path:
     """The same view (background, grid, camera) as the export of ``res``, without any arm."""
-    vis = meshcat.Visualizer(window=scene._RecordingWindow())
+    vis = meshcat.Visualizer(window=page._RecordingWindow())
     scene._view(vis, arm, scene._frames(arm, res, scene._Options()), "auto")
     path.write_text(vis.static_html())
     return path
@@ -250,11 +202,6 @@ def _blank(arm, res, path: Path) -> Path:
 
 def _changed(a: np.ndarray, b: np.ndarray) -> int:
     return int((np.abs(a - b).sum(axis=2) > 60).sum())
-
-
-def _orange(img: np.ndarray) -> int:  # the paper arm's point masses, rgba (0.85, 0.35, 0.15)
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return int(((r > 150) & (r - g > 70) & (g - b > 20)).sum())
 
 
 def _green(img: np.ndarray) -> int:  # the translucent ghost
@@ -450,10 +397,10 @@ def test_browser_draws_the_arm_and_plays(paper, chromium, tmp_path):
         "t2": (viz.export_html(arm, res, tmp_path / "t2.html", at=2.0), 4000),
         "playing": (viz.export_html(arm, res, tmp_path / "playing.html"), 3000),
     }
-    shot = _screenshots(chromium, pages, tmp_path)
-    assert _orange(shot["blank"]) == 0 and _green(shot["blank"]) == 0
+    shot = screenshots(chromium, pages, tmp_path)
+    assert orange(shot["blank"]) == 0 and _green(shot["blank"]) == 0
     assert _changed(shot["t0"], shot["blank"]) > 2000  # the arm, its ghost and the traces
-    assert _orange(shot["t0"]) > 50  # the point masses
+    assert orange(shot["t0"]) > 50  # the point masses
     # At t = 0 the ghost, at q_d(0) = (0, 1), is off the arm, at q(0) = (0.5, 0).
     assert _green(shot["t0"]) > _green(shot["bare"]) + 300
     assert _changed(shot["t2"], shot["t0"]) > 500  # the arm moved
@@ -468,9 +415,30 @@ def test_browser_draws_a_mesh_arm(ur5, chromium, tmp_path):
         "blank": (_blank(arm, res, tmp_path / "blank.html"), 6000),
         "ur5": (viz.export_html(arm, res, tmp_path / "ur5.html", at=0.0), 6000),
     }
-    shot = _screenshots(chromium, pages, tmp_path)
+    shot = screenshots(chromium, pages, tmp_path)
     assert _changed(shot["ur5"], shot["blank"]) > 5000
     assert _green(shot["ur5"]) > 500  # the ghost: q_d(0) = 0, q(0) = 0.2 rad per joint
+
+
+def _blue(img: np.ndarray) -> int:  # the actual tool path, rgb (31, 119, 180)
+    return int((np.abs(img - [31, 119, 180]).sum(axis=2) < 60).sum())
+
+
+@pytest.mark.slow
+def test_browser_shows_only_the_error_that_is_there(ur5, chromium, tmp_path):
+    """A UR5 on its reference to 1e-5 rad (a tool error of about 10 µm, far below a pixel)
+    shows no blue path and no ghost on the arm: the coincident lines and meshes would z-fight
+    (a blue arc, green speckles). 0.15 rad off on the first joint, both show."""
+    arm, res = ur5
+    pages = {}
+    for name, error in (("on", -1e-5), ("off", [0.15, 0, 0, 0, 0, 0])):
+        run = dataclasses.replace(res, q=res.q_des + error)
+        pages[name] = (viz.export_html(arm, run, tmp_path / f"{name}.html", at=2.0), 6000)
+    shot = screenshots(chromium, pages, tmp_path)
+    # the arm and the grid have no pixel of either colour but meshcat's green y axis (~70)
+    assert _blue(shot["on"]) < 10  # 55 when the whole actual path was drawn
+    assert _green(shot["on"]) < 800  # the desired path (~250); the ghost's speckles ~4 500
+    assert _blue(shot["off"]) > 30 and _green(shot["off"]) > 2000
 
 
 def _dark(img: np.ndarray) -> int:  # dark grey, as Panda's joint rings
@@ -496,10 +464,10 @@ def test_browser_draws_mesh_files_in_their_colours(panda, chromium, tmp_path):
         ),
         "mixed": (viz.export_html(mixed, _short_run(mixed), tmp_path / "mixed.html", **bare), 6000),
     }
-    shot = _screenshots(chromium, pages, tmp_path)
+    shot = screenshots(chromium, pages, tmp_path)
     # Panda's Collada effects: dark grey rings, which its uniform grey collision meshes lack
     assert _dark(shot["visual"]) > _dark(shot["collision"]) + 500
-    assert _orange(shot["mixed"]) > 2000  # the OBJ file's MTL colour
+    assert orange(shot["mixed"]) > 2000  # the OBJ file's MTL colour
     assert _red(shot["mixed"]) > 200  # the URDF's colour of an STL file
 
 

@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from pdpso.checks import choice, flag, pose, strict_keywords, text
+from pdpso.display import arm_html
 from pdpso.exceptions import UnknownNameError, URDFError
 from pdpso.model.batched import _batched_call, batched_arrays
 from pdpso.model.description import describe, from_description
@@ -401,6 +402,8 @@ class Arm:
                 it).
         """
         return from_description(cls, d, where)
+
+    _repr_html_ = arm_html
 
     def __repr__(self) -> str:
         return f"Arm({self.name!r}, nq={self.nq}, joints={self.joint_names})"

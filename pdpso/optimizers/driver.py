@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from tqdm import tqdm
+from tqdm.auto import tqdm  # a notebook bar under Jupyter, else the terminal one
 
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError, SearchInterrupted, ShapeError

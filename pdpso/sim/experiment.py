@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from pdpso.checks import choice, flag, floats, jsonable, numbers, positive, strict_keywords
+from pdpso.display import experiment_html
 from pdpso.exceptions import ConfigError, ShapeError, UnknownOptionError
 from pdpso.memory import ENV
 from pdpso.model.arm import Arm
@@ -438,6 +439,8 @@ class Experiment:
         problem)."""
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
+
+    _repr_html_ = experiment_html
 
     def __repr__(self) -> str:
         changed = [

@@ -13,6 +13,7 @@ from typing import IO
 import numpy as np
 
 from pdpso.checks import jsonable, strict_keywords
+from pdpso.display import sim_result_html
 from pdpso.exceptions import ConfigError, PdpsoError
 from pdpso.files import atomic_write
 from pdpso.sim.limits import LimitReport, report
@@ -104,6 +105,8 @@ class SimResult:
     info: dict = field(default_factory=dict)
     divergence_reason: list[str | None] | None = None
     limit_stats: dict[str, Array] = field(default_factory=dict)
+
+    _repr_html_ = sim_result_html
 
     def __post_init__(self) -> None:
         batch = int(np.shape(self.diverged)[0])

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from pdpso.checks import strict_keywords
+from pdpso.display import tuning_result_html
 from pdpso.exceptions import ConfigError
 from pdpso.files import atomic_write, check_writable
 from pdpso.optimizers import SearchResult
@@ -27,6 +28,7 @@ from pdpso.sim.experiment import Experiment
 from pdpso.sim.limits import LimitReport
 from pdpso.sim.result import SimResult
 from pdpso.tuning.batch import RobustReport
+from pdpso.tuning.cost import PENALTY
 from pdpso.tuning.polish import PolishReport
 
 Array = np.ndarray
@@ -71,6 +73,9 @@ class TuningResult:
     early_stopped: int = 0
     robust: RobustReport | None = None
     polish: PolishReport | None = None
+
+    def _repr_html_(self) -> str:
+        return tuning_result_html(self, feasible=self.cost < PENALTY)
 
     def controller(self) -> ComputedTorque:
         """A :class:`ComputedTorque` with the tuned gains (the experiment's torque limit applies

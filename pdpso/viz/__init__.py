@@ -4,8 +4,9 @@ The scene holds the arm's URDF geometry (loaded by Pinocchio's ``MeshcatVisualiz
 arm's ``GeometryModel``, meshes resolved through ``arm.package_dirs``; Collada and OBJ files
 with their own materials and textures are sent whole, see :mod:`pdpso.viz.meshes`), a
 translucent "ghost" of the arm at the desired configuration q_des, and the tool frame's desired
-and actual paths as lines. Every mesh is sent once; the animation carries one transform track
-per moving object.
+and actual paths as lines; the ghost's links and the actual path show only where they are off
+by more than :data:`~pdpso.viz.scene.VISUAL_TOLERANCE`. Every mesh is sent once; the animation
+carries one transform track per moving object.
 
 :func:`export_html` needs no server: a recording window keeps the meshcat commands in order and
 writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
@@ -34,10 +35,30 @@ from pdpso.exceptions import ConfigError, PdpsoError, ShapeError, URDFError
 from pdpso.files import check_writable
 from pdpso.model.arm import Arm, paper_arm
 from pdpso.sim.result import SimResult
-from pdpso.viz.scene import CAMERAS, ROOT, SCENE_OPTIONS, _draw, _frames, _Options, export_html
+from pdpso.viz.page import InlinePage, embed, in_notebook
+from pdpso.viz.scene import (
+    CAMERAS,
+    ROOT,
+    SCENE_OPTIONS,
+    _draw,
+    _Frames,
+    _frames,
+    _Options,
+    _page,
+    export_html,
+)
 from pdpso.viz.server import MeshcatServer
 
-__all__ = ["CAMERAS", "MeshcatServer", "animate_cli", "arm_for_result", "export_html", "show"]
+__all__ = [
+    "CAMERAS",
+    "InlinePage",
+    "MeshcatServer",
+    "animate_cli",
+    "arm_for_result",
+    "embed",
+    "export_html",
+    "show",
+]
 
 
 @strict_keywords(options=SCENE_OPTIONS)
@@ -49,9 +70,15 @@ def show(
     block: bool = True,
     duration: float | None = None,
     open_browser: bool = False,
+    inline: bool | None = None,
     **options: Any,
 ) -> MeshcatServer | None:
-    """Play the run in a live meshcat viewer; prints the viewer's URL.
+    """Play the run in a live meshcat viewer (prints the viewer's URL), or inside a notebook.
+
+    In a Jupyter kernel the viewer is drawn in the cell's output instead: the self-contained
+    page of :func:`export_html` in an iframe (:class:`InlinePage`), with no server, so it also
+    works on a remote kernel and is saved with the notebook. A live server's viewer shows inline
+    too: ``viz.show(arm, res, block=False, inline=False)`` as a cell's last line.
 
     Args:
         arm, result: as for :func:`export_html`.
@@ -61,10 +88,13 @@ def show(
             call started. With ``block=False`` the server is returned still running; close it.
         duration: how long to block [s].
         open_browser: open the viewer in the default web browser.
+        inline: show the scene in the notebook cell (``server``, ``block``, ``duration`` and
+            ``open_browser`` then do not apply); None: inline when running in a Jupyter kernel
+            and no ``server`` is given.
         **options: scene options of :func:`export_html` (``item``, ``fps``, ``camera``, ...).
 
     Returns:
-        The server when ``block`` is False, else None.
+        The server when ``block`` is False and the viewer is live, else None.
 
     Raises:
         UnknownOptionError: a keyword that is neither a parameter nor a scene option.
@@ -74,6 +104,9 @@ def show(
     frames = _frames(arm, result, opts)  # validate before starting anything
     if duration is not None and not (np.isfinite(duration) and duration >= 0):
         raise ConfigError("duration", "None or a finite time >= 0 [s]", duration)
+    if inline or (inline is None and server is None and in_notebook()):
+        _show_inline(arm, frames, opts)
+        return None
     if isinstance(server, str):
         srv, stop = MeshcatServer.attach(server), True
     else:
@@ -93,6 +126,16 @@ def show(
     finally:
         if stop:
             srv.close()
+
+
+def _show_inline(arm: Arm, frames: _Frames, opts: _Options) -> None:
+    try:
+        from IPython.display import display
+    except ImportError as e:
+        raise PdpsoError(
+            f"show(inline=True) needs IPython: run `pip install ipykernel` ({e})"
+        ) from e
+    display(InlinePage(_page(arm, frames, opts)))
 
 
 def _wait(srv: MeshcatServer, duration: float | None) -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import base64
-import gzip
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -18,6 +16,7 @@ from pdpso.files import atomic_write
 from pdpso.model.arm import Arm
 from pdpso.sim.result import SimResult
 from pdpso.viz.meshes import MeshFile, mesh_file
+from pdpso.viz.page import _RecordingWindow
 
 try:
     import meshcat
@@ -44,12 +43,15 @@ ROOT = "pdpso"  # every pdpso object lives below /meshcat/pdpso
 ACTUAL_COLOR = 0x1F77B4  # actual tool path
 DESIRED_COLOR = 0x2CA02C  # desired tool path; the ghost has the same hue
 GHOST_RGBA = (0.17, 0.63, 0.17, 0.35)
+#: what the view can show, as a fraction of the radius of the scene the camera frames (0.5 %:
+#: about 1.5 pixels of an 800 × 600 view): the actual tool path is drawn only where it is
+#: farther than this from the desired one, and a link of the ghost only while it is this far
+#: from the arm's (else the two coincide and their surfaces z-fight)
+VISUAL_TOLERANCE = 0.005
 _BACKGROUND = ([0.97, 0.97, 0.98], [0.78, 0.8, 0.84])  # top, bottom
 _FOV = 75.0  # meshcat's default camera: vertical field of view [deg]
-_ZIP_ABOVE = 32_000  # commands above this many bytes are gzip-compressed in the HTML
 _MAX_TRACE_POINTS = 2000
 _MESH_SUFFIXES = (".dae", ".stl", ".obj")
-_VIEWER_JS = Path(meshcat.__file__).resolve().parent / "viewer" / "dist" / "main.min.js"
 
 
 # ---------------------------------------------------------------------------------- options
@@ -313,36 +315,44 @@ class _SetAnimation:
     times larger; three.js accepts ``times``/``values`` arrays as well.
     """
 
-    def __init__(self, times: Array, transforms: dict[str, Array], play: bool, loop: bool):
-        self.times, self.transforms, self.play, self.loop = times, transforms, play, loop
+    def __init__(
+        self,
+        times: Array,
+        transforms: dict[str, Array],
+        visible: dict[str, Array],
+        play: bool,
+        loop: bool,
+    ):
+        self.times, self.transforms, self.visible = times, transforms, visible
+        self.play, self.loop = play, loop
 
     def lower(self) -> dict[str, Any]:
-        animations = []
+        tracks: dict[str, list[dict[str, Any]]] = {}
         for path, m in self.transforms.items():
             scale = np.linalg.norm(m[:, :3, :3], axis=1)  # column norms, (F, 3)
             rotations = m[:, :3, :3] / scale[:, None, :]
             quat = np.array([pin.Quaternion(r).coeffs() for r in rotations])  # x, y, z, w
-            tracks = [("position", "vector3", m[:, :3, 3]), ("quaternion", "quaternion", quat)]
+            kinds = [("position", "vector3", m[:, :3, 3]), ("quaternion", "quaternion", quat)]
             if not np.allclose(scale, 1.0):
-                tracks.append(("scale", "vector3", scale))
-            animations.append(
+                kinds.append(("scale", "vector3", scale))
+            tracks[path] = [
                 {
-                    "path": path,
-                    "clip": {
-                        "fps": 1.0,  # key times are seconds
-                        "name": "default",
-                        "tracks": [
-                            {
-                                "name": "." + name,
-                                "type": kind,
-                                "times": _f32(self.times),
-                                "values": _f32(values.ravel()),
-                            }
-                            for name, kind, values in tracks
-                        ],
-                    },
+                    "name": "." + name,
+                    "type": kind,
+                    "times": _f32(self.times),
+                    "values": _f32(values.ravel()),
                 }
+                for name, kind, values in kinds
+            ]
+        for path, shown in self.visible.items():  # three.js hides only on `visible === false`
+            values = [bool(v) for v in shown]
+            tracks.setdefault(path, []).append(
+                {"name": ".visible", "type": "bool", "times": _f32(self.times), "values": values}
             )
+        animations = [
+            {"path": path, "clip": {"fps": 1.0, "name": "default", "tracks": clip}}  # times: s
+            for path, clip in tracks.items()
+        ]
         return {
             "type": "set_animation",
             "path": "",
@@ -353,8 +363,8 @@ class _SetAnimation:
 
 def _view(
     vis: meshcat.Visualizer, arm: Arm, frames: _Frames, camera: str | Sequence[float]
-) -> None:
-    """Background, grid, axes and a camera that frames the whole motion."""
+) -> float:
+    """Background, grid, axes and a camera that frames the whole motion; the framed radius [m]."""
     centre, eye, radius = _camera(arm, frames, camera)
     shift = _translation(-centre)
     vis["/Background"].set_property("top_color", _BACKGROUND[0])
@@ -367,6 +377,7 @@ def _view(
     # The camera sits in meshcat's y-up "rotated" frame: world (x, y, z) is (x, z, -y) there.
     rel = eye - centre
     vis["/Cameras/default/rotated/<object>"].set_property("position", [rel[0], rel[2], -rel[1]])
+    return radius
 
 
 def _ghost_geometry(arm: Arm, opts: _Options, arm_geom: pin.GeometryModel) -> pin.GeometryModel:
@@ -393,100 +404,86 @@ def _geometry(arm: Arm, kind: str) -> pin.GeometryModel:
 
 def _draw(vis: meshcat.Visualizer, arm: Arm, frames: _Frames, opts: _Options) -> None:
     """Send the whole scene (view, arm, ghost, traces, animation) to ``vis``."""
-    _view(vis, arm, frames, opts.camera)
+    tolerance = VISUAL_TOLERANCE * _view(vis, arm, frames, opts.camera)
     geom = _geometry(arm, opts.geometry)
-    bodies = [(_load(vis, arm, geom, "arm", None), frames.q, frames.at_q)]
+    pv = _load(vis, arm, geom, "arm", None)
+    moving = _moving(vis, _tracks(pv, frames.q))
+    pv.display(frames.at_q)
+    visible: dict[str, Array] = {}
     if opts.ghost:
         ghost = _load(vis, arm, _ghost_geometry(arm, opts, geom), "ghost", GHOST_RGBA)
-        bodies.append((ghost, frames.q_des, frames.at_q_des))
-    if opts.traces:  # where the paths coincide the one drawn last shows: the desired one
-        for name, path, color in (
-            ("actual", frames.tool, ACTUAL_COLOR),
-            ("desired", frames.tool_des, DESIRED_COLOR),
-        ):
-            line = mg.Line(
-                mg.PointsGeometry(path.T.astype(np.float32)), mg.LineBasicMaterial(color=color)
-            )
-            vis[f"{ROOT}/traces/{name}"].set_object(line)
-    moving: dict[str, Array] = {}
-    for pv, qs, q_at in bodies:
-        for name, m in _tracks(pv, qs).items():
-            if not np.allclose(m, m[0]):  # fixed links get their one transform from display()
-                moving[vis[name].path.lower()] = m
-        pv.display(q_at)
-    if moving:
-        vis.window.send(_SetAnimation(frames.t, moving, play=opts.at is None, loop=opts.loop))
-
-
-# ---------------------------------------------------------------------------------- HTML
-class _RecordingWindow:
-    """A meshcat window that keeps commands instead of sending them to a server.
-
-    Like meshcat's server it keeps only the latest object, transform and property value per
-    path, but it keeps them in the order they were first sent.
-    """
-
-    def __init__(self) -> None:
-        self._commands: dict[tuple[str, ...], bytes] = {}
-
-    def send(self, command: Any) -> None:
-        data = command.lower()
-        kind, path = data["type"], data["path"]
-        if kind == "delete":
-            inside = [k for k in self._commands if k[1] == path or k[1].startswith(path + "/")]
-            for key in inside:
-                del self._commands[key]
-            return
-        if kind == "set_object":
-            for key in [k for k in self._commands if k[0] == "set_property" and k[1] == path]:
-                del self._commands[key]
-        key = (kind, path, data["property"]) if kind == "set_property" else (kind, path)
-        self._commands[key] = umsgpack.packb(data)
-
-    def get_scene(self) -> str:
-        """The self-contained HTML page (what ``meshcat.Visualizer.static_html()`` returns)."""
-        entries = []
-        for data in self._commands.values():
-            zipped = len(data) > _ZIP_ABOVE
-            blob = gzip.compress(data, compresslevel=6, mtime=0) if zipped else data
-            entries.append(f'[{int(zipped)},"{base64.b64encode(blob).decode("ascii")}"]')
-        return _PAGE.format(
-            viewer=_VIEWER_JS.read_text(encoding="utf-8"), commands=",\n".join(entries)
+        moving |= _moving(vis, _tracks(ghost, frames.q_des))
+        visible = _ghost_visible(vis, ghost, frames, tolerance)
+        ghost.display(frames.at_q_des)
+    if opts.traces:
+        _traces(vis, frames, tolerance)
+    if moving or visible:
+        vis.window.send(
+            _SetAnimation(frames.t, moving, visible, play=opts.at is None, loop=opts.loop)
         )
 
 
-_PAGE = """<!DOCTYPE html>
-<html>
-<head><meta charset="utf-8"><title>pdpso animation</title>
-<style>body {{margin: 0;}} #meshcat-pane {{width: 100vw; height: 100vh; overflow: hidden;}}</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<script>{viewer}</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-var commands = [
-{commands}
-];
-async function inflate(bytes) {{
-  var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream("gzip"));
-  return new Uint8Array(await new Response(stream).arrayBuffer());
-}}
-(async function () {{
-  for (var [zipped, text] of commands) {{
-    var bytes = Uint8Array.from(atob(text), function (c) {{ return c.charCodeAt(0); }});
-    try {{
-      viewer.handle_command_bytearray(zipped ? await inflate(bytes) : bytes);
-    }} catch (error) {{  // one object the viewer cannot draw must not stop the rest
-      console.error("pdpso: a scene command failed:", error);
-    }}
-  }}
-  document.body.dataset.pdpsoReady = "1";  // for tools that wait for the scene to load
-}})();
-</script>
-</body>
-</html>
-"""
+def _moving(vis: meshcat.Visualizer, tracks: dict[str, Array]) -> dict[str, Array]:
+    """The tracks of the objects that move (fixed links get their one pose from display())."""
+    return {vis[name].path.lower(): m for name, m in tracks.items() if not np.allclose(m, m[0])}
+
+
+def _ghost_visible(
+    vis: meshcat.Visualizer, ghost: MeshcatVisualizer, frames: _Frames, tolerance: float
+) -> dict[str, Array]:
+    """Show each link of the ghost only while it is off the arm's by more than ``tolerance``.
+
+    A link's offset bounds how far any point of its geometry is from where the arm's link puts
+    it: |ΔR c + Δp| + ‖ΔR‖₂ r over the geometry's bounding sphere (centre c, radius r). Sets
+    the visibility at the pose shown first; returns path -> visibility per frame (F,) of the
+    links whose visibility changes.
+    """
+    spheres = {}
+    for obj in ghost.visual_model.geometryObjects:
+        obj.geometry.computeLocalAABB()
+        name = ghost.getViewerNodeName(obj, pin.GeometryType.VISUAL)
+        spheres[name] = (np.asarray(obj.geometry.aabb_center), float(obj.geometry.aabb_radius))
+    out = {}
+    for qs, q_des in ((frames.q, frames.q_des), (frames.at_q[None], frames.at_q_des[None])):
+        actual, desired = _tracks(ghost, qs), _tracks(ghost, q_des)
+        for name, (centre, radius) in spheres.items():
+            d_rot = actual[name][:, :3, :3] - desired[name][:, :3, :3]
+            d_pos = actual[name][:, :3, 3] - desired[name][:, :3, 3]
+            offset = np.linalg.norm(d_rot @ centre + d_pos, axis=1)
+            offset += np.linalg.norm(d_rot, ord=2, axis=(1, 2)) * radius
+            shown = offset > tolerance
+            if qs is frames.q:
+                if not np.all(shown == shown[0]):
+                    out[vis[name].path.lower()] = shown
+            else:
+                vis[name].set_property("visible", bool(shown[0]))
+    return out
+
+
+def _traces(vis: meshcat.Visualizer, frames: _Frames, tolerance: float) -> None:
+    """The desired tool path, and the actual one where it is off by more than ``tolerance``
+    (drawn over each other the two lines z-fight, and the blue one would show an error that
+    is not there)."""
+    desired = frames.tool_des.T.astype(np.float32)
+    line = mg.Line(mg.PointsGeometry(desired), mg.LineBasicMaterial(color=DESIRED_COLOR))
+    vis[f"{ROOT}/traces/desired"].set_object(line)
+    off = np.linalg.norm(frames.tool - frames.tool_des, axis=1) > tolerance
+    drawn = np.flatnonzero(off[:-1] | off[1:])  # segments with an end off the desired path
+    if drawn.size == 0:
+        return
+    ends = np.stack([frames.tool[drawn], frames.tool[drawn + 1]], axis=1).reshape(-1, 3)
+    segments = mg.LineSegments(
+        mg.PointsGeometry(ends.T.astype(np.float32)), mg.LineBasicMaterial(color=ACTUAL_COLOR)
+    )
+    vis[f"{ROOT}/traces/actual"].set_object(segments)
+
+
+# ---------------------------------------------------------------------------------- HTML
+def _page(arm: Arm, frames: _Frames, opts: _Options) -> str:
+    """The self-contained HTML page of the scene (no server)."""
+    vis = meshcat.Visualizer(window=_RecordingWindow())
+    _draw(vis, arm, frames, opts)
+    return vis.static_html()
 
 
 @strict_keywords
@@ -524,8 +521,11 @@ def export_html(
         camera: ``"auto"`` (frames the whole motion; a planar motion is seen face-on), a preset
             of :data:`CAMERAS` (``"front"``: from −y, ``"right"``: from +x, ``"top"``, ``"iso"``,
             ...), or a direction (3,) from the centre of the motion towards the camera.
-        ghost: draw a translucent green copy of the arm at the desired configuration q_des.
-        traces: draw the tool frame's desired (green) and actual (blue) paths as lines.
+        ghost: draw a translucent green copy of the arm at the desired configuration q_des,
+            each link only while it is off the arm's by more than :data:`VISUAL_TOLERANCE`.
+        traces: draw the tool frame's desired (green) and actual (blue) paths as lines; the
+            actual one only where it is off the desired one by more than
+            :data:`VISUAL_TOLERANCE` (closer, the two would z-fight).
         geometry: draw the arm's ``"visual"`` or ``"collision"`` geometry.
         ghost_geometry: geometry of the ghost; ``"auto"`` takes the collision meshes when the
             visual geometry is mesh files (the big visual meshes are sent once, for the arm; an
@@ -557,11 +557,9 @@ def export_html(
     path = Path(path)
     if path.is_dir() or not path.parent.is_dir():
         raise ConfigError("path", "a file path in an existing folder", str(path))
-    frames = _frames(arm, result, opts)
-    vis = meshcat.Visualizer(window=_RecordingWindow())
-    _draw(vis, arm, frames, opts)
+    page = _page(arm, _frames(arm, result, opts), opts)
     try:
-        atomic_write(path, vis.static_html())  # a crash while writing leaves the old file whole
+        atomic_write(path, page)  # a crash while writing leaves the old file whole
     except ConfigError as e:  # it names the file; the argument is `path`
         raise ConfigError("path", "a writable file path", f"{path} ({e.got})") from e
     return path

@@ -166,6 +166,12 @@ class MeshcatServer:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def _repr_html_(self) -> str:
+        """The live viewer in a notebook cell (the browser must reach :attr:`url`)."""
+        return (
+            f'<iframe src="{self.url}" style="width: 100%; height: 480px; border: none"></iframe>'
+        )
+
     def __repr__(self) -> str:
         state = "running" if self.alive else "closed"
         return f"MeshcatServer({self.url!r}, pid={self.pid}, {state})"
