@@ -245,6 +245,32 @@ def test_each_object_is_sent_once(paper, tmp_path):
     assert sum(c["type"] == "set_animation" for c in commands) == 1
 
 
+def test_only_an_error_the_view_can_show_is_drawn(paper, tmp_path):
+    """The actual path and the ghost's links show only where they are off by more than the
+    visual tolerance (0.5 % of the framed radius, ~1.3 cm here): closer, they would z-fight."""
+    arm, res = paper
+    on = dataclasses.replace(res, q=res.q_des + 1e-4)  # a tool error of ~0.2 mm
+    commands = _commands(viz.export_html(arm, on, tmp_path / "on.html"))
+    objects = [c["path"] for c in commands if c["type"] == "set_object"]
+    assert "/meshcat/pdpso/traces/desired" in objects
+    assert "/meshcat/pdpso/traces/actual" not in objects
+    visible = {
+        c["path"]: c["value"]
+        for c in commands
+        if c["type"] == "set_property"
+        and c["property"] == "visible"
+        and "/ghost/visuals/" in c["path"]
+    }
+    assert visible == dict.fromkeys((p for p in objects if "/ghost/" in p), False)
+    assert not any(".visible" in tracks for tracks in _animation(tmp_path / "on.html").values())
+    # case 1 starts 0.5 rad off and catches up within ~0.3 s: the ghost shows, then hides
+    html = viz.export_html(arm, res, tmp_path / "case1.html")
+    times, shown = _animation(html)["/meshcat/pdpso/ghost/visuals/link2_1"][".visible"]
+    assert shown[0] and not shown[-1] and 0.05 < times[np.argmin(shown)] < 1.0
+    segments = _set_objects(html)["/meshcat/pdpso/traces/actual"]
+    assert segments["object"]["type"] == "LineSegments"
+
+
 def test_decimate_and_divergence_choose_the_frames(paper, tmp_path):
     arm, res = paper
 
@@ -490,6 +516,7 @@ def test_show_nonblocking_serves_until_closed(paper):
     try:
         assert srv.alive and srv.pid in _children()
         assert b"MeshCat" in urllib.request.urlopen(srv.url, timeout=5).read()
+        assert f'<iframe src="{srv.url}"' in srv._repr_html_()  # inline in a notebook cell
         assert viz.show(arm, res, server=srv, block=False, at=1.0) is srv  # reused
         viz.show(arm, res, server=srv.zmq_url, duration=0)  # attached: left running
         assert srv.alive

@@ -12,7 +12,8 @@ carries one transform track per moving object.
 writes them, with meshcat's viewer script, into one HTML file. Commands larger than 32 kB (meshes,
 the animation) are gzip-compressed and inflated by the browser (``DecompressionStream``), which
 shrinks mesh text about threefold (sizes in ``docs/design.md``). :func:`show` drives a meshcat
-server in a child process that pdpso owns (:class:`MeshcatServer`) and stops it when done.
+server in a child process that pdpso owns (:class:`MeshcatServer`) and stops it when done; in a
+Jupyter kernel it draws that page in the cell instead (:mod:`pdpso.viz.page`).
 
 meshcat 0.3 cannot move the camera's orbit centre, so the whole scene (arm, grid, axes) is shifted
 to put the centre of the motion at the origin the camera orbits.
@@ -78,7 +79,8 @@ def show(
     In a Jupyter kernel the viewer is drawn in the cell's output instead: the self-contained
     page of :func:`export_html` in an iframe (:class:`InlinePage`), with no server, so it also
     works on a remote kernel and is saved with the notebook. A live server's viewer shows inline
-    too: ``viz.show(arm, res, block=False, inline=False)`` as a cell's last line.
+    too: ``viz.show(arm, res, block=False)`` as a cell's last line (a local kernel: the browser
+    must reach the server).
 
     Args:
         arm, result: as for :func:`export_html`.
@@ -89,8 +91,8 @@ def show(
         duration: how long to block [s].
         open_browser: open the viewer in the default web browser.
         inline: show the scene in the notebook cell (``server``, ``block``, ``duration`` and
-            ``open_browser`` then do not apply); None: inline when running in a Jupyter kernel
-            and no ``server`` is given.
+            ``open_browser`` then do not apply); None: inline when running in a Jupyter kernel,
+            unless a ``server`` or ``block=False`` asks for a live one.
         **options: scene options of :func:`export_html` (``item``, ``fps``, ``camera``, ...).
 
     Returns:
@@ -104,7 +106,7 @@ def show(
     frames = _frames(arm, result, opts)  # validate before starting anything
     if duration is not None and not (np.isfinite(duration) and duration >= 0):
         raise ConfigError("duration", "None or a finite time >= 0 [s]", duration)
-    if inline or (inline is None and server is None and in_notebook()):
+    if inline or (inline is None and server is None and block and in_notebook()):
         _show_inline(arm, frames, opts)
         return None
     if isinstance(server, str):
