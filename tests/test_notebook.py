@@ -6,7 +6,9 @@ from __future__ import annotations
 import base64
 import dataclasses
 import html
+import json
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -64,13 +66,19 @@ def test_show_in_a_notebook_draws_the_page_inline(arm, run, capsys, tmp_path):
 
 
 @pytest.mark.slow
-def test_example_notebook_runs_headlessly(tmp_path):
+def test_example_notebook_runs_headlessly(tmp_path, monkeypatch):
     """examples/notebook.ipynb in a Jupyter kernel: its plot is a PNG, its viewer an iframe that
     Chromium draws, its tuning a progress-bar widget, its objects tables."""
     nbclient = pytest.importorskip("nbclient")
     nbformat = pytest.importorskip("nbformat")
     pytest.importorskip("ipykernel")
     chromium = find_chromium()
+    # the kernel runs this interpreter, whatever "python3" kernel the machine has installed
+    spec = tmp_path / "jupyter" / "kernels" / "python3" / "kernel.json"
+    spec.parent.mkdir(parents=True)
+    argv = [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"]
+    spec.write_text(json.dumps({"argv": argv, "display_name": "pdpso", "language": "python"}))
+    monkeypatch.setenv("JUPYTER_PATH", str(tmp_path / "jupyter"))
     notebook = nbformat.read(NOTEBOOK, as_version=4)
     client = nbclient.NotebookClient(
         notebook, timeout=120, kernel_name="python3", resources={"metadata": {"path": tmp_path}}
