@@ -247,7 +247,7 @@ def test_each_object_is_sent_once(paper, tmp_path):
 
 def test_only_an_error_the_view_can_show_is_drawn(paper, tmp_path):
     """The actual path and the ghost's links show only where they are off by more than the
-    visual tolerance (0.5 % of the framed radius, ~1.3 cm here): closer, they would z-fight."""
+    visual tolerance (0.5 % of the framed radius, ~1 cm here): closer, they would z-fight."""
     arm, res = paper
     on = dataclasses.replace(res, q=res.q_des + 1e-4)  # a tool error of ~0.2 mm
     commands = _commands(viz.export_html(arm, on, tmp_path / "on.html"))

@@ -412,8 +412,9 @@ def _draw(vis: meshcat.Visualizer, arm: Arm, frames: _Frames, opts: _Options) ->
     visible: dict[str, Array] = {}
     if opts.ghost:
         ghost = _load(vis, arm, _ghost_geometry(arm, opts, geom), "ghost", GHOST_RGBA)
-        moving |= _moving(vis, _tracks(ghost, frames.q_des))
-        visible = _ghost_visible(vis, ghost, frames, tolerance)
+        desired = _tracks(ghost, frames.q_des)
+        moving |= _moving(vis, desired)
+        visible = _ghost_visible(vis, ghost, frames, desired, tolerance)
         ghost.display(frames.at_q_des)
     if opts.traces:
         _traces(vis, frames, tolerance)
@@ -429,35 +430,39 @@ def _moving(vis: meshcat.Visualizer, tracks: dict[str, Array]) -> dict[str, Arra
 
 
 def _ghost_visible(
-    vis: meshcat.Visualizer, ghost: MeshcatVisualizer, frames: _Frames, tolerance: float
+    vis: meshcat.Visualizer,
+    ghost: MeshcatVisualizer,
+    frames: _Frames,
+    desired: dict[str, Array],
+    tolerance: float,
 ) -> dict[str, Array]:
     """Show each link of the ghost only while it is off the arm's by more than ``tolerance``.
 
     A link's offset bounds how far any point of its geometry is from where the arm's link puts
     it: |ΔR c + Δp| + ‖ΔR‖₂ r over the geometry's bounding sphere (centre c, radius r). Sets
     the visibility at the pose shown first; returns path -> visibility per frame (F,) of the
-    links whose visibility changes.
+    links whose visibility changes. ``desired``: the ghost's tracks along ``frames.q_des``.
     """
     spheres = {}
     for obj in ghost.visual_model.geometryObjects:
         obj.geometry.computeLocalAABB()
         name = ghost.getViewerNodeName(obj, pin.GeometryType.VISUAL)
         spheres[name] = (np.asarray(obj.geometry.aabb_center), float(obj.geometry.aabb_radius))
-    out = {}
-    for qs, q_des in ((frames.q, frames.q_des), (frames.at_q[None], frames.at_q_des[None])):
-        actual, desired = _tracks(ghost, qs), _tracks(ghost, q_des)
+
+    def shown(actual: dict[str, Array], desired: dict[str, Array]) -> dict[str, Array]:
+        out = {}
         for name, (centre, radius) in spheres.items():
             d_rot = actual[name][:, :3, :3] - desired[name][:, :3, :3]
             d_pos = actual[name][:, :3, 3] - desired[name][:, :3, 3]
             offset = np.linalg.norm(d_rot @ centre + d_pos, axis=1)
-            offset += np.linalg.norm(d_rot, ord=2, axis=(1, 2)) * radius
-            shown = offset > tolerance
-            if qs is frames.q:
-                if not np.all(shown == shown[0]):
-                    out[vis[name].path.lower()] = shown
-            else:
-                vis[name].set_property("visible", bool(shown[0]))
-    return out
+            out[name] = offset + np.linalg.norm(d_rot, ord=2, axis=(1, 2)) * radius > tolerance
+        return out
+
+    first = shown(_tracks(ghost, frames.at_q[None]), _tracks(ghost, frames.at_q_des[None]))
+    for name, now in first.items():
+        vis[name].set_property("visible", bool(now[0]))
+    along = shown(_tracks(ghost, frames.q), desired)
+    return {vis[name].path.lower(): v for name, v in along.items() if not np.all(v == v[0])}
 
 
 def _traces(vis: meshcat.Visualizer, frames: _Frames, tolerance: float) -> None:
