@@ -120,15 +120,16 @@ def tuning_result_html(result: Any, feasible: bool) -> str:
 
     Args:
         result: the tuning result.
-        feasible: whether its cost is below the penalty of a run that leaves the limits.
+        feasible: whether its cost is below the penalty of an infeasible run (one that leaves a
+            limit or a stability margin; :mod:`pdpso.tuning.cost`).
     """
     search = result.search
     rows = [
         ("method", search.method),
         ("iterations", f"{search.n_iterations} ({search.n_evaluations} evaluations)"),
         ("stopped by", search.stop_reason),
-        ("cost", _number(result.cost)),
-        ("feasible", "yes" if feasible else "no: the best gains leave a limit"),
+        ("cost", f"{_number(result.cost)} (as searched: penalties included)"),
+        ("feasible", "yes" if feasible else "no: the best gains leave a limit or a margin"),
         ("wall time", _number(search.wall_time, "s")),
     ]
     names = result.simulation.joint_names
