@@ -679,3 +679,42 @@ def test_arm_for_result_keeps_the_arms_variants():
     again = viz.arm_for_result(res)
     assert again.joint_names == ["joint1"] and again.locked_joints == {"joint2": 0.3}
     np.testing.assert_allclose(again.gravity([0.2]), arm.gravity([0.2]), rtol=1e-14)
+
+
+def _without_uuids(html: Path) -> str:
+    """A page's commands with meshcat's time-based object ids taken out (two exports of one
+    scene differ only in those)."""
+    def plain(x):
+        if isinstance(x, dict):
+            return {k: plain(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [plain(v) for v in x]
+        return (x.type, x.data) if isinstance(x, umsgpack.Ext) else x
+
+    uuid = r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}"
+    return re.sub(uuid, "-", repr(plain(_commands(html))))
+
+
+def test_animate_on_the_command_line_takes_the_scene_options(paper, tmp_path, capsys):
+    """`pdpso animate --fps/--camera/--at` are export_html's fps, camera and at: the page is the
+    one the API writes with them, and another than without them."""
+    from pdpso.cli.main import main
+
+    folder = tmp_path / "case1"
+    folder.mkdir()
+    res = dataclasses.replace(paper[1], info={})
+    res.save(folder / "result.npz")
+    (folder / "summary.json").write_text(json.dumps({"arm": {"urdf": str(PAPER_URDF)}}))
+    plain = _without_uuids(viz.animate_cli(folder, html=tmp_path / "plain.html"))
+    for options, argv in (
+        ({"fps": 10.0, "camera": "top"}, ["--fps", "10", "--camera", "top"]),
+        ({"camera": [1.0, -1.0, 0.5]}, ["--camera", "1,-1,0.5"]),
+        ({"at": 1.5}, ["--at", "1.5"]),
+    ):
+        want = viz.animate_cli(folder, html=tmp_path / "api.html", overwrite=True, **options)
+        cli = tmp_path / "cli.html"
+        assert main(["animate", str(folder), "--html", str(cli), "--overwrite", *argv]) == 0
+        assert _without_uuids(cli) == _without_uuids(want) != plain, argv
+    bad = ["animate", str(folder), "--camera", "sideways", "--html", str(tmp_path / "x.html")]
+    assert main(bad) == 2
+    assert "camera preset 'sideways'" in capsys.readouterr().err

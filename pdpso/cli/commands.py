@@ -362,6 +362,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
     from pdpso import viz
 
     names = {"html": "--html", "item": "--item", "urdf": "--urdf", "package_dirs": "--package-dir"}
+    names.update({"fps": "--fps", "camera": "--camera", "at": "--at"})
+    scene = {k: getattr(args, k) for k in ("fps", "camera", "at") if getattr(args, k) is not None}
     with _named_by_options(names):
         path = viz.animate_cli(
             args.result,
@@ -372,6 +374,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
             urdf=args.urdf,
             package_dirs=args.package_dirs,
             item=args.item,
+            **scene,
         )
     if path is not None:
         print(f"wrote {path}")

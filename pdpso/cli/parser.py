@@ -43,6 +43,11 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from e
 
 
+def _camera(text: str) -> str | list[float]:
+    """A camera preset's name, or a direction 'x,y,z' as for :func:`_floats`."""
+    return text if text.isidentifier() else _floats(text)
+
+
 def _limit(text: str) -> str | list[float]:
     """'urdf', 'none', or N·m as for :func:`_floats`."""
     if text in ("urdf", "none"):
@@ -461,6 +466,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("result", type=_path, metavar="RESULTS_DIR|result.npz")
     p.add_argument("--html", type=_path, help="output file (default next to the result)")
     p.add_argument("--item", type=int, default=0, help="batch item to show (default 0)")
+    p.add_argument("--fps", type=float, help="frames per second of the animation (default 30)")
+    p.add_argument(
+        "--camera",
+        type=_camera,
+        help="where the camera looks from: auto (default), front, back, right, left, top, iso, "
+        "or a direction X,Y,Z from the centre of the motion",
+    )
+    p.add_argument(
+        "--at", type=float, metavar="T", help="show the arm still at time T [s] (default: play)"
+    )
     p.add_argument("--open", action="store_true", help="open it in the default browser")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --html file")
     p.add_argument(
