@@ -658,3 +658,18 @@ def test_large_batch_marks_samples_after_divergence_as_nan():
         assert np.isnan(res.q[i, -1]).all()
     for i in np.flatnonzero(~res.diverged):
         assert np.isfinite(res.q[i]).all()
+
+
+def test_a_long_simulation_shows_its_progress(arm, monkeypatch, capsys):
+    """progress=True: a bar over simulated time on stderr once the run has taken
+    PROGRESS_DELAY seconds (0 here), ending at t_final; without it, nothing."""
+    from pdpso.sim import simulator
+
+    exp = Experiment(arm=arm, reference=CASE1, t_final=0.5, q0=CASE1_Q0, v0=CASE1_V0)
+    simulate(exp, ComputedTorque(100.0, 20.0))
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(simulator, "PROGRESS_DELAY", 0.0)
+    for solver in (Solver(), Solver(integrator="rk4")):
+        simulate(exp.replace(solver=solver), ComputedTorque(100.0, 20.0), progress=True)
+        last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
+        assert last.startswith("simulate: 100%") and "0.5/0.5 s simulated" in last, last

@@ -684,6 +684,7 @@ def test_arm_for_result_keeps_the_arms_variants():
 def _without_uuids(html: Path) -> str:
     """A page's commands with meshcat's time-based object ids taken out (two exports of one
     scene differ only in those)."""
+
     def plain(x):
         if isinstance(x, dict):
             return {k: plain(v) for k, v in x.items()}
@@ -718,3 +719,18 @@ def test_animate_on_the_command_line_takes_the_scene_options(paper, tmp_path, ca
     bad = ["animate", str(folder), "--camera", "sideways", "--html", str(tmp_path / "x.html")]
     assert main(bad) == 2
     assert "camera preset 'sideways'" in capsys.readouterr().err
+
+
+def test_a_long_export_shows_its_progress(paper, tmp_path, capsys, monkeypatch):
+    """export_html(progress=True) shows a bar over the frames it poses (after 2 s; tqdm's delay
+    is set to 0 here); without it, nothing."""
+    import tqdm.auto
+
+    arm, res = pdpso.paper_arm(), paper[1]
+    viz.export_html(arm, res, tmp_path / "quiet.html")
+    assert capsys.readouterr().err == ""
+    real = tqdm.auto.tqdm
+    monkeypatch.setattr(tqdm.auto, "tqdm", lambda *a, **k: real(*a, **{**k, "delay": 0}))
+    viz.export_html(arm, res, tmp_path / "loud.html", progress=True, fps=10.0)
+    err = capsys.readouterr().err.replace("\r", "\n")
+    assert "animate arm: 100%" in err and "animate ghost: 100%" in err, err

@@ -284,7 +284,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         exp = config.build_experiment(cfg)
         ctrl = config.build_controller(cfg, exp.arm)
     with _interrupts_counted() as interrupts, _staged(args, "simulate") as stage:
-        res = pdpso.simulate(exp, ctrl)
+        res = pdpso.simulate(exp, ctrl, progress=not args.no_progress and sys.stderr.isatty())
         res.save(stage.folder / "result.npz")
         arm = exp.arm
         summary = {
@@ -364,6 +364,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
     names = {"html": "--html", "item": "--item", "urdf": "--urdf", "package_dirs": "--package-dir"}
     names.update({"fps": "--fps", "camera": "--camera", "at": "--at"})
     scene = {k: getattr(args, k) for k in ("fps", "camera", "at") if getattr(args, k) is not None}
+    scene["progress"] = sys.stderr.isatty()  # a bar on a terminal, once posing takes 2 s
     with _named_by_options(names):
         path = viz.animate_cli(
             args.result,

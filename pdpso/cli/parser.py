@@ -322,6 +322,11 @@ def build_parser() -> argparse.ArgumentParser:
         "and overview.png into the results folder.",
     )
     _add_model_options(p, controller=True)
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (shown on a terminal once a run takes over 2 s)",
+    )
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +50,7 @@ class ClosedLoop:
         early_stop: EarlyStop | None,
     ) -> None:
         n, n_samples, dt = exp.n, exp.n_samples, exp.dt
+        self.bar: Any = None  # a progress bar over simulated time, set by simulate(progress=)
         self.plant, self.ctrl, self.ref, self.load = exp.true_plant, ctrl, exp.reference, exp.loads
         self.B, self.n, self.N, self.dt = batch, n, n_samples, dt
         self.period = period = exp.control_period
@@ -184,6 +186,8 @@ class ClosedLoop:
             self.tau_samples[rows, j] = tau
 
     def observe_dense(self, pieces: integrators.DensePieces) -> None:
+        if self.bar is not None:
+            self.advance(float((pieces.t0 + pieces.h).min()))
         hold_from = self.cost.hold_from
         if not self.record and hold_from is not None and self.tracker is None:
             held = pieces.t0 >= hold_from
@@ -196,7 +200,13 @@ class ClosedLoop:
         starts, k, t, y = pieces.points()
         self.observe(pieces.rows, pieces.count, starts, k, t, y)
 
+    def advance(self, t: float) -> None:
+        """Move the progress bar to simulated time ``t`` [s] (the slowest item's)."""
+        self.bar.update(max(0.0, min(t, self.bar.total) - self.bar.n))
+
     def observe(self, rows, counts, starts, k, t, y) -> None:
+        if self.bar is not None and t.size:
+            self.advance(float(t.min()))
         self.cost.add_points(rows, starts, k, y[0])
         if self.tracker is not None:
             self.tracker.add_points(rows, starts, y[0], y[1])
@@ -210,6 +220,25 @@ class ClosedLoop:
         return self.cost.should_stop(rows, integ)
 
 
+#: seconds a simulation runs before its progress bar shows (``simulate(progress=True)``)
+PROGRESS_DELAY = 2.0
+
+
+def _progress_bar(t_final: float, what: str) -> Any:
+    """A tqdm bar over simulated time [s] that shows only once :data:`PROGRESS_DELAY` has
+    passed (tqdm's notebook bar under Jupyter)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=t_final,
+        desc=what,
+        unit="s",
+        delay=PROGRESS_DELAY,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} s simulated "
+        "[{elapsed}<{remaining}]",
+    )
+
+
 @strict_keywords(hints=setting_hints())
 def simulate(
     experiment: Experiment,
@@ -219,6 +248,7 @@ def simulate(
     integrals: Sequence[str] = (),
     early_stop: EarlyStop | None = None,
     batch: int | None = None,
+    progress: bool = False,
 ) -> SimResult:
     """Simulate the closed loop of an experiment for one or many gain sets (batch items) at once.
 
@@ -238,6 +268,8 @@ def simulate(
             ``stopped``); its cost's running integrals are added to ``integrals``. Exact: the
             cost only grows with time.
         batch: force a batch size (otherwise from the gains and the initial states).
+        progress: show a progress bar over simulated time on stderr once the run has taken
+            :data:`PROGRESS_DELAY` seconds (a shorter run shows none).
 
     With ``solver.integrator="rk4"`` and continuous control, a gain set whose error dynamics
     put h·λ outside RK4's stability region (h = dt / substeps) is not integrated: it is flagged
@@ -283,36 +315,44 @@ def simulate(
     check_memory(exp, B, record=record, n_integrals=len(integrals))
     bound_ctrl = controller.bind(exp.arm, B, exp.actuator_limit())
     system = ClosedLoop(exp, bound_ctrl, B, integrals, record, early_stop)
+    if progress:
+        system.bar = _progress_bar(exp.times[-1], "simulate")
     y0 = np.zeros((system.n_blocks, B, n))
     y0[0], y0[1] = q0, v0
     ratio = None if exp.control_period is None else round(exp.control_period / exp.dt)
-    if exp.solver.integrator == "rk4":
-        unstable = None if ratio is not None else rk4_instability(exp, controller, bound_ctrl)
-        out = integrators.rk4(
-            system,
-            y0,
-            exp.dt,
-            exp.n_samples,
-            steps_per_sample=exp.solver.substeps,
-            control_every=ratio and ratio * exp.solver.substeps,
-            bound=exp.solver.bound,
-            skip=unstable if unstable is not None and any(unstable) else None,
-        )
-        if record:
-            system.series[:, :, 0] = y0[: system.n_state_blocks]
-    else:
-        out = integrators.adaptive(
-            system,
-            y0,
-            exp.dt,
-            exp.n_samples,
-            tableau=integrators.tableau(exp.solver.integrator),
-            rtol=exp.tolerance[0],
-            atol=exp.solver.atol,
-            max_step=np.inf if exp.solver.max_step is None else exp.solver.max_step,
-            control_period=exp.control_period,
-            bound=exp.solver.bound,
-        )
+    try:
+        if exp.solver.integrator == "rk4":
+            unstable = None if ratio is not None else rk4_instability(exp, controller, bound_ctrl)
+            out = integrators.rk4(
+                system,
+                y0,
+                exp.dt,
+                exp.n_samples,
+                steps_per_sample=exp.solver.substeps,
+                control_every=ratio and ratio * exp.solver.substeps,
+                bound=exp.solver.bound,
+                skip=unstable if unstable is not None and any(unstable) else None,
+            )
+            if record:
+                system.series[:, :, 0] = y0[: system.n_state_blocks]
+        else:
+            out = integrators.adaptive(
+                system,
+                y0,
+                exp.dt,
+                exp.n_samples,
+                tableau=integrators.tableau(exp.solver.integrator),
+                rtol=exp.tolerance[0],
+                atol=exp.solver.atol,
+                max_step=np.inf if exp.solver.max_step is None else exp.solver.max_step,
+                control_period=exp.control_period,
+                bound=exp.solver.bound,
+            )
+        if system.bar is not None:
+            system.advance(system.bar.total)
+    finally:
+        if system.bar is not None:
+            system.bar.close()
 
     t = exp.times
     res = SimResult(

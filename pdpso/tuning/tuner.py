@@ -225,7 +225,10 @@ def tune(
         started = time.perf_counter()
         try:
             final = simulate(
-                exp, ComputedTorque(best["kp"], best["kd"], best["ki"]), integrals=cost.integrals
+                exp,
+                ComputedTorque(best["kp"], best["kd"], best["ki"]),
+                integrals=cost.integrals,
+                progress=run.progress,
             )
             report = None
             if scenarios is not None:

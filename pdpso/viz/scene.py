@@ -69,6 +69,7 @@ class _Options:
     ghost_geometry: str = "auto"
     at: float | None = None
     loop: bool = True
+    progress: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.item, bool) or not isinstance(self.item, int | np.integer):
@@ -292,12 +293,15 @@ class _PoseRecorder:
             self._sink.append(np.array(matrix, dtype=float))
 
 
-def _tracks(pv: MeshcatVisualizer, qs: Array) -> dict[str, Array]:
-    """Transforms (F, 4, 4) of every object of ``pv`` along the configurations ``qs`` (F, n)."""
+def _tracks(pv: MeshcatVisualizer, qs: Array, progress: str | None = None) -> dict[str, Array]:
+    """Transforms (F, 4, 4) of every object of ``pv`` along the configurations ``qs`` (F, n);
+    with ``progress``, a bar of that name over the frames once it takes 2 s."""
+    from tqdm.auto import tqdm
+
     viewer, recorder = pv.viewer, _PoseRecorder()
     pv.viewer = recorder
     try:
-        for q in qs:
+        for q in tqdm(qs, desc=progress, unit="frame", delay=2.0, disable=progress is None):
             pv.display(q)
     finally:
         pv.viewer = viewer
@@ -407,12 +411,13 @@ def _draw(vis: meshcat.Visualizer, arm: Arm, frames: _Frames, opts: _Options) ->
     tolerance = VISUAL_TOLERANCE * _view(vis, arm, frames, opts.camera)
     geom = _geometry(arm, opts.geometry)
     pv = _load(vis, arm, geom, "arm", None)
-    moving = _moving(vis, _tracks(pv, frames.q))
+    bar = (lambda what: f"animate {what}") if opts.progress else (lambda what: None)
+    moving = _moving(vis, _tracks(pv, frames.q, bar("arm")))
     pv.display(frames.at_q)
     visible: dict[str, Array] = {}
     if opts.ghost:
         ghost = _load(vis, arm, _ghost_geometry(arm, opts, geom), "ghost", GHOST_RGBA)
-        desired = _tracks(ghost, frames.q_des)
+        desired = _tracks(ghost, frames.q_des, bar("ghost"))
         moving |= _moving(vis, desired)
         visible = _ghost_visible(vis, ghost, frames, desired, tolerance)
         ghost.display(frames.at_q_des)
@@ -507,6 +512,7 @@ def export_html(
     ghost_geometry: str = "auto",
     at: float | None = None,
     loop: bool = True,
+    progress: bool = False,
 ) -> Path:
     """Write a self-contained HTML page that plays the run in real time (no server needed).
 
@@ -537,6 +543,8 @@ def export_html(
             arm's collision meshes are usually much smaller), else ``geometry``.
         at: open paused at this time of the run [s] (for stills) instead of playing from the start.
         loop: repeat the animation forever; otherwise it stops on its last frame.
+        progress: show a bar over the frames on stderr while they are posed, once that takes
+            2 s (a long run of a mesh arm).
 
     Returns:
         The path written.
@@ -558,6 +566,7 @@ def export_html(
         ghost_geometry=ghost_geometry,
         at=at,
         loop=loop,
+        progress=progress,
     )
     path = Path(path)
     if path.is_dir() or not path.parent.is_dir():
