@@ -180,3 +180,22 @@ def test_the_verification_keeps_or_backtracks():
     x, cost, report = refine(_Quadratic(), _verified(150.0), layout, box, x0, cost0, **options)
     assert not report.accepted and np.array_equal(x, x0) and cost == cost0
     assert report.cost_after == report.cost_before == cost0
+
+
+def test_ctrl_c_during_the_polish_keeps_the_search_s_answer(monkeypatch):
+    """The search is complete when the polish starts: an interrupt there carries its best."""
+    from pdpso.exceptions import TuningInterrupted
+    from pdpso.tuning import tuner
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tuner, "refine", interrupted)
+    step = paper.tuning_experiment().replace(t_final=0.5)
+    space = pdpso.SearchSpace(bounds={"kp": (1, 1000), "kd": (1, 100)})
+    search = pdpso.PSOConfig(n_particles=4, iterations=3, seed=0)
+    with pytest.raises(TuningInterrupted) as info:
+        pdpso.tune(step, space, optimizer=search, polish=True)
+    plain = pdpso.tune(step, space, optimizer=search)
+    assert info.value.n_iterations == 3 and info.value.cost == plain.search.cost
+    assert info.value.gains == {k: v.tolist() for k, v in plain.gains.items()}

@@ -201,26 +201,29 @@ def tune(
         search_time = time.perf_counter() - started
         position, best_cost, polished = found.position, float(found.cost), None
         if polish:
-            position, best_cost, polished = refine(
-                lambda g: cost_gradient(
-                    exp,
-                    g["kp"],
-                    g["kd"],
-                    g["ki"],
-                    criterion=cost.criterion,
-                    effort_weight=cost.effort_weight,
-                ),
-                evaluate,
-                layout,
-                box,
-                found.position,
-                float(found.cost),
-                period=exp.control_period if exp.rate is not None else None,
-                delay=exp.sampling.delay,
-                margin=margin,
-                phase=phase,
-                search_simulations=found.n_evaluations,
-            )
+            try:
+                position, best_cost, polished = refine(
+                    lambda g: cost_gradient(
+                        exp,
+                        g["kp"],
+                        g["kd"],
+                        g["ki"],
+                        criterion=cost.criterion,
+                        effort_weight=cost.effort_weight,
+                    ),
+                    evaluate,
+                    layout,
+                    box,
+                    found.position,
+                    float(found.cost),
+                    period=exp.control_period if exp.rate is not None else None,
+                    delay=exp.sampling.delay,
+                    margin=margin,
+                    phase=phase,
+                    search_simulations=found.n_evaluations,
+                )
+            except KeyboardInterrupt as e:  # the search is complete: keep its answer
+                raise _interrupted(layout, found, run.checkpoint_path) from e
         best = layout.gains(position)
         started = time.perf_counter()
         try:
