@@ -472,3 +472,27 @@ def test_reproduce_from_python_keeps_an_earlier_run(tmp_path):
     with pytest.raises(pdpso.ConfigError, match="overwrite=True"):
         pdpso.paper.reproduce(out, iterations=1, animate=False, progress=False)
     assert (out / "summary.json").read_text(encoding="utf-8") == "{}"
+
+
+def test_a_full_disk_under_the_api_s_writers_names_the_file_and_errno(tmp_path, monkeypatch):
+    """SimResult.save and TuningResult.save_gains let the writer's OutputError through (an
+    OSError with its errno), the earlier file untouched."""
+    import errno
+    import os
+
+    from pdpso.exceptions import OutputError
+
+    res = pdpso.simulate(
+        pdpso.Experiment(pdpso.paper_arm(), t_final=0.02), pdpso.ComputedTorque(1, 1)
+    )
+    res.save(tmp_path / "run.npz")
+    before = (tmp_path / "run.npz").read_bytes()
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OutputError, match=r"run\.npz: cannot be written: .* \[ENOSPC\]") as info:
+        res.save(tmp_path / "run.npz")
+    assert info.value.errno == errno.ENOSPC
+    assert (tmp_path / "run.npz").read_bytes() == before

@@ -231,6 +231,7 @@ class SimResult:
 
         Raises:
             ConfigError: the path is a folder, or its folder is missing or cannot be written.
+            OutputError: writing failed (a full disk: the message names the file and errno).
         """
         path = Path(path)
         arrays = {
@@ -256,10 +257,7 @@ class SimResult:
         def write(fh: IO) -> None:
             np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
 
-        try:
-            return atomic_write(path, write)
-        except OSError as e:  # a disk that fills up, a folder that vanishes while writing
-            raise ConfigError(str(path), "a writable file path", e.strerror or str(e)) from e
+        return atomic_write(path, write)  # an OutputError names the file and errno
 
     @classmethod
     def load(cls, path: str | Path) -> SimResult:

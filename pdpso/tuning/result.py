@@ -125,7 +125,9 @@ class TuningResult:
             overwrite: replace an existing file (otherwise that is an error).
 
         Raises:
-            ConfigError: the file exists (without ``overwrite``) or cannot be written.
+            ConfigError: the file exists (without ``overwrite``), or its folder cannot be
+                written.
+            OutputError: writing failed (a full disk: the message names the file and errno).
         """
         path = Path(path)
         if path.exists() and not overwrite:
@@ -143,10 +145,7 @@ class TuningResult:
             text = "\n".join(lines) + "\n"
         else:
             text = json.dumps(table, indent=2) + "\n"
-        try:
-            return atomic_write(path, text)
-        except OSError as e:
-            raise ConfigError(str(path), "a writable file path", e.strerror or str(e)) from e
+        return atomic_write(path, text)  # an OutputError names the file and errno
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no time series), in format :data:`RESULT_FORMAT`."""
