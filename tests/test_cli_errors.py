@@ -415,3 +415,24 @@ def test_warnings_are_one_line_each(tmp_path, capsys):
     assert err and all(line.startswith("pdpso: warning: ") for line in err), err
     assert any("link 'lbr_iiwa_link_0' <inertia>" in line for line in err), err
     assert not any("UserWarning" in line or "warnings.warn" in line for line in err), err
+
+
+def test_ctrl_c_while_the_commands_load_is_the_interrupted_line(monkeypatch, capsys):
+    """The console script imports the commands inside its own Ctrl-C handling: an interrupt
+    while they load (the first fraction of a second) ends in one line and status 130."""
+    import sys
+
+    from pdpso.__main__ import run
+
+    class Interrupting:
+        def find_spec(self, name, path=None, target=None):
+            if name == "pdpso.cli.main":
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, "pdpso.cli.main")
+    monkeypatch.setattr(sys, "meta_path", [Interrupting(), *sys.meta_path])
+    with pytest.raises(SystemExit) as info:
+        run()
+    assert info.value.code == 130
+    assert capsys.readouterr().err == "pdpso: interrupted\n"

@@ -37,6 +37,7 @@ RANKS = {
     "viz": 4,
     "paper": 5,
     "cli": 6,
+    "__main__": 6,
 }
 
 

@@ -1,5 +1,3 @@
-import sys
+from pdpso.__main__ import run
 
-from pdpso.cli.main import main
-
-sys.exit(main())
+run()
