@@ -26,6 +26,7 @@ earlier run's files go only then). A run that fails or is interrupted leaves ``O
 and its partial output in ``OUT/failed-<time>/`` or ``OUT/interrupted-<time>/``, named in its
 line. Ctrl-C during ``tune`` prints the best gains so far and, without a checkpoint, writes them
 to ``interrupted.json`` there (``pdpso simulate --from`` re-runs them); it exits with 130.
+SIGTERM is taken as Ctrl-C (worker processes are stopped, temporary folders removed).
 """
 
 from __future__ import annotations
