@@ -142,7 +142,8 @@ def test_the_real_thing_defaults_only(robot):
     the gains up to the stability limit; the margins, not the box, stop the search.)"""
     arm = pdpso.Arm.from_robot_data(robot)
     exp = pdpso.Experiment(arm=arm)
-    result = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=20, iterations=25, seed=0))
+    # 12 x 15 is the smallest budget tried that passes on both (20 x 25 did too, in 2.5x the time)
+    result = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=12, iterations=15, seed=0))
     box = pdpso.tuning.default_bounds(exp)
     omega = np.sqrt(result.gains["kp"])
     zeta = result.gains["kd"] / (2 * omega)
