@@ -12,6 +12,7 @@ import pytest
 
 import pdpso
 from pdpso import plots
+from pdpso.paper import figures
 
 KP, KD = 645.477, 43.905  # the paper's Table 1 PSO gains
 LABELS = ["paper PSO gains", "softer PD"]
@@ -103,7 +104,7 @@ def _png_size(path: Path) -> tuple[int, int]:
 def paper_set(tmp_path_factory, case1, case2, step, pso) -> tuple[Path, dict[str, Path]]:
     folder = tmp_path_factory.mktemp("paper") / "figs"
     results = {"case1": _runs(case1), "case2": {LABELS[0]: (case2, 0), LABELS[1]: (case2, 1)}}
-    return folder, plots.paper_figures(results, pso, folder, step_results=step, dpi=DPI)
+    return folder, figures.paper_figures(results, pso, folder, step_results=step, dpi=DPI)
 
 
 @pytest.mark.slow
@@ -129,21 +130,21 @@ def test_paper_figures_are_not_blank(paper_set):
 
 
 def test_paper_figures_skips_what_is_not_given(tmp_path, case1):
-    out = plots.paper_figures({"case1": _runs(case1)}, None, tmp_path, dpi=DPI)
+    out = figures.paper_figures({"case1": _runs(case1)}, None, tmp_path, dpi=DPI)
     assert list(out) == [name for name in EXPECTED_FILES if "case1" in name]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}.png" for n in out)
 
 
 def test_paper_figures_rejects_bad_results_before_writing(tmp_path, case1):
     with pytest.raises(pdpso.ConfigError, match="results"):
-        plots.paper_figures({"case3": _runs(case1)}, None, tmp_path)
+        figures.paper_figures({"case3": _runs(case1)}, None, tmp_path)
     with pytest.raises(ValueError, match="disturbance"):
-        plots.paper_figures({"case1": _runs(case1), "case2": _runs(case1)}, None, tmp_path)
+        figures.paper_figures({"case1": _runs(case1), "case2": _runs(case1)}, None, tmp_path)
     view = case1.item(0)
     first = [a[:, :1] for a in (view.q, view.v, view.tau, view.q_des, view.v_des)]
     one_joint = pdpso.sim.RunView(view.t, *first, None, False)
     with pytest.raises(pdpso.ConfigError, match="2-joint"):
-        plots.paper_figures({"case1": [("one joint", one_joint)]}, None, tmp_path)
+        figures.paper_figures({"case1": [("one joint", one_joint)]}, None, tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 

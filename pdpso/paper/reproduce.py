@@ -265,10 +265,10 @@ def _reproduce(
         log(f"      {name:22s} held-out cost mean {row['mean']:.4g}, worst {row['worst']:.4g}")
 
     log(f"[3/4] figures ({time.perf_counter() - started:.1f} s)")
-    from pdpso import plots  # matplotlib only when drawing
+    from pdpso.paper.figures import paper_figures  # matplotlib only when drawing
 
     step_runs = [(labels[g.name], step, i) for i, g in enumerate(gain_sets)]
-    figures = plots.paper_figures(
+    figures = paper_figures(
         results,
         tuned.search,
         out / "figures",
