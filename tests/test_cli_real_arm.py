@@ -46,11 +46,16 @@ def test_tune_a_real_arm_writes_its_gains_by_joint(tmp_path, capsys):
     argv = ["tune", "--robot", "ur5", "--t-final", "0.2", "--particles", "4"]
     argv += ["--iterations", "1", "--no-progress", "--max-saturation", "0.05"]
     status, _, text = run_cli(capsys, *argv, "--out", out, "--no-figures")
-    assert status == 0 and "limits:" in text
-    gains = json.loads((out / "gains.json").read_text())
+    # 4 gain sets on six joints: none keeps both margins; the run is written, and says so
+    assert status == 3 and "limits:" in text and "infeasible:" in text
+    saved = json.loads((out / "gains.json").read_text())
+    assert saved["feasible"] is False and saved["format"] == "pdpso.gains/1"
+    assert saved["control_rate"] == 500.0 and saved["law"] == "computed_torque"
+    gains = saved["joints"]
     assert next(iter(gains)) == "shoulder_pan_joint"
     assert set(gains["wrist_3_joint"]) == {"kp", "kd", "ki"}
     tuning = json.loads((out / "summary.json").read_text())["tuning"]
+    assert tuning["feasible"] is False
     assert tuning["config"]["space"]["sharing"] == "per_joint"
     assert tuning["config"]["cost"]["max_saturation"] == 0.05
     assert set(tuning["joints"]) == set(gains)
@@ -81,10 +86,10 @@ def test_relative_paths_are_recorded_absolute(tmp_path, capsys, monkeypatch):
 def test_natural_coordinate_bounds_from_the_command_line(tmp_path, capsys):
     argv = ["tune", "--robot", "ur5", "--t-final", "0.1", "--particles", "4", "--iterations", "1"]
     argv += ["--no-progress", "--no-figures", "--bounds-omega", "10,200"]
-    assert run_cli(capsys, *argv, "--out", tmp_path / "a")[0] == 0
+    assert run_cli(capsys, *argv, "--out", tmp_path / "a")[0] in (0, 3)  # 3: infeasible
     config = json.loads((tmp_path / "a" / "summary.json").read_text())["tuning"]["config"]
     assert config["space"]["bounds"] == {"omega": [10.0, 200.0], "zeta": [0.3, 2.0]}
-    gains = json.loads((tmp_path / "a" / "gains.json").read_text())
+    gains = json.loads((tmp_path / "a" / "gains.json").read_text())["joints"]
     assert all(10.0**2 <= g["kp"] <= 200.0**2 for g in gains.values())
     one_error(capsys, [*argv[:-2], "--bounds-zeta", "0.5,1", "--out", tmp_path / "b"], "omega")
     one_error(capsys, [*argv, "--bounds-kp", "1,10", "--out", tmp_path / "c"], "bounds", "kp")

@@ -115,7 +115,11 @@ def test_a_search_that_finds_nothing_feasible_says_so(tmp_path, capsys):
     status, _, text = run_cli(
         capsys, *argv, "--seed", "0", "--no-progress", "--no-figures", "--out", tmp_path / "none"
     )
-    assert status == 0 and "infeasible: no gain set the search tried was feasible" in text
+    assert status == 3 and "infeasible: no gain set the search tried was feasible" in text
+    assert json.loads((tmp_path / "none" / "gains.json").read_text())["feasible"] is False
+    assert (
+        json.loads((tmp_path / "none" / "summary.json").read_text())["tuning"]["feasible"] is False
+    )
     # the paper's arm (continuous control, no limits): every gain set is feasible, no such line
     status, _, text = run_cli(capsys, "tune", *SMALL, "--no-progress", "--out", tmp_path / "some")
     assert status == 0 and "infeasible" not in text
@@ -140,7 +144,7 @@ def test_an_arm_without_a_rated_payload_says_so_and_takes_one(tmp_path, capsys):
     argv = ["tune", "--urdf", urdf, "--robust", "--scenarios", "2", "--t-final", "0.2"]
     argv += ["--particles", "4", "--iterations", "2", "--seed", "0", "--no-progress"]
     status, err, text = run_cli(capsys, *argv, "--no-figures", "--out", tmp_path / "none")
-    assert status == 0, err
+    assert status in (0, 3), err  # 3: no feasible gain set at this budget (the notes stand)
     notes = [line for line in err if "vary no payload" in line]
     assert len(notes) == 1 and notes[0].startswith("pdpso: warning: "), err
     assert "'arm2' has no rated payload" in notes[0] and "payload=(lo, hi)" in notes[0]
@@ -155,7 +159,7 @@ def test_an_arm_without_a_rated_payload_says_so_and_takes_one(tmp_path, capsys):
     status, err, _ = run_cli(
         capsys, *argv, "--payload", "0,1.5", "--no-figures", "--out", tmp_path / "some"
     )
-    assert status == 0 and not any("payload" in line for line in err), err
+    assert status in (0, 3) and not any("payload" in line for line in err), err
     summary = json.loads((tmp_path / "some" / "summary.json").read_text())
     assert summary["tuning"]["config"]["scenarios"]["notes"] == []
     assert all(0 <= s["payload"] <= 1.5 for s in summary["tuning"]["robust"]["scenarios"])

@@ -392,3 +392,23 @@ def test_prismatic_joints_are_labelled_in_metres_and_newtons(case1):
     fig = plots.step_response(mixed)
     assert fig.axes[1].get_ylabel().endswith("[m]")
     matplotlib.pyplot.close("all")
+
+
+def test_cost_curve_marks_the_penalty_level_when_the_search_reached_it():
+    """An infeasible search's costs lie at or above the penalty: a dashed line marks it; a
+    feasible one's never reach it, and no line is drawn."""
+    infeasible = pdpso.optimizers.SearchHistory(
+        best=np.array([1500.0, 1200.0, 1100.0]),
+        mean=np.array([2000.0, 1500.0, 1300.0]),
+        median=np.array([1800.0, 1400.0, 1200.0]),
+        diversity=np.ones(3),
+    )
+    labels = [ln.get_label() for ln in plots.cost_curve(infeasible, penalty=1e3).axes[0].lines]
+    assert labels[-1] == "penalty: infeasible above" and len(labels) == 3
+    feasible = pdpso.optimizers.SearchHistory(
+        best=np.array([0.3, 0.2, 0.1]),
+        mean=np.array([0.5, 0.3, 0.2]),
+        median=np.array([0.4, 0.3, 0.2]),
+        diversity=np.ones(3),
+    )
+    assert len(plots.cost_curve(feasible, penalty=1e3).axes[0].lines) == 2

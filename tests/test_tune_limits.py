@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 import pdpso
 from pdpso.exceptions import ConfigError
@@ -125,11 +126,17 @@ def test_tune_a_real_arm_per_joint_and_write_its_gains(ur5, tmp_path):
     assert result.to_dict()["joints"] == joints
     path = result.save_gains(tmp_path / "gains.json")
     data = json.loads(path.read_text())
-    assert data[ur5.joint_names[3]]["kd"] == pytest.approx(result.gains["kd"][3])
+    assert data["joints"][ur5.joint_names[3]]["kd"] == pytest.approx(result.gains["kd"][3])
+    assert data["feasible"] == result.feasible and data["delay"] == exp.sampling.delay
+    assert data["units"] == {"kp": "1/s²", "kd": "1/s", "ki": "1/s³"}
+    assert data["experiment_fingerprint"] == exp.fingerprint()
     with pytest.raises(ConfigError, match="existing"):
         result.save_gains(path)
     text = result.save_gains(tmp_path / "gains.yaml").read_text()
-    assert f"{ur5.joint_names[5]}:\n  kp: " in text
+    assert (
+        text.startswith("# gains tuned by pdpso") and f"  {ur5.joint_names[5]}:\n    kp: " in text
+    )
+    assert yaml.safe_load(text) == data  # the YAML says what the JSON says
 
 
 @pytest.mark.slow

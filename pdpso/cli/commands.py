@@ -33,6 +33,8 @@ from pdpso.sim.experiment import SIMULATION_FIELDS
 from pdpso.sim.solver import Solver
 
 EXIT_USAGE = 2
+#: ``pdpso tune`` whose best gain set keeps no limit and margin set (feasible: false)
+EXIT_INFEASIBLE = 3
 #: the options (their argparse names) that set the [sampling] table's fields
 SAMPLING_OPTIONS = {
     "control_rate": "rate",

@@ -4,7 +4,8 @@ User errors (missing files, bad options, bad TOML fields) print one line, ``pdps
 and exit with status 2: the line names the option (``--dt``) or the field (``file: table.field``)
 and says what was expected and what was given. A value given by an option is named by the
 option and the field it sets: ``--dt (simulation.dt)``. A tuning whose every gain set diverged
-exits with 1, an interrupted run with 130.
+exits with 1, one whose best gain set is infeasible (it keeps no limit-and-margin set: its
+summary and gains files say ``feasible: false``) with 3, an interrupted run with 130.
 
 A table, field or option that belongs to another command or another kind of reference
 (``[pso]`` given to ``simulate``, ``--kp`` to ``tune``, ``amplitude`` on a step) is dropped with
@@ -46,8 +47,8 @@ from pdpso.exceptions import PdpsoError
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run a command; returns the exit status (0 done, 1 every gain set diverged, 2 bad input,
-    130 interrupted). Only pdpso's own errors become a one-line message: any other exception is
-    a bug and keeps its traceback."""
+    3 no feasible gain set found, 130 interrupted). Only pdpso's own errors become a one-line
+    message: any other exception is a bug and keeps its traceback."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -16,6 +16,7 @@ import numpy as np
 from pdpso.checks import integer
 from pdpso.cli import config
 from pdpso.cli.commands import (
+    EXIT_INFEASIBLE,
     EXIT_INTERRUPTED,
     SUMMARY_FORMAT,
     _check_checkpoint,
@@ -105,17 +106,18 @@ def cmd_tune(args: argparse.Namespace) -> int:
         f"results in {out}/"
     )
     print(_limits_row(result.limits))
-    if result.cost >= PENALTY:
-        # a finding about the run, beside the limits row (not a warning about the options)
-        print(
-            f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
-            "best leaves a limit, saturates too long or lacks the gain and phase margins); try "
-            "a larger swarm (--particles, --iterations)"
-        )
     if result.polish is not None:
         print(_polish_row(result.polish))
     if result.robust is not None:
         print(_robust_row(result.robust))
+    if not result.feasible:
+        # a finding about the run, beside the limits row (not a warning about the options)
+        print(
+            f"infeasible: no gain set the search tried was feasible (cost >= {PENALTY:g}: the "
+            "best leaves a limit, saturates too long or lacks the gain and phase margins); its "
+            "files say feasible: false; try a larger swarm (--particles, --iterations)"
+        )
+        return EXIT_INFEASIBLE
     return 0
 
 
@@ -241,12 +243,11 @@ def _write_tune(folder: Path, result: Any, exp: Any, no_figures: bool) -> None:
     if not no_figures:
         from pdpso import plots
 
-        plots.save_figure(
-            plots.cost_curve(search, title=f"{search.method} cost"), folder / "cost.png"
-        )
-        plots.save_figure(
-            plots.plot_result(result.simulation, title="best gains"), folder / "overview.png"
-        )
+        mark = "" if result.feasible else " (infeasible: no gain set kept the limits and margins)"
+        cost = plots.cost_curve(search, title=f"{search.method} cost{mark}", penalty=PENALTY)
+        plots.save_figure(cost, folder / "cost.png")
+        overview = plots.plot_result(result.simulation, title=f"best gains{mark}")
+        plots.save_figure(overview, folder / "overview.png")
         summary["files"]["figures"] = ["cost.png", "overview.png"]
     _write_summary(folder, summary)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import platform
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,10 @@ Array = np.ndarray
 #: the layout of :meth:`TuningResult.to_dict` (1: before it recorded one; ``"pso"`` for
 #: ``"search"``, flat search settings in ``config``)
 RESULT_FORMAT = "pdpso.tuning.result/2"
+#: the layout of the gains file :meth:`TuningResult.save_gains` writes
+GAINS_FORMAT = "pdpso.gains/1"
+#: the units of the computed-torque law's acceleration gains
+GAIN_UNITS = {"kp": "1/s²", "kd": "1/s", "ki": "1/s³"}
 
 
 @strict_keywords
@@ -75,7 +80,7 @@ class TuningResult:
     polish: PolishReport | None = None
 
     def _repr_html_(self) -> str:
-        return tuning_result_html(self, feasible=self.cost < PENALTY)
+        return tuning_result_html(self, feasible=self.feasible)
 
     def controller(self) -> ComputedTorque:
         """A :class:`ComputedTorque` with the tuned gains (the experiment's torque limit applies
@@ -86,6 +91,12 @@ class TuningResult:
     def diverged(self) -> bool:
         """Whether no gain set in the search gave a finite cost."""
         return not np.isfinite(self.cost)
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the best gain set keeps every limit and margin the cost required (its cost
+        is below :data:`~pdpso.tuning.cost.PENALTY`): False means the search found none."""
+        return bool(self.cost < PENALTY)
 
     @property
     def limits(self) -> LimitReport:
@@ -120,6 +131,13 @@ class TuningResult:
         """Write the gains, keyed by joint name, to a small file for a robot's controller
         configuration: YAML for a ``.yaml``/``.yml`` path, JSON otherwise; written atomically.
 
+        Beside the gains (``joints``: name → ``kp``, ``kd``, ``ki``) the file says what they
+        are: ``format`` (:data:`GAINS_FORMAT`), ``feasible`` (False: the search found no gain
+        set that keeps the limits and margins; do not use them), ``law`` (the computed-torque
+        law whose acceleration gains they are), ``units``, ``control_rate`` [Hz] (None:
+        continuous), ``delay`` [control periods] and ``experiment_fingerprint`` (of the
+        experiment tuned on, :meth:`Experiment.fingerprint`).
+
         Args:
             path: the file.
             overwrite: replace an existing file (otherwise that is an error).
@@ -134,17 +152,26 @@ class TuningResult:
             raise ConfigError(str(path), "a new file (or overwrite=True)", "an existing file")
         check_writable(path.parent, "path")
         names = self.simulation.joint_names
-        table = {
-            name: {k: float(v[j]) for k, v in self.gains.items()} for j, name in enumerate(names)
+        exp = self.experiment
+        content = {
+            "format": GAINS_FORMAT,
+            "feasible": self.feasible,
+            "law": self.controller().law,
+            "units": dict(GAIN_UNITS),
+            "control_rate": exp.rate,
+            "delay": exp.sampling.delay,
+            "experiment_fingerprint": exp.fingerprint(),
+            "joints": {
+                name: {k: float(v[j]) for k, v in self.gains.items()}
+                for j, name in enumerate(names)
+            },
         }
         if path.suffix in (".yaml", ".yml"):
-            lines = ["# computed-torque gains tuned by pdpso: kp [1/s²], kd [1/s], ki [1/s³]"]
-            for name, gains in table.items():
-                lines.append(f"{name}:")
-                lines += [f"  {k}: {v!r}" for k, v in gains.items()]
-            text = "\n".join(lines) + "\n"
+            text = _yaml(
+                content, "gains tuned by pdpso: acceleration gains of the computed-torque law"
+            )
         else:
-            text = json.dumps(table, indent=2) + "\n"
+            text = json.dumps(content, indent=2, ensure_ascii=False) + "\n"
         return atomic_write(path, text)  # an OutputError names the file and errno
 
     def to_dict(self) -> dict[str, Any]:
@@ -155,6 +182,7 @@ class TuningResult:
             "joints": self.joints() if self.simulation.recorded else None,
             "controller": self.controller().to_dict(),
             "cost": _finite_or_none(self.cost),
+            "feasible": self.feasible,
             "rms": [_finite_or_none(x) for x in self.simulation.rms()[0]],
             "search": self.search.to_dict(),
             "early_stopped_simulations": self.early_stopped,
@@ -164,6 +192,28 @@ class TuningResult:
             "versions": self.versions,
             "timings": self.timings,
         }
+
+
+#: a key YAML reads as the same text unquoted (a joint name, mostly), and words it would not
+_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*")
+_YAML_WORDS = {"true", "false", "null", "yes", "no", "on", "off", "y", "n"}
+
+
+def _yaml(content: dict[str, Any], title: str, indent: str = "") -> str:
+    """``content`` (nested dicts of numbers, texts, bools and None) as YAML, a comment first;
+    texts (and keys that are not plain names) are written as JSON strings, which YAML reads as
+    they are."""
+    lines = [f"# {title}"] if title else []
+    for key, value in content.items():
+        name = str(key)
+        if not _PLAIN.fullmatch(name) or name.lower() in _YAML_WORDS:
+            name = json.dumps(name, ensure_ascii=False)
+        if isinstance(value, dict):
+            lines.append(f"{indent}{name}:")
+            lines.append(_yaml(value, "", indent + "  ").rstrip("\n"))
+        else:
+            lines.append(f"{indent}{name}: {json.dumps(value, ensure_ascii=False)}")
+    return "\n".join(lines) + "\n"
 
 
 def _finite_or_none(x: float) -> float | None:
