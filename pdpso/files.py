@@ -118,6 +118,8 @@ RUN_FILES = (
     "interrupted.json",
     "result.npz",
     "gains.json",
+    "joint_impedance.json",
+    "ros2_control.yaml",
     "overview.png",
     "cost.png",
     "report.md",

@@ -293,6 +293,7 @@ def test_a_tune_run_replaces_a_simulate_run_only_with_overwrite(tmp_path, capsys
     assert _summary(tmp_path)["command"] == "tune"
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "gains.json",
+        "joint_impedance.json",
         "result.npz",
         "summary.json",
     ]

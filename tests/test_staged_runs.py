@@ -341,6 +341,7 @@ def test_a_swallowed_ctrl_c_after_the_search_still_interrupts_tune(earlier, caps
     assert sorted(p.name for p in saved.parent.iterdir()) == [
         "gains.json",
         "interrupted.json",
+        "joint_impedance.json",
         "result.npz",
         "summary.json",
     ]

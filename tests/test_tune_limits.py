@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 import pdpso
+import pdpso.paper
 from pdpso.exceptions import ConfigError
 from pdpso.sim import Sampling
 from pdpso.tuning.cost import PENALTY, Cost
@@ -172,3 +173,43 @@ def test_the_real_thing_defaults_only(robot):
     paper = pdpso.simulate(exp, pdpso.ComputedTorque(645.477, 43.905), record=False)
     assert paper.limits().within(0.01)[0]  # feasible there too: compare the costs
     assert result.simulation.rms().sum() * 2 <= paper.rms().sum()
+
+
+def test_a_ur5_tuning_hands_off_to_ros2_control_and_joint_impedance(ur5, tmp_path):
+    """The ros2_control parameters file parses back with the layout of ros2_controllers'
+    joint_trajectory_controller (the controller manager's update rate and the controller's
+    type; joints, an effort command interface, position and velocity states, gains {p, d, i}
+    per joint), and its gains are the torque equivalents Kp·M_jj, Kd·M_jj at the home pose,
+    which the impedance file gives with their range over the run."""
+    exp = pdpso.Experiment(arm=ur5, t_final=0.2)
+    result = pdpso.tune(exp, optimizer=pdpso.PSOConfig(n_particles=4, iterations=2, seed=1))
+    params = yaml.safe_load(result.save_gains(tmp_path / "r.yaml", kind="ros2_control").read_text())
+    manager = params["controller_manager"]["ros__parameters"]
+    assert manager["update_rate"] == 500
+    assert manager["joint_trajectory_controller"] == {
+        "type": "joint_trajectory_controller/JointTrajectoryController"
+    }
+    jtc = params["joint_trajectory_controller"]["ros__parameters"]
+    assert jtc["joints"] == ur5.joint_names
+    assert jtc["command_interfaces"] == ["effort"]
+    assert jtc["state_interfaces"] == ["position", "velocity"]
+    inertia = np.diag(ur5.mass_matrix(ur5.home))
+    for j, name in enumerate(ur5.joint_names):
+        assert set(jtc["gains"][name]) == {"p", "d", "i"}
+        assert jtc["gains"][name]["p"] == pytest.approx(result.gains["kp"][j] * inertia[j])
+        assert jtc["gains"][name]["d"] == pytest.approx(result.gains["kd"][j] * inertia[j])
+    impedance = json.loads(result.save_gains(tmp_path / "i.json", kind="impedance").read_text())
+    assert impedance["format"] == "pdpso.impedance/1" and impedance["control_rate"] == 500.0
+    assert impedance["feasible"] == result.feasible
+    for name, row in impedance["joints"].items():
+        assert row["stiffness"] == pytest.approx(jtc["gains"][name]["p"])
+        lo, hi = row["stiffness_range"]
+        assert 0 < lo <= hi
+    with pytest.raises(ConfigError, match="kind"):
+        result.save_gains(tmp_path / "x.json", kind="moveit")
+    continuous = pdpso.tune(
+        pdpso.paper.tuning_experiment().replace(t_final=0.2),
+        optimizer=pdpso.PSOConfig(n_particles=2, iterations=1, seed=0),
+    )
+    with pytest.raises(ConfigError, match="sampled control"):
+        continuous.save_gains(tmp_path / "c.yaml", kind="ros2_control")

@@ -228,16 +228,22 @@ def _polish_row(report: Any) -> str:
 
 
 def _write_tune(folder: Path, result: Any, exp: Any, no_figures: bool) -> None:
-    """A finished tuning's files: result.npz, gains.json, the figures and summary.json."""
+    """A finished tuning's files: result.npz, gains.json, joint_impedance.json, ros2_control.yaml
+    (under sampled control), the figures and summary.json."""
     result.simulation.save(folder / "result.npz")
-    result.save_gains(folder / "gains.json")
+    files = {"result": "result.npz", "gains": "gains.json", "impedance": "joint_impedance.json"}
+    if exp.rate is not None:  # a ros2_control loop runs at a rate
+        files["ros2_control"] = "ros2_control.yaml"
+    for kind, name in files.items():
+        if kind != "result":
+            result.save_gains(folder / name, kind="gains" if kind == "gains" else kind)
     summary = {
         "command": "tune",
         "arm": exp.arm.describe(),
         "experiment": exp.to_dict(),
         "controller": result.controller().to_dict(),
         "tuning": result.to_dict(),
-        "files": {"result": "result.npz", "gains": "gains.json"},
+        "files": files,
     }
     search = result.search
     if not no_figures:

@@ -12,14 +12,13 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import platform
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from pdpso.checks import strict_keywords
+from pdpso.checks import choice, strict_keywords
 from pdpso.display import tuning_result_html
 from pdpso.exceptions import ConfigError
 from pdpso.files import atomic_write, check_writable
@@ -40,6 +39,16 @@ RESULT_FORMAT = "pdpso.tuning.result/2"
 GAINS_FORMAT = "pdpso.gains/1"
 #: the units of the computed-torque law's acceleration gains
 GAIN_UNITS = {"kp": "1/s²", "kd": "1/s", "ki": "1/s³"}
+#: the layout of the torque-equivalent file (``save_gains(kind="impedance")``) and its units
+IMPEDANCE_FORMAT = "pdpso.impedance/1"
+IMPEDANCE_UNITS = {
+    "inertia": "kg·m² (kg for a prismatic joint)",
+    "stiffness": "N·m/rad (N/m)",
+    "damping": "N·m·s/rad (N·s/m)",
+    "integral": "N·m/(rad·s) (N/(m·s))",
+}
+#: the kinds of file :meth:`TuningResult.save_gains` writes
+GAIN_FILES = ("gains", "impedance", "ros2_control")
 
 
 @strict_keywords
@@ -127,47 +136,61 @@ class TuningResult:
         return out
 
     @strict_keywords
-    def save_gains(self, path: str | Path, *, overwrite: bool = False) -> Path:
-        """Write the gains, keyed by joint name, to a small file for a robot's controller
-        configuration: YAML for a ``.yaml``/``.yml`` path, JSON otherwise; written atomically.
+    def save_gains(self, path: str | Path, *, kind: str = "gains", overwrite: bool = False) -> Path:
+        """Write the tuned gains to a file for a robot's controller configuration, atomically.
 
-        Beside the gains (``joints``: name → ``kp``, ``kd``, ``ki``) the file says what they
-        are: ``format`` (:data:`GAINS_FORMAT`), ``feasible`` (False: the search found no gain
-        set that keeps the limits and margins; do not use them), ``law`` (the computed-torque
-        law whose acceleration gains they are), ``units``, ``control_rate`` [Hz] (None:
-        continuous), ``delay`` [control periods] and ``experiment_fingerprint`` (of the
-        experiment tuned on, :meth:`Experiment.fingerprint`).
+        Every kind says what its gains are: ``feasible`` (False: the search found no gain set
+        that keeps the limits and margins; do not use them), the ``law`` whose gains they are,
+        their units, ``control_rate`` [Hz] (None: continuous), ``delay`` [control periods] and
+        the ``experiment_fingerprint`` (:meth:`Experiment.fingerprint`).
 
         Args:
             path: the file.
+            kind: ``"gains"``: the computed-torque law's acceleration gains under ``joints``
+                (name → ``kp``, ``kd``, ``ki``), format :data:`GAINS_FORMAT`; YAML for a
+                ``.yaml``/``.yml`` path, JSON otherwise. ``"impedance"``: their torque
+                equivalents for a joint-impedance controller (JSON,
+                :func:`~pdpso.tuning.export.torque_equivalent`: stiffness and damping at the
+                home pose and their range over the run). ``"ros2_control"``: a ros2_control
+                parameters YAML for ``joint_trajectory_controller`` with an effort interface
+                (:func:`~pdpso.tuning.export.ros2_control_yaml`; sampled control only).
             overwrite: replace an existing file (otherwise that is an error).
 
         Raises:
-            ConfigError: the file exists (without ``overwrite``), or its folder cannot be
-                written.
+            ConfigError: an unknown ``kind``, the file exists (without ``overwrite``), its
+                folder cannot be written, or ``"ros2_control"`` for continuous control.
             OutputError: writing failed (a full disk: the message names the file and errno).
         """
+        from pdpso.tuning import export
+
+        choice("kind", kind, GAIN_FILES)
         path = Path(path)
         if path.exists() and not overwrite:
             raise ConfigError(str(path), "a new file (or overwrite=True)", "an existing file")
         check_writable(path.parent, "path")
-        names = self.simulation.joint_names
-        exp = self.experiment
-        content = {
-            "format": GAINS_FORMAT,
-            "feasible": self.feasible,
-            "law": self.controller().law,
-            "units": dict(GAIN_UNITS),
-            "control_rate": exp.rate,
-            "delay": exp.sampling.delay,
-            "experiment_fingerprint": exp.fingerprint(),
-            "joints": {
-                name: {k: float(v[j]) for k, v in self.gains.items()}
-                for j, name in enumerate(names)
-            },
-        }
-        if path.suffix in (".yaml", ".yml"):
-            text = _yaml(
+        about = export.provenance(self)
+        if kind == "ros2_control":
+            return atomic_write(path, export.ros2_control_yaml(self))
+        if kind == "impedance":
+            content = {
+                "format": IMPEDANCE_FORMAT,
+                **about,
+                "units": dict(IMPEDANCE_UNITS),
+                "joints": export.torque_equivalent(self),
+            }
+        else:
+            names = self.simulation.joint_names
+            content = {
+                "format": GAINS_FORMAT,
+                **about,
+                "units": dict(GAIN_UNITS),
+                "joints": {
+                    name: {k: float(v[j]) for k, v in self.gains.items()}
+                    for j, name in enumerate(names)
+                },
+            }
+        if kind == "gains" and path.suffix in (".yaml", ".yml"):
+            text = export.yaml_text(
                 content, "gains tuned by pdpso: acceleration gains of the computed-torque law"
             )
         else:
@@ -192,28 +215,6 @@ class TuningResult:
             "versions": self.versions,
             "timings": self.timings,
         }
-
-
-#: a key YAML reads as the same text unquoted (a joint name, mostly), and words it would not
-_PLAIN = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]*")
-_YAML_WORDS = {"true", "false", "null", "yes", "no", "on", "off", "y", "n"}
-
-
-def _yaml(content: dict[str, Any], title: str, indent: str = "") -> str:
-    """``content`` (nested dicts of numbers, texts, bools and None) as YAML, a comment first;
-    texts (and keys that are not plain names) are written as JSON strings, which YAML reads as
-    they are."""
-    lines = [f"# {title}"] if title else []
-    for key, value in content.items():
-        name = str(key)
-        if not _PLAIN.fullmatch(name) or name.lower() in _YAML_WORDS:
-            name = json.dumps(name, ensure_ascii=False)
-        if isinstance(value, dict):
-            lines.append(f"{indent}{name}:")
-            lines.append(_yaml(value, "", indent + "  ").rstrip("\n"))
-        else:
-            lines.append(f"{indent}{name}: {json.dumps(value, ensure_ascii=False)}")
-    return "\n".join(lines) + "\n"
 
 
 def _finite_or_none(x: float) -> float | None:
