@@ -32,6 +32,7 @@ if TYPE_CHECKING:
         tune,
         ziegler_nichols,
     )
+    from pdpso.validation import Validation, validate
 
 __version__ = "0.1.0"
 
@@ -52,6 +53,8 @@ _HOMES = {
     "Cost": "tuning",
     "RunOptions": "tuning",
     "ziegler_nichols": "tuning",
+    "validate": "validation",
+    "Validation": "validation",
     "minimize": "optimizers",
     "PSOConfig": "optimizers",
     "CMAESConfig": "optimizers",
@@ -68,6 +71,7 @@ _SUBPACKAGES = (
     "plots",
     "sim",
     "tuning",
+    "validation",
     "viz",
 )
 
@@ -88,11 +92,13 @@ __all__ = [
     "SearchSpace",
     "SimResult",
     "TuningResult",
+    "Validation",
     "__version__",
     "minimize",
     "paper_arm",
     "simulate",
     "tune",
+    "validate",
     "ziegler_nichols",
 ]
 

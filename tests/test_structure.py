@@ -36,6 +36,7 @@ RANKS = {
     "plots": 4,
     "viz": 4,
     "paper": 5,
+    "validation": 5,
     "cli": 6,
     "__main__": 6,
 }

@@ -35,6 +35,8 @@ from pdpso.sim.solver import Solver
 EXIT_USAGE = 2
 #: ``pdpso tune`` whose best gain set keeps no limit and margin set (feasible: false)
 EXIT_INFEASIBLE = 3
+#: ``pdpso validate`` whose MuJoCo replay disagrees with the run beyond ``--tolerance``
+EXIT_DISAGREES = 4
 #: the options (their argparse names) that set the [sampling] table's fields
 SAMPLING_OPTIONS = {
     "control_rate": "rate",
@@ -382,6 +384,23 @@ def cmd_animate(args: argparse.Namespace) -> int:
     if path is not None:
         print(f"wrote {path}")
     return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from pdpso.validation import validate
+
+    path = args.result / "result.npz" if args.result.is_dir() else args.result
+    names = {"item": "--item", "tolerance": "--tolerance", "timestep": "--timestep"}
+    with _named_by_options(names):
+        report = validate(
+            path,
+            engine=args.engine,
+            item=args.item,
+            tolerance=args.tolerance,
+            timestep=args.timestep,
+        )
+    print(report)
+    return 0 if report.passed else EXIT_DISAGREES
 
 
 def cmd_robots(args: argparse.Namespace) -> int:

@@ -1,11 +1,12 @@
-"""The ``pdpso`` command line: reproduce, simulate, tune, animate, robots.
+"""The ``pdpso`` command line: reproduce, simulate, tune, animate, validate, robots.
 
 User errors (missing files, bad options, bad TOML fields) print one line, ``pdpso: error: ...``,
 and exit with status 2: the line names the option (``--dt``) or the field (``file: table.field``)
 and says what was expected and what was given. A value given by an option is named by the
 option and the field it sets: ``--dt (simulation.dt)``. A tuning whose every gain set diverged
 exits with 1, one whose best gain set is infeasible (it keeps no limit-and-margin set: its
-summary and gains files say ``feasible: false``) with 3, an interrupted run with 130.
+summary and gains files say ``feasible: false``) with 3, a ``validate`` whose MuJoCo replay
+disagrees beyond ``--tolerance`` with 4, an interrupted run with 130.
 
 A table, field or option that belongs to another command or another kind of reference
 (``[pso]`` given to ``simulate``, ``--kp`` to ``tune``, ``amplitude`` on a step) is dropped with

@@ -7,7 +7,14 @@ from pathlib import Path
 
 from pdpso.checks import number
 from pdpso.cli import config
-from pdpso.cli.commands import EXIT_USAGE, cmd_animate, cmd_reproduce, cmd_robots, cmd_simulate
+from pdpso.cli.commands import (
+    EXIT_USAGE,
+    cmd_animate,
+    cmd_reproduce,
+    cmd_robots,
+    cmd_simulate,
+    cmd_validate,
+)
 from pdpso.cli.tuning import cmd_tune
 from pdpso.exceptions import PdpsoError
 from pdpso.model.inertia import INERTIA_MODES
@@ -503,6 +510,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder for package:// mesh URIs, searched before the recorded ones (repeatable)",
     )
     p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser(
+        "validate",
+        help="replay a run in MuJoCo and compare",
+        description="Replay a recorded sampled run's controller in MuJoCo (its own dynamics in "
+        "the law, its RK4 integrating the plant) and print per joint the RMS errors, peak "
+        "torques and largest |Δq|. Exit status 0 when every joint's RMS errors agree within "
+        "--tolerance, 4 when not, 2 on an error. Needs pip install 'pdpso[mujoco]'.",
+    )
+    p.add_argument("result", type=_path, metavar="RESULTS_DIR|result.npz")
+    p.add_argument("--engine", choices=("mujoco",), default="mujoco", help="the other simulator")
+    p.add_argument("--item", type=int, default=0, help="batch item to replay (default 0)")
+    p.add_argument(
+        "--tolerance",
+        type=float,
+        default=1e-8,
+        help="largest |Δrms| per joint that passes [rad or m] (default 1e-8)",
+    )
+    p.add_argument(
+        "--timestep",
+        type=float,
+        help="MuJoCo's RK4 step [s], dividing the run's dt (default: the largest <= 1e-4 s)",
+    )
+    p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser(
         "robots",

@@ -1,0 +1,120 @@
+"""pdpso.validate: a recorded sampled run replayed in MuJoCo (its own dynamics and RK4).
+
+Two dynamics engines agree on the per-joint RMS error to far below 1e-8 rad (measured
+~1e-14: docs/design.md, "Validation against MuJoCo"); a replay of another delay, friction or
+noise sequence than the run's disagrees by orders of magnitude more.
+"""
+
+from __future__ import annotations
+
+import copy
+import sys
+
+import numpy as np
+import pytest
+from clirun import one_error, run_cli
+
+import pdpso
+from pdpso.exceptions import ConfigError
+from pdpso.sim.sampling import Sampling
+from pdpso.tuning.executors.base import MissingDependencyError
+
+pytest.importorskip("mujoco")
+
+SENSED = Sampling(delay=1, encoder_resolution=1e-4)
+
+
+def _run(arm, law, t_final=0.3, **changes):
+    exp = pdpso.Experiment(arm=arm, t_final=t_final, sampling=SENSED, **changes)
+    return pdpso.simulate(exp, law)
+
+
+@pytest.fixture(scope="module")
+def ur5_run():
+    arm = pdpso.Arm.from_robot_data("ur5")
+    return _run(arm, pdpso.ComputedTorque(400.0, 40.0, 200.0))  # a PID, saturating at "urdf"
+
+
+@pytest.fixture(scope="module")
+def panda_run():
+    """The Panda's URDF has joint damping (urdf_friction), and the encoder is noisy."""
+    arm = pdpso.Arm.from_robot_data("panda")
+    sampling = SENSED.replace(encoder_noise=1e-4, noise_seed=3)
+    exp = pdpso.Experiment(arm=arm, t_final=0.3, sampling=sampling, torque_limit=5.0)
+    assert exp.plant_friction is not None
+    return pdpso.simulate(exp, pdpso.ComputedTorque(400.0, 40.0))
+
+
+def _tampered(result, table: str, field: str, value):
+    out = copy.deepcopy(result)
+    out.info["experiment"][table][field] = value
+    return out
+
+
+def test_ur5_replay_agrees(ur5_run):
+    report = pdpso.validate(ur5_run)
+    assert report.passed, report
+    assert np.all(report.rms_gap <= 1e-8)
+    assert np.all(report.max_dq < 1e-8)
+    np.testing.assert_allclose(report.peak_tau_mujoco, report.peak_tau_pdpso, rtol=1e-6)
+    assert np.all(report.rms_mujoco > 1e-6)  # a run with an error to agree on
+    assert "passed" in str(report) and "shoulder_pan_joint" in str(report)
+
+
+def test_panda_with_friction_noise_and_saturation_agrees(panda_run):
+    report = pdpso.validate(panda_run)
+    assert report.passed, report
+    assert np.any(report.peak_tau_mujoco >= 5.0 - 1e-12)  # it saturated
+
+
+@pytest.mark.parametrize(
+    "table, field, value",
+    [
+        ("sampling", "delay", 0),
+        ("simulation", "urdf_friction", False),
+        ("sampling", "noise_seed", 4),
+    ],
+)
+def test_a_replay_of_another_loop_fails(panda_run, table, field, value):
+    report = pdpso.validate(_tampered(panda_run, table, field, value))
+    assert not report.passed
+    assert report.rms_gap.max() > 1e-6
+    assert "FAILED" in str(report)
+
+
+def test_paper_arm_sampled_pd_gravity_agrees_and_continuous_is_refused():
+    arm = pdpso.paper_arm()
+    sampled = SENSED.replace(rate=1000.0)
+    exp = pdpso.Experiment(arm=arm, t_final=0.3, sampling=sampled)
+    assert pdpso.validate(pdpso.simulate(exp, pdpso.PDGravity(200.0, 20.0))).passed
+    continuous = pdpso.simulate(exp.replace(sampling=Sampling(rate=None)), pdpso.PDGravity(1, 1))
+    with pytest.raises(ConfigError, match="sampled control"):
+        pdpso.validate(continuous)
+
+
+def test_bad_arguments_name_themselves(ur5_run):
+    with pytest.raises(ConfigError, match="engine"):
+        pdpso.validate(ur5_run, engine="bullet")
+    with pytest.raises(ConfigError, match="tolerance"):
+        pdpso.validate(ur5_run, tolerance=0.0)
+    with pytest.raises(ConfigError, match="timestep"):
+        pdpso.validate(ur5_run, timestep=3e-4)
+    with pytest.raises(ConfigError, match="item"):
+        pdpso.validate(ur5_run, item=1)
+
+
+def test_missing_mujoco_names_the_extra(ur5_run, monkeypatch):
+    monkeypatch.setitem(sys.modules, "mujoco", None)
+    with pytest.raises(MissingDependencyError, match=r"pip install 'pdpso\[mujoco\]'"):
+        pdpso.validate(ur5_run)
+
+
+def test_cli_exit_status(ur5_run, tmp_path, capsys):
+    (tmp_path / "good").mkdir()
+    ur5_run.save(tmp_path / "good" / "result.npz")
+    status, _, out = run_cli(capsys, "validate", tmp_path / "good")
+    assert status == 0 and "passed" in out
+    _tampered(ur5_run, "sampling", "delay", 2).save(tmp_path / "bad.npz")
+    status, _, out = run_cli(capsys, "validate", tmp_path / "bad.npz", "--tolerance", "1e-6")
+    assert status == 4 and "FAILED" in out
+    one_error(capsys, ["validate", tmp_path / "good", "--timestep", "3e-4"], "--timestep")
