@@ -4,9 +4,10 @@
 runs the same sampled loop in MuJoCo from the same URDF: the same law (computed torque, PD plus
 gravity or independent PID), control rate, delay, saturation, encoder (quantisation, noise of
 the same seed, the velocity filter) and friction, but with MuJoCo's mass matrix and bias forces
-in the controller and MuJoCo's RK4 integrating the plant. Two independent dynamics engines that
-agree on the per-joint RMS error to ~1e-10 rad say that neither the model loading nor the
-integration of pdpso is wrong (measured in docs/design.md, "Validation against MuJoCo").
+in the controller and MuJoCo's RK4 integrating the plant. Two independent dynamics engines
+that agree on the per-joint RMS error to 1e-12 rad or better say that neither the model
+loading nor the integration of pdpso is wrong (measured in docs/design.md, "Validation
+against MuJoCo").
 
 The URDF is loaded without its visual and collision geometry and with its inertias as given;
 joint limits and contacts are switched off (pdpso enforces neither) and the URDF's damping and

@@ -1,8 +1,8 @@
 """pdpso.validate: a recorded sampled run replayed in MuJoCo (its own dynamics and RK4).
 
-Two dynamics engines agree on the per-joint RMS error to far below 1e-8 rad (measured
-~1e-14: docs/design.md, "Validation against MuJoCo"); a replay of another delay, friction or
-noise sequence than the run's disagrees by orders of magnitude more.
+Two dynamics engines agree on the per-joint RMS error to far below 1e-8 rad (measured: 1e-12
+or better, docs/design.md, "Validation against MuJoCo"); a replay of another delay, friction
+or noise sequence than the run's disagrees by orders of magnitude more.
 """
 
 from __future__ import annotations
