@@ -29,7 +29,13 @@ import numpy as np
 from pdpso.checks import strict_keywords
 from pdpso.exceptions import ConfigError
 from pdpso.model.arm import Arm
-from pdpso.sim.controllers import ComputedTorque, Controller, IndependentPID, PDGravity
+from pdpso.sim.controllers import (
+    BoundController,
+    ComputedTorque,
+    Controller,
+    IndependentPID,
+    PDGravity,
+)
 from pdpso.sim.experiment import Experiment
 from pdpso.sim.result import SimResult
 from pdpso.tuning.executors.base import MissingDependencyError
@@ -279,7 +285,8 @@ def validate(
     if not timestep > 0 or abs(substeps * timestep - exp.dt) > 1e-12 * exp.dt:
         raise ConfigError("timestep", f"a step [s] that divides dt = {exp.dt:g} s", timestep)
     replay = _Replay(exp, timestep)
-    q, tau = _run(replay, exp, controller, item, ratio, substeps)
+    bound = controller.bind(exp.arm, result.batch_size, exp.actuator_limit())
+    q, tau = _run(replay, exp, bound, controller.law, item, ratio, substeps)
     # the paper's RMS, as SimResult.rms(): the sums start at t_1
     rms = np.sqrt(np.mean((result.q_des[item, 1:] - q[1:]) ** 2, axis=0))
     return Validation(
@@ -294,14 +301,13 @@ def validate(
     )
 
 
-def _run(replay: _Replay, exp: Experiment, controller: Controller, item, ratio, substeps):
+def _run(replay: _Replay, exp: Experiment, bound: BoundController, law, item, ratio, substeps):
     """The sampled loop of :class:`~pdpso.sim.simulator.ClosedLoop` with MuJoCo's dynamics:
     q (T, n) on the grid and the torque applied from each grid time (T, n)."""
     mj, model, data = replay.mj, replay.model, replay.plant
     n, N, period = exp.n, exp.n_samples, exp.control_period
-    bound = controller.bind(exp.arm, 1, exp.actuator_limit())
     gains = tuple(_row(g, item) for g in (bound.kp, bound.kd, bound.ki))
-    limit, pid, law = bound.limit, bound.n_integral > 0, controller.law
+    limit, pid = bound.limit, bound.n_integral > 0
     sampling = exp.sampling
     noise = None
     if sampling.encoder_noise is not None:  # the same sequence as pdpso's
@@ -318,7 +324,6 @@ def _run(replay: _Replay, exp: Experiment, controller: Controller, item, ratio, 
     held = np.zeros(n)
     mj.set_mjcb_passive(replay.passive)
     try:
-        mj.mj_forward(model, data)
         for g in range(N + 1):
             q, v = data.qpos[replay.qpos].copy(), data.qvel[replay.dof].copy()
             qs[g] = q

@@ -16,7 +16,7 @@ from clirun import one_error, run_cli
 
 import pdpso
 from pdpso.exceptions import ConfigError
-from pdpso.sim.sampling import Sampling
+from pdpso.sim import Friction, Sampling, SineDisturbance, Solver
 from pdpso.tuning.executors.base import MissingDependencyError
 
 pytest.importorskip("mujoco")
@@ -31,8 +31,16 @@ def _run(arm, law, t_final=0.3, **changes):
 
 @pytest.fixture(scope="module")
 def ur5_run():
+    """A PID (limited at "urdf"), two gain sets, smoothed Coulomb friction and a disturbance
+    (at pdpso's default rtol 3e-5 a disturbed run is off by 2e-6 rad: docs/design.md)."""
     arm = pdpso.Arm.from_robot_data("ur5")
-    return _run(arm, pdpso.ComputedTorque(400.0, 40.0, 200.0))  # a PID, saturating at "urdf"
+    loads = {
+        "friction": Friction(viscous=0.2, coulomb=0.5, smoothing=0.05),
+        "disturbance": SineDisturbance(2.0, omega=20.0),
+        "solver": Solver(rtol=1e-9, atol=1e-12),
+    }
+    gains = np.array([[400.0], [100.0]])
+    return _run(arm, pdpso.ComputedTorque(gains, gains / 10, 200.0), **loads)
 
 
 @pytest.fixture(scope="module")
@@ -51,9 +59,11 @@ def _tampered(result, table: str, field: str, value):
     return out
 
 
-def test_ur5_replay_agrees(ur5_run):
-    report = pdpso.validate(ur5_run)
+@pytest.mark.parametrize("item", [0, 1])
+def test_ur5_replay_agrees(ur5_run, item):
+    report = pdpso.validate(ur5_run, item=item)
     assert report.passed, report
+    np.testing.assert_array_equal(report.rms_pdpso, ur5_run.rms()[item])
     assert np.all(report.rms_gap <= 1e-8)
     assert np.all(report.max_dq < 1e-8)
     np.testing.assert_allclose(report.peak_tau_mujoco, report.peak_tau_pdpso, rtol=1e-6)
@@ -100,7 +110,7 @@ def test_bad_arguments_name_themselves(ur5_run):
     with pytest.raises(ConfigError, match="timestep"):
         pdpso.validate(ur5_run, timestep=3e-4)
     with pytest.raises(ConfigError, match="item"):
-        pdpso.validate(ur5_run, item=1)
+        pdpso.validate(ur5_run, item=2)
 
 
 def test_missing_mujoco_names_the_extra(ur5_run, monkeypatch):
