@@ -128,3 +128,11 @@ def test_cli_exit_status(ur5_run, tmp_path, capsys):
     status, _, out = run_cli(capsys, "validate", tmp_path / "bad.npz", "--tolerance", "1e-6")
     assert status == 4 and "FAILED" in out
     one_error(capsys, ["validate", tmp_path / "good", "--timestep", "3e-4"], "--timestep")
+
+
+def test_help_documents_the_options_and_exit_status(capsys):
+    status, _, out = run_cli(capsys, "validate", "--help")
+    assert status == 0
+    text = " ".join(out.split())
+    for needle in ("--tolerance", "--timestep", "--item", "--engine", "pdpso[mujoco]", "4 when"):
+        assert needle in text, needle
