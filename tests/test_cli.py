@@ -79,7 +79,7 @@ def test_bad_toml_fields(tmp_path, body, needle, capsys):
 
 @pytest.mark.slow
 def test_help_documents_every_option():
-    for command in ("reproduce", "simulate", "tune", "animate", "robots"):
+    for command in ("reproduce", "simulate", "tune", "animate", "robots", "validate"):
         proc = run_cli(command, "--help")
         assert proc.returncode == 0
         assert command in proc.stdout
