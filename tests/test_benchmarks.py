@@ -20,6 +20,7 @@ SMALL_RUNS = {
     "bench_robots.py": ["--quick", "--robots", "ur5", "--repeat", "1"],
     "bench_scaleout.py": ["--quick"],
     "bench_margins.py": ["--quick"],
+    "bench_real_arm.py": ["--quick"],
 }
 
 

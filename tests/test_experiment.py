@@ -40,7 +40,7 @@ def test_defaults(arm):
     np.testing.assert_array_equal(exp.initial_v, [0.0, 0.0])
     assert (exp.t_final, exp.dt, exp.n_samples) == (5.0, 1e-3, 5000)
     assert exp.solver == Solver() and exp.sampling == Sampling()
-    assert exp.solver.integrator == "adaptive" and exp.tolerance == (3e-5, "position")
+    assert exp.integrator == "adaptive" and exp.tolerance == (3e-5, "position")
     solver = exp.solver
     assert (solver.rtol, solver.atol, solver.bound, solver.substeps) == (None, 1e-8, 1e4, 1)
     assert (exp.sampling.rate, exp.sampling.delay, exp.sampling.noise_seed) == ("arm", 0, 0)

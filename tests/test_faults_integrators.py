@@ -46,11 +46,21 @@ def test_zero_mass_arm_has_non_finite_dynamics():
     assert not np.isfinite(acc).any()
 
 
-@pytest.mark.parametrize("integrator", ["adaptive", "dopri5", "rk4"])
+#: each integrator with the control it runs under ("zoh" needs sampled control)
+INTEGRATORS = ["adaptive", "dopri5", "rk4", "zoh"]
+
+
+def sampling(integrator: str) -> dict:
+    return {"sampling": pdpso.sim.Sampling(rate=500)} if integrator == "zoh" else {}
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_non_finite_dynamics_are_flagged_at_once(integrator):
     """A non-finite acceleration ends the run at its first step (not after 10⁶ rejected steps)."""
     arm = zero_mass_arm()
-    exp = Experiment(arm=arm, t_final=0.2, solver=Solver(integrator=integrator))
+    exp = Experiment(
+        arm=arm, t_final=0.2, solver=Solver(integrator=integrator), **sampling(integrator)
+    )
     ctrl = ComputedTorque([[100.0], [400.0]], [[20.0], [40.0]])
     res = simulate(exp, ctrl)
     assert res.diverged.all()
@@ -72,7 +82,7 @@ class NaNBeyond:
         out[q[:, 0] > self.q_nan] = np.nan
 
 
-@pytest.mark.parametrize("integrator", ["adaptive", "dopri5", "rk4"])
+@pytest.mark.parametrize("integrator", INTEGRATORS)
 def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, monkeypatch):
     """Item 1 is fast and reaches the singular region at about 0.03 s; items 0 and 2 are slow
     and never do. Item 1 is flagged there, with the time; the others equal their single runs
@@ -84,6 +94,7 @@ def test_non_finite_item_leaves_and_the_others_are_bit_identical(integrator, mon
         reference=pdpso.sim.Step([1.0, 1.0]),
         t_final=0.3,
         solver=Solver(integrator=integrator),
+        **sampling(integrator),
     )
     kp, kd = np.array([[4.0], [2500.0], [9.0]]), np.array([[4.0], [100.0], [6.0]])
     res = simulate(exp, ComputedTorque(kp, kd))

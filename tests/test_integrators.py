@@ -65,7 +65,7 @@ def test_integrator_names_are_the_pairs():
     assert integrators.TABLEAUS is TABLEAUS and integrators.tableau is tableau  # re-exported
     from pdpso.sim.solver import INTEGRATORS
 
-    assert set(INTEGRATORS) == {"rk4", "adaptive", *TABLEAUS}
+    assert set(INTEGRATORS) == {"zoh", "rk4", "adaptive", *TABLEAUS}
     assert tableau("adaptive") is VERN7 and tableau("dopri5") is DOPRI5
 
 
@@ -272,7 +272,7 @@ class Bumps:
         pass
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "vern7", "dopri5"])
+@pytest.mark.parametrize("integrator", ["rk4", "zoh", "vern7", "dopri5"])
 def test_every_step_is_checked_against_the_bound(integrator):
     """Item 0 exceeds the bound only briefly mid-run, item 1 only over the last 3 % of the run,
     item 2 peaks below it: the first two are diverged at the step that crossed, the third is not.
@@ -283,6 +283,9 @@ def test_every_step_is_checked_against_the_bound(integrator):
     if integrator == "rk4":
         out = integrators.rk4(system, system.y0(), dt, 100, bound=bound)
         reach = dt
+    elif integrator == "zoh":  # one step per period of 2 dt: a grid point inside each step
+        out = integrators.zoh(system, system.y0(), dt, 100, period=2 * dt, bound=bound)
+        reach = 2 * dt
     else:
         pair = tableau(integrator)
         out = integrators.adaptive(

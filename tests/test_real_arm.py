@@ -355,6 +355,11 @@ def test_xarm7_default_experiment_runs():
     assert smoothing.min() == 0.01 and smoothing.max() > 0.1
     res = pdpso.simulate(exp, pdpso.ComputedTorque(100.0, 20.0), record=False)
     assert not res.diverged.any(), res.divergence_reason
+    # the default "zoh" integrator steps within RK4's stability for that friction mode
+    assert 1 < exp.steps_per_period < 50 and res.info["steps"][0] == 200 * exp.steps_per_period
+    adaptive = exp.replace(solver=Solver(integrator="adaptive"))
+    res = pdpso.simulate(adaptive, pdpso.ComputedTorque(100.0, 20.0), record=False)
+    assert not res.diverged.any(), res.divergence_reason
     assert res.info["steps"][0] < 2000  # 200 periods of 1 ms, not a stalled step size
 
 
@@ -386,7 +391,9 @@ def test_saturating_costs_at_the_defaults_match_a_tight_reference(arm, settings)
     ctrl = paper_gains(11, 9)
     rec = pdpso.simulate(exp, ctrl)
     tight = pdpso.simulate(
-        exp.replace(solver=exp.solver.replace(rtol=1e-10, atol=1e-13)), ctrl, record=False
+        exp.replace(solver=Solver(integrator="adaptive", rtol=1e-10, atol=1e-13)),
+        ctrl,
+        record=False,
     )
     assert not rec.diverged.any() and not tight.diverged.any()
     # the batch really saturates: most items spend over 1 % of the run at the limit
@@ -396,8 +403,9 @@ def test_saturating_costs_at_the_defaults_match_a_tight_reference(arm, settings)
     np.testing.assert_allclose(cost, want, rtol=1e-5)
     # tighter than the 1e-5 asked for, so that the kinks' location is what is tested: measured
     # 2e-7 with it, 1.0e-6 without (switching off); sampled control clips only at the sampling
-    # instants, which steps end on (measured 1e-12)
-    np.testing.assert_allclose(cost, want, rtol=5e-7 if exp.kinks else 1e-9)
+    # instants, which the default "zoh" integrator's steps end on: its one RK4 step per period
+    # is what is left (measured 2.1e-7)
+    np.testing.assert_allclose(cost, want, rtol=5e-7 if exp.kinks else 1e-6)
 
 
 # ---------------------------------------------------------------------------- 6. velocity

@@ -49,7 +49,7 @@ from pdpso.sim.references import (
 )
 from pdpso.sim.sampling import Sampling
 from pdpso.sim.sizes import DEFAULT_DT, check_grid
-from pdpso.sim.solver import KINK_RTOL, RTOL, Solver
+from pdpso.sim.solver import KINK_RTOL, RTOL, Solver, method, zoh_steps
 from pdpso.sim.tasks import default_task
 
 Array = np.ndarray
@@ -193,6 +193,8 @@ class Experiment:
         put("urdf_friction", flag("urdf_friction", self.urdf_friction))
         choice("check_limits", self.check_limits, LIMIT_CHECKS)
         put("_rate", self._resolved_rate())
+        if self.solver.integrator == "zoh" and self._rate is None:
+            raise ConfigError("solver.integrator", "'zoh' with sampling.rate set", "zoh")
         put("_initial", (d_q, d_v))
         put("_n_samples", n_samples)
         if self.check_limits != "off":
@@ -282,6 +284,26 @@ class Experiment:
         return self.rate is None and limit is not None and bool(np.isfinite(limit).any())
 
     @property
+    def integrator(self) -> str:
+        """The integrator in use: ``solver.integrator``, or ``"zoh"`` under sampled control and
+        ``"adaptive"`` under continuous control."""
+        return self.solver.integrator or ("adaptive" if self.rate is None else "zoh")
+
+    @property
+    def steps_per_period(self) -> int | None:
+        """``"zoh"``'s RK4 steps per control period: ``solver.steps_per_period``, or
+        :func:`~pdpso.sim.solver.zoh_steps` of the period and the plant's fastest friction
+        rate (viscous + coulomb / smoothing) / M_jj at home; None under continuous control."""
+        if self.rate is None:
+            return None
+        if self.solver.steps_per_period is not None:
+            return self.solver.steps_per_period
+        inertia = np.diag(self.true_plant.mass_matrix(self.true_plant.home))
+        frictions = [f for f in (self.plant_friction, self.friction) if isinstance(f, Friction)]
+        rates = [np.max((f.viscous + f.coulomb / f.smoothing) / inertia) for f in frictions]
+        return zoh_steps(self.control_period, max(rates, default=0.0))
+
+    @property
     def tolerance(self) -> tuple[float, str]:
         """The adaptive integrator's (rtol, error control) in use (the solver's None fields
         resolved: :data:`~pdpso.sim.solver.KINK_RTOL` and ``"state"`` where continuous control
@@ -328,17 +350,18 @@ class Experiment:
 
     def solver_used(self) -> dict[str, Any]:
         """The solver settings in use, resolved (recorded in every result's ``info["solver"]``)."""
-        solver = self.solver
-        adaptive = solver.adaptive
+        solver, name = self.solver, self.integrator
+        adaptive = name not in ("rk4", "zoh")
         return {
-            "integrator": solver.integrator,
-            "method": solver.method,
+            "integrator": name,
+            "method": method(name),
             "dt": self.dt,
             "rtol": self.tolerance[0] if adaptive else None,
             "atol": solver.atol if adaptive else None,
             "error_control": self.tolerance[1] if adaptive else None,
             "max_step": solver.max_step if adaptive else None,
-            "substeps": None if adaptive else solver.substeps,
+            "substeps": solver.substeps if name == "rk4" else None,
+            "steps_per_period": self.steps_per_period if name == "zoh" else None,
             "bound": solver.bound,
         }
 

@@ -11,15 +11,17 @@ is flagged diverged with the reason, rather than returned as a plausible, wrong 
 
 from __future__ import annotations
 
+import json
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from pdpso.checks import strict_keywords
-from pdpso.exceptions import ConfigError, ShapeError
+from pdpso.exceptions import ConfigError, PdpsoWarning, ShapeError
 from pdpso.sim import integrators
 from pdpso.sim.controllers import BoundController, Controller
 from pdpso.sim.costs import EarlyStop, RunningCost
@@ -62,6 +64,7 @@ class ClosedLoop:
         self.integral_block = {name: first + i for i, name in enumerate(self.integral_names)}
         self.n_blocks = first + len(self.integral_names)
         self.n_state_blocks = first
+        self.quadrature = exp.integrator == "zoh" and bool(self.integral_names)
         # "position" leaves out the velocities only: a continuous PID's error integral drives the
         # torque as directly as q does (leaving it out errs badly: docs/design.md, "Simulation")
         position_only = exp.tolerance[1] == "position" and self.z_block is None
@@ -91,6 +94,9 @@ class ClosedLoop:
             self.z_discrete = np.zeros((batch, n))
             self.samples = np.zeros(batch, np.int64)  # sampling instants each item has passed
             self.delay = exp.sampling.delay
+            # q_d, q̇_d, q̈_d at every sampling instant k · period, tabulated once
+            instants = np.arange(round(exp.t_final / period) + 2) * period
+            self.ref_samples = tuple(np.ascontiguousarray(a) for a in self.ref(instants))
             if self.delay:  # the torques computed, not yet applied (slot k % (delay + 1))
                 self.pending = np.zeros((self.delay + 1, batch, n))
             self.resolution = exp.sampling.encoder_resolution
@@ -115,7 +121,9 @@ class ClosedLoop:
         dy = np.empty(y.shape) if out is None else out
         if self.sampled:
             tau = self.held[rows] if rows.size != self.B else self.held
-            qd = self.ref(t)[0] if self.integral_names else None  # held control needs no q_d
+            # held control needs no q_d; under "zoh" the integrals are quadratures of q's
+            # dense output (integrands), not stages
+            qd = self.ref(t)[0] if self.integral_names and not self.quadrature else None
         else:
             qd, vd, ad = self.ref(t)
             z = y[self.z_block] if self.z_block is not None else None
@@ -125,18 +133,31 @@ class ClosedLoop:
         dy[0] = v
         net = tau - self.load(t, q, v) if self.load is not None else tau
         self.plant.aba_into(q, v, net, dy[1])
-        if self.integral_names:
-            e = qd - q
-            for name, blk in self.integral_block.items():
-                if name == "ise":
-                    dy[blk] = e * e
-                elif name == "iae":
-                    dy[blk] = np.abs(e)
-                elif name == "itae":
-                    dy[blk] = t[:, None] * np.abs(e)
-                else:  # effort
-                    dy[blk] = tau * tau
+        if self.quadrature:
+            dy[self.n_state_blocks :] = 0.0
+        elif self.integral_names:
+            self._integrands(t, q, qd, tau, dy)
         return dy
+
+    def _integrands(self, t: Array, q: Array, qd: Array, tau: Array, out: Array) -> None:
+        """The running integrals' integrands into their blocks of ``out``."""
+        e = qd - q
+        for name, blk in self.integral_block.items():
+            if name == "ise":
+                out[blk] = e * e
+            elif name == "iae":
+                out[blk] = np.abs(e)
+            elif name == "itae":
+                out[blk] = t[:, None] * np.abs(e)
+            else:  # effort
+                out[blk] = tau * tau
+
+    def integrands(self, t: Array, q: Array, rows: Array) -> Array:
+        """The running integrals' integrands (S − n_state_blocks, b, n) at times t (b,) and
+        positions q (b, n) of items ``rows`` under their held torques (``"zoh"``'s quadrature)."""
+        out = np.empty((self.n_blocks, t.size, self.n))
+        self._integrands(t, q, self.ref(t)[0], self.held[rows], out)
+        return out[self.n_state_blocks :]
 
     @property
     def margin(self) -> Array:
@@ -165,7 +186,7 @@ class ClosedLoop:
             v_m += np.where(first[:, None], 0.0, (1 - self.alpha) * rate)
             self.q_measured[rows], self.v_measured[rows] = q_m, v_m
             q, v = q_m, v_m
-        qd, vd, ad = self.ref(t)
+        qd, vd, ad = (a.take(k, axis=0) for a in self.ref_samples)
         z = self.z_discrete[rows] if self.pid else None
         tau, dz = self.ctrl.torque(rows, q, v, qd, vd, ad, z)
         if self.delay:
@@ -277,6 +298,12 @@ def simulate(
     diverged item's ``SimResult.divergence_reason`` says what happened and when (a non-finite
     acceleration, a state beyond ``solver.bound``, a collapsed step size, RK4 instability).
 
+    Under sampled control the default integrator is ``"zoh"`` (``steps_per_period`` RK4 steps
+    per control period); unless ``solver.steps_per_period`` is given, the first run of an
+    experiment in a process checks its accuracy by step doubling on one item
+    (``info["zoh_error"]``, see :func:`_zoh_error`) and warns (a :class:`PdpsoWarning`) when the
+    cost's relative error could exceed :data:`CHECK_RTOL`.
+
     Returns:
         A :class:`SimResult`; its ``info`` records the experiment (``info["experiment"]``) and the
         solver settings used (``info["solver"]``).
@@ -321,7 +348,17 @@ def simulate(
     y0[0], y0[1] = q0, v0
     ratio = None if exp.control_period is None else round(exp.control_period / exp.dt)
     try:
-        if exp.solver.integrator == "rk4":
+        if exp.integrator == "zoh":
+            out = integrators.zoh(
+                system,
+                y0,
+                exp.dt,
+                exp.n_samples,
+                period=exp.control_period,
+                steps_per_period=exp.steps_per_period,
+                bound=exp.solver.bound,
+            )
+        elif exp.integrator == "rk4":
             unstable = None if ratio is not None else rk4_instability(exp, controller, bound_ctrl)
             out = integrators.rk4(
                 system,
@@ -341,7 +378,7 @@ def simulate(
                 y0,
                 exp.dt,
                 exp.n_samples,
-                tableau=integrators.tableau(exp.solver.integrator),
+                tableau=integrators.tableau(exp.integrator),
                 rtol=exp.tolerance[0],
                 atol=exp.solver.atol,
                 max_step=np.inf if exp.solver.max_step is None else exp.solver.max_step,
@@ -382,8 +419,60 @@ def simulate(
     )
     if record:
         _fill_series(res, system, t, ratio, out.t)
+    if exp.integrator == "zoh" and exp.solver.steps_per_period is None:
+        res.info["zoh_error"] = _zoh_error(exp, controller, res, integrals)
     res.info["wall_time"] = time.perf_counter() - started
     return res
+
+
+#: the relative cost error beyond which the ``"zoh"`` integrator's accuracy check warns
+CHECK_RTOL = 1e-5
+#: the check's estimates so far, by experiment (its to_dict's JSON) and steps per period
+_CHECKED: dict[str, float] = {}
+
+
+def _zoh_error(exp: Experiment, controller: Controller, res: SimResult, integrals) -> float | None:
+    """Step-doubling estimate of the ``"zoh"`` integrator's relative cost error, once per
+    experiment in a process; warns beyond :data:`CHECK_RTOL`.
+
+    The first item that ran to t_final (neither diverged nor stopped) is run again with twice
+    the steps per period, 2k; RK4's error in a cost J (Σ e² over the grid, and every running
+    integral, summed over joints) is then about |J_k − J_2k| · 16/15, taken relative to J_2k
+    (the largest over the costs). None when no item ran to t_final (the next run checks).
+    """
+    steps = exp.steps_per_period
+    key = json.dumps([res.info["experiment"], steps], sort_keys=True)
+    if key in _CHECKED:
+        return _CHECKED[key]
+    whole = np.flatnonzero(~(res.diverged | res.stopped))
+    if whole.size == 0:
+        return None
+    i, B, n = whole[0], res.batch_size, exp.n
+    item = lambda a: np.broadcast_to(a, (B, n))[i]  # noqa: E731
+    ctrl = controller.with_gains(item(controller.kp), item(controller.kd), item(controller.ki))
+    fine = exp.replace(
+        q0=item(exp.initial_q),
+        v0=item(exp.initial_v),
+        check_limits="off",
+        solver=exp.solver.replace(integrator="zoh", steps_per_period=2 * steps),
+    )
+    run = simulate(fine, ctrl, record=False, integrals=integrals)
+    costs = lambda r, j: [r.sq_error[j].sum()] + [v[j].sum() for v in r.integrals.values()]  # noqa: E731
+    coarse, accurate = np.array(costs(res, i)), np.array(costs(run, 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(coarse - accurate) * (16 / 15) / np.abs(accurate)
+    error = _CHECKED[key] = float(np.nan_to_num(rel, nan=0.0, posinf=0.0).max())
+    if error > CHECK_RTOL:
+        warnings.warn(
+            PdpsoWarning(
+                f"solver: the 'zoh' integrator's cost error is about {error:.2g} relative "
+                f"(> {CHECK_RTOL:g}), estimated from {steps} and {2 * steps} steps per period; "
+                f"set solver.steps_per_period (e.g. {2 * steps}) or solver.integrator = "
+                "'adaptive'"
+            ),
+            stacklevel=4,
+        )
+    return error
 
 
 def _limit_stats(system: ClosedLoop) -> dict[str, Array]:

@@ -1,5 +1,6 @@
-"""Batched time integrators: fixed-step RK4 (:mod:`.fixed_step`), and embedded Runge–Kutta pairs
-with per-item steps (:mod:`.embedded`, their dense output in :mod:`.dense`).
+"""Batched time integrators: fixed-step RK4 (:mod:`.fixed_step`), RK4 per control period for
+sampled control (:mod:`.zoh`), and embedded Runge–Kutta pairs with per-item steps
+(:mod:`.embedded`, their dense output in :mod:`.dense`, which :mod:`.zoh` uses too).
 
 Both advance a batch of independent systems together. The state is an array ``y`` of shape
 (S, b, n): S blocks (position, velocity, integral of the error, running integrals ...), b active
@@ -22,6 +23,7 @@ from pdpso.sim.integrators.base import Outcome, System
 from pdpso.sim.integrators.dense import DensePieces
 from pdpso.sim.integrators.embedded import EVENT_TOL, MIN_MAX_STEPS, STEPS_PER_SAMPLE, adaptive
 from pdpso.sim.integrators.fixed_step import rk4
+from pdpso.sim.integrators.zoh import zoh
 from pdpso.sim.tableaus import TABLEAUS, tableau
 
 __all__ = [
@@ -35,4 +37,5 @@ __all__ = [
     "adaptive",
     "rk4",
     "tableau",
+    "zoh",
 ]

@@ -61,6 +61,13 @@ class Outcome:
     reason: list[str | None] = field(default_factory=list)  # (B,) why an item diverged, or None
 
 
+def outcome_arrays(y0: Array) -> tuple[Array, Array, Array, list[str | None], Array]:
+    """The per-item arrays an integration of y0 (S, B, n) fills in as items leave: the state
+    reached (from y0), the time reached, diverged, the reasons, stopped."""
+    B = y0.shape[1]
+    return y0.copy(), np.zeros(B), np.zeros(B, bool), [None] * B, np.zeros(B, bool)
+
+
 #: what the first two blocks' derivatives are (block 1 is the time derivative of block 0)
 _RATE_NAMES = ("velocity", "acceleration")
 

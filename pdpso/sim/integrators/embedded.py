@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pdpso.sim.integrators.base import Outcome, System, at_time, nonfinite_reason, state_reason
+from pdpso.sim.integrators.base import (
+    Outcome,
+    System,
+    at_time,
+    nonfinite_reason,
+    outcome_arrays,
+    state_reason,
+)
 from pdpso.sim.integrators.dense import DenseBuffer
 from pdpso.sim.tableaus import DEFAULT_TABLEAU, Tableau
 
@@ -137,11 +144,7 @@ def adaptive(
     rows = np.arange(B)
     t = np.zeros(B)
     y = y0.copy()
-    y_all = y0.copy()
-    t_all = np.zeros(B)
-    diverged = np.zeros(B, bool)
-    reason: list[str | None] = [None] * B
-    stopped = np.zeros(B, bool)
+    y_all, t_all, diverged, reason, stopped = outcome_arrays(y0)
     n_acc = np.zeros(B, np.int64)  # per batch item, filled in when an item leaves
     n_rej = np.zeros(B, np.int64)
     acc = np.zeros(B, np.int64)  # per active item
