@@ -241,8 +241,15 @@ def _add_model_options(p: argparse.ArgumentParser, *, controller: bool) -> None:
     g.add_argument("--v0", type=_floats, help="initial velocity [rad/s] (default q̇_d(0))")
     g.add_argument(
         "--integrator",
-        choices=["rk4", "adaptive", "vern7", "dopri5"],
-        help="default adaptive (= vern7, Verner 7(6)); dopri5 = Dormand-Prince 5(4)",
+        choices=["zoh", "rk4", "adaptive", "vern7", "dopri5"],
+        help="default zoh under sampled control (RK4 steps per control period), adaptive "
+        "(= vern7, Verner 7(6)) under continuous control; dopri5 = Dormand-Prince 5(4)",
+    )
+    g.add_argument(
+        "--steps-per-period",
+        type=int,
+        help="zoh: RK4 steps per control period (default: one per 2 ms, more for a stiff "
+        "friction mode)",
     )
     g.add_argument("--rtol", type=float, help="adaptive relative tolerance (default 3e-5)")
     g.add_argument("--atol", type=float, help="adaptive absolute tolerance (default 1e-8)")

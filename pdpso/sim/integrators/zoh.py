@@ -3,12 +3,14 @@ the grid.
 
 Under a zero-order hold the torque is constant over each period, so the plant's ODE inside a
 period has no control stiffness: a few RK4 steps per period (one by default) reach the
-accuracy the cost needs. The grid points inside a step are the dense output of
-:mod:`.dense` (quintic Hermite of q from q, q̇, q̈ at the step's ends, cubic Hermite of the
-other observed blocks); the running integrals (∫e², effort …) are state blocks, integrated by
-the same steps. The derivative at a period's end is taken with the torque held over that
-period (the next period's first stage sees the new one): one extra right-hand side per period,
-and only where the period's last step has grid points inside it.
+accuracy the cost needs. On the grid points inside a step, q is the cubic Hermite interpolant
+of q, q̇ at the step's ends and q̇ its derivative (handed over as :mod:`.dense`'s pieces: the
+quintic through the cubic's end accelerations is the cubic). The interpolant needs no
+acceleration at the ends: at a period's end that would have to be taken under the torque held
+over the period (the next period's first stage sees the new one), one more right-hand side per
+period (5 instead of 4 ABA calls per period on UR5 at 500 Hz); the cubic's error, about
+h⁴/384 · q⁗, is far below RK4's own. The running integrals (∫e², effort …) are Gauss
+quadratures of their integrands along the same cubic, not RK4 stages (see :func:`_quadrature`).
 """
 
 from __future__ import annotations
@@ -59,7 +61,7 @@ def zoh(
     S, B, n = y0.shape
     so, ns = system.n_observed_blocks, system.n_state_blocks
     quadrature = bool(getattr(system, "quadrature", False)) and S > ns
-    m = max(so, 2)
+    m = 2  # the blocks the interpolant is built from: q, q̇ (all a sampled loop observes)
     t_final = n_samples * dt
     grid_eps = 1e-9 * dt
     n_periods = int(np.ceil(t_final / period - 1e-9))
@@ -74,35 +76,30 @@ def zoh(
     buffer = DenseBuffer(system, dt, so)
     next_k = 1  # the first grid index not yet observed
     steps = 0
+    ones, ones_k = np.ones(B), np.ones(B, np.int64)  # (b,) per-item times and grid indices
     for p in range(n_periods):
         t_start = p * period
-        system.on_breakpoint(rows, np.full(rows.size, t_start), y)
+        system.on_breakpoint(rows, t_start * ones, y)
         h = (min((p + 1) * period, t_final) - t_start) / steps_per_period
-        k1 = system.rhs(np.full(rows.size, t_start), y, rows)
+        k1 = system.rhs(t_start * ones, y, rows)
         n_rhs += 1
         drop = np.zeros(rows.size, bool)
         for j in range(steps_per_period):
             t0 = t_start + j * h
             t1 = t_final if (p == n_periods - 1 and j == steps_per_period - 1) else t0 + h
-            tb = np.full(rows.size, t0)
-            k2 = system.rhs(tb + h / 2, y + (h / 2) * k1, rows)
-            k3 = system.rhs(tb + h / 2, y + (h / 2) * k2, rows)
-            k4 = system.rhs(tb + h, y + h * k3, rows)
+            t_mid = (t0 + h / 2) * ones
+            k2 = system.rhs(t_mid, y + (h / 2) * k1, rows)
+            k3 = system.rhs(t_mid, y + (h / 2) * k2, rows)
+            k4 = system.rhs((t0 + h) * ones, y + h * k3, rows)
             y_new = y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
             if quadrature:
                 y_new[ns:] += _quadrature(system, rows, t0, h, y, y_new)
             n_rhs += 3
             steps += 1
             last_k = int((t1 + grid_eps) / dt)
-            inside = last_k >= next_k and (last_k * dt < t1 - grid_eps or next_k < last_k)
-            # the end's derivative under the same held torque: the next step's first stage
-            # within a period, an extra evaluation at the period's end (needed only for grid
-            # points inside the step: the end point itself is y_new)
-            if j < steps_per_period - 1 or inside:
-                k_end = system.rhs(np.full(rows.size, t1), y_new, rows)
+            if j < steps_per_period - 1:  # the next step's first stage (the same torque)
+                k_end = system.rhs(t1 * ones, y_new, rows)
                 n_rhs += 1
-            else:
-                k_end = k4  # unused by the interpolant at the step's end
             bad, n_bad = _kernels.beyond(y_new, ns, bound, ~drop)
             if n_bad:  # rare: say why, from the stages (a non-finite rhs) or the state
                 # a non-finite stage: the item ends at the step's start, in the last finite
@@ -117,21 +114,22 @@ def zoh(
                 diverged[rows[bad]] = True
                 steps_done[rows[bad]] = steps
                 drop |= bad
-            live = np.flatnonzero(~drop)
-            if last_k >= next_k and live.size:
+            if last_k >= next_k and not drop.all():
                 ends = np.empty((4, m, rows.size, n))
-                ends[0], ends[1], ends[2], ends[3] = y[:m], k1[:m], y_new[:m], k_end[:m]
-                b = live.size
-                buffer.add(
-                    rows[live],
-                    np.full(b, next_k),
-                    np.full(b, last_k - next_k + 1),
-                    np.full(b, t0),
-                    np.full(b, t1 - t0),
-                    ends[:, :, live],
-                )
+                ends[0], ends[2] = y[:m], y_new[:m]
+                ends[1, 0], ends[3, 0] = y[1], y_new[1]
+                # the quintic through the cubic's end accelerations is the cubic
+                ends[1, 1], ends[3, 1] = _cubic_accelerations(h, y, y_new)
+                here, at, one = rows, ones, ones_k
+                if drop.any():  # items that left within the period observe nothing more
+                    live = np.flatnonzero(~drop)
+                    here, at, one, ends = rows[live], ones[live], ones_k[live], ends[:, :, live]
+                count = last_k - next_k + 1
+                buffer.add(here, next_k * one, count * one, t0 * at, (t1 - t0) * at, ends)
             next_k = max(next_k, last_k + 1)
-            y, k1 = y_new, k_end
+            y = y_new
+            if j < steps_per_period - 1:
+                k1 = k_end
         if (p + 1) % flush_every == 0 or p == n_periods - 1:
             buffer.flush()
             halt = system.should_stop(rows, y) & ~drop
@@ -144,6 +142,7 @@ def zoh(
         if drop.any():
             keep = ~drop
             rows, y = rows[keep], np.ascontiguousarray(y[:, keep])
+            ones, ones_k = ones[keep], ones_k[keep]
             if rows.size == 0:
                 break
     buffer.flush()
@@ -153,6 +152,12 @@ def zoh(
     return Outcome(
         t_all, y_all, diverged, stopped, steps_done, np.zeros(B, np.int64), n_rhs, reason
     )
+
+
+def _cubic_accelerations(h: float, y: Array, y_new: Array) -> tuple[Array, Array]:
+    """q̈ at both ends of the cubic Hermite interpolant of q, q̇ over a step of size h."""
+    delta = (y_new[0] - y[0]) / h
+    return (6 * delta - 4 * y[1] - 2 * y_new[1]) / h, (-6 * delta + 2 * y[1] + 4 * y_new[1]) / h
 
 
 #: Gauss–Legendre nodes on [0, 1] and weights, three points (exact to degree 5)
