@@ -21,7 +21,8 @@ def test_simulate_options_of_the_real_arm_reach_the_experiment(tmp_path, capsys)
     sim, sampling = summary["experiment"]["simulation"], summary["experiment"]["sampling"]
     assert (sampling["delay"], sampling["encoder_resolution"], sampling["rate"]) == (1, 1e-4, "arm")
     assert (sim["urdf_friction"], sim["check_limits"]) == (False, "warn")
-    assert summary["info"]["solver"]["error_control"] == "position"
+    solver = summary["info"]["solver"]  # sampled control's default integrator
+    assert (solver["integrator"], solver["steps_per_period"], solver["rtol"]) == ("zoh", 1, None)
     shoulder = summary["limits"]["shoulder_pan_joint"]
     assert 0 < shoulder["effort"] < 1 and shoulder["saturated"] == 0
 

@@ -112,7 +112,7 @@ CHANGES: dict[str, tuple[Callable[..., tuple[pdpso.Experiment, dict]], str]] = {
     ),
     "integrator": (
         lambda e, _: (e.replace(solver=e.solver.replace(integrator="rk4")), {}),
-        "experiment.solver.integrator is 'adaptive' there, 'rk4' here",
+        "experiment.solver.integrator is None there, 'rk4' here",
     ),
     "reference": (
         lambda e, _: (e.replace(reference=pdpso.sim.Step([1.0, 0.5])), {}),

@@ -129,7 +129,8 @@ class Experiment:
             (:class:`~pdpso.sim.sampling.Sampling`; default: the arm's rate, no delay, the true
             state).
         solver: the integrator and its tolerances (:class:`~pdpso.sim.solver.Solver`; default:
-            Verner 7(6), rtol and error control resolved by :attr:`tolerance`).
+            :attr:`integrator` ``"zoh"`` under sampled control, Verner 7(6) under continuous
+            control with rtol and error control resolved by :attr:`tolerance`).
     """
 
     arm: Arm
