@@ -31,7 +31,7 @@ from pdpso.paper.report.findings import (
     zn_loop_finding,
 )
 from pdpso.paper.report.formatting import number, pair, percent, sci
-from pdpso.sim import integrators
+from pdpso.sim.solver import method
 
 Summary = dict[str, Any]
 
@@ -83,10 +83,6 @@ def render_report(s: Summary, figure_prefix: str = "figures/") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _integrator_name(name: str) -> str:
-    return "fixed-step RK4" if name == "rk4" else integrators.tableau(name).title
-
-
 def _header(s: Summary) -> list[str]:
     st, v = s["settings"], s["versions"]
     pso = st["pso"]
@@ -131,10 +127,10 @@ def _choices(s: Summary) -> list[str]:
         f"| tracking-case length | not given | {st['tracking_t_final']:g} s |",
         f"| time step / RMS grid | not given (Simulink) | {st['dt'] * 1e3:g} ms; "
         f"{st['rms_definition']} |",
-        f"| integrator | not given | tuning: {_integrator_name(tc['integrator'])} with "
+        f"| integrator | not given | tuning: {method(tc['integrator'])} with "
         f"per-particle steps and dense output on the grid (rtol {sci(tc['rtol'])}, "
         f"{tc['error_control']} error control); cases and analysis: "
-        f"{_integrator_name(acc['integrator'])} at rtol {sci(acc['rtol'])} |",
+        f"{method(acc['integrator'])} at rtol {sci(acc['rtol'])} |",
         "",
     ]
 
