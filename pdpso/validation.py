@@ -49,8 +49,12 @@ LAWS: dict[str, type[Controller]] = {
     "independent_pid": IndependentPID,
 }
 
-#: the default agreement asked of the per-joint RMS errors [rad]
-TOLERANCE = 1e-8
+#: the default agreement asked of each joint's RMS error: this fraction of the run's cost (the
+#: joints' RMS errors summed) plus an absolute floor [rad or m]. pdpso's default integrators keep
+#: the cost to 1e-5 relative, but one joint's RMS error moved by up to 3e-5 of the cost (UR5,
+#: stiff Coulomb friction and a disturbance, the "zoh" default against MuJoCo); a replay of
+#: another loop (one sample more delay) differs by about 1e-2 of it
+RTOL, ATOL = 1e-4, 1e-10
 
 #: the longest MuJoCo step [s]; the step divides the result's time step
 MAX_STEP = 1e-4
@@ -72,7 +76,7 @@ class Validation:
         peak_tau_pdpso: pdpso's largest applied |τ| [N·m or N], (n,).
         peak_tau_mujoco: the replay's largest applied |τ| [N·m or N], (n,).
         max_dq: the largest |q_pdpso − q_mujoco| over the grid [rad or m], (n,).
-        tolerance: the agreement asked of the RMS errors [rad or m].
+        tolerance: the agreement asked of each joint's RMS error [rad or m], (n,).
         timestep: MuJoCo's step [s].
     """
 
@@ -82,7 +86,7 @@ class Validation:
     peak_tau_pdpso: Array
     peak_tau_mujoco: Array
     max_dq: Array
-    tolerance: float
+    tolerance: Array
     timestep: float
 
     @property
@@ -106,7 +110,8 @@ class Validation:
         lines = ["  ".join(f"{c:>{w}}" for c, w in zip(r, widths, strict=True)) for r in rows]
         verdict = "passed" if self.passed else "FAILED"
         lines.append(
-            f"{verdict}: largest |Δrms| {self.rms_gap.max():.3g} (tolerance {self.tolerance:g}), "
+            f"{verdict}: largest |Δrms| {self.rms_gap.max():.3g} (tolerance "
+            f"{self.tolerance.min():.3g}–{self.tolerance.max():.3g}), "
             f"MuJoCo RK4 step {self.timestep:g} s"
         )
         return "\n".join(lines)
@@ -236,7 +241,7 @@ def validate(
     *,
     engine: str = "mujoco",
     item: int = 0,
-    tolerance: float = TOLERANCE,
+    tolerance: float | None = None,
     timestep: float | None = None,
 ) -> Validation:
     """Replay a recorded sampled run in MuJoCo and compare it with pdpso's.
@@ -245,7 +250,10 @@ def validate(
         result: a recorded :class:`~pdpso.SimResult` of sampled control, or its ``.npz`` file.
         engine: the other simulator; only ``"mujoco"``.
         item: which batch item to replay.
-        tolerance: the largest |Δrms| per joint that passes [rad or m], > 0.
+        tolerance: the largest |Δrms| per joint that passes [rad or m], > 0; None:
+            :data:`RTOL` of the run's cost (Σ_j RMS_j) plus :data:`ATOL`, what pdpso's default
+            integrators keep; a run of ``Solver(integrator="adaptive", rtol=1e-9)`` agrees to
+            about 1e-10 rad and passes ``tolerance=1e-8``.
         timestep: MuJoCo's RK4 step [s], dividing the result's time step; None: the largest
             such step of at most :data:`MAX_STEP`.
 
@@ -260,8 +268,8 @@ def validate(
     """
     if engine != "mujoco":
         raise ConfigError("engine", "'mujoco'", engine)
-    if not tolerance > 0:
-        raise ConfigError("tolerance", "a tolerance > 0 [rad]", tolerance)
+    if tolerance is not None and not tolerance > 0:
+        raise ConfigError("tolerance", "a tolerance > 0 [rad], or None", tolerance)
     if not isinstance(result, SimResult):
         result = SimResult.load(result)
     if not result.recorded:
@@ -296,7 +304,7 @@ def validate(
         peak_tau_pdpso=np.abs(result.tau[item]).max(axis=0),
         peak_tau_mujoco=np.abs(tau).max(axis=0),
         max_dq=np.abs(result.q[item] - q).max(axis=0),
-        tolerance=float(tolerance),
+        tolerance=np.full(rms.shape, RTOL * rms.sum() + ATOL if tolerance is None else tolerance),
         timestep=float(timestep),
     )
 

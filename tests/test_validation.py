@@ -15,13 +15,17 @@ import pytest
 from clirun import one_error, run_cli
 
 import pdpso
-from pdpso.exceptions import ConfigError
+from pdpso.exceptions import ConfigError, PdpsoWarning
 from pdpso.sim import Friction, Sampling, SineDisturbance, Solver
 from pdpso.tuning.executors.base import MissingDependencyError
 
 pytest.importorskip("mujoco")
 
 SENSED = Sampling(delay=1, encoder_resolution=1e-4)
+#: pdpso's run integrated tightly, so that the comparison is of the two models (the default
+#: "zoh" integrator and the adaptive pair at rtol 3e-5 are held to 1e-5 relative in cost: a
+#: disturbed UR5 run is then ~1e-6 rad off, which the default tolerance allows)
+TIGHT = Solver(integrator="adaptive", rtol=1e-9, atol=1e-12)
 
 
 def _run(arm, law, t_final=0.3, **changes):
@@ -37,7 +41,7 @@ def ur5_run():
     loads = {
         "friction": Friction(viscous=0.2, coulomb=0.5, smoothing=0.05),
         "disturbance": SineDisturbance(2.0, omega=20.0),
-        "solver": Solver(rtol=1e-9, atol=1e-12),
+        "solver": TIGHT,
     }
     gains = np.array([[400.0], [100.0]])
     return _run(arm, pdpso.ComputedTorque(gains, gains / 10, 200.0), **loads)
@@ -48,7 +52,7 @@ def panda_run():
     """The Panda's URDF has joint damping (urdf_friction), and the encoder is noisy."""
     arm = pdpso.Arm.from_robot_data("panda")
     sampling = SENSED.replace(encoder_noise=1e-4, noise_seed=3)
-    exp = pdpso.Experiment(arm=arm, t_final=0.3, sampling=sampling, torque_limit=5.0)
+    exp = pdpso.Experiment(arm=arm, t_final=0.3, sampling=sampling, torque_limit=5.0, solver=TIGHT)
     assert exp.plant_friction is not None
     return pdpso.simulate(exp, pdpso.ComputedTorque(400.0, 40.0))
 
@@ -61,7 +65,7 @@ def _tampered(result, table: str, field: str, value):
 
 @pytest.mark.parametrize("item", [0, 1])
 def test_ur5_replay_agrees(ur5_run, item):
-    report = pdpso.validate(ur5_run, item=item)
+    report = pdpso.validate(ur5_run, item=item, tolerance=1e-8)
     assert report.passed, report
     np.testing.assert_array_equal(report.rms_pdpso, ur5_run.rms()[item])
     assert np.all(report.rms_gap <= 1e-8)
@@ -72,9 +76,22 @@ def test_ur5_replay_agrees(ur5_run, item):
 
 
 def test_panda_with_friction_noise_and_saturation_agrees(panda_run):
-    report = pdpso.validate(panda_run)
+    report = pdpso.validate(panda_run, tolerance=1e-8)
     assert report.passed, report
     assert np.any(report.peak_tau_mujoco >= 5.0 - 1e-12)  # it saturated
+
+
+def test_a_default_run_passes_the_default_tolerance(ur5_run):
+    """A run of the default integrator ("zoh"), held to 1e-5 relative in cost, passes the
+    default tolerance (1e-4 of the summed RMS error), not necessarily 1e-8 rad."""
+    exp = pdpso.Experiment.from_dict(ur5_run.info["experiment"])
+    with pytest.warns(PdpsoWarning, match="'zoh' integrator's cost error"):  # its own check
+        default = pdpso.simulate(exp.replace(solver=Solver()), pdpso.ComputedTorque(400.0, 40.0))
+    assert default.info["solver"]["integrator"] == "zoh"
+    report = pdpso.validate(default)
+    assert report.passed, report
+    np.testing.assert_allclose(report.tolerance, 1e-4 * report.rms_mujoco.sum() + 1e-10)
+    assert not pdpso.validate(_tampered(default, "sampling", "delay", 2)).passed
 
 
 @pytest.mark.parametrize(

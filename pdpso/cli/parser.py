@@ -532,8 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tolerance",
         type=float,
-        default=1e-8,
-        help="largest |Δrms| per joint that passes [rad or m] (default 1e-8)",
+        help="largest |Δrms| per joint that passes [rad or m] (default: 1e-4 of the run's "
+        "summed RMS error plus 1e-10, what pdpso's default integrators keep)",
     )
     p.add_argument(
         "--timestep",
