@@ -7,8 +7,8 @@ of ``--repeat`` rounds): pdpso with the adaptive Verner 7(6) pair (the default b
 ``"zoh"`` integrator), pdpso's default (``"zoh"``: one RK4 step per control period, dense output
 on the grid), and a plain Python loop of ``pin.rnea``/``pin.aba`` RK4 at the control period with
 cubic Hermite interpolation onto the 1 ms grid (measured on ``--loop-items`` items, scaled to
-B). A MuJoCo loop is timed when ``mujoco`` is importable (it is not a pdpso dependency);
-otherwise the table says it was skipped. Every contender's cost (Σ e² on the grid) is
+B). A MuJoCo loop is not among the contenders yet (the table says so). Every contender's
+cost (Σ e² on the grid) is
 compared with a tight adaptive reference. Issue 22's target: pdpso at B = 50 <= 0.5x the
 fastest other contender, and at B = 1 no slower than the plain loops.
 """
@@ -16,7 +16,6 @@ fastest other contender, and at B = 1 no slower than the plain loops.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import platform
 
@@ -90,9 +89,7 @@ def main() -> None:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"load {os.getloadavg()[0]:.2f}"
     )
-    mujoco = importlib.util.find_spec("mujoco") is not None
-    if not mujoco:
-        print("MuJoCo loop: skipped (mujoco is not installed; it is not a pdpso dependency)")
+    print("MuJoCo loop: not timed (this benchmark has no MuJoCo contender yet)")
     before, after = exp.replace(solver=BEFORE), exp
     print(f"\n{'B':>4} {'contender':<34} {'wall [s]':>9} {'÷ before':>9} {'cost err':>9}")
     for batch in batches:
