@@ -56,7 +56,7 @@ TRACKING_T_FINAL = 10.0  # length of the tracking cases [s]
 DT = 1e-3  # sample grid of eqs. (17)-(18) [s]
 # The cases run with the adaptive integrator at tight tolerances (dense output onto the grid):
 # more accurate than RK4 at DT and several times faster.
-ACCURATE = Solver(rtol=1e-8, atol=1e-10)
+ACCURATE = Solver(integrator="adaptive", rtol=1e-8, atol=1e-10)
 LENGTHS = (5.0, 10.0, 20.0, 40.0)  # run lengths [s] of the RMS-versus-length analysis
 PSO_SETTINGS = dict(n_particles=50, iterations=300, c1=1.5, c2=0.75, inertia=(0.9, 0.4))
 QUICK_ITERATIONS = 30
