@@ -366,7 +366,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
     from pdpso import viz
 
     names = {"html": "--html", "item": "--item", "urdf": "--urdf", "package_dirs": "--package-dir"}
-    names.update({"fps": "--fps", "camera": "--camera", "at": "--at"})
+    names |= {"fps": "--fps", "camera": "--camera", "at": "--at"}
     scene = {k: getattr(args, k) for k in ("fps", "camera", "at") if getattr(args, k) is not None}
     scene["progress"] = sys.stderr.isatty()  # a bar on a terminal, once posing takes 2 s
     with _named_by_options(names):

@@ -236,7 +236,7 @@ def _write_tune(folder: Path, result: Any, exp: Any, no_figures: bool) -> None:
         files["ros2_control"] = "ros2_control.yaml"
     for kind, name in files.items():
         if kind != "result":
-            result.save_gains(folder / name, kind="gains" if kind == "gains" else kind)
+            result.save_gains(folder / name, kind=kind)
     summary = {
         "command": "tune",
         "arm": exp.arm.describe(),

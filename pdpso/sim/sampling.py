@@ -8,7 +8,6 @@ control) is checked by the experiment, which also resolves ``rate`` (:attr:`Expe
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -122,7 +121,7 @@ class Sampling(Settings):
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON types (``rate=None`` as ``"continuous"``: a file has no null)."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d = super().to_dict()
         if d["rate"] is None:
             d["rate"] = "continuous"
         return d

@@ -12,7 +12,6 @@ Defaults that depend on the experiment are None fields here, resolved by the exp
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -96,7 +95,7 @@ class Solver(Settings):
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as JSON types (an infinite ``bound`` as ``"inf"``: JSON has no inf)."""
-        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d = super().to_dict()
         if math.isinf(d["bound"]):
             d["bound"] = "inf"
         return d

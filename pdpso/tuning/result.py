@@ -168,9 +168,9 @@ class TuningResult:
         if path.exists() and not overwrite:
             raise ConfigError(str(path), "a new file (or overwrite=True)", "an existing file")
         check_writable(path.parent, "path")
-        about = export.provenance(self)
         if kind == "ros2_control":
             return atomic_write(path, export.ros2_control_yaml(self))
+        about = export.provenance(self)
         if kind == "impedance":
             content = {
                 "format": IMPEDANCE_FORMAT,
